@@ -1,0 +1,294 @@
+"""Codec: physical values <-> counts <-> frame bytes, on cantools, with counter and CRC-8.
+
+:class:`FrameEncoder` clips every signal to full scale (flagging saturation, never wrapping),
+lets cantools turn the physical values into counts and bytes, stamps the alive counter and
+the CRC-8.  :class:`FrameDecoder` checks identifier, length, CRC and counter sequence before
+cantools decodes the counts; every rejection is counted per frame type with a readable
+reason, and arbitrary bytes never raise.
+"""
+
+from __future__ import annotations
+
+import collections
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+try:  # Rust implementation, ~70x faster; crccheck (a cantools dependency) is the fallback
+    from fastcrc.crc8 import sae_j1850 as _crc8
+except ImportError:  # pragma: no cover - depends on the environment
+    from crccheck.crc import Crc8SaeJ1850
+
+    _crc8 = Crc8SaeJ1850.calc
+
+from bus.catalog import COUNTER_BITS, Catalog
+from config.errors import BusError
+
+COUNTER_MODULO = 1 << COUNTER_BITS
+UNKNOWN = "unknown"
+"""Key of :attr:`FrameDecoder.stats` under which frames with unknown identifiers are counted."""
+STAT_KEYS = (
+    "received",
+    "accepted",
+    "lost",
+    "duplicated",
+    "corrupt",
+    "wrong_length",
+    "unknown",
+    "saturated",
+)
+"""Counters kept per frame type by :class:`FrameDecoder`."""
+
+
+def frame_crc(arbitration_id: int, data: bytes) -> int:
+    """CRC-8 (SAE J1850) of a frame: over the identifier (2 bytes big-endian) and ``data[1:]``."""
+    return _crc8(arbitration_id.to_bytes(2, "big") + bytes(data[1:]))
+
+
+@dataclass(frozen=True, slots=True)
+class EncodedFrame:
+    """A frame ready for any transport.
+
+    Attributes
+    ----------
+    arbitration_id : int
+        11-bit CAN identifier.
+    data : bytes
+        Payload, byte 0 the CRC-8.
+    name : str
+        Catalog frame name.
+    counter : int
+        Alive counter stamped into the frame.
+    saturated : frozenset of str
+        Signals clipped at full scale.
+    """
+
+    arbitration_id: int
+    data: bytes
+    name: str = ""
+    counter: int = 0
+    saturated: frozenset[str] = frozenset()
+
+
+@dataclass(frozen=True, slots=True)
+class DecodedFrame:
+    """A frame that passed every check.
+
+    Attributes
+    ----------
+    name : str
+    values : dict of str to float
+        Physical payload values (counter and CRC removed).
+    counter : int
+    saturated : frozenset of str
+        Signals at the end of their full scale (count 0 or the top count); the sender may
+        have clipped them.
+    timestamp : float
+        Reception time (monotonic seconds) as given to :meth:`FrameDecoder.decode`.
+    """
+
+    name: str
+    values: dict[str, float]
+    counter: int
+    saturated: frozenset[str]
+    timestamp: float
+
+
+@dataclass(frozen=True, slots=True)
+class Rejection:
+    """A frame that failed a check.
+
+    Attributes
+    ----------
+    name : str
+        Frame name, or ``"unknown"``.
+    kind : str
+        The counter it was charged to: ``unknown``, ``wrong_length``, ``corrupt`` or
+        ``duplicated``.
+    reason : str
+        Human-readable explanation.
+    timestamp : float
+    """
+
+    name: str
+    kind: str
+    reason: str
+    timestamp: float
+
+
+def encode(
+    catalog: Catalog, frame_name: str, values: Mapping[str, float], counter: int = 0
+) -> EncodedFrame:
+    """Encode one frame (stateless form of :meth:`FrameEncoder.encode`).
+
+    Parameters
+    ----------
+    catalog : Catalog
+    frame_name : str
+    values : mapping of str to float
+        Physical value of every payload signal of the frame (extra keys ignored).
+    counter : int
+        Alive counter, taken modulo 16.
+
+    Raises
+    ------
+    BusError
+        Unknown frame, missing or NaN signal.
+    """
+    spec = catalog.frame(frame_name)
+    clipped, saturated = catalog.clip(frame_name, values)
+    clipped["crc"] = 0
+    clipped["counter"] = counter % COUNTER_MODULO
+    try:
+        # Values are clipped to full scale above, so cantools' own range check is redundant.
+        raw = catalog.message(frame_name).encode(clipped, scaling=True, padding=False, strict=False)
+    except Exception as exc:  # cantools raises several types; keep one hierarchy
+        raise BusError(f"frame {frame_name!r}: cannot encode {dict(values)}: {exc}") from exc
+    data = bytearray(raw)
+    data[0] = frame_crc(spec.frame_id, data)
+    return EncodedFrame(spec.frame_id, bytes(data), frame_name, counter % COUNTER_MODULO, saturated)
+
+
+class FrameEncoder:
+    """Encoder of one sender: keeps an alive counter per frame type.
+
+    Parameters
+    ----------
+    catalog : Catalog
+    """
+
+    def __init__(self, catalog: Catalog) -> None:
+        self.catalog = catalog
+        self._counters: dict[str, int] = collections.defaultdict(int)
+
+    def encode(
+        self, frame_name: str, values: Mapping[str, float], counter: int | None = None
+    ) -> EncodedFrame:
+        """Encode a frame with the next alive counter of its type (or ``counter`` if given)."""
+        if counter is None:
+            counter = self._counters[frame_name]
+        self._counters[frame_name] = (counter + 1) % COUNTER_MODULO
+        return encode(self.catalog, frame_name, values, counter)
+
+
+@dataclass
+class _Sequence:
+    last: int | None = None
+
+
+@dataclass
+class FrameDecoder:
+    """Decoder of one receiver: validates frames and counts every anomaly per frame type.
+
+    Parameters
+    ----------
+    catalog : Catalog
+    history : int
+        How many readable rejection reasons to keep in :attr:`reasons`.
+
+    Attributes
+    ----------
+    stats : dict of str to dict of str to int
+        Per frame name (plus ``"unknown"``): the counters of :data:`STAT_KEYS`.
+        ``lost`` counts frames missing from the counter sequence (a gap of n counts n-1
+        lost; the frame after the gap is accepted).  A repeated counter is rejected as
+        ``duplicated``; a CRC mismatch as ``corrupt``.
+    reasons : collections.deque of str
+        The most recent rejection and loss reasons.
+    """
+
+    catalog: Catalog
+    history: int = 100
+    stats: dict[str, dict[str, int]] = field(init=False)
+    reasons: collections.deque = field(init=False)
+
+    def __post_init__(self) -> None:
+        names = [*self.catalog.frames, UNKNOWN]
+        self.stats = {name: dict.fromkeys(STAT_KEYS, 0) for name in names}
+        self.reasons = collections.deque(maxlen=self.history)
+        self._sequences: dict[tuple[str, int], _Sequence] = collections.defaultdict(_Sequence)
+
+    def _reject(self, name: str, kind: str, reason: str, timestamp: float) -> Rejection:
+        self.stats[name][kind] += 1
+        self.reasons.append(reason)
+        return Rejection(name, kind, reason, timestamp)
+
+    def decode(
+        self, arbitration_id: int, data: bytes, timestamp: float = 0.0
+    ) -> DecodedFrame | Rejection:
+        """Check and decode one received frame.
+
+        Parameters
+        ----------
+        arbitration_id : int
+        data : bytes
+        timestamp : float
+            Reception time (monotonic seconds), copied into the result.
+
+        Returns
+        -------
+        DecodedFrame or Rejection
+            Never raises for any identifier or bytes.
+        """
+        spec = self.catalog.by_id.get(arbitration_id)
+        if spec is None:
+            self.stats[UNKNOWN]["received"] += 1
+            return self._reject(
+                UNKNOWN, "unknown", f"unknown arbitration id 0x{arbitration_id:X}", timestamp
+            )
+        name = spec.name
+        counters = self.stats[name]
+        counters["received"] += 1
+        data = bytes(data)
+        if len(data) != spec.length:
+            return self._reject(
+                name,
+                "wrong_length",
+                f"frame {name!r} (0x{arbitration_id:X}): {len(data)} bytes, expected {spec.length}",
+                timestamp,
+            )
+        crc = frame_crc(arbitration_id, data)
+        if crc != data[0]:
+            return self._reject(
+                name,
+                "corrupt",
+                f"frame {name!r} (0x{arbitration_id:X}): CRC 0x{data[0]:02X}, "
+                f"computed 0x{crc:02X}",
+                timestamp,
+            )
+        counter = data[1] & (COUNTER_MODULO - 1)
+        raw = self.catalog.message(name).decode(data, decode_choices=False, scaling=False)
+        sequence = self._sequences[(name, int(raw.get("node", 0)))]
+        if sequence.last is not None:
+            gap = (counter - sequence.last) % COUNTER_MODULO
+            if gap == 0:
+                return self._reject(
+                    name,
+                    "duplicated",
+                    f"frame {name!r}: counter {counter} repeated (duplicate frame)",
+                    timestamp,
+                )
+            if gap > 1:
+                counters["lost"] += gap - 1
+                self.reasons.append(
+                    f"frame {name!r}: counter jumped {sequence.last} -> {counter}, "
+                    f"{gap - 1} frame(s) lost"
+                )
+        sequence.last = counter
+        values = {}
+        saturated = []
+        for signal in spec.signals:
+            count = raw[signal.name]
+            if signal.analog:
+                values[signal.name] = count * signal.scale + signal.offset
+                if count == 0 or count == signal.raw_max:
+                    saturated.append(signal.name)
+            else:
+                values[signal.name] = count
+        counters["accepted"] += 1
+        if saturated:
+            counters["saturated"] += 1
+        return DecodedFrame(name, values, counter, frozenset(saturated), timestamp)
+
+    def total(self, key: str) -> int:
+        """Sum of one counter over every frame type."""
+        return sum(c[key] for c in self.stats.values())

@@ -1,0 +1,38 @@
+# The bus: transport, converters (A/D and D/A quantization), lockstep and recording.
+# Every key is documented in config/bus_schema.py (BusConfig).
+bus:
+  transport: zenoh          # zenoh | can
+  rig_id: rig0              # keeps two rigs on one network apart
+  converter_bits: 12        # bits of every analog channel (a range may set its own `bits`)
+  ranges:                   # full scale of each channel; elevator/flap are deviations from trim
+    airspeed_ft_s:    {minimum: 100.0, maximum: 300.0}
+    pitch_rad:        {minimum: -0.6,  maximum: 0.6}
+    altitude_ft:      {minimum: 0.0,   maximum: 10000.0}
+    alpha_rad:        {minimum: -0.6,  maximum: 0.6}
+    pitch_rate_rad_s: {minimum: -2.0,  maximum: 2.0}
+    elevator_rad:     {minimum: -0.5,  maximum: 0.5}
+    flap_rad:         {minimum: -0.5,  maximum: 0.5}
+    throttle:         {minimum: 0.0,   maximum: 1.0}
+  zenoh:
+    listen: ["tcp/127.0.0.1:7447"]    # the plant listens here
+    connect: ["tcp/127.0.0.1:7447"]   # the flight computer and monitors connect here
+    key_prefix: hilrig                # key expressions: hilrig/<rig_id>/<frame>
+    lowlatency: true
+    qos_enabled: false
+    express: true
+  can:
+    interface: remote       # remote (python-can-remote hub) | socketcan | virtual
+    channel: vcan0
+    hub_host: 127.0.0.1
+    hub_port: 54701
+    start_hub: true
+    hub_start_timeout_s: 10.0
+  lockstep:
+    timeout_s: 0.25         # one attempt's wait for the plant's answer
+    retries: 8              # extra attempts before PeerSilentError
+    peer_timeout_s: 10.0    # plant: silence of the flight computer before PeerSilentError
+    sensor_frames: [sensors]  # add sensors_aux for full-state runs
+  recording:
+    enabled: true
+    format: log             # candump .log | asc
+    flush_period_s: 0.5

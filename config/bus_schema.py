@@ -1,0 +1,180 @@
+"""Typed settings of the bus: transport, endpoints, converters, lockstep and recording.
+
+Every field has a default, so ``BusConfig()`` is a valid configuration (Zenoh on loopback,
+12-bit converters, the thesis envelope's signal ranges).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from config.schema_base import StrictModel
+
+_ID_PATTERN = r"^[A-Za-z0-9_\-]+$"
+
+
+class SignalRange(StrictModel):
+    """Full-scale range of one analog channel (the converter's span).
+
+    Attributes
+    ----------
+    minimum, maximum : float
+        Physical value of raw count 0 and of the top count, in the signal's unit.
+    bits : int or None
+        Converter resolution of this channel; ``None`` uses ``bus.converter_bits``.
+    """
+
+    minimum: float
+    maximum: float
+    bits: int | None = Field(default=None, ge=2, le=16)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> SignalRange:
+        if not self.maximum > self.minimum:
+            raise ValueError(
+                f"maximum ({self.maximum}) must be greater than minimum ({self.minimum})"
+            )
+        return self
+
+
+class SignalRanges(StrictModel):
+    """Full-scale ranges of every analog signal, one field per signal name.
+
+    Elevator and flap are deviations from trim (rad); throttle is absolute (0..1); sensors are
+    absolute physical values. A set point uses the range of the sensor of the same name.
+    """
+
+    airspeed_ft_s: SignalRange = SignalRange(minimum=100.0, maximum=300.0)
+    pitch_rad: SignalRange = SignalRange(minimum=-0.6, maximum=0.6)
+    altitude_ft: SignalRange = SignalRange(minimum=0.0, maximum=10000.0)
+    alpha_rad: SignalRange = SignalRange(minimum=-0.6, maximum=0.6)
+    pitch_rate_rad_s: SignalRange = SignalRange(minimum=-2.0, maximum=2.0)
+    elevator_rad: SignalRange = SignalRange(minimum=-0.5, maximum=0.5)
+    flap_rad: SignalRange = SignalRange(minimum=-0.5, maximum=0.5)
+    throttle: SignalRange = SignalRange(minimum=0.0, maximum=1.0)
+
+
+class ZenohSettings(StrictModel):
+    """Zenoh peer-to-peer settings (multicast scouting is always off).
+
+    Attributes
+    ----------
+    listen : list of str
+        Endpoints the plant listens on (``tcp/<host>:<port>``).
+    connect : list of str
+        Endpoints the flight computer and monitors connect to (the plant's address).
+    key_prefix : str
+        First chunk of every key expression: ``<key_prefix>/<rig_id>/<frame>``.
+    lowlatency, qos_enabled, express
+        ``transport/unicast/lowlatency``, ``transport/unicast/qos/enabled`` and the
+        publishers' ``express`` flag.
+    """
+
+    listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"], min_length=1)
+    connect: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"], min_length=1)
+    key_prefix: str = Field(default="hilrig", pattern=_ID_PATTERN)
+    lowlatency: bool = True
+    qos_enabled: bool = False
+    express: bool = True
+
+
+class CanSettings(StrictModel):
+    """python-can settings.
+
+    Attributes
+    ----------
+    interface : {"remote", "socketcan", "virtual"}
+        ``remote`` talks to a python-can-remote hub (kernel-free, across processes);
+        ``socketcan`` needs a kernel with AF_CAN; ``virtual`` is in-process only.
+    channel : str
+        SocketCAN device (``vcan0``, ``can0``) or virtual channel name; for ``remote`` the
+        hub's virtual channel.
+    hub_host, hub_port : str, int
+        Address of the python-can-remote hub (``ws://<hub_host>:<hub_port>/``).
+    start_hub : bool
+        The rig starts the hub itself (``bus.can_hub.CanHub``) before the nodes.
+    hub_start_timeout_s : float
+        How long to wait for a started hub to accept connections.
+    """
+
+    interface: Literal["remote", "socketcan", "virtual"] = "remote"
+    channel: str = "vcan0"
+    hub_host: str = "127.0.0.1"
+    hub_port: int = Field(default=54701, ge=1, le=65535)
+    start_hub: bool = True
+    hub_start_timeout_s: float = Field(default=10.0, gt=0)
+
+
+class LockstepSettings(StrictModel):
+    """Lockstep protocol timing and shape.
+
+    Attributes
+    ----------
+    timeout_s : float
+        Flight computer: how long one attempt waits for the plant's answer.
+    retries : int
+        Flight computer: extra attempts after the first before ``PeerSilentError``.
+    peer_timeout_s : float
+        Plant: how long without any request from the flight computer before
+        ``PeerSilentError`` (also the wait for the first request).
+    sensor_frames : list of str
+        Frames the plant answers with each step (add ``sensors_aux`` for full-state runs).
+    """
+
+    timeout_s: float = Field(default=0.25, gt=0)
+    retries: int = Field(default=8, ge=0)
+    peer_timeout_s: float = Field(default=10.0, gt=0)
+    sensor_frames: list[str] = Field(default_factory=lambda: ["sensors"], min_length=1)
+
+    @model_validator(mode="after")
+    def _known_frames(self) -> LockstepSettings:
+        allowed = {"sensors", "sensors_aux"}
+        bad = [f for f in self.sensor_frames if f not in allowed]
+        if bad:
+            raise ValueError(f"sensor_frames {bad} not allowed; choose from {sorted(allowed)}")
+        return self
+
+
+class RecordingSettings(StrictModel):
+    """Bus-traffic recording.
+
+    Attributes
+    ----------
+    enabled : bool
+        Record every frame sent and received.
+    format : {"log", "asc"}
+        candump ``.log`` or Vector ``.asc`` (both read by ``can.LogReader``).
+    flush_period_s : float
+        Longest time a written frame may stay in a buffer.
+    """
+
+    enabled: bool = True
+    format: Literal["log", "asc"] = "log"
+    flush_period_s: float = Field(default=0.5, gt=0, le=1.0)
+
+
+class BusConfig(StrictModel):
+    """The ``bus`` section of the rig configuration.
+
+    Attributes
+    ----------
+    transport : {"zenoh", "can"}
+        Which transport the nodes use.
+    rig_id : str
+        Rig identifier; keeps two rigs on one network apart (Zenoh key expressions).
+    converter_bits : int
+        Resolution of every A/D and D/A channel unless a range sets its own ``bits``.
+    ranges : SignalRanges
+        Full-scale range of every analog signal.
+    """
+
+    transport: Literal["zenoh", "can"] = "zenoh"
+    rig_id: str = Field(default="rig0", pattern=_ID_PATTERN)
+    converter_bits: int = Field(default=12, ge=2, le=16)
+    ranges: SignalRanges = SignalRanges()
+    zenoh: ZenohSettings = ZenohSettings()
+    can: CanSettings = CanSettings()
+    lockstep: LockstepSettings = LockstepSettings()
+    recording: RecordingSettings = RecordingSettings()

@@ -1,0 +1,16 @@
+"""The whole rig's configuration: one typed section per YAML top-level key."""
+
+from __future__ import annotations
+
+from config.bus_schema import BusConfig
+from config.schema import AircraftConfig, FlightCondition, SimulationConfig
+from config.schema_base import StrictModel
+
+
+class RigConfig(StrictModel):
+    """Every setting of the rig; each has exactly one home."""
+
+    aircraft: AircraftConfig
+    flight_condition: FlightCondition
+    simulation: SimulationConfig = SimulationConfig()
+    bus: BusConfig = BusConfig()
