@@ -1,0 +1,104 @@
+"""Recording of bus traffic in a standard python-can log format.
+
+The file's suffix picks the format: candump ``.log`` (``can.CanutilsLogWriter``) or Vector
+``.asc`` (``can.ASCWriter``).  Both are read by ``can.LogReader`` and decoded by
+``cantools decode <dbc>`` (candump log).  Zenoh runs record exactly the same frames.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from pathlib import Path
+
+import can
+
+from config.errors import BusError
+
+SUFFIXES = (".log", ".asc")
+"""Formats the recorder writes."""
+
+
+class BusRecorder:
+    """Writes every frame sent or received, flushed at most ``flush_period`` seconds late.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file; its suffix (``.log`` or ``.asc``) chooses the format.
+    channel : str
+        Channel name written on every line (``cantools decode`` needs one).
+    flush_period : float
+        A background thread flushes buffered lines at this period, so a crash loses at most
+        that much of the recording.
+
+    Notes
+    -----
+    Thread-safe: a node may send from one thread and receive in another.
+    """
+
+    def __init__(self, path: str | os.PathLike, channel: str = "vcan0",
+                 flush_period: float = 0.5) -> None:
+        self.path = Path(path)
+        if self.path.suffix not in SUFFIXES:
+            raise BusError(
+                f"recording {self.path}: suffix {self.path.suffix!r} not one of {SUFFIXES}"
+            )
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.channel = channel
+        self.frames = 0
+        self._lock = threading.Lock()
+        self._writer = can.Logger(str(self.path))
+        self._dirty = False
+        self._closed = threading.Event()
+        self._flusher = threading.Thread(
+            target=self._flush_loop, args=(flush_period,), name="bus-recorder", daemon=True
+        )
+        self._flusher.start()
+
+    def write(self, arbitration_id: int, data: bytes, timestamp: float, is_rx: bool) -> None:
+        """Append one frame (``timestamp`` in monotonic seconds)."""
+        message = can.Message(
+            timestamp=timestamp, arbitration_id=arbitration_id, data=data,
+            is_extended_id=False, is_rx=is_rx, channel=self.channel,
+        )
+        with self._lock:
+            if self._closed.is_set():
+                return
+            self._writer.on_message_received(message)
+            self.frames += 1
+            self._dirty = True
+
+    def flush(self) -> None:
+        """Push buffered lines to the operating system."""
+        with self._lock:
+            if self._dirty and not self._closed.is_set():
+                self._writer.file.flush()
+                self._dirty = False
+
+    def _flush_loop(self, period: float) -> None:
+        while not self._closed.wait(period):
+            self.flush()
+
+    def close(self) -> None:
+        """Flush and close the file (idempotent)."""
+        with self._lock:
+            if self._closed.is_set():
+                return
+            self._closed.set()
+            self._writer.stop()
+        self._flusher.join(timeout=2.0)
+
+    def __enter__(self) -> BusRecorder:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+def read_log(path: str | os.PathLike) -> list[can.Message]:
+    """All frames of a recording (``can.LogReader``)."""
+    return list(can.LogReader(str(path)))
+
+
+__all__ = ["BusRecorder", "SUFFIXES", "read_log"]

@@ -1,0 +1,179 @@
+"""The transport interface: send a frame, receive one with a timeout, close.
+
+A backend subclasses :class:`Transport` and implements the private hooks ``_send``,
+``_recv`` and ``_close`` (and optionally ``_connected``), in the manner of python-can's
+``BusABC``.  Backends are imported lazily by :func:`open_transport`, so a missing driver
+fails only when chosen, with a message naming it.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+from config.errors import BusError
+
+if TYPE_CHECKING:
+    from bus.recording import BusRecorder
+    from config.bus_schema import BusConfig
+
+ROLES = ("plant", "flight_computer", "monitor")
+"""Who opens a transport: the plant listens, the others connect."""
+
+
+class FrameLike(Protocol):
+    """Anything with an arbitration id and data bytes (``EncodedFrame``, ``ReceivedFrame``)."""
+
+    arbitration_id: int
+    data: bytes
+
+
+@dataclass(frozen=True, slots=True)
+class ReceivedFrame:
+    """A frame as it came off the wire.
+
+    Attributes
+    ----------
+    arbitration_id : int
+    data : bytes
+    timestamp : float
+        Reception time in seconds of :func:`time.monotonic` (taken as soon as the backend
+        delivered the frame).
+    """
+
+    arbitration_id: int
+    data: bytes
+    timestamp: float
+
+
+def now() -> float:
+    """The transports' clock: monotonic seconds."""
+    return time.monotonic()
+
+
+class Transport(ABC):
+    """One endpoint on the bus.
+
+    Parameters
+    ----------
+    recorder : BusRecorder or None
+        If given, every frame sent and received is written to it.
+
+    Notes
+    -----
+    Use it as a context manager; :meth:`close` is idempotent.  Not thread-safe for
+    concurrent ``recv`` calls; one thread may send while another receives.
+    """
+
+    name = "transport"
+
+    def __init__(self, recorder: BusRecorder | None = None) -> None:
+        self.recorder = recorder
+        self.closed = False
+
+    # -- public API -------------------------------------------------------------------------
+    def send(self, frame: FrameLike) -> None:
+        """Send one frame.
+
+        Raises
+        ------
+        BusError
+            The transport is closed or the backend failed.
+        """
+        if self.closed:
+            raise BusError(f"{self.name}: send on a closed transport")
+        data = bytes(frame.data)
+        try:
+            self._send(frame.arbitration_id, data)
+        except BusError:
+            raise
+        except Exception as exc:
+            raise BusError(f"{self.name}: send of 0x{frame.arbitration_id:X} failed: {exc}") from exc
+        if self.recorder is not None:
+            self.recorder.write(frame.arbitration_id, data, now(), is_rx=False)
+
+    def recv(self, timeout: float | None = None) -> ReceivedFrame | None:
+        """Wait up to ``timeout`` seconds (``None``: forever) for the next frame.
+
+        Returns
+        -------
+        ReceivedFrame or None
+            ``None`` if nothing arrived in time.
+        """
+        if self.closed:
+            raise BusError(f"{self.name}: recv on a closed transport")
+        frame = self._recv(timeout)
+        if frame is not None and self.recorder is not None:
+            self.recorder.write(frame.arbitration_id, frame.data, frame.timestamp, is_rx=True)
+        return frame
+
+    def wait_connected(self, timeout: float) -> bool:
+        """Wait until the backend reports a link to at least one peer (if it can tell)."""
+        deadline = now() + timeout
+        while True:
+            if self._connected():
+                return True
+            if now() >= deadline:
+                return False
+            time.sleep(0.01)
+
+    def close(self) -> None:
+        """Release the backend (idempotent)."""
+        if not self.closed:
+            self.closed = True
+            self._close()
+
+    def __enter__(self) -> Transport:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    # -- hooks ------------------------------------------------------------------------------
+    @abstractmethod
+    def _send(self, arbitration_id: int, data: bytes) -> None:
+        """Put one frame on the wire."""
+
+    @abstractmethod
+    def _recv(self, timeout: float | None) -> ReceivedFrame | None:
+        """Return the next frame, or ``None`` after ``timeout``."""
+
+    @abstractmethod
+    def _close(self) -> None:
+        """Release resources."""
+
+    def _connected(self) -> bool:
+        """Whether a peer is linked; backends that cannot tell say ``True``."""
+        return True
+
+
+def open_transport(
+    bus_config: BusConfig, role: str, recorder: BusRecorder | None = None
+) -> Transport:
+    """Open the transport chosen by ``bus_config.transport`` for one role.
+
+    Parameters
+    ----------
+    bus_config : BusConfig
+    role : {"plant", "flight_computer", "monitor"}
+        The plant listens on ``bus.zenoh.listen``; the others connect to ``bus.zenoh.connect``.
+    recorder : BusRecorder or None
+
+    Raises
+    ------
+    BusError
+        Unknown role or transport, or the backend cannot be opened.
+    """
+    if role not in ROLES:
+        raise BusError(f"unknown transport role {role!r}; choose from {list(ROLES)}")
+    if bus_config.transport == "zenoh":
+        from bus.zenoh_transport import ZenohTransport
+
+        return ZenohTransport.from_config(bus_config, role, recorder=recorder)
+    if bus_config.transport == "can":
+        from bus.can_transport import CanTransport
+
+        return CanTransport.from_config(bus_config, role, recorder=recorder)
+    raise BusError(f"bus.transport: unknown transport {bus_config.transport!r}")

@@ -1,0 +1,47 @@
+"""Shared fixtures: the default config, its parameter vector and trim point."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from config import load_config
+from plant_sim.parameters import parameter_vector
+from plant_sim.trim import trim
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def cfg():
+    """The default configuration."""
+    return load_config()
+
+
+@pytest.fixture(scope="session")
+def params(cfg):
+    """The default aircraft's parameter vector."""
+    return parameter_vector(cfg.aircraft)
+
+
+@pytest.fixture(scope="session")
+def nominal_trim(cfg):
+    """The nominal trim point."""
+    return trim(cfg.aircraft, cfg.flight_condition)
+
+
+def run_rig(*args: str, check: bool = True, timeout: float = 300) -> subprocess.CompletedProcess:
+    """Run the installed ``rig`` console script in a subprocess (as a user would)."""
+    rig = Path(sys.executable).with_name("rig")
+    command = [str(rig)] if rig.exists() else [sys.executable, "-m", "scripts.cli"]
+    result = subprocess.run(
+        [*command, *args], capture_output=True, text=True, timeout=timeout, cwd=REPO,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )
+    if check and result.returncode != 0:
+        raise AssertionError(f"rig {' '.join(args)} failed ({result.returncode}):\n{result.stderr}")
+    return result
