@@ -1,11 +1,15 @@
 """The message catalog: every frame, every signal, its bits and its full-scale range.
 
 The catalog is the rig's single source of truth for what crosses the bus.  Its analog
-signals *are* the A/D and D/A converters: a signal of ``n`` bits spanning
-``[minimum, maximum]`` is an offset-binary converter with ``2**n - 1`` steps, i.e. an LSB of
-``(maximum - minimum) / (2**n - 1)``.  The catalog builds a :class:`cantools.database.Database`
+signals *are* the A/D and D/A converters.  The catalog builds a :class:`cantools.database.Database`
 from that definition, so cantools' scale, offset and length perform the quantization and any
 CAN tool reads the traffic through the exported DBC.
+
+Converter convention (as a real offset-binary ADC): the range ``[minimum, maximum)`` of a
+signal of ``n`` bits is cut into ``2**n`` codes, ``LSB = (maximum - minimum) / 2**n``; code
+``i`` reads ``minimum + i * LSB``, so the top code is ``maximum - LSB`` and zero is exact for
+a symmetric range (zero elevator deviation stays zero).  Values beyond the codes saturate at
+the end codes and are flagged.
 
 Frame layout (classic CAN, 11-bit identifiers, little-endian signals)::
 
@@ -137,7 +141,8 @@ class SignalSpec:
     start, bits : int
         Start bit (little-endian numbering) and length.
     minimum, maximum : float
-        Full scale: physical value of count 0 and of count ``2**bits - 1``.
+        Full scale: physical value of count 0 and of the top count ``2**bits - 1``
+        (for an analog channel ``maximum`` is the configured maximum minus one LSB).
     scale, offset : float
         ``physical = raw * scale + offset``; ``scale`` is the LSB.
     analog : bool
@@ -191,13 +196,13 @@ def _signal(field: _Field, start: int, config: BusConfig) -> SignalSpec:
         )
     span: SignalRange = getattr(config.ranges, field.name)
     bits = span.bits if span.bits is not None else config.converter_bits
-    scale = (span.maximum - span.minimum) / ((1 << bits) - 1)
+    scale = (span.maximum - span.minimum) / (1 << bits)
     return SignalSpec(
         field.name,
         start,
         bits,
         float(span.minimum),
-        float(span.maximum),
+        span.minimum + ((1 << bits) - 1) * scale,
         scale,
         float(span.minimum),
         True,

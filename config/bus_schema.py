@@ -21,7 +21,8 @@ class SignalRange(StrictModel):
     Attributes
     ----------
     minimum, maximum : float
-        Physical value of raw count 0 and of the top count, in the signal's unit.
+        Converter span in the signal's unit: ``2**bits`` codes of ``(maximum - minimum) /
+        2**bits`` each; code 0 reads ``minimum``, the top code ``maximum`` minus one LSB.
     bits : int or None
         Converter resolution of this channel; ``None`` uses ``bus.converter_bits``.
     """

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from config.bus_schema import BusConfig
+from config.controller_schema import ControllerConfig
 from config.schema import AircraftConfig, FlightCondition, SimulationConfig
 from config.schema_base import StrictModel
 
@@ -14,3 +15,4 @@ class RigConfig(StrictModel):
     flight_condition: FlightCondition
     simulation: SimulationConfig = SimulationConfig()
     bus: BusConfig = BusConfig()
+    controller: ControllerConfig = ControllerConfig()

@@ -92,7 +92,24 @@ class FlightCondition(StrictModel):
     theta: Annotated[float, Field(gt=-math.pi / 2, lt=math.pi / 2)] = 0.0
 
 
+class DivergenceLimits(StrictModel):
+    """Physical range of the states; leaving it ends a run with the verdict ``diverged``."""
+
+    V_ft_s: Pair = (60.0, 400.0)
+    alpha_rad: Pair = (-0.8, 0.8)
+    theta_rad: Pair = (-1.2, 1.2)
+    q_rad_s: Pair = (-5.0, 5.0)
+    H_ft: Pair = (-5000.0, 30000.0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> DivergenceLimits:
+        for name in type(self).model_fields:
+            _check_pair(name, getattr(self, name))
+        return self
+
+
 class SimulationConfig(StrictModel):
-    """Numerical settings of the plant integration."""
+    """Numerical settings of the plant integration, shared by every harness."""
 
     plant_step_s: Annotated[float, Field(gt=0, le=0.05)] = 0.001
+    divergence: DivergenceLimits = DivergenceLimits()

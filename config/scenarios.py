@@ -1,0 +1,143 @@
+"""The scenario catalog (``config/scenarios/*.yaml``): the thesis's figures 5.x and 8.x.
+
+A scenario says how a run starts and what disturbs it: an initial offset from trim, a constant
+disturbance added to ``xdot``, a set-point change, an operating point other than the nominal,
+and parameter shifts of the *plant only* (the controller keeps its nominal design, as in the
+thesis).  Each catalog file is listed twice: as ``NAME`` (observer) and ``NAME-full-state``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import Field, ValidationError
+
+from config.errors import ConfigError
+from config.loader import DEFAULT_CONFIG_DIR, validate_tree
+from config.rig_config import RigConfig
+from config.schema import FlightCondition
+from config.schema_base import StrictModel
+
+FULL_STATE_SUFFIX = "-full-state"
+Verdict = Literal["stable", "oscillatory", "diverged", "saturated"]
+
+
+class StateOffset(StrictModel):
+    """Offsets of ``[alpha, V, theta, q, H]`` (rad, ft/s, rad, rad/s, ft) or of their rates."""
+
+    alpha: float = 0.0
+    V: float = 0.0
+    theta: float = 0.0
+    q: float = 0.0
+    H: float = 0.0
+
+    def as_list(self) -> list[float]:
+        """``[alpha, V, theta, q, H]``."""
+        return [self.alpha, self.V, self.theta, self.q, self.H]
+
+
+class SetpointOffset(StrictModel):
+    """Change of the tracked set points from trim: airspeed [ft/s], pitch [rad]."""
+
+    V: float = 0.0
+    theta: float = 0.0
+
+
+class Scenario(StrictModel):
+    """One catalog entry (see the module docstring)."""
+
+    name: str
+    description: str
+    figures: str = ""
+    duration_s: Annotated[float, Field(gt=0, le=3600)] = 10.0
+    initial_offset: StateOffset = StateOffset()
+    disturbance: StateOffset = StateOffset()
+    setpoint_offset: SetpointOffset = SetpointOffset()
+    equilibrium: FlightCondition | None = None
+    plant_overrides: list[str] = []
+    overrides: list[str] = []
+    expected_verdict: dict[str, Verdict] = {}
+
+
+def scenario_directory(config_dir: str | Path | None = None) -> Path:
+    """The catalog directory: ``<config>/scenarios``."""
+    return Path(config_dir or DEFAULT_CONFIG_DIR) / "scenarios"
+
+
+def list_scenarios(config_dir: str | Path | None = None) -> list[Scenario]:
+    """Every catalog entry, observer and full-state variants, sorted by file name."""
+    directory = scenario_directory(config_dir)
+    entries = []
+    for path in sorted(directory.glob("*.yaml")):
+        base = _read(path)
+        entries += [base, _full_state(base)]
+    return entries
+
+
+def load_scenario(name: str, config_dir: str | Path | None = None) -> Scenario:
+    """The entry called ``name`` (``NAME`` or ``NAME-full-state``); unknown names list the catalog."""
+    base_name = name.removesuffix(FULL_STATE_SUFFIX)
+    path = scenario_directory(config_dir) / f"{base_name}.yaml"
+    if not path.is_file():
+        known = ", ".join(s.name for s in list_scenarios(config_dir))
+        raise ConfigError(f"unknown scenario {name!r}; the catalog has: {known}")
+    base = _read(path)
+    return _full_state(base) if name.endswith(FULL_STATE_SUFFIX) else base
+
+
+def controller_config(cfg: RigConfig, scenario: Scenario) -> RigConfig:
+    """The config the flight computer sees: scenario overrides and operating point, no plant shifts."""
+    return _with(cfg, scenario.overrides, scenario.equilibrium, f"scenario {scenario.name}")
+
+
+def plant_config(cfg: RigConfig, scenario: Scenario) -> RigConfig:
+    """The config of the simulated aircraft: the controller's, plus the plant-only shifts."""
+    return _with(
+        cfg,
+        [*scenario.overrides, *scenario.plant_overrides],
+        scenario.equilibrium,
+        f"scenario {scenario.name}",
+    )
+
+
+def _with(cfg: RigConfig, overrides: list[str], condition: FlightCondition | None, origin: str):
+    tree: dict[str, Any] = cfg.model_dump(mode="python")
+    if condition is not None:
+        tree["flight_condition"] = condition.model_dump()
+    keys = {}
+    for text in overrides:
+        key, _, raw = text.partition("=")
+        node = tree
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = yaml.safe_load(raw)
+        keys[key] = f"{origin}: {text}"
+    return validate_tree(tree, {}, keys)
+
+
+def _read(path: Path) -> Scenario:
+    try:
+        data = yaml.safe_load(path.read_text())
+        if not isinstance(data, dict) or set(data) != {"scenario"}:
+            raise ConfigError(f"{path}: expected one top-level key 'scenario'")
+        return Scenario.model_validate({"name": path.stem, **data["scenario"]})
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"scenario.{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()
+        )
+        raise ConfigError(f"{path}: {problems}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+
+
+def _full_state(base: Scenario) -> Scenario:
+    return base.model_copy(
+        update={
+            "name": base.name + FULL_STATE_SUFFIX,
+            "description": base.description + " (all states available, no observer)",
+            "overrides": [*base.overrides, "controller.measurement=full_state"],
+        }
+    )

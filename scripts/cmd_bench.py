@@ -1,0 +1,78 @@
+"""``rig bench``: run every ``bench/bench_*.py`` and write their JSON figures to one file."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from config.errors import HilrigError
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCH_DIR = ROOT / "bench"
+
+
+def discover(only: list[str] | None = None) -> list[Path]:
+    """The benchmark scripts, optionally only those named (``bus`` or ``bench_bus``)."""
+    scripts = sorted(BENCH_DIR.glob("bench_*.py"))
+    if only:
+        wanted = {name.removeprefix("bench_").removesuffix(".py") for name in only}
+        scripts = [p for p in scripts if p.stem.removeprefix("bench_") in wanted]
+        missing = wanted - {p.stem.removeprefix("bench_") for p in scripts}
+        if missing:
+            raise HilrigError(f"rig bench --only: no benchmark named {sorted(missing)}")
+    return scripts
+
+
+def run_one(script: Path, timeout: float) -> dict:
+    """Run one benchmark as ``python -m bench.<name>``; its stdout's last line is JSON."""
+    started = time.monotonic()
+    try:
+        result = subprocess.run([sys.executable, "-m", f"bench.{script.stem}"], cwd=ROOT,
+                                capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"ok": False, "error": f"timed out after {timeout} s"}
+    elapsed = round(time.monotonic() - started, 3)
+    lines = result.stdout.strip().splitlines()
+    if result.returncode != 0 or not lines:
+        return {"ok": False, "returncode": result.returncode, "elapsed_s": elapsed,
+                "error": result.stderr.strip()[-2000:]}
+    try:
+        figures = json.loads(lines[-1])
+    except json.JSONDecodeError as exc:
+        return {"ok": False, "elapsed_s": elapsed, "error": f"not JSON: {exc}"}
+    return {"ok": True, "elapsed_s": elapsed, "figures": figures}
+
+
+def _bench(args) -> int:
+    scripts = discover(args.only)
+    results = {}
+    for script in scripts:
+        print(f"rig bench: {script.stem} ...", file=sys.stderr, flush=True)
+        results[script.stem] = run_one(script, args.timeout)
+    output = Path(args.output or ROOT / "runs" / f"bench-{time.strftime('%Y%m%d-%H%M%S')}.json")
+    output.parent.mkdir(parents=True, exist_ok=True)
+    report = {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "python": sys.version.split()[0],
+              "benchmarks": results}
+    output.write_text(json.dumps(report, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(report))
+    else:
+        for name, result in results.items():
+            status = "ok" if result["ok"] else f"FAILED: {result.get('error', '')[:200]}"
+            print(f"{name}: {status}", file=sys.stderr)
+        print(output)
+    return 0 if all(r["ok"] for r in results.values()) else 1
+
+
+def register(subparsers) -> None:
+    """Add ``rig bench``."""
+    parser = subparsers.add_parser("bench", help="run the benchmarks under bench/ into one JSON")
+    parser.add_argument("--output", "-o", help="JSON file to write (default runs/bench-*.json)")
+    parser.add_argument("--only", action="append", metavar="NAME",
+                        help="run only this benchmark (e.g. bus); repeatable")
+    parser.add_argument("--timeout", type=float, default=300.0, help="per benchmark, seconds")
+    parser.add_argument("--json", action="store_true", help="print the report on stdout")
+    parser.set_defaults(func=_bench)
