@@ -190,7 +190,9 @@ class FrameDecoder:
     stats : dict of str to dict of str to int
         Per frame name (plus ``"unknown"``): the counters of :data:`STAT_KEYS`.
         ``lost`` counts frames missing from the counter sequence (a gap of n counts n-1
-        lost; the frame after the gap is accepted).  A repeated counter is rejected as
+        lost, less the frames of that type already rejected as corrupt or of wrong length
+        since the last accepted one, so each fault is counted once; the frame after the gap
+        is accepted).  A repeated counter is rejected as
         ``duplicated``; a CRC mismatch as ``corrupt``.
     reasons : collections.deque of str
         The most recent rejection and loss reasons.
@@ -206,9 +208,12 @@ class FrameDecoder:
         self.stats = {name: dict.fromkeys(STAT_KEYS, 0) for name in names}
         self.reasons = collections.deque(maxlen=self.history)
         self._sequences: dict[tuple[str, int], _Sequence] = collections.defaultdict(_Sequence)
+        self._rejected_since: dict[str, int] = dict.fromkeys(names, 0)
 
     def _reject(self, name: str, kind: str, reason: str, timestamp: float) -> Rejection:
         self.stats[name][kind] += 1
+        if kind in ("corrupt", "wrong_length"):
+            self._rejected_since[name] += 1
         self.reasons.append(reason)
         return Rejection(name, kind, reason, timestamp)
 
@@ -267,13 +272,16 @@ class FrameDecoder:
                     f"frame {name!r}: counter {counter} repeated (duplicate frame)",
                     timestamp,
                 )
-            if gap > 1:
-                counters["lost"] += gap - 1
+            # frames already rejected as corrupt fill the gap: each fault is counted once
+            missing = gap - 1 - min(gap - 1, self._rejected_since[name])
+            if missing:
+                counters["lost"] += missing
                 self.reasons.append(
                     f"frame {name!r}: counter jumped {sequence.last} -> {counter}, "
-                    f"{gap - 1} frame(s) lost"
+                    f"{missing} frame(s) lost"
                 )
         sequence.last = counter
+        self._rejected_since[name] = 0
         values = {}
         saturated = []
         for signal in spec.signals:

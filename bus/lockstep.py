@@ -160,14 +160,24 @@ class LockstepClient(_Endpoint):
             f"(frame 'sync'+{'+'.join(self.sensor_frames)}, step {answer_step})"
         )
 
-    def start(self) -> dict:
-        """Handshake: returns the plant's sensor values of step 0.
+    def start(self, connect_timeout_s: float = 30.0) -> dict:
+        """Handshake: wait for a link to the plant, then return its sensor values of step 0.
+
+        Parameters
+        ----------
+        connect_timeout_s : float
+            How long the plant may take to come up (transports that can tell).
 
         Raises
         ------
         PeerSilentError
-            The plant never answered.
+            No link within ``connect_timeout_s``, or the plant never answered.
         """
+        if not self.transport.wait_connected(connect_timeout_s):
+            raise PeerSilentError(
+                f"lockstep: plant went silent: no link on {self.transport.name} within "
+                f"{connect_timeout_s} s (frame 'sync' start, step 0)"
+            )
         return self._transact("start", 0, 0, {})
 
     def exchange(self, k: int, controls: Mapping[str, float]) -> dict:

@@ -90,7 +90,9 @@ class Transport(ABC):
         except BusError:
             raise
         except Exception as exc:
-            raise BusError(f"{self.name}: send of 0x{frame.arbitration_id:X} failed: {exc}") from exc
+            raise BusError(
+                f"{self.name}: send of 0x{frame.arbitration_id:X} failed: {exc}"
+            ) from exc
         if self.recorder is not None:
             self.recorder.write(frame.arbitration_id, data, now(), is_rx=False)
 

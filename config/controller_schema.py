@@ -86,7 +86,9 @@ class ObserverConfig(StrictModel):
     @model_validator(mode="after")
     def _shapes(self) -> ObserverConfig:
         if len(self.thesis_K) != 2 or any(len(row) != 5 for row in self.thesis_K):
-            raise ValueError("thesis_K must be 2 rows (alpha, q) of 5 columns (V, theta, H, x6, x7)")
+            raise ValueError(
+                "thesis_K must be 2 rows (alpha, q) of 5 columns (V, theta, H, x6, x7)"
+            )
         if self.poles[0] == self.poles[1]:
             raise ValueError(f"poles must be distinct, got {self.poles}")
         return self

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from config.bus_schema import BusConfig
 from config.controller_schema import ControllerConfig
+from config.rig_schema import RigSettings
 from config.schema import AircraftConfig, FlightCondition, SimulationConfig
 from config.schema_base import StrictModel
 
@@ -16,3 +17,4 @@ class RigConfig(StrictModel):
     simulation: SimulationConfig = SimulationConfig()
     bus: BusConfig = BusConfig()
     controller: ControllerConfig = ControllerConfig()
+    rig: RigSettings = RigSettings()

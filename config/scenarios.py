@@ -138,6 +138,6 @@ def _full_state(base: Scenario) -> Scenario:
         update={
             "name": base.name + FULL_STATE_SUFFIX,
             "description": base.description + " (all states available, no observer)",
-            "overrides": [*base.overrides, "controller.measurement=full_state"],
+            "overrides": [*base.overrides, "controller.law.measurement=full_state"],
         }
     )

@@ -108,8 +108,19 @@ class DivergenceLimits(StrictModel):
         return self
 
 
+class ResponseCriteria(StrictModel):
+    """How a recorded response is judged: settling bands, saturation share, growth, damping."""
+
+    settle_band_V_ft_s: Positive = 1.0
+    settle_band_theta_rad: Positive = 0.005
+    saturated_fraction: Annotated[float, Field(ge=0, le=1)] = 0.05
+    marginal_growth_per_s: Positive = 0.01
+    oscillatory_damping: Annotated[float, Field(ge=0, le=1)] = 0.1
+
+
 class SimulationConfig(StrictModel):
     """Numerical settings of the plant integration, shared by every harness."""
 
     plant_step_s: Annotated[float, Field(gt=0, le=0.05)] = 0.001
     divergence: DivergenceLimits = DivergenceLimits()
+    response: ResponseCriteria = ResponseCriteria()

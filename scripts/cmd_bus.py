@@ -18,10 +18,7 @@ def _bus_config(args: argparse.Namespace):
     except ImportError:
         load_config = None
     if load_config is not None:
-        try:
-            return load_config(args.config, overrides=args.set).bus
-        except TypeError:
-            pass
+        return load_config(args.config, overrides=args.set).bus
     import yaml
 
     path = Path(args.config) / "bus.yaml"

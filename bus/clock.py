@@ -1,0 +1,261 @@
+"""Real-time clock of the rig's nodes: absolute deadlines, lateness statistics, scheduling.
+
+Both nodes (plant and flight computer) run loops whose k-th iteration is due at
+``start + k * period`` on ``CLOCK_MONOTONIC`` (:func:`time.monotonic_ns`, the clock the
+transports stamp frames with).  Deadlines are computed from ``k``, never by adding to the
+previous one, so a loop never accumulates drift.  A loop sleeps (or waits on its transport)
+until ``spin_s`` before the deadline and then spins on the clock.
+
+Lateness of an iteration is ``start_time - deadline``.  An *overrun* is a deadline missed by
+a whole period or more: an iteration late by ``m`` periods counts ``floor(m)`` overruns, so a
+stall that eats 3 periods counts 3.  After a stall the loop catches up (runs the missed
+iterations back to back), so simulated time stays locked to the wall clock.
+
+Nothing here imports ``plant_sim`` or ``flight_computer``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+NS = 1_000_000_000
+"""Nanoseconds per second."""
+
+
+def monotonic_s() -> float:
+    """``CLOCK_MONOTONIC`` in seconds (the transports' timestamps use the same clock)."""
+    return time.monotonic_ns() / NS
+
+
+class DeadlineClock:
+    """Absolute deadlines ``start + k * period`` on the monotonic clock.
+
+    Parameters
+    ----------
+    period_s : float
+        Loop period [s].
+    spin_s : float
+        Sleep until this long before a deadline, then spin [s].
+    start_ns : int, optional
+        Deadline of iteration 0 in ``time.monotonic_ns()`` (default: now).
+    """
+
+    def __init__(self, period_s: float, spin_s: float = 2e-4, start_ns: int | None = None):
+        if period_s <= 0:
+            raise ValueError(f"period_s must be > 0, got {period_s}")
+        self.period_ns = round(period_s * NS)
+        self.spin_ns = round(spin_s * NS)
+        self.start_ns = time.monotonic_ns() if start_ns is None else int(start_ns)
+
+    @property
+    def period_s(self) -> float:
+        """The loop period [s]."""
+        return self.period_ns / NS
+
+    def deadline_ns(self, k: int) -> int:
+        """Deadline of iteration ``k`` [ns of ``time.monotonic_ns``]."""
+        return self.start_ns + k * self.period_ns
+
+    def wait_until(
+        self, deadline_ns: int, idle: Callable[[float], object] | None = None
+    ) -> int:
+        """Wait for ``deadline_ns``; return the lateness [ns] at return (>= 0).
+
+        Parameters
+        ----------
+        deadline_ns : int
+            Absolute deadline (``time.monotonic_ns``).
+        idle : callable (timeout_s) -> object, optional
+            Called repeatedly while more than ``spin_s`` remains, with the time left before
+            the spin phase; it may return early (e.g. a transport's ``recv`` that wakes on a
+            frame).  Default: :func:`time.sleep`.
+        """
+        sleep = idle if idle is not None else time.sleep
+        while True:
+            remaining = deadline_ns - self.spin_ns - time.monotonic_ns()
+            if remaining <= 0:
+                break
+            sleep(remaining / NS)
+        while True:
+            now = time.monotonic_ns()
+            if now >= deadline_ns:
+                return now - deadline_ns
+
+
+def overruns_of(lateness_s: np.ndarray, period_s: float) -> int:
+    """Missed deadlines: each iteration counts ``floor(lateness / period)``."""
+    if len(lateness_s) == 0:
+        return 0
+    return int(np.floor(np.asarray(lateness_s, dtype=float) / period_s + 1e-9).sum())
+
+
+def distribution(values: Iterable[float] | np.ndarray) -> dict[str, float | int | None]:
+    """``count``, ``p50_s``, ``p99_s``, ``p999_s``, ``max_s``, ``mean_s`` of a sample [s].
+
+    Empty samples give ``count = 0`` and ``None`` figures.
+    """
+    array = np.asarray(list(values) if not isinstance(values, np.ndarray) else values, float)
+    array = array[np.isfinite(array)]
+    if array.size == 0:
+        return {"count": 0, "p50_s": None, "p99_s": None, "p999_s": None, "max_s": None,
+                "mean_s": None}
+    p50, p99, p999 = np.percentile(array, [50.0, 99.0, 99.9])
+    return {"count": int(array.size), "p50_s": float(p50), "p99_s": float(p99),
+            "p999_s": float(p999), "max_s": float(array.max()), "mean_s": float(array.mean())}
+
+
+def lateness_summary(lateness_s: np.ndarray | Sequence[float], period_s: float) -> dict:
+    """Timing figures of a deadline loop from the lateness of each iteration [s].
+
+    Returns
+    -------
+    dict
+        :func:`distribution` figures plus ``period_s``, ``overruns`` (missed deadlines, see
+        the module docstring), ``overrun_fraction`` (per iteration) and ``late_steps``
+        (iterations late by a period or more).
+    """
+    array = np.asarray(lateness_s, dtype=float)
+    array = array[np.isfinite(array)]
+    figures = distribution(array)
+    overruns = overruns_of(array, period_s)
+    figures.update(
+        period_s=period_s,
+        overruns=overruns,
+        overrun_fraction=(overruns / array.size) if array.size else None,
+        late_steps=int((array >= period_s).sum()),
+    )
+    return figures
+
+
+class LatenessStats:
+    """Running lateness figures of one loop (cheap to update, summarized on demand).
+
+    Parameters
+    ----------
+    period_s : float
+    """
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self._values: list[float] = []
+        self.overruns = 0
+        self.max_s = 0.0
+
+    def add(self, lateness_s: float) -> None:
+        """Record one iteration's lateness [s]."""
+        self._values.append(lateness_s)
+        if lateness_s >= self.period_s:
+            self.overruns += int(lateness_s / self.period_s + 1e-9)
+        if lateness_s > self.max_s:
+            self.max_s = lateness_s
+
+    @property
+    def count(self) -> int:
+        """Iterations recorded."""
+        return len(self._values)
+
+    def summary(self) -> dict:
+        """:func:`lateness_summary` of everything recorded."""
+        return lateness_summary(np.asarray(self._values), self.period_s)
+
+
+def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int]) -> dict:
+    """Ask for ``SCHED_FIFO`` and CPU affinity for the calling thread; fall back cleanly.
+
+    Parameters
+    ----------
+    fifo : bool
+        Request ``SCHED_FIFO`` at ``priority``.
+    priority : int
+    cpus : sequence of int
+        Wanted CPUs (empty: leave the affinity alone).  CPUs this machine lacks are dropped.
+
+    Returns
+    -------
+    dict
+        ``policy`` (``"SCHED_FIFO"`` or ``"SCHED_OTHER"``), ``priority``, ``affinity`` (the
+        CPUs in force), ``requested`` and ``notes`` (why a request was not granted).
+    """
+    notes: list[str] = []
+    policy = "SCHED_OTHER"
+    granted_priority = 0
+    if fifo:
+        if not hasattr(os, "sched_setscheduler"):
+            notes.append("SCHED_FIFO unavailable on this platform")
+        else:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+                policy, granted_priority = "SCHED_FIFO", priority
+            except (PermissionError, OSError) as exc:
+                notes.append(f"SCHED_FIFO refused ({exc}); running SCHED_OTHER")
+    affinity: list[int] | None = None
+    if hasattr(os, "sched_getaffinity"):
+        available = sorted(os.sched_getaffinity(0))
+        affinity = available
+        wanted = [c for c in cpus if c in available]
+        if cpus and len(wanted) < len(cpus):
+            notes.append(f"CPUs {sorted(set(cpus) - set(available))} not available "
+                         f"(have {available})")
+        if wanted:
+            try:
+                os.sched_setaffinity(0, wanted)
+                affinity = sorted(os.sched_getaffinity(0))
+            except OSError as exc:
+                notes.append(f"CPU affinity {wanted} refused ({exc})")
+    elif cpus:
+        notes.append("CPU affinity unavailable on this platform")
+    return {"policy": policy, "priority": granted_priority, "affinity": affinity,
+            "requested": {"fifo": fifo, "priority": priority, "cpus": list(cpus)},
+            "notes": notes}
+
+
+def stop_on_signals(
+    signals: Sequence[int] = (signal.SIGTERM, signal.SIGINT),
+) -> threading.Event:
+    """An event set by SIGTERM or SIGINT (call from the main thread); remembers the signal.
+
+    The returned event has an attribute ``signal_name`` (``None`` until a signal came).
+    """
+    event = threading.Event()
+    event.signal_name = None  # type: ignore[attr-defined]
+
+    def handler(signum, _frame):
+        event.signal_name = signal.Signals(signum).name  # type: ignore[attr-defined]
+        event.set()
+
+    for signum in signals:
+        signal.signal(signum, handler)
+    return event
+
+
+def write_json_atomic(path: str | os.PathLike, obj: object) -> None:
+    """Write ``obj`` as JSON to ``path`` through a temporary file and a rename.
+
+    A reader (the runner's status line) never sees half a file, and a crash leaves the
+    previous complete version.
+    """
+    target = Path(path)
+    tmp = target.with_name(target.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1, default=_jsonable) + "\n")
+    os.replace(tmp, target)
+
+
+def _jsonable(obj: object) -> object:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, frozenset | set):
+        return sorted(obj)
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    raise TypeError(f"not JSON serializable: {type(obj).__name__}")

@@ -1,0 +1,123 @@
+"""Typed settings of the real-time rig (``rig:`` in ``config/rig.yaml``).
+
+Watchdog, sensor publication rate, timing budgets, scheduling request, status line and the
+runs directory of ``rig up``.  Every field has a default, so ``RigSettings()`` is valid.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from config.schema_base import StrictModel
+
+CpuList = Annotated[list[Annotated[int, Field(ge=0)]], Field(strict=False)]
+
+
+class WatchdogSettings(StrictModel):
+    """The plant's watchdog on the age of the held controls.
+
+    Attributes
+    ----------
+    periods : float
+        Controls older than ``periods`` sample periods T (``controller.law.sample_time_s``)
+        trip the watchdog; the event is recorded once per stale episode.
+    action : {"hold", "trim", "stop"}
+        ``hold`` keeps the last controls, ``trim`` returns to the trim controls (zero
+        deviations, trim throttle), ``stop`` ends the run (verdict ``aborted``).
+    """
+
+    periods: Annotated[float, Field(gt=0)] = 5.0
+    action: Literal["hold", "trim", "stop"] = "trim"
+
+
+class TimingBudgets(StrictModel):
+    """Limits a real-time run must keep; a broken one sets ``timing_verdict`` and says why.
+
+    Attributes
+    ----------
+    lateness_p99_s, lateness_p999_s : float
+        Plant-step lateness percentiles [s] (issue 6 goals: 0.3 ms and 1 ms).
+    lateness_max_s : float or None
+        Worst plant-step lateness [s]; ``None`` does not check it.
+    overrun_fraction : float
+        Missed plant deadlines per step (0.001 = 0.1 %).
+    fc_jitter_p99_s : float
+        Flight-computer sample jitter, 99th percentile [s].
+    control_latency_p99_s : float or None
+        Sample-to-application latency of the controls beyond the computation delay tau [s];
+        ``None`` does not check it.
+    """
+
+    lateness_p99_s: Annotated[float, Field(gt=0)] = 0.0003
+    lateness_p999_s: Annotated[float, Field(gt=0)] = 0.001
+    lateness_max_s: Annotated[float, Field(gt=0)] | None = None
+    overrun_fraction: Annotated[float, Field(ge=0, le=1)] = 0.001
+    fc_jitter_p99_s: Annotated[float, Field(gt=0)] = 0.001
+    control_latency_p99_s: Annotated[float, Field(gt=0)] | None = 0.005
+
+
+class SchedulingSettings(StrictModel):
+    """What each node asks of the OS; a refusal falls back cleanly and is reported.
+
+    Attributes
+    ----------
+    fifo : bool
+        Request ``SCHED_FIFO`` for the node's timing thread.
+    priority : int
+        ``SCHED_FIFO`` priority (1..99).
+    plant_cpus, flight_computer_cpus : list of int
+        CPU affinity of each node's timing thread; empty leaves it to the OS.  CPUs the
+        machine lacks are dropped (and reported).
+    spin_s : float
+        The loops sleep until this long before a deadline, then spin on the clock.
+    """
+
+    fifo: bool = True
+    priority: Annotated[int, Field(ge=1, le=99)] = 50
+    plant_cpus: CpuList = Field(default_factory=lambda: [1])
+    flight_computer_cpus: CpuList = Field(default_factory=lambda: [0])
+    spin_s: Annotated[float, Field(ge=0, le=0.01)] = 0.0002
+
+
+class RigSettings(StrictModel):
+    """The ``rig`` section: how the two real-time processes run and are judged.
+
+    Attributes
+    ----------
+    duration_s : float
+        Default run length of ``rig up`` [s] (simulated time).
+    sensor_every_steps : int
+        The plant publishes ``sensors`` (and ``sensors_aux``) every N plant steps.
+    sensor_stale_periods : float
+        The flight computer calls a sensor frame stale when older than this many sensor
+        publication periods (``sensor_every_steps * simulation.plant_step_s``).
+    watchdog : WatchdogSettings
+    budgets : TimingBudgets
+    scheduling : SchedulingSettings
+    status_period_s : float
+        Period of the live status line and of each node's status file.
+    start_timeout_s : float
+        How long a node waits for its peer before giving up.
+    stop_grace_s : float
+        The plant runs this long past the duration waiting for the flight computer's stop.
+    runs_dir : str
+        Parent directory of run directories (relative to the working directory).
+    """
+
+    duration_s: Annotated[float, Field(gt=0, le=86400)] = 30.0
+    sensor_every_steps: Annotated[int, Field(ge=1, le=1000)] = 1
+    sensor_stale_periods: Annotated[float, Field(gt=0)] = 5.0
+    watchdog: WatchdogSettings = WatchdogSettings()
+    budgets: TimingBudgets = TimingBudgets()
+    scheduling: SchedulingSettings = SchedulingSettings()
+    status_period_s: Annotated[float, Field(gt=0, le=10)] = 0.5
+    start_timeout_s: Annotated[float, Field(gt=0)] = 30.0
+    stop_grace_s: Annotated[float, Field(ge=0)] = 2.0
+    runs_dir: str = "runs"
+
+
+def sensor_frames(measurement: str) -> tuple[str, ...]:
+    """Sensor frames a run needs: ``sensors``, plus ``sensors_aux`` for ``full_state``."""
+    return ("sensors", "sensors_aux") if measurement == "full_state" else ("sensors",)

@@ -1,0 +1,267 @@
+"""The sampled control law: one pure step per sample, no I/O, no plant import.
+
+At sample k, with scaled deviations m (measurement), r (set point) and e = [V, theta] - r:
+
+    i_k  = s + a_prev e_prev + a_cur e_k                 integrators used at k (x6, x7)
+    z    = [m, i_k]                                      observer: y = [V, theta, H, x6, x7]
+    u    = Fz z + Fw w                                   = F x_hat, x_hat = T^-1 [y; w + K y]
+    u_c  = sat(u)                                        limits, saturation reported
+    u_o  = u_c, or the previous u_c (delay_one_sample)   the returned command
+    w   <- Phi w + Gy z + Gu u_o + Gr r                  observer, driven by the returned command
+    s   <- s + b_prev e_prev + b_cur e_k,  e_prev <- e_k
+
+(``full_state``: z = [alpha, V, theta, q, H, i_k] = x_s, Fz = F and there is no w.)
+The integrator coefficients come from ``integrator_discretization``; Phi, Gy, Gu, Gr from
+``observer_discretization`` applied to the continuous observer, or taken as they are from a
+``discrete`` design.  :meth:`ControlLaw.linear_model` assembles the same matrices into the law's
+linear state space, which the sampled-data analysis closes around the plant.  A fractional
+computation delay tau is not applied here: the law reports it and the harness or node applies
+the command tau after the sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from config.controller_schema import LawSettings
+from config.errors import ConfigError, DesignError
+from flight_computer.controller_design import ControllerDesign
+from flight_computer.discretize import discretize
+from flight_computer.observer import N_MEASURED
+from flight_computer.signals import (
+    CHANNELS,
+    Command,
+    LawState,
+    Measurement,
+    Setpoint,
+    SignalScaling,
+)
+
+__all__ = [
+    "CHANNELS", "Command", "ControlLaw", "LawSettings", "LawState", "LinearLaw", "Measurement",
+    "Setpoint",
+]  # fmt: skip
+
+#: (a_prev, a_cur, b_prev, b_cur) as multiples of T for each integrator discretization.
+_INTEGRATOR_COEFFICIENTS: dict[str, tuple[float, float, float, float]] = {
+    "euler": (0.0, 0.0, 0.0, 1.0),
+    "backward_euler": (0.0, 1.0, 0.0, 1.0),
+    "trapezoid": (0.5, 0.5, 0.5, 0.5),
+}
+
+
+@dataclass(frozen=True)
+class LinearLaw:
+    """The law as a discrete linear system in physical deviations (no saturation, r = 0).
+
+    ``xi[k+1] = A xi[k] + B m[k]``, ``u[k] = C xi[k] + D m[k]``; m = measured deviations from
+    trim (3 or 5, physical units), u = command deviations [rad, rad, throttle].
+
+    Attributes
+    ----------
+    A, B, C, D : ndarray
+        (n, n), (n, nm), (3, n), (3, nm).
+    state_names : tuple of str
+        Names of xi's entries (scaled integrators, observer, stored error, held command).
+    measured : tuple of int
+        Plant-state indices [alpha, V, theta, q, H] of m's entries.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    state_names: tuple[str, ...]
+    measured: tuple[int, ...]
+
+
+class ControlLaw:
+    """LQR + integral action + reduced-order observer, sampled every T.
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        Gains in scaled units and the trim point.
+    settings : LawSettings
+        ``controller.law`` (sample time, discretizations, delay, measurement mode, limits).
+
+    Raises
+    ------
+    DesignError
+        A ``discrete`` design made for a different T than ``settings.sample_time_s``.
+    """
+
+    def __init__(self, design: ControllerDesign, settings: LawSettings) -> None:
+        self.design = design
+        self.settings = settings
+        t = settings.sample_time_s
+        self.sample_time_s = t
+        self.computation_delay_s = settings.computation_delay_s
+        self.io = SignalScaling(
+            design.trim_x, design.trim_u, design.scale, settings.measurement, settings.limits
+        )
+        self._observer_mode = settings.measurement == "observer"
+        a_prev, a_cur, b_prev, b_cur = _INTEGRATOR_COEFFICIENTS[settings.integrator_discretization]
+        self._a_prev, self._a_cur, self._b_prev, self._b_cur = (
+            a_prev * t, a_cur * t, b_prev * t, b_cur * t,
+        )  # fmt: skip
+        self._tracked = self.io.tracked_rows
+        f = np.asarray(design.F, dtype=float)
+        if self._observer_mode:
+            obs = design.observer
+            xz = obs.T.T @ np.vstack([np.eye(N_MEASURED), obs.K])
+            xw = obs.T.T @ np.vstack([np.zeros((N_MEASURED, 2)), np.eye(2)])
+            self._fz, self._fw = f @ xz, f @ xw
+            self._k = obs.K
+            self._phi, self._gy, self._gu, self._gr = _observer_update(design, t, settings)
+        else:
+            self._fz, self._fw = f, np.zeros((3, 0))
+        self.reset()
+
+    # ------------------------------------------------------------------ run time
+    def reset(self, measurement: Measurement | None = None) -> None:
+        """Zero the integrators and the held command; start the observer at a measurement.
+
+        With ``measurement`` the observer starts from z2_hat = (measurement.alpha, .q) if
+        given, else from trim alpha and q; without it, w2 = 0.
+        """
+        self._s = np.zeros(2)
+        self._e_prev = np.zeros(2)
+        self._u_prev = np.zeros(3)
+        self._sat_prev: frozenset[str] = frozenset()
+        self._w = np.zeros(2 if self._observer_mode else 0)
+        if measurement is not None and self._observer_mode:
+            z = np.concatenate([self.io.measurement_scaled(measurement), self._s])
+            alpha = 0.0 if measurement.alpha is None else measurement.alpha - self.io.trim_x[0]
+            q = 0.0 if measurement.q is None else measurement.q - self.io.trim_x[3]
+            self._w = np.array([alpha, q]) - self._k @ z
+
+    def step(self, measurement: Measurement, setpoint: Setpoint | None = None) -> Command:
+        """One sample: measurement and set point in, command out (and the state advanced).
+
+        Parameters
+        ----------
+        measurement : Measurement
+            Sensors at this sample (absolute physical units).
+        setpoint : Setpoint, optional
+            Absolute set points; ``None`` or a ``None`` field means trim.
+
+        Returns
+        -------
+        Command
+            Elevator and flap deviations from trim [rad], throttle absolute, saturation flags
+            and the internal state; to be applied ``computation_delay_s`` after the sample.
+        """
+        m = self.io.measurement_scaled(measurement)
+        r = self.io.setpoint_scaled(setpoint)
+        e = m[self._tracked] - r
+        integ = self._s + self._a_prev * self._e_prev + self._a_cur * e
+        z = np.concatenate([m, integ])
+        w = self._w
+        u_cmd, sat = self.io.saturate(self._fz @ z + self._fw @ w)
+        if self.settings.delay_one_sample:
+            u_out, sat_out = self._u_prev, self._sat_prev
+            self._u_prev, self._sat_prev = u_cmd, sat
+        else:
+            u_out, sat_out = u_cmd, sat
+        if self._observer_mode:
+            alpha_q = w + self._k @ z
+            self._w = self._phi @ w + self._gy @ z + self._gu @ u_out + self._gr @ r
+            w_report = w
+        else:
+            alpha_q = m[[0, 3]]
+            w_report = None
+        self._s = self._s + self._b_prev * self._e_prev + self._b_cur * e
+        self._e_prev = e
+        return self.io.command(u_out, sat_out, integ, w_report, alpha_q)
+
+    # ------------------------------------------------------------------ analysis
+    def state_vector(self) -> np.ndarray:
+        """The law's state xi (layout of :meth:`linear_model`), scaled units."""
+        parts = [self._s, self._w]
+        if self.settings.integrator_discretization == "trapezoid":
+            parts.append(self._e_prev)
+        if self.settings.delay_one_sample:
+            parts.append(self._u_prev)
+        return np.concatenate(parts)
+
+    def set_state_vector(self, xi: np.ndarray) -> None:
+        """Load a state xi (layout of :meth:`linear_model`); saturation memory is cleared."""
+        xi = np.asarray(xi, dtype=float)
+        nw = self._w.size
+        self._s, self._w = xi[:2].copy(), xi[2 : 2 + nw].copy()
+        rest = xi[2 + nw :]
+        if self.settings.integrator_discretization == "trapezoid":
+            self._e_prev, rest = rest[:2].copy(), rest[2:]
+        if self.settings.delay_one_sample:
+            self._u_prev = rest[:3].copy()
+        self._sat_prev = frozenset()
+
+    def linear_model(self) -> LinearLaw:
+        """The step's linear state space (physical deviations in and out; see module doc)."""
+        io = self.io
+        nm = io.m_scale.size
+        d_m = np.diag(1.0 / io.m_scale)
+        ce = np.zeros((2, nm))
+        ce[[0, 1], self._tracked] = 1.0
+        e_m = ce @ d_m  # e = e_m m
+        nw = self._w.size
+        trapezoid = self.settings.integrator_discretization == "trapezoid"
+        one_sample = self.settings.delay_one_sample
+        names = ["x6/100", "x7"] + ["w_alpha", "w_q"][:nw]
+        i_s, i_w = slice(0, 2), slice(2, 2 + nw)
+        cursor = 2 + nw
+        i_e = slice(cursor, cursor + 2 if trapezoid else cursor)
+        cursor = i_e.stop
+        i_u = slice(cursor, cursor + 3 if one_sample else cursor)
+        n = i_u.stop
+        names += ["e_V", "e_theta"] if trapezoid else []
+        names += ["u_prev_" + c for c in CHANNELS] if one_sample else []
+        # z = zm m + zx xi
+        zm = np.vstack([d_m, self._a_cur * e_m])
+        zx = np.zeros((nm + 2, n))
+        zx[nm:, i_s] = np.eye(2)
+        zx[nm:, i_e] = self._a_prev * np.eye(2)[:, : i_e.stop - i_e.start]
+        # u_raw = um m + ux xi
+        um, ux = self._fz @ zm, self._fz @ zx
+        ux[:, i_w] += self._fw
+        if one_sample:
+            cm, cx = np.zeros((3, nm)), np.zeros((3, n))
+            cx[:, i_u] = np.eye(3)
+        else:
+            cm, cx = um, ux
+        a, b = np.zeros((n, n)), np.zeros((n, nm))
+        a[i_s, i_s] = np.eye(2)
+        a[i_s, i_e] = self._b_prev * np.eye(2)[:, : i_e.stop - i_e.start]
+        b[i_s] = self._b_cur * e_m
+        if nw:
+            a[i_w] = self._gy @ zx + self._gu @ cx
+            a[i_w, i_w] += self._phi
+            b[i_w] = self._gy @ zm + self._gu @ cm
+        if trapezoid:
+            b[i_e] = e_m
+        if one_sample:
+            a[i_u], b[i_u] = ux, um
+        return LinearLaw(
+            A=a, B=b, C=cx, D=cm, state_names=tuple(names), measured=tuple(io.measured)
+        )
+
+
+def _observer_update(design: ControllerDesign, t: float, settings: LawSettings):
+    """(Phi, Gy, Gu, Gr) of the sampled observer update w <- Phi w + Gy z + Gu u + Gr r."""
+    obs = design.observer
+    k_ref = obs.K[:, 3:5]  # d w/dt gains + K[:, x6, x7] r from dx6/dt = V - V_ref
+    if design.mode == "discrete":
+        if design.sample_time_s is None or not np.isclose(design.sample_time_s, t):
+            raise DesignError(
+                f"control law: the discrete design was made for T = {design.sample_time_s} s, "
+                f"but controller.law.sample_time_s = {t} s; redesign at the law's T"
+            )
+        return obs.G1, obs.G2, obs.G3, k_ref * t
+    if obs.discrete:
+        raise ConfigError("control law: a continuous design must carry a continuous observer")
+    inputs = np.hstack([obs.G2, obs.G3, k_ref])
+    phi, gamma = discretize(obs.G1, inputs, t, settings.observer_discretization)
+    return phi, gamma[:, :N_MEASURED], gamma[:, N_MEASURED : N_MEASURED + 3], gamma[:, -2:]

@@ -1,0 +1,169 @@
+"""Judging a recorded response: settling, overshoot, control use, growth rate, verdict.
+
+The same functions judge an offline run, a lockstep run over the bus and a real-time run, so a
+verdict means the same thing wherever it came from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from config.schema import ResponseCriteria
+
+#: Typical magnitudes used to weigh the five states against each other in the growth fit.
+STATE_SCALES = np.array([0.01, 1.0, 0.01, 0.01, 10.0])
+CONTROL_NAMES = ("elevator", "flap", "throttle")
+
+
+@dataclass(frozen=True)
+class ResponseSummary:
+    """The ``summary.json`` figures of one response (times in s, deviations in physical units)."""
+
+    settling_time_s: float | None
+    overshoot: dict[str, float]
+    peak_control_deviation: dict[str, float]
+    saturation_time_s: float
+    growth_rate_per_s: float | None
+    verdict: str
+    reason: str
+
+    def as_dict(self) -> dict:
+        """Plain dict for JSON."""
+        return asdict(self)
+
+
+def growth_rate(
+    t: np.ndarray,
+    deviations: np.ndarray,
+    order: int = 3,
+    skip_s: float = 1.0,
+    floor_fraction: float = 0.02,
+) -> float | None:
+    """Dominant growth rate [1/s] of a uniformly sampled response, by an autoregressive fit.
+
+    Fits the affine model ``y[k+1] = sum_j A_j y[k-j] + c`` (``order`` lags, least squares; the
+    constant absorbs an unknown final equilibrium) to the normalized deviations and returns
+    ``ln(max |eig(companion)|) / dt``: negative decays, positive grows.  The fit starts
+    ``skip_s`` after the first sample and ends where the response has last been above
+    ``floor_fraction`` of its peak, so the converters' limit cycle at the end of a settled run
+    does not pass for the dominant mode.  Returns ``None`` when too little signal remains.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times [s], uniform.
+    deviations : ndarray, shape (N, m)
+        The states (or their deviations), physical units; with m = 5 they are weighed by
+        :data:`STATE_SCALES`, otherwise by their standard deviations.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(deviations, dtype=float)
+    if y.ndim == 1:
+        y = y[:, np.newaxis]
+    if len(t) < 3:
+        return None
+    dt = float(np.median(np.diff(t)))
+    m = y.shape[1]
+    weights = STATE_SCALES[:m] if m == len(STATE_SCALES) else np.std(y, axis=0) + 1e-12
+    y = (y - y[-1]) / weights
+    y, t = y[t >= t[0] + skip_s], t[t >= t[0] + skip_s]
+    size = np.linalg.norm(y - y[-1], axis=1)
+    if len(size) == 0 or size.max() <= 0.0:
+        return None
+    last = int(np.nonzero(size > floor_fraction * size.max())[0][-1])
+    y = y[: last + 1]
+    if len(y) < (order * m + 1) * 2:
+        return None
+    lagged = np.hstack([y[order - 1 - j : len(y) - 1 - j] for j in range(order)])
+    regressors = np.hstack([lagged, np.ones((len(lagged), 1))])
+    coefficients, *_ = np.linalg.lstsq(regressors, y[order:], rcond=1e-10)
+    companion = np.zeros((order * m, order * m))
+    companion[:m] = coefficients[:-1].T
+    companion[m:, :-m] = np.eye((order - 1) * m)
+    radius = float(np.max(np.abs(np.linalg.eigvals(companion))))
+    return float(np.log(max(radius, 1e-300)) / dt)
+
+
+def settling_time(
+    t: np.ndarray, v_error: np.ndarray, theta_error: np.ndarray, criteria: ResponseCriteria
+) -> float | None:
+    """Time after which both tracked errors stay in their bands; ``None`` if never settled."""
+    outside = (np.abs(v_error) > criteria.settle_band_V_ft_s) | (
+        np.abs(theta_error) > criteria.settle_band_theta_rad
+    )
+    if outside[-1]:
+        return None
+    if not outside.any():
+        return 0.0
+    last = int(np.nonzero(outside)[0][-1])
+    return float(t[min(last + 1, len(t) - 1)] - t[0])
+
+
+def overshoot(error: np.ndarray) -> float:
+    """Largest excursion past the target, opposite to the initial error (0 if none)."""
+    error = np.asarray(error, dtype=float)
+    first = next((e for e in error if abs(e) > 1e-12), 0.0)
+    if first == 0.0:
+        return float(np.max(np.abs(error)))
+    beyond = -np.sign(first) * error
+    return float(max(0.0, np.max(beyond)))
+
+
+def summarize(
+    t: np.ndarray,
+    states: np.ndarray,
+    setpoint: tuple[float, float],
+    control_deviation: np.ndarray,
+    saturated: np.ndarray,
+    criteria: ResponseCriteria,
+    diverged: str | None = None,
+) -> ResponseSummary:
+    """Judge one response.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times [s].
+    states : ndarray, shape (N, 5)
+        True ``[alpha, V, theta, q, H]``.
+    setpoint : (V_ref, theta_ref)
+        Tracked set points (ft/s, rad).
+    control_deviation : ndarray, shape (N, 3)
+        Applied controls minus trim (rad, rad, throttle fraction).
+    saturated : ndarray of bool, shape (N, 3)
+        Whether each channel was saturated at each sample.
+    diverged : str, optional
+        Why the run stopped early, if it did.
+    """
+    t = np.asarray(t, dtype=float)
+    states = np.asarray(states, dtype=float)
+    v_error = states[:, 1] - setpoint[0]
+    theta_error = states[:, 2] - setpoint[1]
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    saturated = np.asarray(saturated, dtype=bool).reshape(len(t), -1)
+    saturation_time = float(saturated.any(axis=1).sum() * dt)
+    growth = growth_rate(t, states)
+    settle = settling_time(t, v_error, theta_error, criteria)
+    peaks = np.max(np.abs(control_deviation), axis=0) if len(control_deviation) else np.zeros(3)
+    duration = float(t[-1] - t[0]) if len(t) > 1 else 0.0
+    if diverged:
+        verdict, reason = "diverged", diverged
+    elif growth is not None and growth > criteria.marginal_growth_per_s:
+        verdict, reason = "diverged", f"response grows at {growth:.3g} 1/s"
+    elif duration and saturation_time > criteria.saturated_fraction * duration:
+        verdict, reason = "saturated", f"controls saturated {saturation_time:.2f} s of {duration:.2f} s"
+    elif settle is None:
+        verdict, reason = "oscillatory", "tracked errors still outside their bands at the end"
+    else:
+        verdict, reason = "stable", f"settled in {settle:.2f} s"
+    return ResponseSummary(
+        settling_time_s=settle,
+        overshoot={"V_ft_s": overshoot(v_error), "theta_rad": overshoot(theta_error)},
+        peak_control_deviation=dict(zip(CONTROL_NAMES, map(float, peaks), strict=True)),
+        saturation_time_s=saturation_time,
+        growth_rate_per_s=growth,
+        verdict=verdict,
+        reason=reason,
+    )

@@ -1,0 +1,58 @@
+"""Figures in the style of the thesis's figures 5.x and 8.x (matplotlib, headless)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+STATE_LABELS = ("α − α₀ [rad]", "V − V₀ [ft/s]", "θ − θ₀ [rad]", "q [rad/s]", "H − H₀ [ft]")
+CONTROL_LABELS = ("δe − δe₀ [rad]", "δf − δf₀ [rad]", "δt − δt₀ [-]")
+
+
+def plot_series(
+    path: str | Path,
+    t: np.ndarray,
+    series: np.ndarray,
+    labels: Sequence[str],
+    title: str,
+    overlays: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    step: bool = False,
+) -> Path:
+    """One panel per column of ``series`` against ``t``; ``overlays`` adds named curves."""
+    series = np.asarray(series)
+    fig, axes = plt.subplots(len(labels), 1, figsize=(8, 1.8 * len(labels) + 0.8), sharex=True)
+    axes = np.atleast_1d(axes)
+    for i, (axis, label) in enumerate(zip(axes, labels, strict=True)):
+        draw = axis.step if step else axis.plot
+        draw(t, series[:, i], lw=1.2, label="run", **({"where": "post"} if step else {}))
+        for name, (t_other, other) in (overlays or {}).items():
+            axis.plot(t_other, np.asarray(other)[:, i], lw=1.0, ls="--", label=name)
+        axis.set_ylabel(label, fontsize=8)
+        axis.grid(True, alpha=0.3)
+        axis.axhline(0.0, color="k", lw=0.5)
+    if overlays:
+        axes[0].legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_response(directory: str | Path, trajectory, title: str) -> list[Path]:
+    """``states.png`` and ``controls.png`` of a :class:`~scripts.harness.Trajectory`."""
+    directory = Path(directory)
+    states = trajectory.truth - trajectory.trim_x
+    return [
+        plot_series(directory / "states.png", trajectory.t, states, STATE_LABELS,
+                    f"State response — {title}"),
+        plot_series(directory / "controls.png", trajectory.t, trajectory.control_deviation(),
+                    CONTROL_LABELS, f"Control response — {title}", step=True),
+    ]  # fmt: skip

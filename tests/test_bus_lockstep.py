@@ -1,0 +1,189 @@
+"""Lockstep protocol across two OS processes: determinism, recovery, dead peers."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+
+import pytest
+
+from bus.can_hub import CanHub
+from bus.catalog import Catalog
+from bus.lockstep import LockstepClient, LockstepServer
+from bus.testing import REPO, FaultyTransport, can_config, python_command, zenoh_config
+from bus.transport import open_transport
+from config.bus_schema import BusConfig
+from config.errors import PeerSilentError
+
+pytestmark = pytest.mark.timeout(120)
+
+INITIAL = {"airspeed_ft_s": 190.66, "pitch_rad": 0.0, "altitude_ft": 2000.0,
+           "alpha_rad": 0.0, "pitch_rate_rad_s": 0.0}
+STEPS = 30
+
+
+def toy_plant(k: int, controls: dict) -> dict:
+    """A deterministic stand-in for the aircraft (no physics here on purpose)."""
+    return {"airspeed_ft_s": 190.66 + 20.0 * controls["throttle"] - 0.1 * k,
+            "pitch_rad": 0.5 * controls["elevator_rad"], "altitude_ft": 2000.0 + 3.0 * k,
+            "alpha_rad": 0.01 * k, "pitch_rate_rad_s": -0.02 * k}
+
+
+def controls_of(k: int, sensors: dict) -> dict:
+    return {"elevator_rad": 0.02 * ((k % 7) - 3), "flap_rad": 0.0,
+            "throttle": 0.275 + 0.001 * (sensors["altitude_ft"] - 2000.0)}
+
+
+def plant_main(config_json: str, drop_reply_of_step: str) -> int:
+    """The plant process: serves lockstep; optionally drops its first reply for one step."""
+    config = BusConfig.model_validate_json(config_json)
+    catalog = Catalog.from_config(config)
+    with open_transport(config, "plant") as transport:
+        sync_id = catalog.frame("sync").frame_id
+        drop = int(drop_reply_of_step)
+        # the plant sends one sync per answer: answer to step k is sync #(k + 1) (#0 is start)
+        wire = FaultyTransport(transport, drop_ids={sync_id: {drop + 1}} if drop >= 0 else {})
+        server = LockstepServer.from_config(wire, catalog, config)
+        steps = server.serve(toy_plant, INITIAL)
+        print(json.dumps({"steps": steps, "repeats": server.repeats,
+                          "dropped": wire.dropped}), flush=True)
+    return 0
+
+
+def start_plant(config: BusConfig, drop_reply_of_step: int = -1) -> subprocess.Popen:
+    code = ("import sys; from tests.test_bus_lockstep import plant_main; "
+            "sys.exit(plant_main(*sys.argv[1:]))")
+    return subprocess.Popen(python_command(code, config.model_dump_json(),
+                                           str(drop_reply_of_step)),
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def run_client(config: BusConfig, steps: int = STEPS) -> tuple[list[dict], LockstepClient]:
+    catalog = Catalog.from_config(config)
+    with open_transport(config, "flight_computer") as transport:
+        client = LockstepClient.from_config(transport, catalog, config)
+        sensors = client.start()
+        trace = [sensors]
+        for k in range(steps):
+            sensors = client.exchange(k, controls_of(k, sensors))
+            trace.append(sensors)
+        client.stop()
+    return trace, client
+
+
+def finish(plant: subprocess.Popen) -> dict:
+    out, err = plant.communicate(timeout=30)
+    assert plant.returncode == 0, err
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def lockstep_config(base: BusConfig, **lockstep) -> BusConfig:
+    settings = {"timeout_s": 0.3, "retries": 20, "peer_timeout_s": 30.0,
+                "sensor_frames": ["sensors", "sensors_aux"], **lockstep}
+    return base.model_copy(update={"lockstep": base.lockstep.model_copy(update=settings)})
+
+
+def test_lockstep_is_deterministic_and_recovers_from_a_dropped_frame_over_zenoh():
+    clean_config = lockstep_config(zenoh_config())
+    plant = start_plant(clean_config)
+    try:
+        clean, _ = run_client(clean_config)
+        clean_report = finish(plant)
+    finally:
+        plant.kill()
+    lossy_config = lockstep_config(zenoh_config())
+    plant = start_plant(lossy_config, drop_reply_of_step=5)
+    try:
+        lossy, lossy_client = run_client(lossy_config)
+        lossy_report = finish(plant)
+    finally:
+        plant.kill()
+    assert lossy == clean  # bit for bit, despite the loss
+    # (retries of the start handshake while the plant boots are not answered: no repeats)
+    assert clean_report["steps"] == STEPS and clean_report["dropped"] == 0
+    assert lossy_report["dropped"] == 1
+    assert lossy_client.retries_used >= 1
+    assert lossy_report["repeats"] >= 1  # the retried request was answered from the cache
+    assert lossy_report["steps"] == STEPS  # the plant was never stepped twice
+    assert set(clean[-1]) == set(INITIAL)
+    catalog = Catalog.from_config(clean_config)
+    expected = catalog.quantize("sensors", toy_plant(STEPS - 1, controls_of(STEPS - 1,
+                                                                             clean[-2])))[0]
+    assert {k: clean[-1][k] for k in expected} == expected
+
+
+def test_lockstep_over_the_can_hub():
+    with CanHub() as hub:
+        config = lockstep_config(can_config(hub.port))
+        plant = start_plant(config)
+        try:
+            trace, _client = run_client(config, steps=10)
+            report = finish(plant)
+        finally:
+            plant.kill()
+    assert report["steps"] == 10 and len(trace) == 11
+
+
+def test_dead_plant_is_reported_with_side_frame_and_step():
+    config = lockstep_config(zenoh_config(), timeout_s=0.1, retries=3)
+    catalog = Catalog.from_config(config)
+    plant = start_plant(config)
+    try:
+        with open_transport(config, "flight_computer") as transport:
+            client = LockstepClient.from_config(transport, catalog, config)
+            sensors = client.start()
+            for k in range(3):
+                sensors = client.exchange(k, controls_of(k, sensors))
+            plant.kill()
+            plant.wait(timeout=10)
+            with pytest.raises(PeerSilentError) as info:
+                client.exchange(3, controls_of(3, sensors))
+    finally:
+        plant.kill()
+    message = str(info.value)
+    assert "plant" in message and "sensors" in message and "step 4" in message
+    assert "4 attempts" in message
+
+
+def test_silent_flight_computer_is_reported_by_the_plant():
+    config = lockstep_config(zenoh_config(), peer_timeout_s=1.0)
+    catalog = Catalog.from_config(config)
+    errors: list[BaseException] = []
+    with open_transport(config, "plant") as plant_transport, open_transport(
+        config, "flight_computer"
+    ) as fc_transport:
+        server = LockstepServer.from_config(plant_transport, catalog, config)
+
+        def serve() -> None:
+            try:
+                server.serve(toy_plant, INITIAL)
+            except PeerSilentError as exc:
+                errors.append(exc)
+
+        thread = threading.Thread(target=serve, daemon=True)
+        thread.start()
+        client = LockstepClient.from_config(fc_transport, catalog, config)
+        sensors = client.start()
+        client.exchange(0, controls_of(0, sensors))
+        thread.join(timeout=30)  # the flight computer now says nothing
+    assert not thread.is_alive()
+    (error,) = errors
+    assert "flight_computer" in str(error) and "controls" in str(error)
+    assert "step 1" in str(error)
+
+
+def test_server_stops_on_event():
+    config = lockstep_config(zenoh_config())
+    catalog = Catalog.from_config(config)
+    stop = threading.Event()
+    stop.set()
+    with open_transport(config, "plant") as transport:
+        assert LockstepServer.from_config(transport, catalog, config).serve(
+            toy_plant, INITIAL, stop
+        ) == 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(pytest.main([__file__, "-q"]))
