@@ -121,3 +121,33 @@ class RigSettings(StrictModel):
 def sensor_frames(measurement: str) -> tuple[str, ...]:
     """Sensor frames a run needs: ``sensors``, plus ``sensors_aux`` for ``full_state``."""
     return ("sensors", "sensors_aux") if measurement == "full_state" else ("sensors",)
+
+
+DEFAULT_SCENARIO = "perturbation"
+"""Scenario of ``rig up`` and of the nodes when none is named."""
+
+
+def add_node_arguments(parser) -> None:
+    """Arguments shared by ``python -m plant_sim`` and ``python -m flight_computer``."""
+    parser.add_argument("--config", metavar="DIR", default=None,
+                        help="config directory (default: the package's config/)")
+    parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
+                        dest="overrides", help="override a setting (dotted key; repeatable)")
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
+                        help=f"scenario of the catalog (default {DEFAULT_SCENARIO})")
+    parser.add_argument("--run-dir", required=True, help="directory of the run's records")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated seconds (default rig.duration_s)")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="lockstep over the bus instead of the wall clock")
+
+
+def load_node_arguments(args):
+    """``(cfg, scenario, duration_s)`` from the parsed node arguments."""
+    from config.loader import load_config
+    from config.scenarios import load_scenario
+
+    cfg = load_config(args.config, args.overrides)
+    scenario = load_scenario(args.scenario, args.config)
+    duration = args.duration if args.duration is not None else cfg.rig.duration_s
+    return cfg, scenario, duration

@@ -113,7 +113,7 @@ class ResponseCriteria(StrictModel):
 
     settle_band_V_ft_s: Positive = 1.0
     settle_band_theta_rad: Positive = 0.005
-    saturated_fraction: Annotated[float, Field(ge=0, le=1)] = 0.05
+    saturated_fraction: Annotated[float, Field(ge=0, le=1)] = 0.1
     marginal_growth_per_s: Positive = 0.01
     oscillatory_damping: Annotated[float, Field(ge=0, le=1)] = 0.1
 

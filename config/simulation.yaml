@@ -10,6 +10,6 @@ simulation:
   response:                  # how a recorded response is judged (summary.json, envelope, sweep)
     settle_band_V_ft_s: 1.0        # settled: |V - Vref| within this band ...
     settle_band_theta_rad: 0.005   # ... and |theta - theta_ref| within this one, to the end
-    saturated_fraction: 0.05       # verdict "saturated" if any control saturates longer than this share
+    saturated_fraction: 0.1        # verdict "saturated" if any control saturates longer than this share
     marginal_growth_per_s: 0.01    # |growth rate| below this is "marginal" (sweep), above 0 grows
     oscillatory_damping: 0.1       # lightly damped: dominant closed-loop pole damping ratio below this

@@ -1,0 +1,376 @@
+"""The plant process (the AD-5): the aircraft integrated against the wall clock or in lockstep.
+
+Real time
+    After the flight computer's ``sync``/``start`` frame, RK4 step ``k`` (of h) is due at
+    ``t0 + k h`` on the monotonic clock (:class:`bus.clock.DeadlineClock`).  At each step
+    the plant applies the newest ``controls`` frame received (zero-order hold from its
+    arrival, quantized to the step boundary), checks the watchdog and divergence, publishes
+    ``sensors`` (and ``sensors_aux``) through the A/D every ``rig.sensor_every_steps`` steps,
+    writes one truth row (with the step's lateness) and integrates one step.  Before the
+    start it publishes the initial state every 10 ms, so the flight computer can sample it.
+Lockstep
+    :class:`bus.lockstep.LockstepServer`: each request runs ``Plant.run_sample(command, T,
+    tau)`` -- the in-process harness's sample semantics -- and answers with the sensors.
+
+Records (in the run directory, flushed as they go): ``truth.csv``, ``controls_rx.csv``
+(real time: each control frame's arrival and application), ``plant_events.csv``,
+``bus_plant.log`` and ``plant_status.json`` (rewritten every ``rig.status_period_s``; the
+final one has ``"final": true``).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, Catalog
+from bus.clock import NS, DeadlineClock, LatenessStats, apply_scheduling, write_json_atomic
+from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
+from bus.lockstep import LockstepServer
+from bus.recording import BusRecorder
+from bus.run_log import CsvLog
+from bus.transport import Transport, open_transport
+from config.errors import HilrigError, ModelDomainError, PeerSilentError
+from config.rig_config import RigConfig
+from config.rig_schema import sensor_frames
+from config.scenarios import Scenario, controller_config, plant_config
+from plant_sim.model import STATE_NAMES
+from plant_sim.plant import Plant, divergence
+from plant_sim.setup import build_plant
+
+TRUTH_COLUMNS = ("t", *STATE_NAMES, "elevator_dev", "flap_dev", "throttle", "k", "lateness_s",
+                 "mono_s")
+"""Truth record: the in-process harness's columns, then the step index and (real time) the
+step's lateness and monotonic start time."""
+RX_COLUMNS = ("t", "k", "counter", "rx_mono_s", "applied_mono_s", "elevator_rad", "flap_rad",
+              "throttle")
+EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
+ARMED_PUBLISH_S = 0.01
+"""Period of the initial-state sensor frames while waiting for the start."""
+
+
+class _Finished(Exception):
+    """Ends a run from inside a step (divergence, watchdog stop)."""
+
+    def __init__(self, verdict: str, reason: str) -> None:
+        super().__init__(reason)
+        self.verdict = verdict
+        self.reason = reason
+
+
+class PlantNode:
+    """The plant process's state and loops.
+
+    Parameters
+    ----------
+    cfg : RigConfig
+        The run's configuration (``--set`` applied; the scenario adds its own overrides).
+    scenario : Scenario
+    run_dir : path
+        Where the records go.
+    duration_s : float or None
+        Simulated time after which the plant stops on its own (``None``: until stopped).
+        In real time the plant waits ``rig.stop_grace_s`` longer for the flight computer's
+        stop frame.
+    stop : threading.Event, optional
+        Set (e.g. by SIGTERM) to end the run cleanly.
+    """
+
+    role = "plant"
+
+    def __init__(self, cfg: RigConfig, scenario: Scenario, run_dir: str | Path,
+                 duration_s: float | None = None, stop: threading.Event | None = None) -> None:
+        self.cfg = cfg
+        self.scenario = scenario
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.duration_s = duration_s
+        self.stop = stop or threading.Event()
+        law = controller_config(cfg, scenario).controller.law
+        self.sample_time_s = law.sample_time_s
+        self.delay_s = law.computation_delay_s
+        self.frames = sensor_frames(law.measurement)
+        self.limits = plant_config(cfg, scenario).simulation.divergence
+        self.plant: Plant = build_plant(cfg, scenario)
+        self.h = self.plant.step_s
+        self.catalog = Catalog.from_config(cfg.bus)
+        self.encoder = FrameEncoder(self.catalog)
+        self.decoder = FrameDecoder(self.catalog)
+        self.events: list[dict] = []
+        self.scheduling: dict | None = None
+        self.stats = LatenessStats(self.h)
+        self.verdict = "completed"
+        self.reason = ""
+        self.k = 0
+        self.mode = "realtime"
+        self._t0_ns: int | None = None
+        self._pending: tuple[dict, int, float] | None = None
+        self._held: dict = {"elevator_rad": 0.0, "flap_rad": 0.0,
+                            "throttle": float(self.plant.trim_u[2])}
+        self._last_control_mono: float | None = None
+        self._watchdog_tripped = False
+        self._peer_stopped = False
+        self._next_status = 0.0
+        self._csv_period = cfg.bus.recording.flush_period_s
+        self.truth = CsvLog(self.run_dir / "truth.csv", TRUTH_COLUMNS, self._csv_period)
+        self.event_log = CsvLog(self.run_dir / "plant_events.csv", EVENT_COLUMNS, self._csv_period)
+        self.rx_log: CsvLog | None = None
+        self.recorder = (
+            BusRecorder(self.run_dir / f"bus_plant.{cfg.bus.recording.format}",
+                        flush_period=cfg.bus.recording.flush_period_s)
+            if cfg.bus.recording.enabled else None
+        )
+
+    # ------------------------------------------------------------------ helpers
+    def _event(self, kind: str, detail: str) -> None:
+        t = self.k * (self.h if self.mode == "realtime" else self.sample_time_s)
+        row = {"t": t, "mono_s": time.monotonic(), "kind": kind, "detail": detail}
+        self.events.append(row)
+        self.event_log.write(row)
+        self.event_log.flush()
+
+    def _truth_row(self, t: float, k: int, x, lateness_s: float | str,
+                   mono_s: float | str) -> None:
+        u = self.plant.u
+        self.truth.write([t, *x.tolist(), float(u[0] - self.plant.trim_u[0]),
+                          float(u[1] - self.plant.trim_u[1]), float(u[2]), k, lateness_s, mono_s])
+
+    def report(self, final: bool = False) -> dict:
+        """The node's status: state, figures so far, decoder stats, scheduling, events."""
+        sensors = self.plant.sensors()
+        return {
+            "role": self.role, "final": final, "mode": self.mode, "pid": _pid(),
+            "t": self.k * (self.h if self.mode == "realtime" else self.sample_time_s),
+            "k": self.k, "verdict": self.verdict if final else "running", "reason": self.reason,
+            "sensors": sensors, "controls": dict(self._held),
+            "steps": self.stats.count, "overruns": self.stats.overruns,
+            "max_lateness_s": self.stats.max_s,
+            "timing": self.stats.summary() if final and self.mode == "realtime" else None,
+            "frames": self.decoder.stats, "frame_reasons": list(self.decoder.reasons)[-10:],
+            "scheduling": self.scheduling, "events": self.events[-50:],
+            "watchdog": {"periods": self.cfg.rig.watchdog.periods,
+                         "action": self.cfg.rig.watchdog.action,
+                         "trips": sum(e["kind"] == "watchdog" for e in self.events)},
+        }
+
+    def _write_status(self, final: bool = False) -> None:
+        write_json_atomic(self.run_dir / "plant_status.json", self.report(final))
+
+    def _heartbeat(self, transport: Transport, state: str) -> None:
+        uptime = 0 if self._t0_ns is None else (time.monotonic_ns() - self._t0_ns) // NS
+        transport.send(self.encoder.encode("heartbeat", {
+            "node": NODES["plant"], "state": NODE_STATES[state], "uptime_s": min(uptime, 65535)}))
+
+    def _publish(self, transport: Transport) -> None:
+        sensors = self.plant.sensors()
+        for frame in self.frames:
+            transport.send(self.encoder.encode(frame, sensors))
+
+    # ------------------------------------------------------------------ receive
+    def _handle(self, received) -> None:
+        frame = self.decoder.decode(received.arbitration_id, received.data, received.timestamp)
+        if not isinstance(frame, DecodedFrame):
+            return
+        if frame.name == "controls":
+            self._pending = (frame.values, frame.counter, received.timestamp)
+        elif frame.name == "sync" and frame.values["node"] == NODES["flight_computer"]:
+            kind = frame.values["kind"]
+            if kind == SYNC_KINDS["start"] and self._t0_ns is None:
+                self._t0_ns = round(received.timestamp * NS)
+            elif kind == SYNC_KINDS["stop"]:
+                self._peer_stopped = True
+
+    def _receive(self, transport: Transport, timeout: float) -> None:
+        received = transport.recv(timeout)
+        if received is not None:
+            self._handle(received)
+
+    def _drain(self, transport: Transport) -> None:
+        while True:
+            received = transport.recv(0.0)
+            if received is None:
+                return
+            self._handle(received)
+
+    # ------------------------------------------------------------------ real time
+    def _wait_for_start(self, transport: Transport) -> bool:
+        deadline = time.monotonic() + self.cfg.rig.start_timeout_s
+        next_publish = 0.0
+        while self._t0_ns is None:
+            now = time.monotonic()
+            if self.stop.is_set() or now > deadline:
+                return False
+            if now >= next_publish:
+                self._publish(transport)
+                self._heartbeat(transport, "init")
+                next_publish = now + ARMED_PUBLISH_S
+            self._receive(transport, min(ARMED_PUBLISH_S, max(0.0, next_publish - now)))
+            if now >= self._next_status:
+                self._write_status()
+                self._next_status = now + self.cfg.rig.status_period_s
+        return True
+
+    def _apply_pending(self, deadline_ns: int) -> None:
+        if self._pending is None:
+            return
+        values, counter, rx_mono = self._pending
+        self._pending = None
+        self._held = dict(values)
+        self.plant.apply(values["elevator_rad"], values["flap_rad"], values["throttle"])
+        self._last_control_mono = rx_mono
+        if self._watchdog_tripped:
+            self._watchdog_tripped = False
+            self._event("watchdog_clear", f"controls resumed (counter {counter})")
+        assert self.rx_log is not None
+        self.rx_log.write([self.k * self.h, self.k, counter, rx_mono, deadline_ns / NS,
+                           values["elevator_rad"], values["flap_rad"], values["throttle"]])
+
+    def _watchdog(self, now_s: float) -> None:
+        assert self._t0_ns is not None
+        since = self._last_control_mono if self._last_control_mono is not None \
+            else self._t0_ns / NS
+        age = now_s - since
+        limit = self.cfg.rig.watchdog.periods * self.sample_time_s
+        if age <= limit or self._watchdog_tripped:
+            return
+        self._watchdog_tripped = True
+        action = self.cfg.rig.watchdog.action
+        self._event("watchdog", f"controls {age * 1e3:.1f} ms old (> {limit * 1e3:.1f} ms); "
+                                f"action {action}")
+        if action == "trim":
+            self._held = {"elevator_rad": 0.0, "flap_rad": 0.0,
+                          "throttle": float(self.plant.trim_u[2])}
+            self.plant.apply(0.0, 0.0, float(self.plant.trim_u[2]))
+        elif action == "stop":
+            raise _Finished("aborted", f"watchdog: controls {age * 1e3:.1f} ms old at "
+                                       f"t={self.k * self.h:.3f} s")
+
+    def run_realtime(self, transport: Transport) -> None:
+        """Wait for the start, then step on absolute deadlines until stopped (see module)."""
+        self.rx_log = CsvLog(self.run_dir / "controls_rx.csv", RX_COLUMNS, self._csv_period)
+        rig = self.cfg.rig
+        if not self._wait_for_start(transport):
+            if not self.stop.is_set():
+                raise _Finished("aborted", f"no start from the flight computer within "
+                                           f"{rig.start_timeout_s} s")
+            raise _Finished("stopped", f"stopped ({_signal_name(self.stop)}) before the start")
+        self._heartbeat(transport, "running")
+        self._event("start", "flight computer's start received")
+        clock = DeadlineClock(self.h, rig.scheduling.spin_s, start_ns=self._t0_ns)
+        end_k = None if self.duration_s is None else round(
+            (self.duration_s + rig.stop_grace_s) / self.h)
+        every = rig.sensor_every_steps
+        status_every = max(1, round(rig.status_period_s / self.h))
+
+        def idle(timeout: float) -> None:
+            self._receive(transport, timeout)
+
+        while True:
+            deadline = clock.deadline_ns(self.k)
+            lateness = clock.wait_until(deadline, idle) / NS
+            self._drain(transport)
+            self.stats.add(lateness)
+            self._apply_pending(deadline)
+            self._watchdog(time.monotonic())
+            if self.k % every == 0:
+                self._publish(transport)
+            self._truth_row(self.k * self.h, self.k, self.plant.x, lateness,
+                            deadline / NS + lateness)
+            reason = divergence(self.plant.x, self.limits)
+            if reason:
+                raise _Finished("diverged", f"t={self.k * self.h:.3f} s: {reason}")
+            if self.k % status_every == 0:
+                self._heartbeat(transport, "running")
+                self._write_status()
+            if self.stop.is_set():
+                raise _Finished("stopped", f"stopped by {_signal_name(self.stop)} at "
+                                           f"t={self.k * self.h:.3f} s")
+            if self._peer_stopped:
+                raise _Finished("completed", "flight computer's stop received")
+            if end_k is not None and self.k >= end_k:
+                raise _Finished("completed", "duration reached without the flight "
+                                             "computer's stop")
+            try:
+                self.plant.step()
+            except ModelDomainError as exc:
+                raise _Finished("diverged", f"model domain left at t={self.k * self.h:.3f} s: "
+                                            f"{exc}") from None
+            self.k += 1
+
+    # ------------------------------------------------------------------ lockstep
+    def run_lockstep(self, transport: Transport) -> None:
+        """Serve lockstep requests: ``run_sample(command, T, tau)`` per step."""
+        self.mode = "lockstep"
+        ls = self.cfg.bus.lockstep
+        server = LockstepServer(transport, self.catalog, self.frames, ls.peer_timeout_s)
+        self.decoder = server.decoder
+        period, delay = self.sample_time_s, self.delay_s
+        status_every = max(1, round(self.cfg.rig.status_period_s / period))
+
+        def on_controls(k: int, controls: dict) -> dict:
+            self.k = k
+            self._held = dict(controls)
+            before = self.plant.x.copy()
+            try:
+                self.plant.run_sample(controls, period, delay)
+            except ModelDomainError as exc:
+                raise _Finished("diverged", f"model domain left at t={k * period:.3f} s: "
+                                            f"{exc}") from None
+            self._truth_row(k * period, k, before, "", "")  # x_k and the command of sample k
+            if k % status_every == 0:
+                self._write_status()
+            reason = divergence(self.plant.x, self.limits)
+            if reason:
+                raise _Finished("diverged", f"t={(k + 1) * period:.3f} s: {reason}")
+            return self.plant.sensors()
+
+        server.serve(on_controls, self.plant.sensors(), stop=self.stop)
+        self.k = server.steps
+        self._truth_row(server.steps * period, server.steps, self.plant.x, "", "")
+        if self.stop.is_set():
+            raise _Finished("stopped", f"stopped by {_signal_name(self.stop)}")
+        raise _Finished("completed", f"flight computer's stop after {server.steps} steps")
+
+    # ------------------------------------------------------------------ entry
+    def run(self, lockstep: bool = False) -> dict:
+        """Open the transport, run, close every record; return the final report."""
+        sched = self.cfg.rig.scheduling
+        try:
+            with open_transport(self.cfg.bus, "plant", recorder=self.recorder) as transport:
+                if lockstep:
+                    self.scheduling = {"policy": "not requested (lockstep)", "notes": []}
+                    self.run_lockstep(transport)
+                else:
+                    self.scheduling = apply_scheduling(sched.fifo, sched.priority,
+                                                       sched.plant_cpus)
+                    self.run_realtime(transport)
+        except _Finished as done:
+            self.verdict, self.reason = done.verdict, done.reason
+        except PeerSilentError as exc:
+            self.verdict, self.reason = "aborted", str(exc)
+        except HilrigError as exc:
+            self.verdict, self.reason = "error", str(exc)
+        finally:
+            self._event("end", f"{self.verdict}: {self.reason}")
+            self.close()
+        return self.report(final=True)
+
+    def close(self) -> None:
+        """Flush and close every record, write the final status."""
+        for log in (self.truth, self.event_log, self.rx_log):
+            if log is not None:
+                log.close()
+        if self.recorder is not None:
+            self.recorder.close()
+        self._write_status(final=True)
+
+
+def _pid() -> int:
+    import os
+
+    return os.getpid()
+
+
+def _signal_name(stop: threading.Event) -> str:
+    return getattr(stop, "signal_name", None) or "request"
