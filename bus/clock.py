@@ -6,10 +6,12 @@ transports stamp frames with).  Deadlines are computed from ``k``, never by addi
 previous one, so a loop never accumulates drift.  A loop sleeps (or waits on its transport)
 until ``spin_s`` before the deadline and then spins on the clock.
 
-Lateness of an iteration is ``start_time - deadline``.  An *overrun* is a deadline missed by
-a whole period or more: an iteration late by ``m`` periods counts ``floor(m)`` overruns, so a
-stall that eats 3 periods counts 3.  After a stall the loop catches up (runs the missed
-iterations back to back), so simulated time stays locked to the wall clock.
+Lateness of an iteration is ``start_time - deadline``.  An *overrun* is a deadline that had
+already passed when the loop came to wait for it (the previous iteration's work, or a stall,
+ran past it).  Deadlines are counted once each, so a step that takes 3 periods (or a 3-period
+stall) counts 3, and the fast catch-up iterations after it count nothing more.  After a stall
+the loop catches up (runs the missed iterations back to back), so simulated time stays
+locked to the wall clock.
 
 Nothing here imports ``plant_sim`` or ``flight_computer``.
 """
@@ -29,6 +31,9 @@ import numpy as np
 
 NS = 1_000_000_000
 """Nanoseconds per second."""
+GIL_SWITCH_INTERVAL_S = 1e-4
+"""``sys.setswitchinterval`` of a node's real-time loop: Python's default 5 ms would let the
+transport and record threads hold the GIL past a 1 ms deadline."""
 
 
 def monotonic_s() -> float:
@@ -55,6 +60,7 @@ class DeadlineClock:
         self.period_ns = round(period_s * NS)
         self.spin_ns = round(spin_s * NS)
         self.start_ns = time.monotonic_ns() if start_ns is None else int(start_ns)
+        self.missed = False
 
     @property
     def period_s(self) -> float:
@@ -70,6 +76,9 @@ class DeadlineClock:
     ) -> int:
         """Wait for ``deadline_ns``; return the lateness [ns] at return (>= 0).
 
+        Sets :attr:`missed` when the deadline had already passed on entry (the previous
+        iteration's work, or a stall, ran past it): one overrun.
+
         Parameters
         ----------
         deadline_ns : int
@@ -80,6 +89,7 @@ class DeadlineClock:
             frame).  Default: :func:`time.sleep`.
         """
         sleep = idle if idle is not None else time.sleep
+        self.missed = time.monotonic_ns() > deadline_ns
         while True:
             remaining = deadline_ns - self.spin_ns - time.monotonic_ns()
             if remaining <= 0:
@@ -91,11 +101,14 @@ class DeadlineClock:
                 return now - deadline_ns
 
 
-def overruns_of(lateness_s: np.ndarray, period_s: float) -> int:
-    """Missed deadlines: each iteration counts ``floor(lateness / period)``."""
-    if len(lateness_s) == 0:
-        return 0
-    return int(np.floor(np.asarray(lateness_s, dtype=float) / period_s + 1e-9).sum())
+def overruns_of(lateness_s: np.ndarray, period_s: float, missed=None) -> int:
+    """Missed deadlines: the ``missed`` flags if recorded, else iterations late by >= a period.
+
+    The fallback (no flags) undercounts a stall of ``m`` periods by about one.
+    """
+    if missed is not None:
+        return int(np.asarray(missed, dtype=float)[np.isfinite(lateness_s)].sum())
+    return int((np.asarray(lateness_s, dtype=float) >= period_s).sum())
 
 
 def distribution(values: Iterable[float] | np.ndarray) -> dict[str, float | int | None]:
@@ -113,20 +126,30 @@ def distribution(values: Iterable[float] | np.ndarray) -> dict[str, float | int 
             "p999_s": float(p999), "max_s": float(array.max()), "mean_s": float(array.mean())}
 
 
-def lateness_summary(lateness_s: np.ndarray | Sequence[float], period_s: float) -> dict:
+def lateness_summary(
+    lateness_s: np.ndarray | Sequence[float], period_s: float, missed=None
+) -> dict:
     """Timing figures of a deadline loop from the lateness of each iteration [s].
+
+    Parameters
+    ----------
+    lateness_s : array (N,)
+        Lateness of each iteration [s] (NaN entries are ignored).
+    period_s : float
+    missed : array (N,) of bool, optional
+        Per iteration: its deadline had passed before the loop waited (see the module).
 
     Returns
     -------
     dict
-        :func:`distribution` figures plus ``period_s``, ``overruns`` (missed deadlines, see
-        the module docstring), ``overrun_fraction`` (per iteration) and ``late_steps``
-        (iterations late by a period or more).
+        :func:`distribution` figures plus ``period_s``, ``overruns`` (missed deadlines),
+        ``overrun_fraction`` (per iteration) and ``late_steps`` (iterations late by a
+        period or more).
     """
-    array = np.asarray(lateness_s, dtype=float)
-    array = array[np.isfinite(array)]
+    raw = np.asarray(lateness_s, dtype=float)
+    overruns = overruns_of(raw, period_s, missed)
+    array = raw[np.isfinite(raw)]
     figures = distribution(array)
-    overruns = overruns_of(array, period_s)
     figures.update(
         period_s=period_s,
         overruns=overruns,
@@ -147,14 +170,15 @@ class LatenessStats:
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
         self._values: list[float] = []
+        self._missed: list[bool] = []
         self.overruns = 0
         self.max_s = 0.0
 
-    def add(self, lateness_s: float) -> None:
-        """Record one iteration's lateness [s]."""
+    def add(self, lateness_s: float, missed: bool) -> None:
+        """Record one iteration's lateness [s] and whether its deadline was missed."""
         self._values.append(lateness_s)
-        if lateness_s >= self.period_s:
-            self.overruns += int(lateness_s / self.period_s + 1e-9)
+        self._missed.append(missed)
+        self.overruns += missed
         if lateness_s > self.max_s:
             self.max_s = lateness_s
 
@@ -165,7 +189,8 @@ class LatenessStats:
 
     def summary(self) -> dict:
         """:func:`lateness_summary` of everything recorded."""
-        return lateness_summary(np.asarray(self._values), self.period_s)
+        return lateness_summary(np.asarray(self._values), self.period_s,
+                                np.asarray(self._missed))
 
 
 def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int]) -> dict:
@@ -235,6 +260,44 @@ def stop_on_signals(
     for signum in signals:
         signal.signal(signum, handler)
     return event
+
+
+class BackgroundWriter:
+    """A thread that runs record writes (CSV rows, status files) off a timing loop.
+
+    Blocking calls (``fsync``, file replacement) then never delay a deadline.  Work items
+    run in submission order; :meth:`close` runs what is queued and stops the thread.
+    """
+
+    def __init__(self) -> None:
+        import queue
+
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._loop, name="record-writer", daemon=True)
+        self._thread.start()
+
+    def submit(self, fn: Callable, *args) -> None:
+        """Queue ``fn(*args)``."""
+        self._queue.put((fn, args))
+
+    def _loop(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            fn, args = item
+            try:
+                fn(*args)
+            except Exception as exc:  # a record write must not kill the node silently
+                import sys
+
+                print(f"record writer: {fn!r} failed: {exc}", file=sys.stderr)
+
+    def close(self) -> None:
+        """Finish the queued work and stop (idempotent)."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join(timeout=10.0)
 
 
 def write_json_atomic(path: str | os.PathLike, obj: object) -> None:

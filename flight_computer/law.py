@@ -124,19 +124,27 @@ class ControlLaw:
     def reset(self, measurement: Measurement | None = None) -> None:
         """Zero the integrators and the held command; start the observer at a measurement.
 
-        With ``measurement`` the observer starts from z2_hat = (measurement.alpha, .q) if
-        given, else from trim alpha and q; without it, w2 = 0.
+        The observer starts from z2_hat = (measurement.alpha, .q) if given, else from the trim
+        alpha and q, at ``measurement`` or, without it, at the first :meth:`step`'s
+        measurement (w2 = -K y there; w2 = 0 would make z2_hat = K y, a large false
+        estimate for any y away from trim).
         """
         self._s = np.zeros(2)
         self._e_prev = np.zeros(2)
         self._u_prev = np.zeros(3)
         self._sat_prev: frozenset[str] = frozenset()
         self._w = np.zeros(2 if self._observer_mode else 0)
+        self._start_observer = self._observer_mode
         if measurement is not None and self._observer_mode:
-            z = np.concatenate([self.io.measurement_scaled(measurement), self._s])
-            alpha = 0.0 if measurement.alpha is None else measurement.alpha - self.io.trim_x[0]
-            q = 0.0 if measurement.q is None else measurement.q - self.io.trim_x[3]
-            self._w = np.array([alpha, q]) - self._k @ z
+            m = self.io.measurement_scaled(measurement)
+            self._init_observer(measurement, np.concatenate([m, self._s]))
+
+    def _init_observer(self, measurement: Measurement, z: np.ndarray) -> None:
+        """w2 such that z2_hat = w2 + K z = measured alpha, q if given, else trim values."""
+        alpha = 0.0 if measurement.alpha is None else measurement.alpha - self.io.trim_x[0]
+        q = 0.0 if measurement.q is None else measurement.q - self.io.trim_x[3]
+        self._w = np.array([alpha, q]) - self._k @ z
+        self._start_observer = False
 
     def step(self, measurement: Measurement, setpoint: Setpoint | None = None) -> Command:
         """One sample: measurement and set point in, command out (and the state advanced).
@@ -159,6 +167,8 @@ class ControlLaw:
         e = m[self._tracked] - r
         integ = self._s + self._a_prev * self._e_prev + self._a_cur * e
         z = np.concatenate([m, integ])
+        if self._start_observer:
+            self._init_observer(measurement, z)
         w = self._w
         u_cmd, sat = self.io.saturate(self._fz @ z + self._fw @ w)
         if self.settings.delay_one_sample:
@@ -188,7 +198,8 @@ class ControlLaw:
         return np.concatenate(parts)
 
     def set_state_vector(self, xi: np.ndarray) -> None:
-        """Load a state xi (layout of :meth:`linear_model`); saturation memory is cleared."""
+        """Load a state xi (layout of :meth:`linear_model`); saturation memory is cleared and
+        the observer is not re-started at the next step."""
         xi = np.asarray(xi, dtype=float)
         nw = self._w.size
         self._s, self._w = xi[:2].copy(), xi[2 : 2 + nw].copy()
@@ -198,6 +209,7 @@ class ControlLaw:
         if self.settings.delay_one_sample:
             self._u_prev = rest[:3].copy()
         self._sat_prev = frozenset()
+        self._start_observer = False
 
     def linear_model(self) -> LinearLaw:
         """The step's linear state space (physical deviations in and out; see module doc)."""

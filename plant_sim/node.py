@@ -20,12 +20,22 @@ final one has ``"final": true``).
 
 from __future__ import annotations
 
+import copy
+import sys
 import threading
 import time
 from pathlib import Path
 
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, Catalog
-from bus.clock import NS, DeadlineClock, LatenessStats, apply_scheduling, write_json_atomic
+from bus.clock import (
+    NS,
+    BackgroundWriter,
+    GIL_SWITCH_INTERVAL_S,
+    DeadlineClock,
+    LatenessStats,
+    apply_scheduling,
+    write_json_atomic,
+)
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.lockstep import LockstepServer
 from bus.recording import BusRecorder
@@ -40,9 +50,9 @@ from plant_sim.plant import Plant, divergence
 from plant_sim.setup import build_plant
 
 TRUTH_COLUMNS = ("t", *STATE_NAMES, "elevator_dev", "flap_dev", "throttle", "k", "lateness_s",
-                 "mono_s")
+                 "overrun", "mono_s")
 """Truth record: the in-process harness's columns, then the step index and (real time) the
-step's lateness and monotonic start time."""
+step's lateness, whether its deadline was missed (:mod:`bus.clock`) and its monotonic start."""
 RX_COLUMNS = ("t", "k", "counter", "rx_mono_s", "applied_mono_s", "elevator_rad", "flap_rad",
               "throttle")
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
@@ -116,6 +126,7 @@ class PlantNode:
         self.truth = CsvLog(self.run_dir / "truth.csv", TRUTH_COLUMNS, self._csv_period)
         self.event_log = CsvLog(self.run_dir / "plant_events.csv", EVENT_COLUMNS, self._csv_period)
         self.rx_log: CsvLog | None = None
+        self.writer = BackgroundWriter()
         self.recorder = (
             BusRecorder(self.run_dir / f"bus_plant.{cfg.bus.recording.format}",
                         flush_period=cfg.bus.recording.flush_period_s)
@@ -127,14 +138,14 @@ class PlantNode:
         t = self.k * (self.h if self.mode == "realtime" else self.sample_time_s)
         row = {"t": t, "mono_s": time.monotonic(), "kind": kind, "detail": detail}
         self.events.append(row)
-        self.event_log.write(row)
-        self.event_log.flush()
+        self.writer.submit(_write_flushed, self.event_log, row)
 
-    def _truth_row(self, t: float, k: int, x, lateness_s: float | str,
-                   mono_s: float | str) -> None:
+    def _truth_row(self, t: float, k: int, x, lateness_s: float | str = "",
+                   overrun: int | str = "", mono_s: float | str = "") -> None:
         u = self.plant.u
-        self.truth.write([t, *x.tolist(), float(u[0] - self.plant.trim_u[0]),
-                          float(u[1] - self.plant.trim_u[1]), float(u[2]), k, lateness_s, mono_s])
+        self.writer.submit(self.truth.write, [
+            t, *x.tolist(), float(u[0] - self.plant.trim_u[0]),
+            float(u[1] - self.plant.trim_u[1]), float(u[2]), k, lateness_s, overrun, mono_s])
 
     def report(self, final: bool = False) -> dict:
         """The node's status: state, figures so far, decoder stats, scheduling, events."""
@@ -155,7 +166,8 @@ class PlantNode:
         }
 
     def _write_status(self, final: bool = False) -> None:
-        write_json_atomic(self.run_dir / "plant_status.json", self.report(final))
+        self.writer.submit(write_json_atomic, self.run_dir / "plant_status.json",
+                           self.report(final))
 
     def _heartbeat(self, transport: Transport, state: str) -> None:
         uptime = 0 if self._t0_ns is None else (time.monotonic_ns() - self._t0_ns) // NS
@@ -211,7 +223,7 @@ class PlantNode:
                 self._next_status = now + self.cfg.rig.status_period_s
         return True
 
-    def _apply_pending(self, deadline_ns: int) -> None:
+    def _apply_pending(self, applied_s: float) -> None:
         if self._pending is None:
             return
         values, counter, rx_mono = self._pending
@@ -222,9 +234,9 @@ class PlantNode:
         if self._watchdog_tripped:
             self._watchdog_tripped = False
             self._event("watchdog_clear", f"controls resumed (counter {counter})")
-        assert self.rx_log is not None
-        self.rx_log.write([self.k * self.h, self.k, counter, rx_mono, deadline_ns / NS,
-                           values["elevator_rad"], values["flap_rad"], values["throttle"]])
+        self.writer.submit(self.rx_log.write, [
+            self.k * self.h, self.k, counter, rx_mono, applied_s, values["elevator_rad"],
+            values["flap_rad"], values["throttle"]])
 
     def _watchdog(self, now_s: float) -> None:
         assert self._t0_ns is not None
@@ -250,6 +262,7 @@ class PlantNode:
         """Wait for the start, then step on absolute deadlines until stopped (see module)."""
         self.rx_log = CsvLog(self.run_dir / "controls_rx.csv", RX_COLUMNS, self._csv_period)
         rig = self.cfg.rig
+        copy.deepcopy(self.plant).step()  # load the compiled step before the clock starts
         if not self._wait_for_start(transport):
             if not self.stop.is_set():
                 raise _Finished("aborted", f"no start from the flight computer within "
@@ -257,6 +270,7 @@ class PlantNode:
             raise _Finished("stopped", f"stopped ({_signal_name(self.stop)}) before the start")
         self._heartbeat(transport, "running")
         self._event("start", "flight computer's start received")
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         clock = DeadlineClock(self.h, rig.scheduling.spin_s, start_ns=self._t0_ns)
         end_k = None if self.duration_s is None else round(
             (self.duration_s + rig.stop_grace_s) / self.h)
@@ -269,13 +283,14 @@ class PlantNode:
         while True:
             deadline = clock.deadline_ns(self.k)
             lateness = clock.wait_until(deadline, idle) / NS
+            missed = clock.missed and self.k > 0  # step 0 starts when the start is handled
             self._drain(transport)
-            self.stats.add(lateness)
-            self._apply_pending(deadline)
+            self.stats.add(lateness, missed)
+            self._apply_pending(time.monotonic())
             self._watchdog(time.monotonic())
             if self.k % every == 0:
                 self._publish(transport)
-            self._truth_row(self.k * self.h, self.k, self.plant.x, lateness,
+            self._truth_row(self.k * self.h, self.k, self.plant.x, lateness, int(missed),
                             deadline / NS + lateness)
             reason = divergence(self.plant.x, self.limits)
             if reason:
@@ -317,7 +332,7 @@ class PlantNode:
             except ModelDomainError as exc:
                 raise _Finished("diverged", f"model domain left at t={k * period:.3f} s: "
                                             f"{exc}") from None
-            self._truth_row(k * period, k, before, "", "")  # x_k and the command of sample k
+            self._truth_row(k * period, k, before)  # x_k and the command of sample k
             if k % status_every == 0:
                 self._write_status()
             reason = divergence(self.plant.x, self.limits)
@@ -327,7 +342,7 @@ class PlantNode:
 
         server.serve(on_controls, self.plant.sensors(), stop=self.stop)
         self.k = server.steps
-        self._truth_row(server.steps * period, server.steps, self.plant.x, "", "")
+        self._truth_row(server.steps * period, server.steps, self.plant.x)
         if self.stop.is_set():
             raise _Finished("stopped", f"stopped by {_signal_name(self.stop)}")
         raise _Finished("completed", f"flight computer's stop after {server.steps} steps")
@@ -338,6 +353,7 @@ class PlantNode:
         sched = self.cfg.rig.scheduling
         try:
             with open_transport(self.cfg.bus, "plant", recorder=self.recorder) as transport:
+                self._write_status()  # "ready": the transport is open
                 if lockstep:
                     self.scheduling = {"policy": "not requested (lockstep)", "notes": []}
                     self.run_lockstep(transport)
@@ -358,12 +374,18 @@ class PlantNode:
 
     def close(self) -> None:
         """Flush and close every record, write the final status."""
+        self.writer.close()
         for log in (self.truth, self.event_log, self.rx_log):
             if log is not None:
                 log.close()
         if self.recorder is not None:
             self.recorder.close()
-        self._write_status(final=True)
+        write_json_atomic(self.run_dir / "plant_status.json", self.report(final=True))
+
+
+def _write_flushed(log: CsvLog, row: dict) -> None:
+    log.write(row)
+    log.flush()
 
 
 def _pid() -> int:

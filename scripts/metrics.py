@@ -14,6 +14,10 @@ from config.schema import ResponseCriteria
 
 #: Typical magnitudes used to weigh the five states against each other in the growth fit.
 STATE_SCALES = np.array([0.01, 1.0, 0.01, 0.01, 10.0])
+#: States the growth fit uses: alpha, V, theta, q.  Altitude is left out: it is not regulated
+#: and ramps whenever the new equilibrium has gamma != 0 (a set-point change), a pole at 1
+#: that says nothing about stability.
+GROWTH_STATES = [0, 1, 2, 3]
 CONTROL_NAMES = ("elevator", "flap", "throttle")
 
 
@@ -55,8 +59,9 @@ def growth_rate(
     t : ndarray, shape (N,)
         Sample times [s], uniform.
     deviations : ndarray, shape (N, m)
-        The states (or their deviations), physical units; with m = 5 they are weighed by
-        :data:`STATE_SCALES`, otherwise by their standard deviations.
+        The states (or their deviations), physical units; with m = 4 or 5 (``[alpha, V, theta,
+        q(, H)]``) they are weighed by :data:`STATE_SCALES`, otherwise by their standard
+        deviations.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(deviations, dtype=float)
@@ -66,7 +71,7 @@ def growth_rate(
         return None
     dt = float(np.median(np.diff(t)))
     m = y.shape[1]
-    weights = STATE_SCALES[:m] if m == len(STATE_SCALES) else np.std(y, axis=0) + 1e-12
+    weights = STATE_SCALES[:m] if m in (4, 5) else np.std(y, axis=0) + 1e-12
     y = (y - y[-1]) / weights
     y, t = y[t >= t[0] + skip_s], t[t >= t[0] + skip_s]
     size = np.linalg.norm(y - y[-1], axis=1)
@@ -144,16 +149,16 @@ def summarize(
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     saturated = np.asarray(saturated, dtype=bool).reshape(len(t), -1)
     saturation_time = float(saturated.any(axis=1).sum() * dt)
-    growth = growth_rate(t, states)
+    growth = growth_rate(t, states[:, GROWTH_STATES])
     settle = settling_time(t, v_error, theta_error, criteria)
     peaks = np.max(np.abs(control_deviation), axis=0) if len(control_deviation) else np.zeros(3)
     duration = float(t[-1] - t[0]) if len(t) > 1 else 0.0
     if diverged:
         verdict, reason = "diverged", diverged
-    elif growth is not None and growth > criteria.marginal_growth_per_s:
-        verdict, reason = "diverged", f"response grows at {growth:.3g} 1/s"
     elif duration and saturation_time > criteria.saturated_fraction * duration:
         verdict, reason = "saturated", f"controls saturated {saturation_time:.2f} s of {duration:.2f} s"
+    elif settle is None and growth is not None and growth > criteria.marginal_growth_per_s:
+        verdict, reason = "diverged", f"not settled; the response grows at {growth:.3g} 1/s"
     elif settle is None:
         verdict, reason = "oscillatory", "tracked errors still outside their bands at the end"
     else:

@@ -1,0 +1,373 @@
+"""The flight-computer process (the PDP-11): the sampled law against the wall clock or in lockstep.
+
+Real time
+    Waits for the plant's sensor frames, sends ``sync``/``start`` until the plant's
+    ``heartbeat`` says *running*, and takes that heartbeat's arrival as ``t0``.  Sample ``k``
+    is due at ``t0 + k T`` (:class:`bus.clock.DeadlineClock`): it takes the newest sensor
+    frame (recording its age; older than ``rig.sensor_stale_periods`` publication periods is
+    *stale* and recorded as an event), runs the law, waits the computation delay tau (to
+    ``t0 + k T + tau``) and sends the ``controls`` frame through the D/A.  At the end it
+    sends ``sync``/``stop``.
+Lockstep
+    :class:`bus.lockstep.LockstepClient`: ``meas_0`` from the start handshake, then per
+    sample ``cmd_k = law.step(meas_k)``, ``meas_{k+1} = exchange(k, cmd_k)`` -- exactly the
+    in-process harness's order, so the records match it bit for bit.
+
+Records: ``fc.csv`` (the harness's columns plus, in real time, the sample's monotonic time,
+jitter, sensor age, staleness, the controls frame's alive counter and its send time),
+``fc_events.csv``, ``bus_fc.log`` and ``fc_status.json``.
+
+The control-latency figure (sample to plant application) is measured by matching the
+plant's ``controls_rx.csv`` (alive counter, arrival and application on ``CLOCK_MONOTONIC``)
+to this node's ``fc.csv`` rows (counter, sample and send time): both processes on one host
+read the same monotonic clock.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, Catalog
+from bus.clock import (
+    GIL_SWITCH_INTERVAL_S,
+    NS,
+    BackgroundWriter,
+    DeadlineClock,
+    LatenessStats,
+    apply_scheduling,
+    write_json_atomic,
+)
+from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
+from bus.lockstep import LockstepClient
+from bus.recording import BusRecorder
+from bus.run_log import CsvLog
+from bus.transport import Transport, open_transport
+from config.errors import HilrigError, PeerSilentError
+from config.rig_config import RigConfig
+from config.rig_schema import sensor_frames
+from config.scenarios import Scenario, controller_config
+from flight_computer.factory import build_law
+from flight_computer.signals import CHANNELS, Command, Measurement, Setpoint
+
+FC_COLUMNS = (
+    "t", "k", "V_meas", "theta_meas", "H_meas", "alpha_meas", "q_meas", "alpha_hat", "q_hat",
+    "x6", "x7", "elevator_rad", "flap_rad", "throttle", "saturated",
+    "sample_mono_s", "jitter_s", "overrun", "sensor_age_s", "stale", "counter", "sent_mono_s",
+)  # fmt: skip
+"""Flight-computer record: the in-process harness's columns, then the real-time ones."""
+EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
+START_RESEND_S = 0.2
+
+
+class _Finished(Exception):
+    def __init__(self, verdict: str, reason: str) -> None:
+        super().__init__(reason)
+        self.verdict, self.reason = verdict, reason
+
+
+def measurement_of(values: dict, full_state: bool) -> Measurement:
+    """The law's :class:`Measurement` from decoded sensor signals."""
+    return Measurement(
+        V=values["airspeed_ft_s"], theta=values["pitch_rad"], H=values["altitude_ft"],
+        alpha=values.get("alpha_rad") if full_state else None,
+        q=values.get("pitch_rate_rad_s") if full_state else None,
+    )  # fmt: skip
+
+
+class FlightComputerNode:
+    """The flight-computer process's state and loops.
+
+    Parameters
+    ----------
+    cfg : RigConfig
+    scenario : Scenario
+    run_dir : path
+    duration_s : float
+        Simulated time: samples ``k = 0 .. round(duration / T)``.
+    stop : threading.Event, optional
+    """
+
+    role = "flight_computer"
+
+    def __init__(self, cfg: RigConfig, scenario: Scenario, run_dir: str | Path,
+                 duration_s: float, stop: threading.Event | None = None) -> None:
+        self.cfg = cfg
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.stop = stop or threading.Event()
+        ctrl = controller_config(cfg, scenario)
+        self.settings = ctrl.controller.law
+        self.law = build_law(ctrl)
+        trim_x = self.law.design.trim_x
+        self.setpoint = Setpoint(V_ref=float(trim_x[1] + scenario.setpoint_offset.V),
+                                 theta_ref=float(trim_x[2] + scenario.setpoint_offset.theta))
+        self.T = self.settings.sample_time_s
+        self.tau = self.settings.computation_delay_s
+        self.full_state = self.settings.measurement == "full_state"
+        self.frames = sensor_frames(self.settings.measurement)
+        self.steps = round(duration_s / self.T)
+        self.catalog = Catalog.from_config(ctrl.bus)
+        self.encoder = FrameEncoder(self.catalog)
+        self.decoder = FrameDecoder(self.catalog)
+        publish = cfg.rig.sensor_every_steps * cfg.simulation.plant_step_s
+        self.stale_limit_s = cfg.rig.sensor_stale_periods * publish
+        self.jitter = LatenessStats(self.T)
+        self.ages: list[float] = []
+        self.stale_samples = 0
+        self.events: list[dict] = []
+        self.scheduling: dict | None = None
+        self.verdict, self.reason = "completed", ""
+        self.mode = "realtime"
+        self.k = 0
+        self.wall_s: float | None = None
+        self.retries_used = 0
+        self._latest: dict[str, tuple[dict, float]] = {}
+        self._plant_state: int | None = None
+        self._running_at: float | None = None
+        self._stale = False
+        self._last_command: dict = {}
+        period = cfg.bus.recording.flush_period_s
+        self.writer = BackgroundWriter()
+        self.log = CsvLog(self.run_dir / "fc.csv", FC_COLUMNS, period)
+        self.event_log = CsvLog(self.run_dir / "fc_events.csv", EVENT_COLUMNS, period)
+        self.recorder = (
+            BusRecorder(self.run_dir / f"bus_fc.{cfg.bus.recording.format}",
+                        flush_period=period) if cfg.bus.recording.enabled else None
+        )
+
+    # ------------------------------------------------------------------ records
+    def _event(self, kind: str, detail: str) -> None:
+        row = {"t": self.k * self.T, "mono_s": time.monotonic(), "kind": kind, "detail": detail}
+        self.events.append(row)
+        self.writer.submit(_write_flushed, self.event_log, row)
+
+    def _command_values(self, command: Command) -> tuple[dict, frozenset]:
+        raw = {name: getattr(command, name) for name in CHANNELS}
+        applied, dac_saturated = self.catalog.quantize("controls", raw)
+        return applied, command.saturated | dac_saturated
+
+    def _row(self, values: dict, command: Command, applied: dict, saturated: frozenset,
+             realtime: dict | None = None) -> None:
+        state = command.state
+        self.writer.submit(self.log.write, [
+            self.k * self.T, self.k, values["airspeed_ft_s"], values["pitch_rad"],
+            values["altitude_ft"], values.get("alpha_rad", ""),
+            values.get("pitch_rate_rad_s", ""), state.alpha_hat, state.q_hat, state.x6,
+            state.x7, applied["elevator_rad"], applied["flap_rad"], applied["throttle"],
+            saturated, *([realtime[c] for c in FC_COLUMNS[15:]] if realtime else [""] * 7),
+        ])  # fmt: skip
+        self._last_command = applied
+
+    def report(self, final: bool = False) -> dict:
+        """The node's status: figures so far, decoder stats, scheduling, events."""
+        return {
+            "role": self.role, "final": final, "mode": self.mode, "pid": os.getpid(),
+            "t": self.k * self.T, "k": self.k, "samples_planned": self.steps + 1,
+            "verdict": self.verdict if final else "running", "reason": self.reason,
+            "controls": self._last_command, "overruns": self.jitter.overruns,
+            "stale_samples": self.stale_samples, "stale_limit_s": self.stale_limit_s,
+            "wall_s": self.wall_s, "retries_used": self.retries_used,
+            "frames": self.decoder.stats, "frame_reasons": list(self.decoder.reasons)[-10:],
+            "scheduling": self.scheduling, "events": self.events[-50:],
+        }
+
+    def _write_status(self, final: bool = False) -> None:
+        self.writer.submit(write_json_atomic, self.run_dir / "fc_status.json",
+                           self.report(final))
+
+    # ------------------------------------------------------------------ receive
+    def _handle(self, received) -> None:
+        frame = self.decoder.decode(received.arbitration_id, received.data, received.timestamp)
+        if not isinstance(frame, DecodedFrame):
+            return
+        if frame.name in self.frames:
+            self._latest[frame.name] = (frame.values, received.timestamp)
+        elif frame.name == "heartbeat" and frame.values["node"] == NODES["plant"]:
+            self._plant_state = frame.values["state"]
+            if frame.values["state"] == NODE_STATES["running"] and self._running_at is None:
+                self._running_at = received.timestamp
+
+    def _receive(self, transport: Transport, timeout: float) -> None:
+        received = transport.recv(timeout)
+        while received is not None:
+            self._handle(received)
+            received = transport.recv(0.0)
+
+    # ------------------------------------------------------------------ real time
+    def _start(self, transport: Transport) -> int:
+        """Handshake; returns t0 [ns] (arrival of the plant's first *running* heartbeat)."""
+        deadline = time.monotonic() + self.cfg.rig.start_timeout_s
+        while len(self._latest) < len(self.frames):
+            if self.stop.is_set():
+                raise _Finished("stopped", "stopped before the plant was heard")
+            if time.monotonic() > deadline:
+                raise _Finished("aborted", f"no sensor frames from the plant within "
+                                           f"{self.cfg.rig.start_timeout_s} s")
+            self._receive(transport, 0.05)
+        start = {"step": 0, "kind": SYNC_KINDS["start"], "node": NODES["flight_computer"]}
+        while self._running_at is None:
+            if self.stop.is_set():
+                raise _Finished("stopped", "stopped during the start handshake")
+            if time.monotonic() > deadline:
+                raise _Finished("aborted", "the plant did not start")
+            transport.send(self.encoder.encode("sync", start))
+            resend = time.monotonic() + START_RESEND_S
+            while self._running_at is None and time.monotonic() < resend:
+                self._receive(transport, 0.01)
+        self._event("start", "plant running")
+        return round(self._running_at * NS)
+
+    def _newest(self, sample_s: float) -> tuple[dict, float]:
+        values: dict = {}
+        age = 0.0
+        for frame in self.frames:
+            frame_values, stamp = self._latest[frame]
+            values.update(frame_values)
+            age = max(age, sample_s - stamp)
+        return values, age
+
+    def _check_age(self, age: float) -> None:
+        if age > self.stale_limit_s:
+            self.stale_samples += 1
+            if not self._stale:
+                self._stale = True
+                self._event("stale_sensors", f"newest sensor frame {age * 1e3:.1f} ms old "
+                                             f"(> {self.stale_limit_s * 1e3:.1f} ms)")
+            silence = self.cfg.bus.lockstep.peer_timeout_s
+            if age > silence:
+                raise _Finished("aborted", f"plant silent for {age:.1f} s (> {silence} s) at "
+                                           f"t={self.k * self.T:.3f} s")
+        elif self._stale:
+            self._stale = False
+            self._event("sensors_fresh", f"sensor age back to {age * 1e3:.1f} ms")
+
+    def run_realtime(self, transport: Transport) -> None:
+        """Sample on absolute deadlines until the duration or a stop (see the module)."""
+        t0 = self._start(transport)
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        clock = DeadlineClock(self.T, self.cfg.rig.scheduling.spin_s, start_ns=t0)
+        tau_ns = round(self.tau * NS)
+        status_every = max(1, round(self.cfg.rig.status_period_s / self.T))
+
+        def idle(timeout: float) -> None:
+            self._receive(transport, timeout)
+
+        started = time.monotonic()
+        for self.k in range(self.steps + 1):
+            deadline = clock.deadline_ns(self.k)
+            jitter = clock.wait_until(deadline, idle) / NS
+            missed = clock.missed and self.k > 0  # sample 0 is due at the handshake
+            self._receive(transport, 0.0)
+            sample_s = deadline / NS + jitter
+            self.jitter.add(jitter, missed)
+            values, age = self._newest(sample_s)
+            self.ages.append(age)
+            self._check_age(age)
+            command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
+            applied, saturated = self._command_values(command)
+            if tau_ns:
+                clock.wait_until(deadline + tau_ns, idle)
+            frame = self.encoder.encode("controls", applied)
+            transport.send(frame)
+            self._row(values, command, applied, saturated, {
+                "sample_mono_s": sample_s, "jitter_s": jitter, "sensor_age_s": age,
+                "stale": int(age > self.stale_limit_s), "overrun": int(missed),
+                "counter": frame.counter,
+                "sent_mono_s": time.monotonic()})
+            if self.k % status_every == 0:
+                self._write_status()
+            if self.stop.is_set():
+                raise _Finished("stopped", f"stopped by {_signal_name(self.stop)} at "
+                                           f"t={self.k * self.T:.3f} s")
+        self.wall_s = time.monotonic() - started
+        raise _Finished("completed", f"{self.steps + 1} samples")
+
+    # ------------------------------------------------------------------ lockstep
+    def run_lockstep(self, transport: Transport) -> None:
+        """The harness's sample order over the bus (see the module)."""
+        self.mode = "lockstep"
+        ls = self.cfg.bus.lockstep
+        client = LockstepClient(transport, self.catalog, self.frames, ls.timeout_s, ls.retries)
+        self.decoder = client.decoder
+        transport.wait_connected(self.cfg.rig.start_timeout_s)
+        status_every = max(1, round(self.cfg.rig.status_period_s / self.T))
+        started = time.monotonic()
+        try:
+            values = client.start()
+            for self.k in range(self.steps + 1):
+                command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
+                applied, saturated = self._command_values(command)
+                self._row(values, command, applied, saturated)
+                if self.k % status_every == 0:
+                    self.wall_s = time.monotonic() - started
+                    self._write_status()
+                if self.k == self.steps or self.stop.is_set():
+                    break
+                values = client.exchange(self.k, applied)
+        finally:
+            self.retries_used = client.retries_used
+            self.wall_s = time.monotonic() - started
+        client.stop()
+        if self.stop.is_set():
+            raise _Finished("stopped", f"stopped by {_signal_name(self.stop)} at "
+                                       f"t={self.k * self.T:.3f} s")
+        raise _Finished("completed", f"{self.steps + 1} samples")
+
+    # ------------------------------------------------------------------ entry
+    def run(self, lockstep: bool = False) -> dict:
+        """Open the transport, run, close every record; return the final report."""
+        sched = self.cfg.rig.scheduling
+        try:
+            with open_transport(self.cfg.bus, "flight_computer",
+                                recorder=self.recorder) as transport:
+                try:
+                    if lockstep:
+                        self.scheduling = {"policy": "not requested (lockstep)", "notes": []}
+                        self.run_lockstep(transport)
+                    else:
+                        self.scheduling = apply_scheduling(sched.fifo, sched.priority,
+                                                           sched.flight_computer_cpus)
+                        self.run_realtime(transport)
+                finally:
+                    if not lockstep:
+                        self._send_stop(transport)
+        except _Finished as done:
+            self.verdict, self.reason = done.verdict, done.reason
+        except PeerSilentError as exc:
+            self.verdict, self.reason = "aborted", str(exc)
+        except HilrigError as exc:
+            self.verdict, self.reason = "error", str(exc)
+        finally:
+            self._event("end", f"{self.verdict}: {self.reason}")
+            self.close()
+        return self.report(final=True)
+
+    def _send_stop(self, transport: Transport) -> None:
+        stop = {"step": 0, "kind": SYNC_KINDS["stop"], "node": NODES["flight_computer"]}
+        for _ in range(3):
+            try:
+                transport.send(self.encoder.encode("sync", stop))
+            except HilrigError:
+                return
+
+    def close(self) -> None:
+        """Flush and close every record, write the final status."""
+        self.writer.close()
+        self.log.close()
+        self.event_log.close()
+        if self.recorder is not None:
+            self.recorder.close()
+        write_json_atomic(self.run_dir / "fc_status.json", self.report(final=True))
+
+
+def _write_flushed(log: CsvLog, row: dict) -> None:
+    log.write(row)
+    log.flush()
+
+
+def _signal_name(stop: threading.Event) -> str:
+    return getattr(stop, "signal_name", None) or "request"
