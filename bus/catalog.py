@@ -188,6 +188,85 @@ class FrameSpec:
         return tuple(s.name for s in self.signals)
 
 
+class FrameLayout:
+    """The bit layout of one cantools message, read off the message, for fast packing.
+
+    The layout (start bit, length, conversion of every signal) is taken from the cantools
+    :class:`~cantools.database.can.Message` itself, so cantools stays the single source of
+    truth; only the bit packing is done here, with integer shifts on
+    ``int.from_bytes(data, "little")`` instead of bitstruct.  The raw value of a signal is
+    computed by the signal's own cantools conversion (``numeric_scaled_to_raw``), exactly as
+    ``Message.encode`` does.  ``tests/test_bus_fastcodec.py`` proves :meth:`pack` and
+    :meth:`unpack` bit-identical to ``Message.encode``/``Message.decode``.
+
+    Parameters
+    ----------
+    message : cantools.database.can.Message
+        Must have only unsigned, integer, little-endian signals and no multiplexing
+        (:meth:`supports` says whether it does).
+
+    Attributes
+    ----------
+    length : int
+        Frame length in bytes.
+    fields : tuple of (str, int, int, callable)
+        Per signal: name, start bit (shift), mask ``2**length - 1`` and the conversion's
+        ``numeric_scaled_to_raw``.
+    """
+
+    __slots__ = ("fields", "length", "message")
+
+    def __init__(self, message: cantools.database.can.Message) -> None:
+        if not self.supports(message):
+            raise BusError(f"frame {message.name!r}: layout not supported by FrameLayout")
+        self.message = message
+        self.length: int = message.length
+        self.fields: tuple = tuple(
+            (s.name, s.start, (1 << s.length) - 1, s.conversion.numeric_scaled_to_raw)
+            for s in message.signals
+        )
+
+    @staticmethod
+    def supports(message: cantools.database.can.Message) -> bool:
+        """Whether every signal is an unsigned integer little-endian field (no multiplexing)."""
+        return not message.is_container and not message.is_multiplexed() and all(
+            s.byte_order == "little_endian"
+            and not s.is_signed
+            and not s.conversion.is_float
+            and s.multiplexer_ids is None
+            and s.conversion.choices is None
+            for s in message.signals
+        )
+
+    def pack(self, values: Mapping[str, float]) -> int | None:
+        """Pack physical values into the frame's little-endian integer.
+
+        Returns
+        -------
+        int or None
+            ``int.from_bytes(message.encode(values, padding=False, strict=False), "little")``;
+            ``None`` for any input this fast path does not handle (a value that is not an
+            ``int``/``float``, or a raw count outside the field), which the caller then hands
+            to cantools so that behaviour and errors stay cantools' own.
+        """
+        word = 0
+        for name, shift, mask, to_raw in self.fields:
+            value = values[name]
+            if not isinstance(value, (int, float)):
+                return None
+            raw = to_raw(value)
+            if raw.__class__ is not int or raw < 0 or raw > mask:
+                return None
+            word |= raw << shift
+        return word
+
+    def unpack(self, data: bytes) -> dict[str, int]:
+        """Raw counts of every signal (``message.decode(data, scaling=False)``; ``data`` must
+        have :attr:`length` bytes)."""
+        word = int.from_bytes(data, "little")
+        return {name: (word >> shift) & mask for name, shift, mask, _ in self.fields}
+
+
 def _signal(field: _Field, start: int, config: BusConfig) -> SignalSpec:
     if field.bits is not None:
         top = float((1 << field.bits) - 1)
@@ -231,6 +310,11 @@ class Catalog:
         self.by_id: dict[int, FrameSpec] = {f.frame_id: f for f in self.frames.values()}
         self.database = self._build_database()
         self._messages = {f: self.database.get_message_by_name(f) for f in self.frames}
+        # name -> FrameLayout read off the cantools message (None: use cantools' own codec)
+        self._layouts = {
+            f: FrameLayout(m) if FrameLayout.supports(m) else None
+            for f, m in self._messages.items()
+        }
         # name -> tuple of (signal name, minimum, maximum, scale, offset) for quantize()
         self._converters = {
             f.name: tuple((s.name, s.minimum, s.maximum, s.scale, s.offset) for s in f.signals)
@@ -286,6 +370,11 @@ class Catalog:
         """The cantools message of a frame."""
         self.frame(frame_name)
         return self._messages[frame_name]
+
+    def layout(self, frame_name: str) -> FrameLayout | None:
+        """The fast bit layout of a frame, or ``None`` if only cantools can pack it."""
+        self.frame(frame_name)
+        return self._layouts[frame_name]
 
     def lsb(self, frame_name: str, signal_name: str) -> float:
         """Resolution (one count) of a signal, in its unit."""

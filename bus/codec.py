@@ -20,7 +20,7 @@ except ImportError:  # pragma: no cover - depends on the environment
 
     _crc8 = Crc8SaeJ1850.calc
 
-from bus.catalog import COUNTER_BITS, Catalog
+from bus.catalog import COUNTER_BITS, CRC_BITS, Catalog
 from config.errors import BusError
 
 COUNTER_MODULO = 1 << COUNTER_BITS
@@ -136,8 +136,16 @@ def encode(
     """
     spec = catalog.frame(frame_name)
     clipped, saturated = catalog.clip(frame_name, values)
+    counter %= COUNTER_MODULO
     clipped["crc"] = 0
-    clipped["counter"] = counter % COUNTER_MODULO
+    clipped["counter"] = counter
+    layout = catalog.layout(frame_name)
+    word = layout.pack(clipped) if layout is not None else None
+    if word is not None:
+        # bytes 1..n-1 from the precomputed layout; byte 0 (the CRC field) is still 0 here
+        body = (word >> CRC_BITS).to_bytes(spec.length - 1, "little")
+        crc = _crc8(spec.frame_id.to_bytes(2, "big") + body)
+        return EncodedFrame(spec.frame_id, bytes((crc,)) + body, frame_name, counter, saturated)
     try:
         # Values are clipped to full scale above, so cantools' own range check is redundant.
         raw = catalog.message(frame_name).encode(clipped, scaling=True, padding=False, strict=False)
@@ -145,7 +153,7 @@ def encode(
         raise BusError(f"frame {frame_name!r}: cannot encode {dict(values)}: {exc}") from exc
     data = bytearray(raw)
     data[0] = frame_crc(spec.frame_id, data)
-    return EncodedFrame(spec.frame_id, bytes(data), frame_name, counter % COUNTER_MODULO, saturated)
+    return EncodedFrame(spec.frame_id, bytes(data), frame_name, counter, saturated)
 
 
 class FrameEncoder:
@@ -209,6 +217,7 @@ class FrameDecoder:
         self.reasons = collections.deque(maxlen=self.history)
         self._sequences: dict[tuple[str, int], _Sequence] = collections.defaultdict(_Sequence)
         self._rejected_since: dict[str, int] = dict.fromkeys(names, 0)
+        self._layouts = {name: self.catalog.layout(name) for name in self.catalog.frames}
 
     def _reject(self, name: str, kind: str, reason: str, timestamp: float) -> Rejection:
         self.stats[name][kind] += 1
@@ -261,7 +270,11 @@ class FrameDecoder:
                 timestamp,
             )
         counter = data[1] & (COUNTER_MODULO - 1)
-        raw = self.catalog.message(name).decode(data, decode_choices=False, scaling=False)
+        layout = self._layouts[name]
+        if layout is not None:
+            raw = layout.unpack(data)
+        else:
+            raw = self.catalog.message(name).decode(data, decode_choices=False, scaling=False)
         sequence = self._sequences[(name, int(raw.get("node", 0)))]
         if sequence.last is not None:
             gap = (counter - sequence.last) % COUNTER_MODULO

@@ -27,6 +27,7 @@ trajectory by about e times it, section 4.2).  Saturation is ignored (small sign
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -143,7 +144,9 @@ def closed_loop_system(
         return a_s + b_s @ _control_map(design, observer)
     obs = design.observer
     if observer_knows_plant:
-        rebuilt = build_observer(a_s, b_s, obs.K)  # complex-safe: plain matrix arithmetic
+        with warnings.catch_warnings():  # its observability check looks at the real part only
+            warnings.simplefilter("ignore", np.exceptions.ComplexWarning)
+            rebuilt = build_observer(a_s, b_s, obs.K)  # G1, G2, G3: plain (complex-safe) algebra
         g1, g2, g3 = rebuilt.G1, rebuilt.G2, rebuilt.G3
     else:
         g1, g2, g3 = obs.G1, obs.G2, obs.G3

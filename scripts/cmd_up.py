@@ -1,0 +1,46 @@
+"""``rig up``: the real-time rig -- plant and flight computer as two processes over the bus.
+
+Default: Zenoh peer to peer on loopback, the ``perturbation`` scenario, ``rig.duration_s``
+(30 s).  Prints a live status line on stderr and the closing table (or ``--json``: the
+summary) on stdout.  Exit code 0 when the run went to its end (whatever the response's
+verdict), 1 when it was aborted or failed; CI gates on ``verdict`` and ``timing_verdict``.
+"""
+
+from __future__ import annotations
+
+from scripts.common import add_config_arguments, print_json
+from scripts.rig_runner import UpOptions, closing_table, run_rig
+
+
+def register(subparsers) -> None:
+    """Add ``rig up``."""
+    parser = subparsers.add_parser(
+        "up", help="run plant_sim and flight_computer as two processes over Zenoh or CAN",
+        description=__doc__,
+    )
+    add_config_arguments(parser)
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="simulated seconds (default rig.duration_s)")
+    parser.add_argument("--transport", choices=("zenoh", "can"), default=None,
+                        help="override bus.transport")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="step the two processes in lockstep instead of the wall clock")
+    parser.add_argument("--scenario", default="perturbation", help="scenario of the catalog")
+    parser.add_argument("--run-dir", default=None, metavar="DIR",
+                        help="run directory (default <rig.runs_dir>/<stamp>-<scenario>-...)")
+    parser.add_argument("--quiet", action="store_true", help="no live status line")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Run the rig; print the closing table or the JSON summary."""
+    summary = run_rig(UpOptions(
+        config_dir=args.config, overrides=list(args.overrides), scenario=args.scenario,
+        duration_s=args.duration, transport=args.transport, lockstep=args.lockstep,
+        run_dir=args.run_dir, status=not args.quiet,
+    ))
+    if args.json:
+        print_json(summary)
+    else:
+        print(closing_table(summary))
+    return 1 if summary["verdict"] in ("aborted", "error") else 0

@@ -1,0 +1,521 @@
+"""``rig up``'s engine: start the CAN hub and both node processes, watch them, judge the run.
+
+:func:`run_rig` writes the run directory (DESIGN.md "Records"): ``config.json``, the nodes'
+``truth.csv``, ``controls_rx.csv``, ``fc.csv``, event CSVs, bus logs and status files, the
+processes' stderr, and ``summary.json``.  Every figure of the summary is computed from those
+records (:func:`summarize_run`), so a run whose process was killed still gets its figures up
+to that moment and a verdict naming what happened.
+
+Control latency (sample -> plant application) is measured by matching each row of the
+plant's ``controls_rx.csv`` to the flight computer's ``fc.csv`` row with the same alive
+counter sent last before the arrival; both processes stamp ``CLOCK_MONOTONIC``, which one
+host shares (on two hosts this figure needs synchronized clocks and is not meaningful).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bus.can_hub import CanHub
+from bus.clock import distribution, lateness_summary
+from config import load_config
+from config.rig_config import RigConfig
+from config.rig_schema import DEFAULT_SCENARIO
+from config.scenarios import Scenario, controller_config, load_scenario
+from scripts.records import new_run_dir, write_config, write_json
+
+ROOT = Path(__file__).resolve().parents[1]
+NODES = {"plant": "plant_sim", "flight_computer": "flight_computer"}
+STATUS_FILES = {"plant": "plant_status.json", "flight_computer": "fc_status.json"}
+FRAME_KEYS = ("received", "accepted", "lost", "duplicated", "corrupt", "wrong_length")
+
+
+@dataclass
+class UpOptions:
+    """What ``rig up`` was asked for.
+
+    Attributes
+    ----------
+    config_dir : str or None
+    overrides : list of str
+        ``--set`` strings.
+    scenario : str
+    duration_s : float or None
+        Simulated seconds (default ``rig.duration_s``).
+    transport : {"zenoh", "can"} or None
+        Overrides ``bus.transport``.
+    lockstep : bool
+    run_dir : str or None
+        Explicit run directory (default ``<rig.runs_dir>/<stamp>-<scenario>-<transport>``).
+    status : bool
+        Print the live status line on stderr.
+    """
+
+    config_dir: str | None = None
+    overrides: list[str] = field(default_factory=list)
+    scenario: str = DEFAULT_SCENARIO
+    duration_s: float | None = None
+    transport: str | None = None
+    lockstep: bool = False
+    run_dir: str | None = None
+    status: bool = True
+
+
+@dataclass
+class _Child:
+    role: str
+    process: subprocess.Popen
+    terminated_by_us: bool = False
+    stderr_file: object = None
+
+    def exit_info(self) -> dict:
+        code = self.process.returncode
+        if code is None:
+            return {"running": True}
+        if code < 0:
+            return {"returncode": code, "signal": signal.Signals(-code).name,
+                    "by_runner": self.terminated_by_us}
+        return {"returncode": code, "signal": None, "by_runner": self.terminated_by_us}
+
+
+# ---------------------------------------------------------------------- process handling
+def node_command(role: str, opts: UpOptions, overrides: list[str], run_dir: Path,
+                 duration_s: float) -> list[str]:
+    """The command line that starts one node."""
+    command = [sys.executable, "-m", NODES[role], "--run-dir", str(run_dir), "--scenario",
+               opts.scenario, "--duration", repr(duration_s)]
+    if opts.config_dir:
+        command += ["--config", str(opts.config_dir)]
+    for text in overrides:
+        command += ["--set", text]
+    if opts.lockstep:
+        command.append("--lockstep")
+    return command
+
+
+def _spawn(role: str, command: list[str], run_dir: Path) -> _Child:
+    stderr = (run_dir / f"{role}.stderr.log").open("w")
+    process = subprocess.Popen(command, cwd=ROOT, stdin=subprocess.DEVNULL,
+                               stdout=(run_dir / f"{role}.stdout.log").open("w"), stderr=stderr)
+    return _Child(role, process, stderr_file=stderr)
+
+
+def _terminate(child: _Child, timeout: float = 10.0) -> None:
+    """SIGTERM the child (its own PID), SIGKILL it if it does not exit in ``timeout``."""
+    if child.process.poll() is not None:
+        return
+    child.terminated_by_us = True
+    child.process.terminate()
+    try:
+        child.process.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        child.process.kill()
+        child.process.wait(timeout=timeout)
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def status_line(run_dir: Path) -> str:
+    """One line: simulated time, V, theta, H, controls, deadline misses (from status files)."""
+    plant = _read_json(run_dir / STATUS_FILES["plant"]) or {}
+    fc = _read_json(run_dir / STATUS_FILES["flight_computer"]) or {}
+    sensors = plant.get("sensors") or {}
+    controls = plant.get("controls") or {}
+    if not sensors:
+        return "rig up: waiting for the plant ..."
+    return (f"t={plant.get('t', 0.0):7.2f}s V={sensors.get('airspeed_ft_s', math.nan):7.2f} "
+            f"th={sensors.get('pitch_rad', math.nan):+.4f} H={sensors.get('altitude_ft', 0):7.1f}"
+            f" de={controls.get('elevator_rad', 0.0):+.3f} df={controls.get('flap_rad', 0.0):+.3f}"
+            f" dt={controls.get('throttle', 0.0):.3f} misses plant={plant.get('overruns', 0)}"
+            f" fc={fc.get('overruns', 0)} stale={fc.get('stale_samples', 0)}")
+
+
+def _wait_for_file(path: Path, child: _Child, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists() and child.process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+
+
+def run_rig(opts: UpOptions, stream=None) -> dict:
+    """Run both nodes (and the CAN hub if needed) and return the summary.
+
+    Parameters
+    ----------
+    opts : UpOptions
+    stream : file, optional
+        Where the status line goes (default ``sys.stderr``).
+
+    Returns
+    -------
+    dict
+        The content of ``summary.json`` (also written to the run directory).
+    """
+    stream = stream or sys.stderr
+    overrides = list(opts.overrides)
+    if opts.transport:
+        overrides.append(f"bus.transport={opts.transport}")
+    cfg = load_config(opts.config_dir, overrides)
+    scenario = load_scenario(opts.scenario, opts.config_dir)
+    duration = opts.duration_s if opts.duration_s is not None else cfg.rig.duration_s
+    mode = "lockstep" if opts.lockstep else "realtime"
+    name = f"{scenario.name}-{cfg.bus.transport}{'-lockstep' if opts.lockstep else ''}"
+    run_dir = new_run_dir(name, cfg.rig.runs_dir, opts.run_dir)
+    write_config(run_dir, cfg, {"run": {"scenario": scenario.name, "overrides": overrides,
+                                        "mode": mode, "duration_s": duration}})
+    interrupted: list[str] = []
+
+    def on_signal(signum, _frame):
+        interrupted.append(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    hub = None
+    children: dict[str, _Child] = {}
+    started = time.monotonic()
+    try:
+        bus = cfg.bus
+        if bus.transport == "can" and bus.can.interface == "remote" and bus.can.start_hub:
+            hub = CanHub.from_config(bus.can).start()
+        children["plant"] = _spawn("plant", node_command("plant", opts, overrides, run_dir,
+                                                         duration), run_dir)
+        _wait_for_file(run_dir / STATUS_FILES["plant"], children["plant"],
+                       cfg.rig.start_timeout_s)
+        children["flight_computer"] = _spawn(
+            "flight_computer",
+            node_command("flight_computer", opts, overrides, run_dir, duration), run_dir)
+        _watch(children, cfg, duration, opts, run_dir, stream, interrupted)
+    finally:
+        for child in children.values():
+            _terminate(child)
+            child.stderr_file.close()
+        if hub is not None:
+            hub.stop()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    exits = {role: child.exit_info() for role, child in children.items()}
+    summary = summarize_run(run_dir, cfg, scenario, mode, exits, interrupted,
+                            wall_s=time.monotonic() - started, duration_s=duration)
+    write_json(run_dir / "summary.json", summary)
+    return summary
+
+
+def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: UpOptions,
+           run_dir: Path, stream, interrupted: list[str]) -> None:
+    """Poll the children until both ended; forward a Ctrl-C/SIGTERM; stop a lone survivor."""
+    rig = cfg.rig
+    limit = rig.start_timeout_s * 2 + duration * (3.0 if opts.lockstep else 1.0) + 60.0
+    deadline = time.monotonic() + limit
+    next_status = 0.0
+    tty = hasattr(stream, "isatty") and stream.isatty()
+    forwarded = False
+    while True:
+        alive = [c for c in children.values() if c.process.poll() is None]
+        if not alive:
+            break
+        if interrupted and not forwarded:
+            forwarded = True
+            for child in alive:
+                child.terminated_by_us = True
+                child.process.terminate()
+        if len(alive) < len(children):
+            # one node ended: give the other its grace, then stop it
+            for child in alive:
+                try:
+                    child.process.wait(timeout=rig.stop_grace_s + 3.0)
+                except subprocess.TimeoutExpired:
+                    _terminate(child)
+            continue
+        if time.monotonic() > deadline:
+            for child in alive:
+                _terminate(child)
+            interrupted.append(f"timeout after {limit:.0f} s")
+            continue
+        if opts.status and time.monotonic() >= next_status:
+            line = status_line(run_dir)
+            stream.write(("\r" + line + "   ") if tty else line + "\n")
+            stream.flush()
+            next_status = time.monotonic() + rig.status_period_s
+        time.sleep(0.05)
+    if opts.status and tty:
+        stream.write("\n")
+
+
+# ---------------------------------------------------------------------- records -> figures
+def read_csv(path: Path) -> dict[str, np.ndarray]:
+    """Numeric columns of a record (blank -> NaN); a torn last line is dropped.
+
+    Non-numeric columns (``saturated``) are returned as arrays of strings.
+    """
+    if not path.exists():
+        return {}
+    with path.open(newline="") as handle:
+        rows = list(csv.reader(handle))
+    if not rows:
+        return {}
+    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
+    columns: dict[str, np.ndarray] = {}
+    for i, name in enumerate(header):
+        values = [r[i] for r in body]
+        try:
+            columns[name] = np.array([float(v) if v != "" else np.nan for v in values])
+        except ValueError:
+            columns[name] = np.array(values, dtype=object)
+    return columns
+
+
+def match_controls(fc: dict, rx: dict) -> dict[str, np.ndarray]:
+    """Pair each plant reception with the flight computer's send of the same counter.
+
+    Returns arrays ``sample_to_apply``, ``sample_to_rx``, ``send_to_rx`` [s] (one per
+    matched reception) and ``unmatched`` (count, as a 0-d array).
+    """
+    out = {"sample_to_apply": [], "sample_to_rx": [], "send_to_rx": []}
+    unmatched = 0
+    if not fc or not rx or "sent_mono_s" not in fc:
+        return {k: np.array(v) for k, v in out.items()} | {"unmatched": np.array(0)}
+    sent = fc["sent_mono_s"]
+    order = np.argsort(sent)
+    sent_sorted = sent[order]
+    for counter, rx_s, applied_s in zip(rx["counter"], rx["rx_mono_s"], rx["applied_mono_s"],
+                                        strict=True):
+        last = int(np.searchsorted(sent_sorted, rx_s, side="right"))
+        found = None
+        for j in range(last - 1, max(-1, last - 17), -1):
+            row = order[j]
+            if fc["counter"][row] == counter:
+                found = row
+                break
+        if found is None:
+            unmatched += 1
+            continue
+        out["sample_to_apply"].append(applied_s - fc["sample_mono_s"][found])
+        out["sample_to_rx"].append(rx_s - fc["sample_mono_s"][found])
+        out["send_to_rx"].append(rx_s - sent[found])
+    return {k: np.array(v) for k, v in out.items()} | {"unmatched": np.array(unmatched)}
+
+
+def _frames(status: dict | None, late: dict[str, int]) -> dict:
+    if not status or not status.get("frames"):
+        return {}
+    table = {}
+    for name, stats in status["frames"].items():
+        if stats.get("received", 0) or name in late:
+            row = {k: stats.get(k, 0) for k in FRAME_KEYS}
+            row["corrupt"] += row.pop("wrong_length") + stats.get("unknown", 0)
+            row["late"] = late.get(name, 0)
+            table[name] = row
+    return table
+
+
+def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: float,
+              mode: str, diverged: str | None) -> dict | None:
+    from plant_sim.setup import design_trim
+    from scripts.metrics import summarize
+
+    if not truth or not fc or len(fc.get("t", [])) < 2:
+        return None
+    t = fc["t"]
+    if mode == "lockstep":
+        index = np.arange(min(len(t), len(truth["t"])))
+    else:
+        index = np.clip(np.round(t / h).astype(int), 0, len(truth["t"]) - 1)
+    t = t[: len(index)]
+    states = np.column_stack([truth[n][index] for n in ("alpha", "V", "theta", "q", "H")])
+    reference = design_trim(cfg, scenario)
+    setpoint = (float(reference.x[1] + scenario.setpoint_offset.V),
+                float(reference.x[2] + scenario.setpoint_offset.theta))
+    commands = np.column_stack([fc["elevator_rad"], fc["flap_rad"],
+                                fc["throttle"] - reference.u[2]])[: len(index)]
+    flags = fc.get("saturated", np.array([""] * len(t), dtype=object))[: len(index)]
+    saturated = np.array([[n in str(f).split("|") for n in ("elevator_rad", "flap_rad",
+                                                            "throttle")] for f in flags])
+    result = summarize(t, states, setpoint, commands, saturated, cfg.simulation.response,
+                       diverged).as_dict()
+    result["final"] = {"V_ft_s": float(states[-1, 1]), "theta_rad": float(states[-1, 2]),
+                       "H_ft": float(states[-1, 4])}
+    result["setpoint"] = {"V_ft_s": setpoint[0], "theta_rad": setpoint[1]}
+    return result
+
+
+def _budget_reasons(cfg: RigConfig, timing: dict, tau: float) -> list[str]:
+    budgets = cfg.rig.budgets
+    step = timing["plant_step"]
+    reasons = []
+
+    def check(value, limit, text):
+        if value is not None and limit is not None and value > limit:
+            reasons.append(f"{text} {value * 1e3:.3f} ms > {limit * 1e3:.3f} ms")
+
+    check(step["p99_s"], budgets.lateness_p99_s, "plant lateness p99")
+    check(step["p999_s"], budgets.lateness_p999_s, "plant lateness p99.9")
+    check(step["max_s"], budgets.lateness_max_s, "plant lateness max")
+    fraction = step.get("overrun_fraction")
+    if fraction is not None and fraction > budgets.overrun_fraction:
+        reasons.append(f"plant overruns {fraction:.4%} > {budgets.overrun_fraction:.4%}")
+    check(timing["fc_sample"]["p99_s"], budgets.fc_jitter_p99_s, "FC jitter p99")
+    latency = timing["control_latency"]["sample_to_apply"]["p99_s"]
+    if latency is not None and budgets.control_latency_p99_s is not None:
+        check(latency - tau, budgets.control_latency_p99_s, "control latency beyond tau p99")
+    return reasons
+
+
+def _process_verdict(exits: dict, statuses: dict, last_t: dict) -> tuple[str, str] | None:
+    for role, info in exits.items():
+        label = "plant" if role == "plant" else "flight computer"
+        if info.get("signal") and not info.get("by_runner"):
+            return "aborted", (f"{label} process died (signal {-info['returncode']}, "
+                               f"{info['signal']}) at t={last_t[role]:.3f} s")
+        if info.get("returncode") not in (0, None) and not info.get("signal"):
+            return "aborted", (f"{label} process failed (exit code {info['returncode']}) at "
+                               f"t={last_t[role]:.3f} s")
+        if info.get("signal") and not statuses.get(role, {}).get("final"):
+            return "aborted", (f"{label} process ended by {info['signal']} without a final "
+                               f"record at t={last_t[role]:.3f} s")
+    for role in ("plant", "flight_computer"):
+        status = statuses.get(role) or {}
+        if status.get("verdict") in ("diverged", "aborted", "error"):
+            return status["verdict"], f"{role}: {status.get('reason', '')}"
+    return None
+
+
+def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, exits: dict,
+                  interrupted: list[str] | None = None, wall_s: float | None = None,
+                  duration_s: float | None = None) -> dict:
+    """Every figure and the verdicts of one run, from its records (see the module)."""
+    run_dir = Path(run_dir)
+    law = controller_config(cfg, scenario).controller.law
+    T, tau, h = law.sample_time_s, law.computation_delay_s, cfg.simulation.plant_step_s
+    truth = read_csv(run_dir / "truth.csv")
+    fc = read_csv(run_dir / "fc.csv")
+    rx = read_csv(run_dir / "controls_rx.csv")
+    statuses = {role: _read_json(run_dir / name) or {} for role, name in STATUS_FILES.items()}
+    last_t = {"plant": float(truth["t"][-1]) if truth.get("t") is not None and len(truth["t"])
+              else 0.0,
+              "flight_computer": float(fc["t"][-1]) if fc.get("t") is not None and len(fc["t"])
+              else 0.0}
+    timing: dict = {"mode": mode}
+    late: dict[str, int] = {}
+    if mode == "realtime":
+        latency = match_controls(fc, rx)
+        ages = fc.get("sensor_age_s", np.array([]))
+        stale = int(np.nansum(fc.get("stale", np.array([]))))
+        timing.update(
+            plant_step=lateness_summary(truth.get("lateness_s", np.array([])), h,
+                                        truth.get("overrun")),
+            fc_sample=lateness_summary(fc.get("jitter_s", np.array([])), T, fc.get("overrun")),
+            sensor_age={**distribution(ages), "stale_samples": stale,
+                        "stale_limit_s": statuses["flight_computer"].get("stale_limit_s")},
+            control_latency={
+                "sample_to_apply": distribution(latency["sample_to_apply"]),
+                "sample_to_rx": distribution(latency["sample_to_rx"]),
+                "send_to_rx": distribution(latency["send_to_rx"]),
+                "computation_delay_s": tau, "matched": int(latency["sample_to_apply"].size),
+                "unmatched": int(latency["unmatched"]),
+                "method": "alive counter + CLOCK_MONOTONIC shared by both processes on one "
+                          "host; application is at the next plant step boundary",
+            },
+        )
+        late = {"controls": int((latency["sample_to_apply"] > T).sum()), "sensors": stale}
+        reasons = _budget_reasons(cfg, timing, tau)
+        timing_verdict = "budget_exceeded" if reasons else "ok"
+    else:
+        fc_wall = statuses["flight_computer"].get("wall_s")
+        sim = last_t["flight_computer"]
+        timing["speed_factor"] = (sim / fc_wall) if fc_wall else None
+        timing["fc_wall_s"] = fc_wall
+        timing["retries_used"] = statuses["flight_computer"].get("retries_used")
+        reasons, timing_verdict = [], "not_applicable"
+    diverged = statuses["plant"].get("reason") if statuses["plant"].get(
+        "verdict") == "diverged" else None
+    response = _response(cfg, scenario, truth, fc, h, mode, diverged)
+    verdict, reason = (response["verdict"], response["reason"]) if response else (
+        "aborted", "no closed-loop samples recorded")
+    problem = _process_verdict(exits, statuses, last_t)
+    if problem is not None and not (interrupted and problem[0] == "aborted"
+                                    and "without a final" in problem[1]):
+        verdict, reason = problem
+    expected = scenario.expected_verdict.get(law.measurement)
+    return {
+        "run_dir": str(run_dir), "scenario": scenario.name, "mode": mode,
+        "transport": cfg.bus.transport, "duration_s": duration_s,
+        "sim_time_s": last_t, "wall_s": wall_s, "sample_time_s": T,
+        "computation_delay_s": tau, "plant_step_s": h,
+        "verdict": verdict, "reason": reason, "expected_verdict": expected,
+        "timing_verdict": timing_verdict, "timing_reasons": reasons,
+        "interrupted": interrupted or [], "processes": exits,
+        "node_verdicts": {r: {"verdict": s.get("verdict"), "reason": s.get("reason")}
+                          for r, s in statuses.items()},
+        "timing": timing,
+        "frames": {"plant_rx": _frames(statuses["plant"], {"controls": late.get("controls", 0)}
+                                       if late else {}),
+                   "fc_rx": _frames(statuses["flight_computer"],
+                                    {"sensors": late.get("sensors", 0)} if late else {})},
+        "scheduling": {r: s.get("scheduling") for r, s in statuses.items()},
+        "budgets": cfg.rig.budgets.model_dump(),
+        "events": {r: s.get("events", []) for r, s in statuses.items()},
+        "response": response,
+    }
+
+
+# ---------------------------------------------------------------------- closing table
+def _ms(value) -> str:
+    return "-" if value is None else f"{value * 1e3:.3f}"
+
+
+def closing_table(summary: dict) -> str:
+    """The table ``rig up`` prints at the end (figures in ms unless stated)."""
+    lines = [f"run       {summary['run_dir']}",
+             f"scenario  {summary['scenario']}  ({summary['mode']} over {summary['transport']})",
+             f"verdict   {summary['verdict']}: {summary['reason']}"
+             + (f"  (expected {summary['expected_verdict']})"
+                if summary.get("expected_verdict") else ""),
+             f"timing    {summary['timing_verdict']}"
+             + ("".join(f"\n          - {r}" for r in summary["timing_reasons"]))]
+    timing = summary["timing"]
+    if summary["mode"] == "realtime":
+        step, fc = timing["plant_step"], timing["fc_sample"]
+        age, lat = timing["sensor_age"], timing["control_latency"]["sample_to_apply"]
+        lines += [
+            "                        p50      p99    p99.9      max   count  overruns",
+            f"plant step lateness {_ms(step['p50_s']):>8} {_ms(step['p99_s']):>8} "
+            f"{_ms(step['p999_s']):>8} {_ms(step['max_s']):>8} {step['count']:>7} "
+            f"{step['overruns']:>5} ({(step['overrun_fraction'] or 0):.3%})",
+            f"FC sample jitter    {_ms(fc['p50_s']):>8} {_ms(fc['p99_s']):>8} "
+            f"{_ms(fc['p999_s']):>8} {_ms(fc['max_s']):>8} {fc['count']:>7} "
+            f"{fc['overruns']:>5}",
+            f"sensor age          {_ms(age['p50_s']):>8} {_ms(age['p99_s']):>8} "
+            f"{_ms(age['p999_s']):>8} {_ms(age['max_s']):>8} {age['count']:>7}  "
+            f"stale {age['stale_samples']}",
+            f"control latency     {_ms(lat['p50_s']):>8} {_ms(lat['p99_s']):>8} "
+            f"{_ms(lat['p999_s']):>8} {_ms(lat['max_s']):>8} {lat['count']:>7}  "
+            f"(sample -> plant, tau {_ms(summary['computation_delay_s'])})",
+        ]
+    else:
+        speed = timing.get("speed_factor")
+        lines.append(f"lockstep  speed factor {speed:.1f}x real time" if speed else
+                     "lockstep  speed factor -")
+    lines.append("frames            received  lost  dup  corrupt  late")
+    for side, table in summary["frames"].items():
+        for name, row in table.items():
+            lines.append(f"  {side + ' ' + name:<16}{row['received']:>8}{row['lost']:>6}"
+                         f"{row['duplicated']:>5}{row['corrupt']:>9}{row['late']:>6}")
+    for role, sched in summary["scheduling"].items():
+        if sched:
+            notes = "; ".join(sched.get("notes") or [])
+            lines.append(f"sched {role:<16} {sched.get('policy')} "
+                         f"cpus={sched.get('affinity')} {notes}".rstrip())
+    return "\n".join(lines)
