@@ -28,7 +28,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import cantools
-from cantools.database.conversion import LinearConversion
+from cantools.database.conversion import IdentityConversion, LinearConversion
 
 from config.bus_schema import BusConfig, SignalRange
 from config.errors import BusError
@@ -209,9 +209,11 @@ class FrameLayout:
     ----------
     length : int
         Frame length in bytes.
-    fields : tuple of (str, int, int, callable)
-        Per signal: name, start bit (shift), mask ``2**length - 1`` and the conversion's
-        ``numeric_scaled_to_raw``.
+    fields : tuple of (str, int, int, float or None, float, callable)
+        Per signal: name, start bit (shift), mask ``2**length - 1``, and its cantools
+        conversion as ``scale`` and ``offset`` when it is a
+        :class:`~cantools.database.conversion.LinearConversion` (``scale`` ``None``:
+        identity), else ``numeric_scaled_to_raw`` of the conversion.
     """
 
     __slots__ = ("fields", "length", "message")
@@ -221,10 +223,17 @@ class FrameLayout:
             raise BusError(f"frame {message.name!r}: layout not supported by FrameLayout")
         self.message = message
         self.length: int = message.length
-        self.fields: tuple = tuple(
-            (s.name, s.start, (1 << s.length) - 1, s.conversion.numeric_scaled_to_raw)
-            for s in message.signals
-        )
+        fields = []
+        for s in message.signals:
+            conversion = s.conversion
+            if type(conversion) is LinearConversion:
+                scale, offset, to_raw = conversion.scale, conversion.offset, None
+            elif type(conversion) is IdentityConversion:
+                scale, offset, to_raw = None, 0, None
+            else:
+                scale, offset, to_raw = None, 0, conversion.numeric_scaled_to_raw
+            fields.append((s.name, s.start, (1 << s.length) - 1, scale, offset, to_raw))
+        self.fields: tuple = tuple(fields)
 
     @staticmethod
     def supports(message: cantools.database.can.Message) -> bool:
@@ -241,6 +250,9 @@ class FrameLayout:
     def pack(self, values: Mapping[str, float]) -> int | None:
         """Pack physical values into the frame's little-endian integer.
 
+        The raw count of a signal is what its cantools conversion's ``numeric_scaled_to_raw``
+        gives: ``round((value - offset) / scale)`` (linear), ``round(value)`` (identity).
+
         Returns
         -------
         int or None
@@ -250,11 +262,16 @@ class FrameLayout:
             to cantools so that behaviour and errors stay cantools' own.
         """
         word = 0
-        for name, shift, mask, to_raw in self.fields:
+        for name, shift, mask, scale, offset, to_raw in self.fields:
             value = values[name]
             if not isinstance(value, (int, float)):
                 return None
-            raw = to_raw(value)
+            if to_raw is not None:
+                raw = to_raw(value)
+            elif scale is None:
+                raw = round(value)
+            else:
+                raw = round((value - offset) / scale)
             if raw.__class__ is not int or raw < 0 or raw > mask:
                 return None
             word |= raw << shift
@@ -264,7 +281,7 @@ class FrameLayout:
         """Raw counts of every signal (``message.decode(data, scaling=False)``; ``data`` must
         have :attr:`length` bytes)."""
         word = int.from_bytes(data, "little")
-        return {name: (word >> shift) & mask for name, shift, mask, _ in self.fields}
+        return {name: (word >> shift) & mask for name, shift, mask, *_ in self.fields}
 
 
 def _signal(field: _Field, start: int, config: BusConfig) -> SignalSpec:

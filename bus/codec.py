@@ -218,6 +218,11 @@ class FrameDecoder:
         self._sequences: dict[tuple[str, int], _Sequence] = collections.defaultdict(_Sequence)
         self._rejected_since: dict[str, int] = dict.fromkeys(names, 0)
         self._layouts = {name: self.catalog.layout(name) for name in self.catalog.frames}
+        # per frame: (name, analog, scale, offset, top count) of every payload signal
+        self._payloads = {
+            f.name: tuple((s.name, s.analog, s.scale, s.offset, s.raw_max) for s in f.signals)
+            for f in self.catalog.frames.values()
+        }
 
     def _reject(self, name: str, kind: str, reason: str, timestamp: float) -> Rejection:
         self.stats[name][kind] += 1
@@ -260,7 +265,7 @@ class FrameDecoder:
                 f"frame {name!r} (0x{arbitration_id:X}): {len(data)} bytes, expected {spec.length}",
                 timestamp,
             )
-        crc = frame_crc(arbitration_id, data)
+        crc = _crc8(arbitration_id.to_bytes(2, "big") + data[1:])
         if crc != data[0]:
             return self._reject(
                 name,
@@ -297,14 +302,14 @@ class FrameDecoder:
         self._rejected_since[name] = 0
         values = {}
         saturated = []
-        for signal in spec.signals:
-            count = raw[signal.name]
-            if signal.analog:
-                values[signal.name] = count * signal.scale + signal.offset
-                if count == 0 or count == signal.raw_max:
-                    saturated.append(signal.name)
+        for signal, analog, scale, offset, raw_max in self._payloads[name]:
+            count = raw[signal]
+            if analog:
+                values[signal] = count * scale + offset
+                if count == 0 or count == raw_max:
+                    saturated.append(signal)
             else:
-                values[signal.name] = count
+                values[signal] = count
         counters["accepted"] += 1
         if saturated:
             counters["saturated"] += 1

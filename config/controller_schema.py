@@ -1,7 +1,7 @@
 """Typed settings of the flight computer: LQR weights, observer gain, the sampled law, analysis.
 
 Every field has a default, so ``ControllerConfig()`` is valid: the thesis's continuous design
-(Appendix D as resolved by ERRATA 11-15) run digitally every 0.04 s through a ZOH-discretized
+(Appendix D as resolved by ERRATA 11-15) run digitally every 0.05 s through a ZOH-discretized
 reduced-order observer.  ``config/controller.yaml`` repeats the defaults with comments.
 """
 
@@ -120,10 +120,11 @@ class LawSettings(StrictModel):
     Attributes
     ----------
     sample_time_s : float
-        Sample time T [s].  Default 0.04 s: the thesis's loop went unstable at 0.08 s and its
+        Sample time T [s].  Default 0.05 s: the thesis's loop went unstable at 0.08 s and its
         program took about 0.01 s; ``rig predict`` puts the critical T of the default law at
-        0.077 s, 0.068 s with a 0.01 s delay and 0.049 s with a whole-sample delay, so 0.04 s
-        is stable in all of these (the ``euler`` observer needs T < 0.019 s).
+        0.077 s (0.068 s with a 0.01 s delay, 0.090 s with tustin), so 0.05 s leaves margin.
+        Not stable with ``delay_one_sample`` (critical 0.049 s) or the ``euler`` observer
+        (critical 0.019 s): choose T below those when selecting them.
     observer_discretization : {"zoh", "euler", "tustin"}
         How the continuous observer dw/dt = G1 w + G2 y + G3 u is turned into a sampled
         update (inputs held over the sample).  Ignored by the ``discrete`` design, whose
@@ -142,7 +143,7 @@ class LawSettings(StrictModel):
         Command limits; a clipped channel is reported in ``Command.saturated``.
     """
 
-    sample_time_s: Annotated[float, Field(gt=0, le=1.0)] = 0.04
+    sample_time_s: Annotated[float, Field(gt=0, le=1.0)] = 0.05
     observer_discretization: Literal["zoh", "euler", "tustin"] = "zoh"
     integrator_discretization: Literal["euler", "backward_euler", "trapezoid"] = "euler"
     computation_delay_s: Annotated[float, Field(ge=0)] = 0.0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from config.bus_schema import BusConfig
 from config.controller_schema import ControllerConfig
+from config.envelope_schema import EnvelopeConfig
 from config.rig_schema import RigSettings
 from config.schema import AircraftConfig, FlightCondition, SimulationConfig
 from config.schema_base import StrictModel
@@ -18,3 +19,4 @@ class RigConfig(StrictModel):
     bus: BusConfig = BusConfig()
     controller: ControllerConfig = ControllerConfig()
     rig: RigSettings = RigSettings()
+    envelope: EnvelopeConfig = EnvelopeConfig()

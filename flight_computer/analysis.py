@@ -127,8 +127,8 @@ def predict_critical_T(  # noqa: N802 - the thesis's T
         ``None`` if rho < 1 over the whole scan), ``curve`` ([[T, rho], ...]),
         ``configuration`` (:func:`configuration`), ``crossing`` (the dominant eigenvalue at the
         bracket's unstable end: ``eigenvalue`` [re, im], ``angle_rad``, ``frequency_hz`` =
-        angle / (2 pi T), ``T_unstable``; or ``None``) and ``unstable_from_T_min`` (True when rho >= 1 already at the first
-        grid point, so the crossing lies below the scan).
+        angle / (2 pi T), ``T_unstable``; or ``None``) and ``unstable_from_T_min`` (True
+        when rho >= 1 already at the first grid point, so the crossing lies below the scan).
     """
     an = cfg.controller.analysis
     t_max = float(an.T_max if T_max is None else T_max)

@@ -64,3 +64,44 @@ class ControllerDesign:
     trim_u: np.ndarray
     A_plant: np.ndarray
     B_plant: np.ndarray
+
+
+def design_to_dict(design: ControllerDesign) -> dict:
+    """A JSON-ready dict of ``design`` (complex poles as [re, im] pairs), for a plant-free node.
+
+    :func:`design_from_dict` rebuilds the identical design, so a process that must not import
+    the plant can run a law designed elsewhere.
+    """
+
+    def plain(name, value):
+        if name in ("poles", "closed_loop_poles"):
+            return [[float(v.real), float(v.imag)] for v in np.asarray(value, dtype=complex)]
+        return value.tolist() if isinstance(value, np.ndarray) else value
+
+    out = {name: plain(name, getattr(design, name)) for name in design.__dataclass_fields__}
+    obs = design.observer
+    out["observer"] = {name: plain(name, getattr(obs, name)) for name in obs.__dataclass_fields__}
+    return out
+
+
+def design_from_dict(data: dict) -> ControllerDesign:
+    """Inverse of :func:`design_to_dict` (arrays read-only, poles complex)."""
+
+    def array(value, complex_pairs: bool = False):
+        a = np.asarray(value, dtype=float)
+        if complex_pairs:
+            a = a[:, 0] + 1j * a[:, 1]
+        a.setflags(write=False)
+        return a
+
+    poles = {"poles", "closed_loop_poles"}
+    obs_data = data["observer"]
+    obs = ReducedObserver(**{
+        k: (v if k in ("discrete", "sample_time_s") else array(v, k in poles))
+        for k, v in obs_data.items()
+    })  # fmt: skip
+    fields = {
+        k: (v if k in ("mode", "sample_time_s") else array(v, k in poles))
+        for k, v in data.items() if k != "observer"
+    }  # fmt: skip
+    return ControllerDesign(observer=obs, **fields)

@@ -290,6 +290,7 @@ class FlightComputerNode:
     def run_lockstep(self, transport: Transport) -> None:
         """The harness's sample order over the bus (see the module)."""
         self.mode = "lockstep"
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         ls = self.cfg.bus.lockstep
         client = LockstepClient(transport, self.catalog, self.frames, ls.timeout_s, ls.retries)
         self.decoder = client.decoder

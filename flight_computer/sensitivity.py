@@ -206,9 +206,10 @@ def trajectory_sensitivity(
         Output interval [s] (the integration is exact at these instants).
     observer : bool, optional
         Default: ``controller.law.measurement == "observer"``.
-    observer_start : {"truth", "zero"}
+    observer_start : {"truth", "trim"}
         Observer at t = 0: estimate equal to the true alpha and q (the continuous reference
-        :func:`scripts.harness.simulate_continuous`) or w2 = 0 (the sampled law's reset).
+        :func:`scripts.harness.simulate_continuous`) or to their trim values (w2 = -K y, the
+        sampled law's start); the same when the initial offset leaves alpha and q at trim.
     trim_forcing : bool
         Include df/dp at trim (the nonlinear plant's equilibrium shift); ``False`` is the
         thesis's eq. 4.1 on a linear system whose matrices alone change.
@@ -244,11 +245,10 @@ def trajectory_sensitivity(
         p_forcing[:5] = derivatives(point.x, point.u, p_c).imag / h / s5
     z0 = np.zeros(n)
     z0[:5] = np.array(scenario.initial_offset.as_list()) / s5
-    if observer and observer_start == "zero":
-        z0[7:9] = 0.0
-    elif observer:
+    if observer:
         obs = design.observer
-        z0[7:9] = z0[[0, 3]] - obs.K @ (obs.T[:N_MEASURED] @ z0[:7])
+        estimate = z0[[0, 3]] if observer_start == "truth" else np.zeros(2)
+        z0[7:9] = estimate - obs.K @ (obs.T[:N_MEASURED] @ z0[:7])
     block = np.zeros((2 * n + 1, 2 * n + 1))
     block[:n, :n] = m
     block[:n, -1] = forcing

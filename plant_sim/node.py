@@ -317,6 +317,7 @@ class PlantNode:
     def run_lockstep(self, transport: Transport) -> None:
         """Serve lockstep requests: ``run_sample(command, T, tau)`` per step."""
         self.mode = "lockstep"
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         ls = self.cfg.bus.lockstep
         server = LockstepServer(transport, self.catalog, self.frames, ls.peer_timeout_s)
         self.decoder = server.decoder

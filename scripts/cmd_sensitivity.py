@@ -83,9 +83,9 @@ def register(subparsers) -> None:
                       help="all states fed back (eq. 4.1)")
     parser.add_argument("--duration", type=float, default=None, help="[s] (default: scenario's)")
     parser.add_argument("--dt", type=float, default=0.01, help="output interval [s]")
-    parser.add_argument("--observer-start", choices=("truth", "zero"), default="truth",
+    parser.add_argument("--observer-start", choices=("truth", "trim"), default="truth",
                         help="observer estimate at t=0: the true alpha, q (continuous "
-                             "reference) or w2 = 0 (the sampled law's reset)")
+                             "reference) or their trim values (the sampled law's start)")
     parser.add_argument("--thesis-form", action="store_true",
                         help="leave out df/dp at trim (eq. 4.1 on a linear model whose matrices "
                              "alone change, as the thesis computed it)")

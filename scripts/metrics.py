@@ -40,55 +40,65 @@ class ResponseSummary:
 
 def growth_rate(
     t: np.ndarray,
-    deviations: np.ndarray,
+    states: np.ndarray,
     order: int = 3,
-    skip_s: float = 1.0,
+    skip_s: float = 0.5,
     floor_fraction: float = 0.02,
 ) -> float | None:
-    """Dominant growth rate [1/s] of a uniformly sampled response, by an autoregressive fit.
+    """Dominant growth rate [1/s] of a uniformly sampled response.
 
-    Fits the affine model ``y[k+1] = sum_j A_j y[k-j] + c`` (``order`` lags, least squares; the
-    constant absorbs an unknown final equilibrium) to the normalized deviations and returns
-    ``ln(max |eig(companion)|) / dt``: negative decays, positive grows.  The fit starts
-    ``skip_s`` after the first sample and ends where the response has last been above
-    ``floor_fraction`` of its peak, so the converters' limit cycle at the end of a settled run
-    does not pass for the dominant mode.  Returns ``None`` when too little signal remains.
+    The record is differenced first (``y[k] - y[k-1]``): that keeps every oscillatory or fast
+    mode with its own eigenvalue but suppresses the slow, near-integrator modes (the altitude,
+    the integral action) and slow nonlinear drift, which otherwise pass for the dominant mode.
+    An autoregressive model ``dy[k+1] = sum_j A_j dy[k-j]`` (``order`` lags, least squares) is
+    fitted and ``ln(max |eig(companion)|) / dt`` returned: negative decays, positive grows.
+    The fit starts ``skip_s`` after the first sample and ends where the response was last
+    above ``floor_fraction`` of its peak, so the converters' limit cycle at the end of a
+    settled run is not fitted.  A record too short for the fit (a fast divergence cut short
+    by saturation) falls back to the slope of the log envelope.  ``None``: no signal.
 
     Parameters
     ----------
     t : ndarray, shape (N,)
         Sample times [s], uniform.
-    deviations : ndarray, shape (N, m)
-        The states (or their deviations), physical units; with m = 4 or 5 (``[alpha, V, theta,
-        q(, H)]``) they are weighed by :data:`STATE_SCALES`, otherwise by their standard
-        deviations.
+    states : ndarray, shape (N, m)
+        The states, physical units; with m = 4 or 5 (``[alpha, V, theta, q(, H)]``) weighed
+        by :data:`STATE_SCALES`, otherwise by their standard deviations.
     """
     t = np.asarray(t, dtype=float)
-    y = np.asarray(deviations, dtype=float)
+    y = np.asarray(states, dtype=float)
     if y.ndim == 1:
         y = y[:, np.newaxis]
-    if len(t) < 3:
+    if len(t) < 4:
         return None
     dt = float(np.median(np.diff(t)))
     m = y.shape[1]
     weights = STATE_SCALES[:m] if m in (4, 5) else np.std(y, axis=0) + 1e-12
-    y = (y - y[-1]) / weights
-    y, t = y[t >= t[0] + skip_s], t[t >= t[0] + skip_s]
-    size = np.linalg.norm(y - y[-1], axis=1)
-    if len(size) == 0 or size.max() <= 0.0:
+    dy = np.diff(y / weights, axis=0)
+    dy = dy[t[1:] >= t[0] + min(skip_s, 0.25 * (t[-1] - t[0]))]
+    size = np.linalg.norm(dy, axis=1)
+    if len(size) < 3 or size.max() <= 0.0:
         return None
-    last = int(np.nonzero(size > floor_fraction * size.max())[0][-1])
-    y = y[: last + 1]
-    if len(y) < (order * m + 1) * 2:
-        return None
-    lagged = np.hstack([y[order - 1 - j : len(y) - 1 - j] for j in range(order)])
-    regressors = np.hstack([lagged, np.ones((len(lagged), 1))])
-    coefficients, *_ = np.linalg.lstsq(regressors, y[order:], rcond=1e-10)
+    dy = dy[: int(np.nonzero(size > floor_fraction * size.max())[0][-1]) + 1]
+    if len(dy) < (order * m + 1) * 2:
+        return _envelope_slope(size[: len(dy)], dt)
+    lagged = np.hstack([dy[order - 1 - j : len(dy) - 1 - j] for j in range(order)])
+    coefficients, *_ = np.linalg.lstsq(lagged, dy[order:], rcond=1e-10)
     companion = np.zeros((order * m, order * m))
-    companion[:m] = coefficients[:-1].T
+    companion[:m] = coefficients.T
     companion[m:, :-m] = np.eye((order - 1) * m)
     radius = float(np.max(np.abs(np.linalg.eigvals(companion))))
     return float(np.log(max(radius, 1e-300)) / dt)
+
+
+def _envelope_slope(size: np.ndarray, dt: float) -> float | None:
+    """Slope of log(running peak) over a short record [1/s]."""
+    if len(size) < 3:
+        return None
+    peaks = np.maximum.accumulate(size)
+    times = np.arange(len(size)) * dt
+    slope = np.polyfit(times, np.log(np.maximum(peaks, 1e-300)), 1)[0]
+    return float(slope)
 
 
 def settling_time(

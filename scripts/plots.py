@@ -56,3 +56,36 @@ def plot_response(directory: str | Path, trajectory, title: str) -> list[Path]:
         plot_series(directory / "controls.png", trajectory.t, trajectory.control_deviation(),
                     CONTROL_LABELS, f"Control response — {title}", step=True),
     ]  # fmt: skip
+
+
+def plot_sweep(path: str | Path, result: dict) -> Path:
+    """Growth rate against T, measured and predicted, with both critical T marked."""
+    rows = result["rows"]
+    t = np.array([r["T"] for r in rows])
+    measured = np.array([np.nan if r["growth_rate"] is None else r["growth_rate"] for r in rows])
+    predicted = np.array([r["predicted_growth_rate"] for r in rows])
+    fig, axis = plt.subplots(figsize=(8, 4.5))
+    axis.plot(t, predicted, "-", color="tab:gray", label="predicted (dominant fast mode)")
+    colours = {"stable": "tab:green", "marginal": "tab:orange", "unstable": "tab:red"}
+    for verdict, colour in colours.items():
+        mask = np.array([r["verdict"] == verdict for r in rows])
+        axis.plot(t[mask], measured[mask], "o", color=colour, label=f"measured: {verdict}")
+    axis.axhline(0.0, color="k", lw=0.6)
+    if result.get("critical_T_predicted"):
+        axis.axvline(result["critical_T_predicted"], color="tab:blue", ls="--",
+                     label=f"predicted critical T = {result['critical_T_predicted']:.4f} s")
+    if result.get("critical_T_measured"):
+        axis.axvline(result["critical_T_measured"], color="tab:red", ls=":",
+                     label=f"measured critical T = {result['critical_T_measured']:.4f} s")
+    axis.axvline(0.08, color="tab:purple", lw=0.8, alpha=0.5, label="thesis: 0.08 s")
+    finite = np.concatenate([measured[np.isfinite(measured)], predicted])
+    axis.set_ylim(max(finite.min(), -3) - 0.2, min(finite.max(), 6) + 0.2)
+    axis.set_xlabel("sample time T [s]")
+    axis.set_ylabel("growth rate [1/s]")
+    axis.set_title("Sample-time sweep: growth of the probe response")
+    axis.grid(True, alpha=0.3)
+    axis.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -201,3 +201,13 @@ def test_rig_design_table(capsys):
     assert rig_main(["design"]) == 0
     text = capsys.readouterr().out
     assert "F (Appendix D's FR)" in text and "eig(G1)" in text
+
+
+def test_design_round_trips_through_json(design):
+    from flight_computer.controller_design import design_from_dict, design_to_dict
+
+    again = design_from_dict(json.loads(json.dumps(design_to_dict(design))))
+    assert np.array_equal(again.F, design.F) and again.mode == design.mode
+    assert np.allclose(again.closed_loop_poles, design.closed_loop_poles)
+    assert np.allclose(again.observer.poles, design.observer.poles)
+    assert np.array_equal(again.observer.G2, design.observer.G2)

@@ -20,7 +20,7 @@ CATALOG = [s.name for s in list_scenarios()]
 
 def test_catalog_holds_the_thesis_conditions_with_and_without_observer():
     base = {"perturbation", "perturbation_negative", "disturbance", "setpoint",
-            "equilibrium_shift", "xcg_minus_25", "rho_minus_25"}
+            "equilibrium_shift", "xcg_minus_25", "rho_minus_25", "probe"}
     assert set(CATALOG) == base | {name + "-full-state" for name in base}
 
 

@@ -1,0 +1,178 @@
+"""The sample-time sweep: find the instability on the rig and compare it with ``rig predict``.
+
+For each sample time T the probe scenario runs (in lockstep in this process by default) and
+the dominant growth rate of the recorded response is estimated
+(:func:`scripts.metrics.growth_rate`, up to the first control saturation).  Points are
+classified stable / marginal / unstable; the first stable-to-unstable bracket of the grid is
+then narrowed (k-section with one point per worker per round) to the requested tolerance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from config.rig_config import RigConfig
+from config.scenarios import Scenario
+from flight_computer.analysis import closed_loop_matrix, configuration, predict_critical_T
+from flight_computer.factory import build_law
+from scripts.harness import simulate
+from scripts.metrics import GROWTH_STATES, growth_rate
+
+SAMPLE_TIME_KEY = "controller.law.sample_time_s"
+#: Closed-loop modes slower than this [1/s] (the integral action, the altitude) are what the
+#: differenced growth fit suppresses; the predicted rate it compares with leaves them out too.
+SLOW_MODE_RATE = 0.1
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One sample time: measured and predicted growth [1/s] and the verdict."""
+
+    T: float
+    growth_rate: float | None
+    verdict: str
+    predicted_growth_rate: float
+    predicted_spectral_radius: float
+    predicted_frequency_hz: float
+    first_saturation_s: float | None
+    note: str = ""
+
+    def as_dict(self) -> dict:
+        """Plain dict for JSON/CSV."""
+        return asdict(self)
+
+
+def with_sample_time(cfg: RigConfig, period: float) -> RigConfig:
+    """``cfg`` with ``controller.law.sample_time_s`` replaced (validated)."""
+    from config.loader import validate_tree
+
+    tree = cfg.model_dump(mode="python")
+    tree["controller"]["law"]["sample_time_s"] = float(period)
+    return validate_tree(tree, {}, {SAMPLE_TIME_KEY: f"--sweep T={period}"})
+
+
+def classify(growth: float | None, marginal: float) -> str:
+    """``unstable`` above ``+marginal`` [1/s], ``stable`` below ``-marginal``, else ``marginal``."""
+    if growth is None:
+        return "marginal"
+    if growth > marginal:
+        return "unstable"
+    if growth < -marginal:
+        return "stable"
+    return "marginal"
+
+
+def in_process_run(cfg: RigConfig, scenario: Scenario, duration_s: float):
+    """The default runner: the in-process lockstep harness."""
+    return simulate(cfg, scenario, duration_s)
+
+
+def measure_point(
+    cfg: RigConfig, scenario: Scenario, period: float, duration_s: float,
+    runner: Callable = in_process_run,
+) -> SweepPoint:
+    """Run the probe at sample time ``period`` and judge its growth."""
+    point_cfg = with_sample_time(cfg, period)
+    trajectory = runner(point_cfg, scenario, duration_s)
+    saturated = np.asarray(trajectory.saturated, dtype=bool).any(axis=1)
+    end = int(np.argmax(saturated)) if saturated.any() else len(trajectory.t)
+    first_saturation = float(trajectory.t[end]) if saturated.any() else None
+    growth = growth_rate(trajectory.t[:end], trajectory.truth[:end][:, GROWTH_STATES])
+    marginal = cfg.simulation.response.marginal_growth_per_s
+    verdict = classify(growth, marginal)
+    note = ""
+    if trajectory.diverged:
+        verdict, note = "unstable", f"diverged: {trajectory.diverged}"
+    elif growth is None and first_saturation is not None:
+        verdict, note = "unstable", f"saturated at t = {first_saturation:.2f} s, before a fit"
+    rate, frequency, rho = predicted_mode(point_cfg, period)
+    return SweepPoint(
+        T=float(period), growth_rate=growth, verdict=verdict, predicted_growth_rate=rate,
+        predicted_spectral_radius=rho, predicted_frequency_hz=frequency,
+        first_saturation_s=first_saturation, note=note,
+    )  # fmt: skip
+
+
+def predicted_mode(cfg: RigConfig, period: float) -> tuple[float, float, float]:
+    """Growth rate [1/s] and frequency [Hz] of the dominant non-slow closed-loop mode, and rho.
+
+    The modes are the eigenvalues of ``rig predict``'s exact sampled closed loop at ``period``.
+    """
+    eigenvalues = np.linalg.eigvals(closed_loop_matrix(build_law(cfg, period)))
+    rates = np.log(np.abs(eigenvalues)) / period
+    fast = np.abs(np.log(eigenvalues.astype(complex))) / period >= SLOW_MODE_RATE
+    pick = np.flatnonzero(fast)[np.argmax(rates[fast])] if fast.any() else int(np.argmax(rates))
+    frequency = abs(np.angle(eigenvalues[pick])) / (2 * np.pi * period)
+    return float(rates[pick]), float(frequency), float(np.max(np.abs(eigenvalues)))
+
+
+def _measure(job) -> SweepPoint:
+    return measure_point(*job)
+
+
+def _unstable(point: SweepPoint) -> bool:
+    return point.verdict == "unstable"
+
+
+def sweep(
+    cfg: RigConfig,
+    scenario: Scenario,
+    periods: Sequence[float],
+    duration_s: float,
+    tolerance_s: float = 0.002,
+    workers: int = 2,
+    runner: Callable = in_process_run,
+    progress: bool = True,
+) -> dict:
+    """Sweep ``periods``, refine the first stable -> unstable bracket, compare with prediction.
+
+    Returns the ``rig sweep --json`` document: ``critical_T_measured``,
+    ``critical_T_predicted``, ``configuration``, ``rows`` (every point, sorted by T), and the
+    bracket ``[T_stable, T_unstable]`` the measurement ends with.
+    """
+    bar = tqdm(total=len(periods), desc="sweep", unit="T", disable=not progress, leave=False)
+    points: list[SweepPoint] = []
+    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+
+        def run(batch):
+            jobs = [(cfg, scenario, float(T), duration_s, runner) for T in batch]
+            for point in pool.map(_measure, jobs):
+                points.append(point)
+                bar.update(1)
+
+        run(periods)
+        bracket = _first_bracket(sorted(points, key=lambda p: p.T))
+        while bracket and bracket[1] - bracket[0] > 2 * tolerance_s:
+            low, high = bracket
+            inner = np.linspace(low, high, workers + 2)[1:-1]
+            bar.total += len(inner)
+            run(inner)
+            ordered = sorted(points, key=lambda p: p.T)
+            candidates = [p for p in ordered if low <= p.T <= high]
+            bracket = _first_bracket(candidates) or bracket
+            if bracket == (low, high):
+                break
+    bar.close()
+    prediction = predict_critical_T(cfg)
+    rows = sorted(points, key=lambda p: p.T)
+    measured = None if not bracket else 0.5 * (bracket[0] + bracket[1])
+    return {
+        "critical_T_measured": measured,
+        "critical_T_predicted": prediction["critical_T"],
+        "bracket": list(bracket) if bracket else None,
+        "tolerance_s": tolerance_s,
+        "configuration": {**configuration(cfg), "scenario": scenario.name, "duration_s": duration_s},
+        "rows": [p.as_dict() for p in rows],
+    }
+
+
+def _first_bracket(points: Sequence[SweepPoint]) -> tuple[float, float] | None:
+    for before, after in zip(points, points[1:], strict=False):
+        if not _unstable(before) and _unstable(after):
+            return (before.T, after.T)
+    return None

@@ -1,0 +1,53 @@
+"""The sample-time sweep (issue 7): measured critical T against ``rig predict``'s."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from config import load_config
+from config.scenarios import load_scenario
+from scripts.sweep import classify, measure_point, sweep
+from tests.conftest import run_rig
+
+
+def test_short_sweep_finds_the_predicted_boundary_within_5_ms():
+    result = sweep(load_config(), load_scenario("probe"), [0.07, 0.08, 0.09], 20.0,
+                   workers=2, progress=False)
+    assert result["critical_T_predicted"] == pytest.approx(0.0772, abs=0.001)
+    assert result["critical_T_measured"] is not None
+    assert abs(result["critical_T_measured"] - result["critical_T_predicted"]) < 0.005
+    low, high = result["bracket"]
+    assert high - low <= 0.004
+    verdicts = {row["T"]: row["verdict"] for row in result["rows"]}
+    assert verdicts[0.07] == "stable" and verdicts[0.09] == "unstable"
+
+
+def test_full_state_loop_has_no_boundary_in_the_range():
+    cfg = load_config(overrides=["controller.law.measurement=full_state"])
+    point = measure_point(cfg, load_scenario("probe"), 0.12, 15.0)
+    assert point.verdict == "stable" and point.predicted_growth_rate < 0
+
+
+def test_unstable_point_grows_at_about_the_predicted_rate():
+    point = measure_point(load_config(), load_scenario("probe"), 0.09, 15.0)
+    assert point.verdict == "unstable"
+    assert point.growth_rate > 0.5 and point.predicted_growth_rate > 0.5
+    assert 2.5 < point.predicted_frequency_hz < 4.0
+
+
+def test_classification_thresholds():
+    assert classify(0.2, 0.01) == "unstable"
+    assert classify(-0.2, 0.01) == "stable"
+    assert classify(0.005, 0.01) == "marginal"
+    assert classify(None, 0.01) == "marginal"
+
+
+def test_rig_sweep_json_contract(tmp_path):
+    out = json.loads(run_rig("sweep", "--from", "0.06", "--to", "0.09", "--step", "0.03",
+                             "--duration", "10", "--json", "--run-dir", str(tmp_path)).stdout)
+    assert set(out) >= {"critical_T_measured", "critical_T_predicted", "configuration", "rows"}
+    assert all({"T", "growth_rate", "verdict"} <= set(row) for row in out["rows"])
+    for artefact in ("sweep.csv", "sweep.png", "sweep.json", "config.json"):
+        assert (tmp_path / artefact).stat().st_size > 0
