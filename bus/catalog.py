@@ -191,49 +191,79 @@ class FrameSpec:
 class FrameLayout:
     """The bit layout of one cantools message, read off the message, for fast packing.
 
-    The layout (start bit, length, conversion of every signal) is taken from the cantools
+    The layout (start bit, length and conversion of every signal) is taken from the cantools
     :class:`~cantools.database.can.Message` itself, so cantools stays the single source of
     truth; only the bit packing is done here, with integer shifts on
-    ``int.from_bytes(data, "little")`` instead of bitstruct.  The raw value of a signal is
-    computed by the signal's own cantools conversion (``numeric_scaled_to_raw``), exactly as
-    ``Message.encode`` does.  ``tests/test_bus_fastcodec.py`` proves :meth:`pack` and
-    :meth:`unpack` bit-identical to ``Message.encode``/``Message.decode``.
+    ``int.from_bytes(data, "little")`` instead of bitstruct.  The raw count of a signal is
+    what its cantools conversion's ``numeric_scaled_to_raw`` gives:
+    ``round((value - offset) / scale)`` for a ``LinearConversion``, ``round(value)`` for an
+    ``IdentityConversion``, the conversion's own method otherwise.  :meth:`pack` and
+    :meth:`unpack` are generated once per message as straight-line Python (as
+    :func:`collections.namedtuple` does; the text is in :attr:`source`), and
+    ``tests/test_bus_fastcodec.py`` proves them bit-identical to ``Message.encode`` and
+    ``Message.decode``.
 
     Parameters
     ----------
     message : cantools.database.can.Message
-        Must have only unsigned, integer, little-endian signals and no multiplexing
-        (:meth:`supports` says whether it does).
+        Must have only unsigned, integer, little-endian signals, no choices and no
+        multiplexing (:meth:`supports` says whether it does).
 
     Attributes
     ----------
+    message : cantools.database.can.Message
     length : int
         Frame length in bytes.
-    fields : tuple of (str, int, int, float or None, float, callable)
-        Per signal: name, start bit (shift), mask ``2**length - 1``, and its cantools
-        conversion as ``scale`` and ``offset`` when it is a
-        :class:`~cantools.database.conversion.LinearConversion` (``scale`` ``None``:
-        identity), else ``numeric_scaled_to_raw`` of the conversion.
+    fields : tuple of (str, int, int)
+        Per signal: name, start bit (shift) and mask ``2**length - 1``.
+    source : str
+        The generated code of :meth:`pack` and :meth:`unpack`.
     """
 
-    __slots__ = ("fields", "length", "message")
+    __slots__ = ("fields", "length", "message", "pack", "source", "unpack")
 
     def __init__(self, message: cantools.database.can.Message) -> None:
         if not self.supports(message):
             raise BusError(f"frame {message.name!r}: layout not supported by FrameLayout")
         self.message = message
         self.length: int = message.length
-        fields = []
-        for s in message.signals:
-            conversion = s.conversion
+        self.fields: tuple[tuple[str, int, int], ...] = tuple(
+            (s.name, s.start, (1 << s.length) - 1) for s in message.signals
+        )
+        namespace: dict = {"_number": (int, float), "_int": int, "_round": round}
+        pack = ["def pack(values):", "    word = 0"]
+        unpack = ["def unpack(data):", "    word = _from_bytes(data, 'little')", "    return {"]
+        for index, signal in enumerate(message.signals):
+            name, shift, mask = repr(signal.name), signal.start, (1 << signal.length) - 1
+            conversion = signal.conversion
             if type(conversion) is LinearConversion:
-                scale, offset, to_raw = conversion.scale, conversion.offset, None
+                # float repr round-trips exactly
+                raw = f"_round((value - {conversion.offset!r}) / {conversion.scale!r})"
             elif type(conversion) is IdentityConversion:
-                scale, offset, to_raw = None, 0, None
+                raw = "_round(value)"
             else:
-                scale, offset, to_raw = None, 0, conversion.numeric_scaled_to_raw
-            fields.append((s.name, s.start, (1 << s.length) - 1, scale, offset, to_raw))
-        self.fields: tuple = tuple(fields)
+                namespace[f"_to_raw{index}"] = conversion.numeric_scaled_to_raw
+                raw = f"_to_raw{index}(value)"
+            pack += [
+                f"    value = values[{name}]",
+                "    if not isinstance(value, _number):",
+                "        return None",
+                f"    raw = {raw}",
+                f"    if raw.__class__ is not _int or raw < 0 or raw > {mask}:",
+                "        return None",
+                f"    word |= raw << {shift}" if shift else "    word |= raw",
+            ]
+            unpack.append(f"        {name}: (word >> {shift}) & {mask},")
+        pack.append("    return word")
+        unpack.append("    }")
+        self.source = "\n".join(pack + [""] + unpack) + "\n"
+        namespace["_from_bytes"] = int.from_bytes
+        exec(compile(self.source, f"<FrameLayout {message.name}>", "exec"), namespace)  # noqa: S102
+        self.pack = namespace["pack"]
+        self.unpack = namespace["unpack"]
+        """``unpack(data) -> dict``: raw counts of every signal, as
+        ``message.decode(data, decode_choices=False, scaling=False)`` (``data`` must have
+        :attr:`length` bytes)."""
 
     @staticmethod
     def supports(message: cantools.database.can.Message) -> bool:
@@ -247,41 +277,11 @@ class FrameLayout:
             for s in message.signals
         )
 
-    def pack(self, values: Mapping[str, float]) -> int | None:
-        """Pack physical values into the frame's little-endian integer.
-
-        The raw count of a signal is what its cantools conversion's ``numeric_scaled_to_raw``
-        gives: ``round((value - offset) / scale)`` (linear), ``round(value)`` (identity).
-
-        Returns
-        -------
-        int or None
-            ``int.from_bytes(message.encode(values, padding=False, strict=False), "little")``;
-            ``None`` for any input this fast path does not handle (a value that is not an
-            ``int``/``float``, or a raw count outside the field), which the caller then hands
-            to cantools so that behaviour and errors stay cantools' own.
-        """
-        word = 0
-        for name, shift, mask, scale, offset, to_raw in self.fields:
-            value = values[name]
-            if not isinstance(value, (int, float)):
-                return None
-            if to_raw is not None:
-                raw = to_raw(value)
-            elif scale is None:
-                raw = round(value)
-            else:
-                raw = round((value - offset) / scale)
-            if raw.__class__ is not int or raw < 0 or raw > mask:
-                return None
-            word |= raw << shift
-        return word
-
-    def unpack(self, data: bytes) -> dict[str, int]:
-        """Raw counts of every signal (``message.decode(data, scaling=False)``; ``data`` must
-        have :attr:`length` bytes)."""
-        word = int.from_bytes(data, "little")
-        return {name: (word >> shift) & mask for name, shift, mask, *_ in self.fields}
+    # pack(values) -> int | None, generated in __init__:
+    #   int.from_bytes(message.encode(values, padding=False, strict=False), "little"); None
+    #   for any input the fast path does not handle (a value that is not an int/float, or a
+    #   raw count outside its field), which the caller hands to cantools so that behaviour
+    #   and errors stay cantools' own.
 
 
 def _signal(field: _Field, start: int, config: BusConfig) -> SignalSpec:

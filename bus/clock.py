@@ -101,6 +101,22 @@ class DeadlineClock:
                 return now - deadline_ns
 
 
+def polling(drain: Callable[[], object], poll_s: float) -> Callable[[float], None]:
+    """An ``idle`` for :meth:`DeadlineClock.wait_until` that polls instead of blocking.
+
+    Each call runs ``drain()`` (e.g. take every frame already received, without waiting),
+    then sleeps ``min(timeout, poll_s)``.  The wake-up precision is then that of
+    :func:`time.sleep`, independent of how a transport implements a receive timeout, and
+    frames are picked up at most ``poll_s`` after their arrival.
+    """
+
+    def idle(timeout: float) -> None:
+        drain()
+        time.sleep(min(timeout, poll_s))
+
+    return idle
+
+
 def overruns_of(lateness_s: np.ndarray, period_s: float, missed=None) -> int:
     """Missed deadlines: the ``missed`` flags if recorded, else iterations late by >= a period.
 

@@ -217,10 +217,17 @@ class FrameDecoder:
         self.reasons = collections.deque(maxlen=self.history)
         self._sequences: dict[tuple[str, int], _Sequence] = collections.defaultdict(_Sequence)
         self._rejected_since: dict[str, int] = dict.fromkeys(names, 0)
-        self._layouts = {name: self.catalog.layout(name) for name in self.catalog.frames}
-        # per frame: (name, analog, scale, offset, top count) of every payload signal
-        self._payloads = {
-            f.name: tuple((s.name, s.analog, s.scale, s.offset, s.raw_max) for s in f.signals)
+        # per arbitration id, everything decode() needs, looked up once: the frame, its
+        # counters, its fast layout (None: cantools decodes), the frame id's CRC prefix, and
+        # (name, analog, scale, offset, top count) of every payload signal
+        self._entries = {
+            f.frame_id: (
+                f,
+                self.stats[f.name],
+                self.catalog.layout(f.name),
+                f.frame_id.to_bytes(2, "big"),
+                tuple((s.name, s.analog, s.scale, s.offset, s.raw_max) for s in f.signals),
+            )
             for f in self.catalog.frames.values()
         }
 
@@ -248,14 +255,14 @@ class FrameDecoder:
         DecodedFrame or Rejection
             Never raises for any identifier or bytes.
         """
-        spec = self.catalog.by_id.get(arbitration_id)
-        if spec is None:
+        entry = self._entries.get(arbitration_id)
+        if entry is None:
             self.stats[UNKNOWN]["received"] += 1
             return self._reject(
                 UNKNOWN, "unknown", f"unknown arbitration id 0x{arbitration_id:X}", timestamp
             )
+        spec, counters, layout, id_bytes, payload = entry
         name = spec.name
-        counters = self.stats[name]
         counters["received"] += 1
         data = bytes(data)
         if len(data) != spec.length:
@@ -265,7 +272,7 @@ class FrameDecoder:
                 f"frame {name!r} (0x{arbitration_id:X}): {len(data)} bytes, expected {spec.length}",
                 timestamp,
             )
-        crc = _crc8(arbitration_id.to_bytes(2, "big") + data[1:])
+        crc = _crc8(id_bytes + data[1:])
         if crc != data[0]:
             return self._reject(
                 name,
@@ -275,14 +282,14 @@ class FrameDecoder:
                 timestamp,
             )
         counter = data[1] & (COUNTER_MODULO - 1)
-        layout = self._layouts[name]
         if layout is not None:
             raw = layout.unpack(data)
         else:
             raw = self.catalog.message(name).decode(data, decode_choices=False, scaling=False)
         sequence = self._sequences[(name, int(raw.get("node", 0)))]
-        if sequence.last is not None:
-            gap = (counter - sequence.last) % COUNTER_MODULO
+        last = sequence.last
+        if last is not None:
+            gap = (counter - last) % COUNTER_MODULO
             if gap == 0:
                 return self._reject(
                     name,
@@ -290,19 +297,20 @@ class FrameDecoder:
                     f"frame {name!r}: counter {counter} repeated (duplicate frame)",
                     timestamp,
                 )
-            # frames already rejected as corrupt fill the gap: each fault is counted once
-            missing = gap - 1 - min(gap - 1, self._rejected_since[name])
-            if missing:
-                counters["lost"] += missing
-                self.reasons.append(
-                    f"frame {name!r}: counter jumped {sequence.last} -> {counter}, "
-                    f"{missing} frame(s) lost"
-                )
+            if gap != 1:
+                # frames already rejected as corrupt fill the gap: each fault is counted once
+                missing = gap - 1 - min(gap - 1, self._rejected_since[name])
+                if missing:
+                    counters["lost"] += missing
+                    self.reasons.append(
+                        f"frame {name!r}: counter jumped {last} -> {counter}, "
+                        f"{missing} frame(s) lost"
+                    )
         sequence.last = counter
         self._rejected_since[name] = 0
         values = {}
         saturated = []
-        for signal, analog, scale, offset, raw_max in self._payloads[name]:
+        for signal, analog, scale, offset, raw_max in payload:
             count = raw[signal]
             if analog:
                 values[signal] = count * scale + offset

@@ -3,12 +3,25 @@
 Each frame is published under ``<key_prefix>/<rig_id>/<frame>`` with a payload of the
 2-byte big-endian arbitration id followed by exactly the CAN data bytes, so a Zenoh
 recording and a CAN recording are bit-identical.
+
+Receive path: the subscriber feeds a zenoh FIFO channel (``zenoh.handlers.FifoChannel``),
+which the zenoh network thread fills without the GIL, and :meth:`ZenohTransport.recv`
+takes samples straight out of it (``try_recv``, else a blocking ``recv`` with the GIL
+released).  There is no Python callback thread and no second queue, so a frame reaches the
+caller with one thread hop, as in a bare zenoh ping-pong.  zenoh-python's channel ``recv``
+has no timeout, so a finite timeout is served by a small watchdog thread (:class:`_Waker`)
+that, when the deadline passes while the receiver still waits, puts a *wake* sample into
+the session's own subscriber (``allowed_destination=SESSION_LOCAL``: it never leaves the
+process).  The watchdog only sleeps towards the latest deadline; it is not on the frame
+path.  Frame publishers use ``allowed_destination=REMOTE`` and the subscriber accepts any
+origin, so a session never receives its own frames but does receive its wake samples.
 """
 
 from __future__ import annotations
 
 import json
-import queue
+import threading
+import time
 from typing import TYPE_CHECKING
 
 from bus.transport import ReceivedFrame, Transport, now
@@ -19,6 +32,15 @@ if TYPE_CHECKING:
     from config.bus_schema import BusConfig, ZenohSettings
 
 ID_BYTES = 2
+CHANNEL_CAPACITY = 1 << 16
+"""Capacity of the subscriber's FIFO channel (frames waiting for ``recv``).  A full channel
+would block the zenoh network thread, so it is far larger than any burst the rig sends."""
+_WAKE_MARK = b"\xff\xff"
+"""First bytes of a wake sample (no 11-bit arbitration id encodes to them)."""
+_CLOSING = 0
+"""Generation carried by the wake that :meth:`ZenohTransport.close` sends (waits count from 1)."""
+_WAKE_CHUNK = "_wake"
+"""Last key chunk of the wake samples (no catalog frame has that name)."""
 
 
 def _zenoh():
@@ -86,15 +108,21 @@ class ZenohTransport(Transport):
         self._settings = settings
         self._prefix = f"{settings.key_prefix}/{rig_id}"
         self._frame_names = dict(frame_names)
-        self._queue: queue.SimpleQueue[ReceivedFrame] = queue.SimpleQueue()
+        self._locality = zenoh.Locality
         try:
             self._session = zenoh.open(session_config(settings, role))
         except Exception as exc:
             raise BusError(f"zenoh: cannot open a {role} session ({settings}): {exc}") from exc
         self._publishers: dict[int, object] = {}
+        self._senders: dict[int, tuple[object, bytes]] = {}  # id -> (publisher, id bytes)
         self._subscriber = self._session.declare_subscriber(
-            f"{self._prefix}/**", self._on_sample, allowed_origin=zenoh.Locality.REMOTE
+            f"{self._prefix}/**",
+            zenoh.handlers.FifoChannel(CHANNEL_CAPACITY),
+            allowed_origin=zenoh.Locality.ANY,
         )
+        self._wake_key = f"{self._prefix}/{_WAKE_CHUNK}"
+        self._generation = 0
+        self._waker = _Waker(self._session, self._wake_key, zenoh.Locality.SESSION_LOCAL)
 
     @classmethod
     def from_config(
@@ -106,32 +134,64 @@ class ZenohTransport(Transport):
         names = {f.frame_id: f.name for f in Catalog.from_config(bus_config).frames.values()}
         return cls(bus_config.zenoh, bus_config.rig_id, role, names, recorder=recorder)
 
-    def _on_sample(self, sample) -> None:
-        stamp = now()
-        payload = sample.payload.to_bytes()
-        if len(payload) < ID_BYTES:
-            return
-        self._queue.put(
-            ReceivedFrame(int.from_bytes(payload[:ID_BYTES], "big"), payload[ID_BYTES:], stamp)
-        )
-
     def _publisher(self, arbitration_id: int):
         publisher = self._publishers.get(arbitration_id)
         if publisher is None:
             frame = self._frame_names.get(arbitration_id, f"id_{arbitration_id:03x}")
             publisher = self._session.declare_publisher(
-                f"{self._prefix}/{frame}", express=self._settings.express
+                f"{self._prefix}/{frame}",
+                express=self._settings.express,
+                allowed_destination=self._locality.REMOTE,
             )
             self._publishers[arbitration_id] = publisher
         return publisher
 
     def _send(self, arbitration_id: int, data: bytes) -> None:
-        self._publisher(arbitration_id).put(arbitration_id.to_bytes(ID_BYTES, "big") + data)
+        try:
+            publisher, prefix = self._senders[arbitration_id]
+        except KeyError:
+            publisher = self._publisher(arbitration_id)
+            prefix = arbitration_id.to_bytes(ID_BYTES, "big")
+            self._senders[arbitration_id] = (publisher, prefix)
+        publisher.put(prefix + data)
 
     def _recv(self, timeout: float | None) -> ReceivedFrame | None:
+        subscriber = self._subscriber
+        deadline = None if timeout is None else now() + timeout
+        waited = 0  # generation of this call's latest blocking wait (0: none yet)
+        while True:
+            sample = subscriber.try_recv()
+            if sample is None:
+                if deadline is not None and now() >= deadline:
+                    return None
+                self._generation += 1
+                waited = self._generation
+                if deadline is None:
+                    sample = self._block()
+                else:
+                    self._waker.arm(waited, deadline)
+                    sample = self._block()
+                    self._waker.disarm()
+                if sample is None:
+                    return None
+            stamp = now()
+            payload = sample.payload.to_bytes()
+            if payload[:ID_BYTES] == _WAKE_MARK and str(sample.key_expr) == self._wake_key:
+                woken = int.from_bytes(payload[ID_BYTES:], "big")
+                if woken == waited or woken == _CLOSING:
+                    return None
+                continue  # a late wake of an earlier wait
+            if len(payload) < ID_BYTES:
+                continue
+            return ReceivedFrame(
+                int.from_bytes(payload[:ID_BYTES], "big"), payload[ID_BYTES:], stamp
+            )
+
+    def _block(self):
+        """The next sample, blocking (GIL released); ``None`` once the subscriber is gone."""
         try:
-            return self._queue.get(timeout=timeout)
-        except queue.Empty:
+            return self._subscriber.recv()
+        except Exception:  # undeclared by close()
             return None
 
     def _connected(self) -> bool:
@@ -139,8 +199,98 @@ class ZenohTransport(Transport):
 
     def _close(self) -> None:
         try:
-            self._subscriber.undeclare()
+            self._waker.stop()
+            # release a recv blocked in another thread, which holds the subscriber
+            self._waker.wake(_CLOSING)
+            for _ in range(100):
+                try:
+                    self._subscriber.undeclare()
+                    break
+                except RuntimeError:  # "Already borrowed": that recv is still returning
+                    time.sleep(0.01)
             for publisher in self._publishers.values():
                 publisher.undeclare()
         finally:
             self._session.close()
+
+
+class _Waker:
+    """Watchdog that ends a blocking channel ``recv`` at its deadline with a wake sample.
+
+    The receiver arms it (:meth:`arm`) with the wait's generation and deadline before
+    blocking and disarms it (:meth:`disarm`) after.  The thread sleeps until the armed
+    deadline; a later deadline armed meanwhile needs no notification (it re-reads the
+    deadline when it wakes), so in a steady loop the watchdog wakes about once per timeout,
+    not once per frame.
+    """
+
+    def __init__(self, session, key: str, destination) -> None:
+        self._session = session
+        self._key = key
+        self._destination = destination
+        self._cond = threading.Condition()
+        self._armed: tuple[int, float] | None = None
+        self._target: float | None = None  # deadline the thread sleeps towards (None: idle)
+        self._stopped = False
+        self._thread = threading.Thread(target=self._run, name="zenoh-recv-waker", daemon=True)
+        self._thread.start()
+
+    def arm(self, generation: int, deadline: float) -> None:
+        """The receiver blocks for ``generation`` until ``deadline`` (monotonic s).
+
+        Lock-free unless the thread must be woken: the receiver writes ``_armed`` then reads
+        ``_target``, the thread writes ``_target`` then re-reads ``_armed`` before it sleeps,
+        so (the interpreter orders these) one of the two always sees the other's write.
+        """
+        self._armed = (generation, deadline)
+        target = self._target
+        if target is None or deadline < target:
+            with self._cond:
+                self._cond.notify()
+
+    def disarm(self) -> None:
+        """The receiver no longer blocks."""
+        self._armed = None
+
+    def stop(self) -> None:
+        """End the thread."""
+        with self._cond:
+            self._stopped = True
+            self._cond.notify()
+        self._thread.join(timeout=1.0)
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while True:
+                    if self._stopped:
+                        return
+                    armed = self._armed
+                    if armed is None:
+                        self._target = None
+                        if self._armed is None:
+                            self._cond.wait()
+                        continue
+                    remaining = armed[1] - now()
+                    if remaining > 0:
+                        self._target = armed[1]
+                        if self._armed is armed:
+                            self._cond.wait(remaining)
+                        continue
+                    self._armed = None  # fire once per wait
+                    self._target = None
+                    break
+            if not self.wake(armed[0]):
+                return
+
+    def wake(self, generation: int) -> bool:
+        """Put the wake sample of ``generation``; ``False`` if the session is gone."""
+        try:
+            self._session.put(
+                self._key,
+                _WAKE_MARK + generation.to_bytes(8, "big"),
+                allowed_destination=self._destination,
+            )
+        except Exception:  # the session is closing; the receiver returns on its own
+            return False
+        return True

@@ -72,6 +72,10 @@ class SchedulingSettings(StrictModel):
         machine lacks are dropped (and reported).
     spin_s : float
         The loops sleep until this long before a deadline, then spin on the clock.
+    poll_s : float
+        While sleeping, the loops take the frames received so far every ``poll_s`` (the
+        bound on how late a frame is noticed, and on the arrival stamp's resolution when
+        a transport stamps at reception).
     """
 
     fifo: bool = True
@@ -79,6 +83,7 @@ class SchedulingSettings(StrictModel):
     plant_cpus: CpuList = Field(default_factory=lambda: [1])
     flight_computer_cpus: CpuList = Field(default_factory=lambda: [0])
     spin_s: Annotated[float, Field(ge=0, le=0.01)] = 0.0002
+    poll_s: Annotated[float, Field(gt=0, le=0.01)] = 0.0002
 
 
 class RigSettings(StrictModel):

@@ -39,6 +39,7 @@ from bus.clock import (
     DeadlineClock,
     LatenessStats,
     apply_scheduling,
+    polling,
     write_json_atomic,
 )
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
@@ -253,12 +254,11 @@ class FlightComputerNode:
         tau_ns = round(self.tau * NS)
         status_every = max(1, round(self.cfg.rig.status_period_s / self.T))
 
-        def idle(timeout: float) -> None:
-            self._receive(transport, timeout)
-
+        idle = polling(lambda: self._receive(transport, 0.0), self.cfg.rig.scheduling.poll_s)
         started = time.monotonic()
-        for self.k in range(self.steps + 1):
-            deadline = clock.deadline_ns(self.k)
+        for k in range(self.steps + 1):
+            self.k = k
+            deadline = clock.deadline_ns(k)
             jitter = clock.wait_until(deadline, idle) / NS
             missed = clock.missed and self.k > 0  # sample 0 is due at the handshake
             self._receive(transport, 0.0)
@@ -290,7 +290,6 @@ class FlightComputerNode:
     def run_lockstep(self, transport: Transport) -> None:
         """The harness's sample order over the bus (see the module)."""
         self.mode = "lockstep"
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         ls = self.cfg.bus.lockstep
         client = LockstepClient(transport, self.catalog, self.frames, ls.timeout_s, ls.retries)
         self.decoder = client.decoder
@@ -299,7 +298,8 @@ class FlightComputerNode:
         started = time.monotonic()
         try:
             values = client.start()
-            for self.k in range(self.steps + 1):
+            for k in range(self.steps + 1):
+                self.k = k
                 command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
                 applied, saturated = self._command_values(command)
                 self._row(values, command, applied, saturated)

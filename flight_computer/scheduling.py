@@ -32,7 +32,11 @@ GAIN_ATTRIBUTES: tuple[str, ...] = ("_fz", "_fw", "_k", "_phi", "_gy", "_gu", "_
 
 
 def _gains(law: ControlLaw) -> list[np.ndarray]:
-    return [np.asarray(getattr(law, name), dtype=float) for name in GAIN_ATTRIBUTES if hasattr(law, name)]
+    return [
+        np.asarray(getattr(law, name), dtype=float)
+        for name in GAIN_ATTRIBUTES
+        if hasattr(law, name)
+    ]
 
 
 def _load_gains(law: ControlLaw, flat: np.ndarray, shapes: Sequence[tuple[int, ...]]) -> None:
@@ -63,7 +67,9 @@ def with_plant_model(law: ControlLaw, a_plant, b_plant) -> ControlLaw:
         dataclasses.replace(law.design, A_plant=np.asarray(a_plant), B_plant=np.asarray(b_plant)),
         law.settings,
     )
-    _load_gains(copy, np.concatenate([g.ravel() for g in _gains(law)]), [g.shape for g in _gains(law)])
+    _load_gains(
+        copy, np.concatenate([g.ravel() for g in _gains(law)]), [g.shape for g in _gains(law)]
+    )
     return copy
 
 
@@ -87,10 +93,15 @@ class GainSchedule:
     """
 
     def __init__(
-        self, cfg: RigConfig, airspeeds: Sequence[float], known: Mapping[str, Sequence[float]] | None = None
+        self,
+        cfg: RigConfig,
+        airspeeds: Sequence[float],
+        known: Mapping[str, Sequence[float]] | None = None,
     ) -> None:
         self.known = {name: [float(v) for v in values] for name, values in (known or {}).items()}
-        self.axes = [np.asarray(airspeeds, dtype=float)] + [np.asarray(v) for v in self.known.values()]
+        self.axes = [np.asarray(airspeeds, dtype=float)] + [
+            np.asarray(v) for v in self.known.values()
+        ]
         for axis in self.axes:
             if axis.size < 2 or np.any(np.diff(axis) <= 0):
                 raise DesignError(f"gain schedule: grid {axis.tolist()} must increase, >= 2 points")
@@ -136,7 +147,10 @@ class ScheduledLaw:
     """
 
     def __init__(
-        self, schedule: GainSchedule, carrier: ControlLaw, known_values: Mapping[str, float] | None = None
+        self,
+        schedule: GainSchedule,
+        carrier: ControlLaw,
+        known_values: Mapping[str, float] | None = None,
     ) -> None:
         self.schedule = schedule
         self.carrier = carrier
@@ -158,7 +172,9 @@ class ScheduledLaw:
 
     def schedule_at(self, airspeed: float) -> None:
         """Load the gains interpolated at ``airspeed`` [ft/s] into the carrier."""
-        _load_gains(self.carrier, self.schedule.gains(airspeed, self.known_values), self.schedule.shapes)
+        _load_gains(
+            self.carrier, self.schedule.gains(airspeed, self.known_values), self.schedule.shapes
+        )
 
     def step(self, measurement: Measurement, setpoint: Setpoint | None = None) -> Command:
         """Schedule on ``measurement.V``, then one step of the law."""

@@ -221,8 +221,11 @@ def trajectory_sensitivity(
     SensitivityResult
     """
     ctrl = controller_config(cfg, scenario)
-    design = design_controller(ctrl.model_copy(update={"controller": ctrl.controller.model_copy(
-        update={"design": "continuous"})}))
+    design = design_controller(
+        ctrl.model_copy(
+            update={"controller": ctrl.controller.model_copy(update={"design": "continuous"})}
+        )
+    )
     if observer is None:
         observer = ctrl.controller.law.measurement == "observer"
     point = trim(ctrl.aircraft, ctrl.flight_condition)

@@ -28,12 +28,13 @@ from pathlib import Path
 
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, Catalog
 from bus.clock import (
+    GIL_SWITCH_INTERVAL_S,
     NS,
     BackgroundWriter,
-    GIL_SWITCH_INTERVAL_S,
     DeadlineClock,
     LatenessStats,
     apply_scheduling,
+    polling,
     write_json_atomic,
 )
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
@@ -277,9 +278,7 @@ class PlantNode:
         every = rig.sensor_every_steps
         status_every = max(1, round(rig.status_period_s / self.h))
 
-        def idle(timeout: float) -> None:
-            self._receive(transport, timeout)
-
+        idle = polling(lambda: self._drain(transport), rig.scheduling.poll_s)
         while True:
             deadline = clock.deadline_ns(self.k)
             lateness = clock.wait_until(deadline, idle) / NS
@@ -317,7 +316,6 @@ class PlantNode:
     def run_lockstep(self, transport: Transport) -> None:
         """Serve lockstep requests: ``run_sample(command, T, tau)`` per step."""
         self.mode = "lockstep"
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         ls = self.cfg.bus.lockstep
         server = LockstepServer(transport, self.catalog, self.frames, ls.peer_timeout_s)
         self.decoder = server.decoder

@@ -26,17 +26,23 @@ COLOURS = {"ok": "tab:green", "sluggish": "tab:olive", "oscillatory": "tab:orang
 def register(subparsers) -> None:
     """Add the ``envelope`` subcommand."""
     parser = subparsers.add_parser(
-        "envelope", help="operating envelope: sweep V, theta set point, disturbance, Xcg, rho",
+        "envelope",
+        help="operating envelope: sweep V, theta set point, disturbance, Xcg, rho",
         description="Sweep each envelope axis (config envelope.axes) one at a time, or two on a "
-                    "grid, run the nonlinear closed loop at every point in parallel and judge it "
-                    "(envelope.criteria).",
+        "grid, run the nonlinear closed loop at every point in parallel and judge it "
+        "(envelope.criteria).",
     )
     add_config_arguments(parser)
-    parser.add_argument("--axes", default=",".join(AXES),
-                        help=f"comma-separated subset of {', '.join(AXES)}")
+    parser.add_argument(
+        "--axes", default=",".join(AXES), help=f"comma-separated subset of {', '.join(AXES)}"
+    )
     parser.add_argument("--grid", default=None, metavar="A,B", help="2-D grid of two axes")
-    parser.add_argument("--controller", choices=("single", "scheduled", "both"), default="single",
-                        help="single-point design, gain-scheduled law, or both (comparison)")
+    parser.add_argument(
+        "--controller",
+        choices=("single", "scheduled", "both"),
+        default="single",
+        help="single-point design, gain-scheduled law, or both (comparison)",
+    )
     parser.add_argument("--points", type=int, default=None, help="values per axis (override)")
     parser.add_argument("--duration", type=float, default=None, help="[s] per point (override)")
     parser.add_argument("--workers", type=int, default=None, help="processes (override)")
@@ -86,7 +92,7 @@ def _sweep_table(cfg, result: dict) -> str:
     lines = [f"{'axis':<11}{'nominal':>9}  {'low':>9} {'high':>9}   below / above the range"]
     for axis, data in result.items():
         b = data["boundary"]
-        fmt = (lambda v: "-" if v is None else f"{v:g}")  # noqa: E731
+        fmt = lambda v: "-" if v is None else f"{v:g}"  # noqa: E731
         lines.append(f"{axis:<11}{env.nominal_value(cfg, axis):>9g}  {fmt(b['low']):>9} "
                      f"{fmt(b['high']):>9}   {b['low_limit'] or '(sweep end)'} / "
                      f"{b['high_limit'] or '(sweep end)'}  [{env.UNITS[axis]}]"
@@ -103,7 +109,10 @@ def _grid_table(result: dict) -> str:
     classes = np.array([r["class"][:4] for r in result["rows"]]).reshape(len(first), len(second))
     corner = f"{a} / {b}"
     lines = [f"{corner:>12} " + " ".join(f"{v:>7g}" for v in second)]
-    lines += [f"{v:>12g} " + " ".join(f"{c:>7}" for c in row) for v, row in zip(first, classes, strict=True)]
+    lines += [
+        f"{v:>12g} " + " ".join(f"{c:>7}" for c in row)
+        for v, row in zip(first, classes, strict=True)
+    ]
     return "\n".join(lines)
 
 
@@ -135,7 +144,7 @@ def _plot_grid(path, results: dict) -> None:
 
     fig, axes = plt.subplots(1, len(results), figsize=(5 * len(results), 4.2), squeeze=False)
     for ax, (controller, result) in zip(axes[0], results.items(), strict=True):
-        (a, b), (first, second) = result["axes"], result["values"]
+        a, b = result["axes"]
         for r in result["rows"]:
             ax.scatter(r["point"][b], r["point"][a], c=COLOURS[r["class"]], s=120, marker="s")
         ax.set_xlabel(f"{b} [{env.UNITS[b]}]")

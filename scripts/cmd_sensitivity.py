@@ -34,8 +34,12 @@ def shifted(scenario: Scenario, parameter: str, value: float) -> Scenario:
 
 
 def finite_difference(
-    cfg, scenario: Scenario, parameter: str, fraction: float = 0.05,
-    duration_s: float | None = None, continuous: bool = True,
+    cfg,
+    scenario: Scenario,
+    parameter: str,
+    fraction: float = 0.05,
+    duration_s: float | None = None,
+    continuous: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Central difference p dx/dp of the *nonlinear* closed loop, ``(t, (N, 5))``.
 
@@ -69,28 +73,51 @@ def agreement(result: SensitivityResult, t: np.ndarray, fd: np.ndarray) -> list[
 def register(subparsers) -> None:
     """Add the ``sensitivity`` subcommand."""
     parser = subparsers.add_parser(
-        "sensitivity", help="trajectory sensitivity p dx/dp (eqs. 4.1/4.2, figures 8.x)",
+        "sensitivity",
+        help="trajectory sensitivity p dx/dp (eqs. 4.1/4.2, figures 8.x)",
         description="Integrate the sensitivity equations beside the linearized closed loop of a "
-                    "scenario for one model parameter; write CSV and PNG into a run directory.",
+        "scenario for one model parameter; write CSV and PNG into a run directory.",
     )
     add_config_arguments(parser)
     parser.add_argument("--param", default="Xcg", help="model parameter name (default Xcg)")
     parser.add_argument("--scenario", default="perturbation", help="catalog scenario")
     mode = parser.add_mutually_exclusive_group()
-    mode.add_argument("--observer", dest="mode", action="store_const", const="observer",
-                      help="with the reduced-order observer (eq. 4.2)")
-    mode.add_argument("--full-state", dest="mode", action="store_const", const="full_state",
-                      help="all states fed back (eq. 4.1)")
+    mode.add_argument(
+        "--observer",
+        dest="mode",
+        action="store_const",
+        const="observer",
+        help="with the reduced-order observer (eq. 4.2)",
+    )
+    mode.add_argument(
+        "--full-state",
+        dest="mode",
+        action="store_const",
+        const="full_state",
+        help="all states fed back (eq. 4.1)",
+    )
     parser.add_argument("--duration", type=float, default=None, help="[s] (default: scenario's)")
     parser.add_argument("--dt", type=float, default=0.01, help="output interval [s]")
-    parser.add_argument("--observer-start", choices=("truth", "trim"), default="truth",
-                        help="observer estimate at t=0: the true alpha, q (continuous "
-                             "reference) or their trim values (the sampled law's start)")
-    parser.add_argument("--thesis-form", action="store_true",
-                        help="leave out df/dp at trim (eq. 4.1 on a linear model whose matrices "
-                             "alone change, as the thesis computed it)")
-    parser.add_argument("--check", type=float, default=None, metavar="FRACTION",
-                        help="also run nonlinear central finite differences at +-FRACTION p")
+    parser.add_argument(
+        "--observer-start",
+        choices=("truth", "trim"),
+        default="truth",
+        help="observer estimate at t=0: the true alpha, q (continuous "
+        "reference) or their trim values (the sampled law's start)",
+    )
+    parser.add_argument(
+        "--thesis-form",
+        action="store_true",
+        help="leave out df/dp at trim (eq. 4.1 on a linear model whose matrices "
+        "alone change, as the thesis computed it)",
+    )
+    parser.add_argument(
+        "--check",
+        type=float,
+        default=None,
+        metavar="FRACTION",
+        help="also run nonlinear central finite differences at +-FRACTION p",
+    )
     parser.add_argument("--run-dir", default=None, help="write here instead of runs/<time>-...")
     parser.set_defaults(func=run, mode=None)
 
@@ -99,7 +126,9 @@ def run(args: argparse.Namespace) -> int:
     """Compute, write the run directory, print where (and the summary)."""
     cfg = load_from_args(args)
     scenario = load_scenario(args.scenario.removesuffix(FULL_STATE_SUFFIX), args.config)
-    if args.mode == "full_state" or (args.mode is None and args.scenario.endswith(FULL_STATE_SUFFIX)):
+    if args.mode == "full_state" or (
+        args.mode is None and args.scenario.endswith(FULL_STATE_SUFFIX)
+    ):
         scenario = load_scenario(scenario.name + FULL_STATE_SUFFIX, args.config)
     observer = None if args.mode is None else args.mode == "observer"
     result = trajectory_sensitivity(
@@ -126,11 +155,15 @@ def run(args: argparse.Namespace) -> int:
     at = summary["sensitivity_at_1_2_s"]
     print(f"sensitivity to {args.param} = {result.value:g} ({mode}), scenario {scenario.name}")
     print("p dx/dp at t = 1.2 s: " + ", ".join(f"{k} {v:+.4g}" for k, v in at.items()))
-    print(f"thesis check: -25 % {args.param} moves theta(1.2 s) by about "
-          f"{summary['thesis_check']['predicted_theta_change_rad']:+.4f} rad")
+    print(
+        f"thesis check: -25 % {args.param} moves theta(1.2 s) by about "
+        f"{summary['thesis_check']['predicted_theta_change_rad']:+.4f} rad"
+    )
     if check:
-        print("nonlinear FD agreement (max error / peak): " + ", ".join(
-            f"{k} {v:.1%}" for k, v in check["max_relative_error"].items()))
+        print(
+            "nonlinear FD agreement (max error / peak): "
+            + ", ".join(f"{k} {v:.1%}" for k, v in check["max_relative_error"].items())
+        )
     print(f"wrote {directory}", file=sys.stdout)
     return 0
 
@@ -142,8 +175,9 @@ def _summary(result, scenario, mode, args, check) -> dict:
         "parameter": result.parameter, "value": result.value, "scenario": scenario.name,
         "mode": mode, "observer_start": args.observer_start, "trim_forcing": not args.thesis_form,
         "sensitivity_at_1_2_s": dict(zip(STATE_NAMES, map(float, at), strict=True)),
-        "peak_sensitivity": {n: {"t_s": float(result.t[i]), "value": float(result.sensitivity[i, j])}
-                             for j, (n, i) in enumerate(zip(STATE_NAMES, peak, strict=True))},
+        "peak_sensitivity": {
+            n: {"t_s": float(result.t[i]), "value": float(result.sensitivity[i, j])}
+            for j, (n, i) in enumerate(zip(STATE_NAMES, peak, strict=True))},
         "thesis_check": {"time_s": THESIS_CHECK_TIME_S, "fraction": THESIS_CHECK_FRACTION,
                          "predicted_theta_change_rad": float(THESIS_CHECK_FRACTION * at[2]),
                          "thesis_sensitivity": 0.016, "thesis_theta_change_rad": -0.004},
@@ -153,15 +187,41 @@ def _summary(result, scenario, mode, args, check) -> dict:
 
 
 def _write(directory, result: SensitivityResult, overlays, title: str) -> None:
-    columns = ("t", *STATE_NAMES, *(f"S_{n}" for n in STATE_NAMES),
-               "elevator_dev", "flap_dev", "throttle_dev", "S_elevator", "S_flap", "S_throttle")
+    columns = (
+        "t",
+        *STATE_NAMES,
+        *(f"S_{n}" for n in STATE_NAMES),
+        "elevator_dev",
+        "flap_dev",
+        "throttle_dev",
+        "S_elevator",
+        "S_flap",
+        "S_throttle",
+    )
     with CsvLog(directory / "sensitivity.csv", columns) as log:
         for k, t in enumerate(result.t):
-            log.write([t, *result.states[k], *result.sensitivity[k], *result.controls[k],
-                       *result.control_sensitivity[k]])
-    plot_series(directory / "states.png", result.t, result.states, STATE_LABELS,
-                f"State response of linearized system — {title}")
+            log.write(
+                [
+                    t,
+                    *result.states[k],
+                    *result.sensitivity[k],
+                    *result.controls[k],
+                    *result.control_sensitivity[k],
+                ]
+            )
+    plot_series(
+        directory / "states.png",
+        result.t,
+        result.states,
+        STATE_LABELS,
+        f"State response of linearized system — {title}",
+    )
     labels = [f"p ∂{n}/∂p" for n in ("α", "V", "θ", "q", "H")]
-    plot_series(directory / "sensitivity.png", result.t, result.sensitivity, labels,
-                f"System sensitivity with respect to {result.parameter} — {title}",
-                overlays=overlays)
+    plot_series(
+        directory / "sensitivity.png",
+        result.t,
+        result.sensitivity,
+        labels,
+        f"System sensitivity with respect to {result.parameter} — {title}",
+        overlays=overlays,
+    )

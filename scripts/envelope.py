@@ -38,7 +38,9 @@ UNITS = {"V": "ft/s", "theta_ref": "rad", "dist_V": "ft/s^2", "dist_theta": "rad
 
 def nominal_value(cfg: RigConfig, axis: str) -> float:
     """The axis's value at the nominal point (no shift, no disturbance, no set-point change)."""
-    return {"V": cfg.flight_condition.V, "Xcg": cfg.aircraft.Xcg, "rho": cfg.aircraft.rho}.get(axis, 0.0)
+    return {"V": cfg.flight_condition.V, "Xcg": cfg.aircraft.Xcg, "rho": cfg.aircraft.rho}.get(
+        axis, 0.0
+    )
 
 
 def axis_values(cfg: RigConfig, axis: str, points: int | None = None) -> list[float]:
@@ -50,16 +52,17 @@ def axis_values(cfg: RigConfig, axis: str, points: int | None = None) -> list[fl
 def point_scenario(cfg: RigConfig, point: dict[str, float]) -> Scenario:
     """The scenario of one envelope point (``{axis: value}``, one or two axes)."""
     base = load_scenario(cfg.envelope.base_scenario)
-    update: dict[str, Any] = {"name": "envelope-" + "-".join(f"{k}={v:g}" for k, v in point.items()),
-                              "duration_s": cfg.envelope.duration_s}  # fmt: skip
+    label = "-".join(f"{k}={v:g}" for k, v in point.items())
+    update: dict[str, Any] = {"name": f"envelope-{label}", "duration_s": cfg.envelope.duration_s}
     if not any(axis in PERTURBED_AXES for axis in point):
         update["initial_offset"] = base.initial_offset.model_copy(update={"V": 0.0, "theta": 0.0})
     overrides = list(base.plant_overrides)
     disturbance = base.disturbance.as_list()
     for axis, value in point.items():
         if axis == "V":
-            update["equilibrium"] = FlightCondition(V=value, H=cfg.flight_condition.H,
-                                                    theta=cfg.flight_condition.theta)
+            update["equilibrium"] = FlightCondition(
+                V=value, H=cfg.flight_condition.H, theta=cfg.flight_condition.theta
+            )
         elif axis == "theta_ref":
             update["setpoint_offset"] = base.setpoint_offset.model_copy(update={"theta": value})
         elif axis == "dist_V":
@@ -69,7 +72,8 @@ def point_scenario(cfg: RigConfig, point: dict[str, float]) -> Scenario:
         else:
             overrides.append(f"aircraft.{axis}={value!r}")
     update["disturbance"] = base.disturbance.model_validate(
-        dict(zip(("alpha", "V", "theta", "q", "H"), disturbance, strict=True)))
+        dict(zip(("alpha", "V", "theta", "q", "H"), disturbance, strict=True))
+    )
     update["plant_overrides"] = overrides
     return base.model_copy(update=update)
 
@@ -206,8 +210,13 @@ def boundaries(cfg: RigConfig, axis: str, rows: list[dict]) -> dict[str, Any]:
     nominal = nominal_value(cfg, axis)
     centre = int(np.argmin(np.abs(np.array(values) - nominal)))
     if rows[centre]["class"] != OK:
-        return {"low": None, "high": None, "low_limit": None, "high_limit": None,
-                "note": f"not acceptable at {values[centre]:g}: {rows[centre]['class']}"}
+        return {
+            "low": None,
+            "high": None,
+            "low_limit": None,
+            "high_limit": None,
+            "note": f"not acceptable at {values[centre]:g}: {rows[centre]['class']}",
+        }
     low = high = centre
     while low > 0 and rows[low - 1]["class"] == OK:
         low -= 1

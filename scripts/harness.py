@@ -162,6 +162,9 @@ def simulate(
         command = law.step(_measurement(measured, full_state), setpoint)
         values = {"elevator_rad": command.elevator_rad, "flap_rad": command.flap_rad,
                   "throttle": command.throttle}
+        if not all(np.isfinite(v) for v in values.values()):
+            diverged = f"t = {k * period:.3f} s: the control law's output is not finite {values}"
+            break
         applied, dac_saturated = catalog.quantize("controls", values) if quantize else (values, frozenset())
         flags = command.saturated | dac_saturated
         rows["t"].append(k * period)

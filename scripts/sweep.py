@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from tqdm import tqdm
 
+from config.errors import ConfigError
 from config.rig_config import RigConfig
 from config.scenarios import Scenario
 from flight_computer.analysis import closed_loop_matrix, configuration, predict_critical_T
@@ -131,10 +132,16 @@ def sweep(
 ) -> dict:
     """Sweep ``periods``, refine the first stable -> unstable bracket, compare with prediction.
 
+    Sample times not above the computation delay are left out (the law needs tau < T).
+
     Returns the ``rig sweep --json`` document: ``critical_T_measured``,
     ``critical_T_predicted``, ``configuration``, ``rows`` (every point, sorted by T), and the
     bracket ``[T_stable, T_unstable]`` the measurement ends with.
     """
+    delay = cfg.controller.law.computation_delay_s
+    periods = [T for T in periods if T > delay]
+    if not periods:
+        raise ConfigError(f"rig sweep: every T of the grid is <= the computation delay {delay} s")
     bar = tqdm(total=len(periods), desc="sweep", unit="T", disable=not progress, leave=False)
     points: list[SweepPoint] = []
     with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:

@@ -33,7 +33,8 @@ from config import load_config
 from config.scenarios import load_scenario
 from scripts.harness import simulate
 from scripts.rig_runner import UpOptions, read_csv, run_rig
-from tests.conftest import REPO, run_rig as run_rig_cli
+from tests.conftest import REPO
+from tests.conftest import run_rig as run_rig_cli
 
 DURATION = 3.0
 STATES = ("alpha", "V", "theta", "q", "H")
@@ -127,6 +128,7 @@ def test_realtime_zenoh_agrees_with_harness(tmp_path, harness):
 def test_lockstep_zenoh_is_deterministic_and_equals_harness(tmp_path, harness):
     first = up(tmp_path, "a", zenoh_overrides(), lockstep=True)
     second = up(tmp_path, "b", zenoh_overrides(), lockstep=True)
+    assert first["verdict"] == second["verdict"]
     assert first["verdict"] == harness.summary(load_config()).verdict
     assert first["timing"]["speed_factor"] > 1.0
     for name in ("truth.csv", "fc.csv"):
@@ -207,8 +209,10 @@ def test_sigkill_leaves_records_and_names_it(tmp_path, victim, status, label):
     assert truth["k"][0] == 0 and np.all(np.diff(truth["k"]) == 1)
     assert fc["k"][0] == 0 and np.all(np.diff(fc["k"]) == 1)
     assert summary["timing"]["plant_step"]["count"] == len(truth["t"])
-    assert summary["sim_time_s"]["flight_computer"] >= 1.0 - 1.0  # crash loses <= 1 s
     assert summary["processes"][victim]["signal"] == "SIGKILL"
+    if victim == "flight_computer":  # the plant's watchdog noticed the silence and acted
+        kinds = [event["kind"] for event in summary["events"]["plant"]]
+        assert "watchdog" in kinds
 
 
 @pytest.mark.slow

@@ -1,4 +1,4 @@
-"""Trajectory sensitivity (chapter 4): complex-step derivatives, eqs. 4.1/4.2 vs the nonlinear loop."""
+"""Trajectory sensitivity (chapter 4): complex-step derivatives, eqs. 4.1/4.2 vs nonlinear runs."""
 
 from __future__ import annotations
 
@@ -50,13 +50,21 @@ def test_complex_step_matches_central_differences(cfg, name):
     plus, minus = params.copy(), params.copy()
     plus[i] += h
     minus[i] -= h
-    (ap, bp), (am, bm) = analytic_jacobians(point.x, point.u, plus), analytic_jacobians(
-        point.x, point.u, minus
+    (ap, bp), (am, bm) = (
+        analytic_jacobians(point.x, point.u, plus),
+        analytic_jacobians(point.x, point.u, minus),
     )
-    for exact, numeric in ((da, (ap - am) / (2 * h)), (db, (bp - bm) / (2 * h)),
-                           (df, (derivatives(point.x, point.u, plus)
-                                 - derivatives(point.x, point.u, minus)) / (2 * h))):
-        np.testing.assert_allclose(exact, numeric, rtol=1e-5, atol=1e-7 * max(np.abs(exact).max(), 1e-3))
+    for exact, numeric in (
+        (da, (ap - am) / (2 * h)),
+        (db, (bp - bm) / (2 * h)),
+        (
+            df,
+            (derivatives(point.x, point.u, plus) - derivatives(point.x, point.u, minus)) / (2 * h),
+        ),
+    ):
+        np.testing.assert_allclose(
+            exact, numeric, rtol=1e-5, atol=1e-7 * max(np.abs(exact).max(), 1e-3)
+        )
 
 
 def test_xcg_moves_only_the_pitch_moment(cfg):
@@ -70,7 +78,8 @@ def test_state_feedback_loop_has_the_design_poles(cfg):
     design = design_controller(cfg)
     m = closed_loop_system(design, design.A_s, design.B_s, observer=False)
     np.testing.assert_allclose(
-        np.sort_complex(np.linalg.eigvals(m)), np.sort_complex(design.closed_loop_poles),
+        np.sort_complex(np.linalg.eigvals(m)),
+        np.sort_complex(design.closed_loop_poles),
         atol=1e-8,
     )
     with_observer = np.linalg.eigvals(closed_loop_system(design, design.A_s, design.B_s, True))
@@ -100,7 +109,8 @@ def test_thesis_check_pitch_sensitivity_near_1_2_s(cfg):
 def test_observer_redesigned_with_p_adds_eq_4_2_terms(cfg):
     scenario = load_scenario("perturbation")
     fixed = trajectory_sensitivity(cfg, scenario, "rho", duration_s=2.0)
-    redesigned = trajectory_sensitivity(cfg, scenario, "rho", duration_s=2.0,
-                                        observer_knows_plant=True)
+    redesigned = trajectory_sensitivity(
+        cfg, scenario, "rho", duration_s=2.0, observer_knows_plant=True
+    )
     assert not np.allclose(fixed.sensitivity, redesigned.sensitivity)
     np.testing.assert_allclose(fixed.states, redesigned.states)

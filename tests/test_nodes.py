@@ -1,0 +1,131 @@
+"""The nodes' building blocks: deadline clock, overrun counting, scheduling fallback, records.
+
+Fast tests (no two-process runs; those are in ``test_rig_up.py``).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from bus.clock import (
+    DeadlineClock,
+    LatenessStats,
+    apply_scheduling,
+    distribution,
+    lateness_summary,
+)
+from config import load_config
+from config.errors import ConfigError
+from config.rig_schema import sensor_frames
+from config.scenarios import load_scenario
+from scripts.rig_runner import closing_table, match_controls, read_csv
+
+
+def test_deadlines_are_absolute_and_do_not_drift():
+    clock = DeadlineClock(0.002, spin_s=0.0005)
+    for k in range(1, 40):
+        clock.wait_until(clock.deadline_ns(k))
+        if k == 10:
+            time.sleep(0.01)  # a stall: later deadlines stay where they were
+    assert clock.deadline_ns(40) - clock.deadline_ns(0) == 40 * 2_000_000
+    lateness = clock.wait_until(clock.deadline_ns(45))
+    assert lateness >= 0
+    assert time.monotonic_ns() >= clock.start_ns + 45 * 2_000_000
+
+
+def test_a_missed_deadline_is_flagged_once():
+    clock = DeadlineClock(0.001, spin_s=0.0)
+    time.sleep(0.0035)  # deadlines 1..3 pass while "busy"
+    flags = []
+    for k in range(1, 6):
+        clock.wait_until(clock.deadline_ns(k))
+        flags.append(clock.missed)
+    assert flags[:3] == [True, True, True]
+    assert flags[-1] is False
+
+
+def test_overruns_count_missed_deadlines_not_lateness_sums():
+    period = 0.001
+    # a 3-period stall then a fast catch-up: deadlines 1, 2, 3 missed, counted once each
+    lateness = np.array([0.0, 0.003, 0.002, 0.001, 0.0, 0.0])
+    missed = np.array([False, True, True, True, False, False])
+    figures = lateness_summary(lateness, period, missed)
+    assert figures["overruns"] == 3
+    assert figures["overrun_fraction"] == pytest.approx(0.5)
+    assert figures["max_s"] == pytest.approx(0.003)
+    stats = LatenessStats(period)
+    for value, flag in zip(lateness, missed, strict=True):
+        stats.add(float(value), bool(flag))
+    assert stats.overruns == 3 and stats.summary()["overruns"] == 3
+
+
+def test_distribution_of_nothing_is_explicit():
+    empty = distribution([])
+    assert empty["count"] == 0 and empty["p99_s"] is None
+    figures = distribution(np.array([1.0, 2.0, np.nan, 3.0]))
+    assert figures["count"] == 3 and figures["p50_s"] == 2.0
+
+
+def test_scheduling_falls_back_and_says_which():
+    report = apply_scheduling(False, 10, [0, 999])
+    assert report["policy"] == "SCHED_OTHER"
+    assert any("999" in note for note in report["notes"])
+    assert report["affinity"] is None or 999 not in report["affinity"]
+
+
+def test_rig_settings_refuse_bad_values_with_the_key():
+    with pytest.raises(ConfigError, match="rig.watchdog.action"):
+        load_config(overrides=["rig.watchdog.action=explode"])
+    with pytest.raises(ConfigError, match="rig.sensor_every_steps"):
+        load_config(overrides=["rig.sensor_every_steps=0"])
+    assert load_config().rig.runs_dir == "runs"
+
+
+def test_sensor_frames_follow_the_measurement_mode():
+    assert sensor_frames("observer") == ("sensors",)
+    assert sensor_frames("full_state") == ("sensors", "sensors_aux")
+
+
+def test_read_csv_drops_a_torn_last_line(tmp_path):
+    path = tmp_path / "truth.csv"
+    path.write_text("t,k,saturated\n0.0,0,\n0.001,1,elevator_rad\n0.002,")
+    columns = read_csv(path)
+    assert list(columns["k"]) == [0.0, 1.0]
+    assert list(columns["saturated"]) == ["", "elevator_rad"]
+
+
+def test_control_latency_matches_by_counter_and_monotonic_time():
+    fc = {"counter": np.array([0.0, 1.0, 2.0]), "sample_mono_s": np.array([10.0, 10.05, 10.1]),
+          "sent_mono_s": np.array([10.0001, 10.0501, 10.1001])}
+    rx = {"counter": np.array([0.0, 2.0]), "rx_mono_s": np.array([10.0004, 10.1004]),
+          "applied_mono_s": np.array([10.001, 10.101])}  # counter 1 lost
+    matched = match_controls(fc, rx)
+    np.testing.assert_allclose(matched["sample_to_apply"], [0.001, 0.001], atol=1e-9)
+    np.testing.assert_allclose(matched["send_to_rx"], [0.0003, 0.0003], atol=1e-9)
+    assert int(matched["unmatched"]) == 0
+
+
+def test_plant_alone_gives_up_with_a_verdict_and_records(tmp_path):
+    from plant_sim.node import PlantNode
+
+    cfg = load_config(overrides=["rig.start_timeout_s=0.5",
+                                 'bus.zenoh.listen=["tcp/127.0.0.1:0"]'])
+    report = PlantNode(cfg, load_scenario("perturbation"), tmp_path, 1.0).run()
+    assert report["verdict"] == "aborted"
+    assert "no start" in report["reason"]
+    assert (tmp_path / "truth.csv").exists() and (tmp_path / "plant_status.json").exists()
+
+
+def test_closing_table_of_a_lockstep_summary():
+    summary = {"run_dir": "r", "scenario": "perturbation", "mode": "lockstep",
+               "transport": "zenoh", "verdict": "stable", "reason": "settled",
+               "expected_verdict": "stable", "timing_verdict": "not_applicable",
+               "timing_reasons": [], "timing": {"speed_factor": 30.0},
+               "frames": {"fc_rx": {"sensors": {"received": 5, "lost": 0, "duplicated": 0,
+                                                "corrupt": 0, "late": 0}}},
+               "scheduling": {"plant": None}}
+    table = closing_table(summary)
+    assert "30.0x real time" in table and "fc_rx sensors" in table
