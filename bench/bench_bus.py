@@ -3,6 +3,14 @@
 Prints one JSON object.  Every echo peer runs in its own process; one-way latencies compare
 the sender's and the echo's :func:`time.monotonic` (one clock per machine).  Figures are in
 microseconds.  Run: ``python -m bench.bench_bus`` (or ``rig bench --only bus``).
+
+Like with like: the raw zenoh baseline uses the rig's session settings (peer, no scouting,
+tcp/127.0.0.1, lowlatency, no qos, express publishers) and is measured twice, with a 64-byte
+payload and with the rig frame's own size on the wire (2-byte id + the 6 data bytes of
+``sensors``).  The raw and rig Zenoh round trips are measured side by side: all three echo
+peers run at once and the measurement alternates between them in blocks
+(:data:`BLOCKS`, rotating the order), so load on the shared machine hits all three alike.
+``rig_roundtrip_over_raw_zenoh`` divides the rig's p50 by the same-size raw p50.
 """
 
 from __future__ import annotations
@@ -20,11 +28,14 @@ from bus.catalog import Catalog
 from bus.codec import FrameDecoder, FrameEncoder
 from bus.testing import REPO, EchoPeer, can_config, warm_up, zenoh_config
 from bus.transport import now, open_transport
-from bus.zenoh_transport import session_config
+from bus.zenoh_transport import ID_BYTES, session_config
 
 ROUND_TRIPS = 1000
 BURST = 1000
 RAW_PAYLOAD = 64
+BLOCKS = 20
+"""Blocks the side-by-side Zenoh measurement is cut into (raw 64 B, raw frame size, rig)."""
+SENSOR_VALUES = {"airspeed_ft_s": 190.66, "pitch_rad": 0.01, "altitude_ft": 2000.0}
 
 
 def summary(samples_s: list[float]) -> dict:
@@ -36,40 +47,72 @@ def summary(samples_s: list[float]) -> dict:
             "mean_us": round(statistics.fmean(ordered) * 1e6, 1)}
 
 
+class RigLink:
+    """The plant end of a rig link with an echo peer (``reencode``) in its own process.
+
+    :meth:`round_trip` is one measured exchange: encode, send, the echo decodes and
+    re-encodes, receive, decode.
+    """
+
+    def __init__(self, config) -> None:
+        self.catalog = Catalog.from_config(config)
+        self.encoder, self.decoder = FrameEncoder(self.catalog), FrameDecoder(self.catalog)
+        self.peer = EchoPeer(config, "flight_computer", mode="reencode").__enter__()
+        try:
+            self.transport = open_transport(config, "plant")
+            warm_up(self.transport)
+        except BaseException:
+            self.peer.__exit__(None, None, None)
+            raise
+        self.sent: list[float] = []
+        self.round_trips: list[float] = []
+        self.lost = 0
+        self.frame_bytes = ID_BYTES + self.catalog.frame("sensors").length
+
+    def round_trip(self) -> None:
+        """One exchange; its duration goes to :attr:`round_trips` (or it counts as lost)."""
+        t0 = now()
+        self.transport.send(self.encoder.encode("sensors", SENSOR_VALUES))
+        frame = self.transport.recv(1.0)
+        self.sent.append(t0)
+        if frame is None:
+            self.lost += 1
+            return
+        self.decoder.decode(frame.arbitration_id, frame.data, frame.timestamp)
+        self.round_trips.append(now() - t0)
+
+    def finish(self, label: str) -> dict:
+        """Burst, stop the echo, close; the figures."""
+        transport = self.transport
+        try:
+            burst_start = now()
+            for _ in range(BURST):
+                transport.send(self.encoder.encode("sensors", SENSOR_VALUES))
+            received = 0
+            while received < BURST and transport.recv(2.0) is not None:
+                received += 1
+            report = self.peer.finish(transport)
+        finally:
+            transport.close()
+            self.peer.__exit__(None, None, None)
+        times = report["recv_times"]
+        count = len(self.sent)
+        one_way = [r - s for s, r in zip(self.sent, times[:count], strict=False)]
+        burst_times = times[count:]
+        rate = ((len(burst_times) - 1) / (burst_times[-1] - burst_start)
+                if len(burst_times) > 1 else 0)
+        return {"transport": label, "frame_bytes_on_wire": self.frame_bytes,
+                "round_trip": summary(self.round_trips), "one_way": summary(one_way),
+                "frames_per_s": round(rate), "lost": self.lost,
+                "echo_stats": report["stats"]["sensors"]}
+
+
 def bench_rig(config, label: str) -> dict:
     """Round trip (encode, send, echo decodes and re-encodes, receive, decode) and one way."""
-    catalog = Catalog.from_config(config)
-    encoder, decoder = FrameEncoder(catalog), FrameDecoder(catalog)
-    values = {"airspeed_ft_s": 190.66, "pitch_rad": 0.01, "altitude_ft": 2000.0}
-    with EchoPeer(config, "flight_computer", mode="reencode") as peer, open_transport(
-        config, "plant"
-    ) as transport:
-        warm_up(transport)
-        sent, round_trips, lost = [], [], 0
-        for _ in range(ROUND_TRIPS):
-            t0 = now()
-            transport.send(encoder.encode("sensors", values))
-            frame = transport.recv(1.0)
-            if frame is None:
-                lost += 1
-                sent.append(t0)
-                continue
-            decoder.decode(frame.arbitration_id, frame.data, frame.timestamp)
-            round_trips.append(now() - t0)
-            sent.append(t0)
-        burst_start = now()
-        for _ in range(BURST):
-            transport.send(encoder.encode("sensors", values))
-        received = 0
-        while received < BURST and transport.recv(2.0) is not None:
-            received += 1
-        report = peer.finish(transport)
-    times = report["recv_times"]
-    one_way = [r - s for s, r in zip(sent, times[:ROUND_TRIPS], strict=False)]
-    burst_times = times[ROUND_TRIPS:]
-    rate = (len(burst_times) - 1) / (burst_times[-1] - burst_start) if len(burst_times) > 1 else 0
-    return {"transport": label, "round_trip": summary(round_trips), "one_way": summary(one_way),
-            "frames_per_s": round(rate), "lost": lost, "echo_stats": report["stats"]["sensors"]}
+    link = RigLink(config)
+    for _ in range(ROUND_TRIPS):
+        link.round_trip()
+    return link.finish(label)
 
 
 def raw_echo(endpoint: str) -> int:
@@ -99,49 +142,91 @@ def raw_echo(endpoint: str) -> int:
     return 0
 
 
-def bench_raw_zenoh() -> dict:
-    """Bare zenoh ping-pong with the rig's session settings (64-byte payload)."""
-    import zenoh
+class RawPingPong:
+    """Bare zenoh ping-pong with the rig's session settings against :func:`raw_echo`.
 
-    config = zenoh_config()
-    session = zenoh.open(session_config(config.zenoh, "plant"))
-    pongs: queue.SimpleQueue = queue.SimpleQueue()
-    subscriber = session.declare_subscriber("bench/pong", lambda s: pongs.put(now()))
-    publisher = session.declare_publisher("bench/ping", express=True)
-    peer = subprocess.Popen([sys.executable, "-m", "bench.bench_bus", "--raw-echo",
-                             config.zenoh.listen[0]], cwd=REPO)
-    payload = bytes(RAW_PAYLOAD)
-    try:
+    The pong's arrival is stamped in the subscriber callback (the earliest moment Python
+    sees it), so this baseline carries no receive-side Python work at all.
+    """
+
+    def __init__(self) -> None:
+        import zenoh
+
+        config = zenoh_config()
+        self.session = zenoh.open(session_config(config.zenoh, "plant"))
+        pongs: queue.SimpleQueue = queue.SimpleQueue()
+        self.pongs = pongs
+        self.subscriber = self.session.declare_subscriber("bench/pong", lambda s: pongs.put(now()))
+        self.publisher = self.session.declare_publisher("bench/ping", express=True)
+        self.peer = subprocess.Popen([sys.executable, "-m", "bench.bench_bus", "--raw-echo",
+                                      config.zenoh.listen[0]], cwd=REPO)
+        self.round_trips: dict[int, list[float]] = {}
+        self.lost: dict[int, int] = {}
         deadline = now() + 20
         while now() < deadline:  # warm up until the echo answers
-            publisher.put(payload)
+            self.publisher.put(bytes(RAW_PAYLOAD))
             try:
-                pongs.get(timeout=0.1)
+                self.pongs.get(timeout=0.1)
                 break
             except queue.Empty:
                 continue
         time.sleep(0.2)
-        while not pongs.empty():
-            pongs.get()
-        round_trips, lost = [], 0
-        for _ in range(ROUND_TRIPS):
-            t0 = now()
-            publisher.put(payload)
-            try:
-                round_trips.append(pongs.get(timeout=1.0) - t0)
-            except queue.Empty:
-                lost += 1
-        publisher.put(b"quit")
-        peer.wait(timeout=20)
+        while not self.pongs.empty():
+            self.pongs.get()
+
+    def round_trip(self, size: int) -> None:
+        """One ping of ``size`` bytes; its round trip goes to ``round_trips[size]``."""
+        payload = bytes(size)
+        t0 = now()
+        self.publisher.put(payload)
+        try:
+            self.round_trips.setdefault(size, []).append(self.pongs.get(timeout=1.0) - t0)
+        except queue.Empty:
+            self.lost[size] = self.lost.get(size, 0) + 1
+
+    def finish(self) -> dict:
+        """Stop the echo, close; figures per payload size."""
+        try:
+            self.publisher.put(b"quit")
+            self.peer.wait(timeout=20)
+        finally:
+            if self.peer.poll() is None:
+                self.peer.kill()
+                self.peer.wait(timeout=10)
+            self.subscriber.undeclare()
+            self.publisher.undeclare()
+            self.session.close()
+        return {size: {"transport": "raw_zenoh", "payload_bytes": size,
+                       "round_trip": summary(samples), "lost": self.lost.get(size, 0)}
+                for size, samples in self.round_trips.items()}
+
+
+def bench_zenoh_side_by_side() -> tuple[dict, dict, dict]:
+    """Raw zenoh (64 B and the rig frame's size) and the rig over Zenoh, interleaved.
+
+    Returns
+    -------
+    raw_64, raw_frame_size, rig : dict
+    """
+    raw = RawPingPong()
+    try:
+        rig = RigLink(zenoh_config())
+    except BaseException:
+        raw.finish()
+        raise
+    size = rig.frame_bytes
+    runs = [lambda: raw.round_trip(RAW_PAYLOAD), lambda: raw.round_trip(size), rig.round_trip]
+    per_block = ROUND_TRIPS // BLOCKS
+    try:
+        for block in range(BLOCKS):
+            for k in range(len(runs)):
+                run = runs[(block + k) % len(runs)]
+                for _ in range(per_block):
+                    run()
     finally:
-        if peer.poll() is None:
-            peer.kill()
-            peer.wait(timeout=10)
-        subscriber.undeclare()
-        publisher.undeclare()
-        session.close()
-    return {"transport": "raw_zenoh", "payload_bytes": RAW_PAYLOAD,
-            "round_trip": summary(round_trips), "lost": lost}
+        raw_figures = raw.finish()
+        rig_figures = rig.finish("zenoh")
+    return raw_figures[RAW_PAYLOAD], raw_figures[size], rig_figures
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -152,18 +237,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.raw_echo:
         return raw_echo(args.raw_echo)
     started = time.monotonic()
-    raw = bench_raw_zenoh()
-    rig_zenoh = bench_rig(zenoh_config(), "zenoh")
+    raw, raw_same_size, rig_zenoh = bench_zenoh_side_by_side()
     with CanHub(port=free_port()) as hub:
         rig_can = bench_rig(can_config(hub.port), "can_hub")
-    ratio = rig_zenoh["round_trip"]["p50_us"] / raw["round_trip"]["p50_us"]
+    rig_p50 = rig_zenoh["round_trip"]["p50_us"]
     result = {
         "benchmark": "bus",
         "round_trips": ROUND_TRIPS,
+        "side_by_side_blocks": BLOCKS,
         "raw_zenoh": raw,
+        "raw_zenoh_frame_size": raw_same_size,
         "rig_zenoh": rig_zenoh,
         "rig_can_hub": rig_can,
-        "rig_roundtrip_over_raw_zenoh": round(ratio, 3),
+        "rig_roundtrip_over_raw_zenoh": round(rig_p50 / raw_same_size["round_trip"]["p50_us"], 3),
+        "rig_roundtrip_over_raw_zenoh_64B": round(rig_p50 / raw["round_trip"]["p50_us"], 3),
         "rig_roundtrip_over_raw_zenoh_goal": 1.3,
         "elapsed_s": round(time.monotonic() - started, 2),
     }

@@ -216,11 +216,28 @@ class FrameLayout:
         Frame length in bytes.
     fields : tuple of (str, int, int)
         Per signal: name, start bit (shift) and mask ``2**length - 1``.
+    raw_code : dict of str to str
+        Per signal, the Python expression of its raw count from a physical ``value`` (the
+        cantools conversion, as above), for code generated from this layout.
+    namespace : dict
+        The names those expressions use.
     source : str
         The generated code of :meth:`pack` and :meth:`unpack`.
+
+    Notes
+    -----
+    ``pack(values) -> int | None`` gives
+    ``int.from_bytes(message.encode(values, padding=False, strict=False), "little")``, or
+    ``None`` for any input the fast path does not handle (a value that is not an
+    ``int``/``float``, or a raw count outside its field), which the caller then hands to
+    cantools so that behaviour and errors stay cantools' own.  ``unpack(data) -> dict``
+    gives the raw counts of every signal, as
+    ``message.decode(data, decode_choices=False, scaling=False)`` (``data`` must have
+    :attr:`length` bytes).
     """
 
-    __slots__ = ("fields", "length", "message", "pack", "source", "unpack")
+    __slots__ = ("fields", "length", "message", "namespace", "pack", "raw_code", "source",
+                 "unpack")
 
     def __init__(self, message: cantools.database.can.Message) -> None:
         if not self.supports(message):
@@ -230,7 +247,9 @@ class FrameLayout:
         self.fields: tuple[tuple[str, int, int], ...] = tuple(
             (s.name, s.start, (1 << s.length) - 1) for s in message.signals
         )
-        namespace: dict = {"_number": (int, float), "_int": int, "_round": round}
+        namespace: dict = {"_number": (int, float), "_int": int, "_round": round,
+                           "_from_bytes": int.from_bytes}
+        self.raw_code: dict[str, str] = {}
         pack = ["def pack(values):", "    word = 0"]
         unpack = ["def unpack(data):", "    word = _from_bytes(data, 'little')", "    return {"]
         for index, signal in enumerate(message.signals):
@@ -244,6 +263,7 @@ class FrameLayout:
             else:
                 namespace[f"_to_raw{index}"] = conversion.numeric_scaled_to_raw
                 raw = f"_to_raw{index}(value)"
+            self.raw_code[signal.name] = raw
             pack += [
                 f"    value = values[{name}]",
                 "    if not isinstance(value, _number):",
@@ -257,13 +277,10 @@ class FrameLayout:
         pack.append("    return word")
         unpack.append("    }")
         self.source = "\n".join(pack + [""] + unpack) + "\n"
-        namespace["_from_bytes"] = int.from_bytes
+        self.namespace = dict(namespace)
         exec(compile(self.source, f"<FrameLayout {message.name}>", "exec"), namespace)  # noqa: S102
         self.pack = namespace["pack"]
         self.unpack = namespace["unpack"]
-        """``unpack(data) -> dict``: raw counts of every signal, as
-        ``message.decode(data, decode_choices=False, scaling=False)`` (``data`` must have
-        :attr:`length` bytes)."""
 
     @staticmethod
     def supports(message: cantools.database.can.Message) -> bool:
@@ -277,11 +294,6 @@ class FrameLayout:
             for s in message.signals
         )
 
-    # pack(values) -> int | None, generated in __init__:
-    #   int.from_bytes(message.encode(values, padding=False, strict=False), "little"); None
-    #   for any input the fast path does not handle (a value that is not an int/float, or a
-    #   raw count outside its field), which the caller hands to cantools so that behaviour
-    #   and errors stay cantools' own.
 
 
 def _signal(field: _Field, start: int, config: BusConfig) -> SignalSpec:

@@ -277,7 +277,10 @@ class _Waker:
                         if self._armed is armed:
                             self._cond.wait(remaining)
                         continue
-                    self._armed = None  # fire once per wait
+                    # fire once per wait.  Should the receiver re-arm between these lines,
+                    # the (then stale) wake still makes it loop and arm again.
+                    if self._armed is armed:
+                        self._armed = None
                     self._target = None
                     break
             if not self.wake(armed[0]):

@@ -177,8 +177,11 @@ class FlightComputerNode:
         }
 
     def _write_status(self, final: bool = False) -> None:
+        """Queue the status file, and a flush of the records (a crash then loses at most
+        one status period of rows)."""
         self.writer.submit(write_json_atomic, self.run_dir / "fc_status.json",
                            self.report(final))
+        self.writer.submit(self.log.flush)
 
     # ------------------------------------------------------------------ receive
     def _handle(self, received) -> None:

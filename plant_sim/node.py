@@ -167,8 +167,13 @@ class PlantNode:
         }
 
     def _write_status(self, final: bool = False) -> None:
+        """Queue the status file, and a flush of the records (a crash then loses at most
+        one status period of rows)."""
         self.writer.submit(write_json_atomic, self.run_dir / "plant_status.json",
                            self.report(final))
+        for log in (self.truth, self.rx_log, self.event_log):
+            if log is not None:
+                self.writer.submit(log.flush)
 
     def _heartbeat(self, transport: Transport, state: str) -> None:
         uptime = 0 if self._t0_ns is None else (time.monotonic_ns() - self._t0_ns) // NS

@@ -407,6 +407,9 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
               else 0.0,
               "flight_computer": float(fc["t"][-1]) if fc.get("t") is not None and len(fc["t"])
               else 0.0}
+    recorded_t = dict(last_t)
+    for role, status in statuses.items():  # the status file may be newer than the CSV
+        last_t[role] = max(last_t[role], float(status.get("t") or 0.0))
     timing: dict = {"mode": mode}
     late: dict[str, int] = {}
     if mode == "realtime":
@@ -452,7 +455,7 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
     return {
         "run_dir": str(run_dir), "scenario": scenario.name, "mode": mode,
         "transport": cfg.bus.transport, "duration_s": duration_s,
-        "sim_time_s": last_t, "wall_s": wall_s, "sample_time_s": T,
+        "sim_time_s": last_t, "recorded_until_s": recorded_t, "wall_s": wall_s, "sample_time_s": T,
         "computation_delay_s": tau, "plant_step_s": h,
         "verdict": verdict, "reason": reason, "expected_verdict": expected,
         "timing_verdict": timing_verdict, "timing_reasons": reasons,

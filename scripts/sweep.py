@@ -80,9 +80,8 @@ def measure_point(
     """Run the probe at sample time ``period`` and judge its growth."""
     point_cfg = with_sample_time(cfg, period)
     trajectory = runner(point_cfg, scenario, duration_s)
-    saturated = np.asarray(trajectory.saturated, dtype=bool).any(axis=1)
-    end = int(np.argmax(saturated)) if saturated.any() else len(trajectory.t)
-    first_saturation = float(trajectory.t[end]) if saturated.any() else None
+    end = growth_window_end(trajectory)
+    first_saturation = float(trajectory.t[end]) if end < len(trajectory.t) else None
     growth = growth_rate(trajectory.t[:end], trajectory.truth[:end][:, GROWTH_STATES])
     marginal = cfg.simulation.response.marginal_growth_per_s
     verdict = classify(growth, marginal)
@@ -97,6 +96,18 @@ def measure_point(
         predicted_spectral_radius=rho, predicted_frequency_hz=frequency,
         first_saturation_s=first_saturation, note=note,
     )  # fmt: skip
+
+
+def growth_window_end(trajectory) -> int:
+    """Index where the growth fit stops: the first control saturation (or the record's end).
+
+    A growing response ends in saturation, and the saturated limit cycle after it says nothing
+    about the loop's linear growth.  Coarse converters (8 and 10 bits) can saturate the
+    elevator while the state is still small, through the observer's high gain on each LSB
+    step; the fit then reads that chatter as growth, which the README's table discusses.
+    """
+    saturated = np.asarray(trajectory.saturated, dtype=bool).any(axis=1)
+    return int(np.argmax(saturated)) if saturated.any() else len(trajectory.t)
 
 
 def predicted_mode(cfg: RigConfig, period: float) -> tuple[float, float, float]:

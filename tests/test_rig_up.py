@@ -200,11 +200,12 @@ def test_sigkill_leaves_records_and_names_it(tmp_path, victim, status, label):
     assert summary["verdict"] == "aborted"
     assert summary["reason"].startswith(label), summary["reason"]
     killed_at = float(summary["reason"].rsplit("t=", 1)[1].split()[0])
-    assert killed_at >= 1.0
+    assert killed_at >= data["t"]
     truth = read_csv(run_dir / "truth.csv")
     fc = read_csv(run_dir / "fc.csv")
-    last = summary["sim_time_s"]["plant" if victim == "plant" else "flight_computer"]
-    assert last == pytest.approx(killed_at)
+    assert summary["sim_time_s"][victim] == pytest.approx(killed_at)
+    # a crash loses at most about one status period (0.5 s) of rows, never more than 1 s
+    assert summary["recorded_until_s"][victim] >= killed_at - 1.0
     # the records are complete up to the kill: rows are contiguous from t = 0
     assert truth["k"][0] == 0 and np.all(np.diff(truth["k"]) == 1)
     assert fc["k"][0] == 0 and np.all(np.diff(fc["k"]) == 1)
