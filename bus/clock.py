@@ -283,18 +283,29 @@ class BackgroundWriter:
 
     Blocking calls (``fsync``, file replacement) then never delay a deadline.  Work items
     run in submission order; :meth:`close` runs what is queued and stops the thread.
+
+    Parameters
+    ----------
+    threaded : bool
+        ``False`` runs each item at once in the caller (lockstep: no deadline to protect,
+        and no GIL hand-over between two busy threads on every frame).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, threaded: bool = True) -> None:
         import queue
 
+        self.threaded = threaded
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._loop, name="record-writer", daemon=True)
-        self._thread.start()
+        if threaded:
+            self._thread.start()
 
     def submit(self, fn: Callable, *args) -> None:
-        """Queue ``fn(*args)``."""
-        self._queue.put((fn, args))
+        """Queue ``fn(*args)`` (or run it now when not threaded)."""
+        if self.threaded:
+            self._queue.put((fn, args))
+        else:
+            fn(*args)
 
     def _loop(self) -> None:
         while True:

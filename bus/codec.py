@@ -10,6 +10,7 @@ reason, and arbitrary bytes never raise.
 from __future__ import annotations
 
 import collections
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -20,7 +21,7 @@ except ImportError:  # pragma: no cover - depends on the environment
 
     _crc8 = Crc8SaeJ1850.calc
 
-from bus.catalog import COUNTER_BITS, CRC_BITS, Catalog
+from bus.catalog import COUNTER_BITS, CRC_BITS, Catalog, FrameLayout, FrameSpec
 from config.errors import BusError
 
 COUNTER_MODULO = 1 << COUNTER_BITS
@@ -115,6 +116,126 @@ class Rejection:
     timestamp: float
 
 
+_COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""Catalog -> frame name -> :class:`CompiledFrame` (or ``None``)."""
+
+
+class CompiledFrame:
+    """Straight-line encode and decode of one frame, generated from the catalog and cantools.
+
+    The code is generated once per frame (as :func:`collections.namedtuple` does; the text is
+    in :attr:`source`) from the frame's :class:`~bus.catalog.FrameSpec` (full-scale clip
+    bounds, LSB and offset of the decoded values, exactly what :meth:`Catalog.clip` and
+    :class:`FrameDecoder` use) and its :class:`~bus.catalog.FrameLayout` (start bit, length
+    and raw-count expression of every signal, read off the cantools message).  It fuses
+    clip, pack and CRC (encode) and unpack, scaling and the saturation test (decode) into one
+    function each, with every constant inlined.  ``tests/test_bus_fastcodec.py`` proves the
+    results bit-identical to the generic path (``Catalog.clip`` and cantools
+    ``Message.encode``/``Message.decode``).
+
+    Attributes
+    ----------
+    encode : callable
+        ``encode(values, counter) -> (data, saturated list) | None``; ``None`` (or an
+        exception) for anything the generic path must handle, errors included.
+    decode : callable
+        ``decode(data) -> (values, saturated list, node)`` for ``data`` of the frame's length
+        whose CRC is already checked; ``node`` is the ``node`` signal's count, or 0.
+    source : str
+    """
+
+    __slots__ = ("decode", "encode", "source")
+
+    def __init__(self, spec: FrameSpec, layout: FrameLayout) -> None:
+        fields = {name: (shift, mask) for name, shift, mask in layout.fields}
+        header_ok = (
+            fields.get("crc") == (0, (1 << CRC_BITS) - 1)
+            and fields.get("counter") == (CRC_BITS, COUNTER_MODULO - 1)
+            and len(fields) == len(spec.signals) + 2
+            and all(s.name in fields for s in spec.signals)
+        )
+        if not header_ok:
+            raise BusError(f"frame {spec.name!r}: layout not supported by CompiledFrame")
+        shift, mask = fields["counter"]
+        enc = [
+            "def encode(values, counter):",
+            "    saturated = []",
+            "    value = counter",  # crc is 0 until computed: nothing to pack for it
+            "    if not isinstance(value, _number):",
+            "        return None",
+            f"    raw = {layout.raw_code['counter']}",
+            f"    if raw.__class__ is not _int or raw < 0 or raw > {mask}:",
+            "        return None",
+            f"    word = raw << {shift}",
+        ]
+        dec = ["def decode(data):", "    word = _from_bytes(data, 'little')", "    saturated = []"]
+        names = []
+        for index, signal in enumerate(spec.signals):
+            name = repr(signal.name)
+            shift, mask = fields[signal.name]
+            enc += [
+                f"    value = values[{name}]",
+                f"    if not value <= {signal.maximum!r}:",
+                "        if value != value:",
+                "            return None",
+                f"        value = {signal.maximum!r}",
+                f"        saturated.append({name})",
+                f"    elif value < {signal.minimum!r}:",
+                f"        value = {signal.minimum!r}",
+                f"        saturated.append({name})",
+                "    if not isinstance(value, _number):",
+                "        return None",
+                f"    raw = {layout.raw_code[signal.name]}",
+                f"    if raw.__class__ is not _int or raw < 0 or raw > {mask}:",
+                "        return None",
+                f"    word |= raw << {shift}",
+            ]
+            dec.append(f"    count = (word >> {shift}) & {mask}")
+            if signal.analog:
+                dec += [
+                    f"    v{index} = count * {signal.scale!r} + {signal.offset!r}",
+                    f"    if count == 0 or count == {signal.raw_max}:",
+                    f"        saturated.append({name})",
+                ]
+            else:
+                dec.append(f"    v{index} = count")
+            names.append(f"{name}: v{index}")
+        enc += [
+            f"    body = (word >> {CRC_BITS}).to_bytes({spec.length - 1}, 'little')",
+            f"    return bytes((_crc8({spec.frame_id.to_bytes(2, 'big')!r} + body),)) + body, "
+            "saturated",
+        ]
+        if "node" in fields:
+            shift, mask = fields["node"]
+            dec.append(f"    node = (word >> {shift}) & {mask}")
+        else:
+            dec.append("    node = 0")
+        dec.append(f"    return {{{', '.join(names)}}}, saturated, node")
+        self.source = "\n".join(enc + [""] + dec) + "\n"
+        namespace = {**layout.namespace, "_crc8": _crc8}
+        exec(compile(self.source, f"<CompiledFrame {spec.name}>", "exec"), namespace)  # noqa: S102
+        self.encode = namespace["encode"]
+        self.decode = namespace["decode"]
+
+
+def compiled_frame(catalog: Catalog, frame_name: str) -> CompiledFrame | None:
+    """The :class:`CompiledFrame` of a frame (cached on the catalog), or ``None`` if its
+    layout needs the generic path."""
+    cache = _COMPILED.setdefault(catalog, {})
+    try:
+        return cache[frame_name]
+    except KeyError:
+        pass
+    spec = catalog.frame(frame_name)
+    layout = catalog.layout(frame_name)
+    try:
+        compiled = CompiledFrame(spec, layout) if layout is not None else None
+    except BusError:
+        compiled = None
+    cache[frame_name] = compiled
+    return compiled
+
+
 def encode(
     catalog: Catalog, frame_name: str, values: Mapping[str, float], counter: int = 0
 ) -> EncodedFrame:
@@ -134,6 +255,24 @@ def encode(
     BusError
         Unknown frame, missing or NaN signal.
     """
+    compiled = compiled_frame(catalog, frame_name)
+    if compiled is not None:
+        counter %= COUNTER_MODULO
+        try:
+            result = compiled.encode(values, counter)
+        except Exception:  # noqa: BLE001 - the generic path below raises the proper error
+            result = None
+        if result is not None:
+            data, saturated = result
+            spec = catalog.frames[frame_name]
+            return EncodedFrame(spec.frame_id, data, frame_name, counter, frozenset(saturated))
+    return _encode_generic(catalog, frame_name, values, counter)
+
+
+def _encode_generic(
+    catalog: Catalog, frame_name: str, values: Mapping[str, float], counter: int
+) -> EncodedFrame:
+    """:func:`encode` through :meth:`Catalog.clip` and the layout or cantools."""
     spec = catalog.frame(frame_name)
     clipped, saturated = catalog.clip(frame_name, values)
     counter %= COUNTER_MODULO
@@ -167,6 +306,7 @@ class FrameEncoder:
     def __init__(self, catalog: Catalog) -> None:
         self.catalog = catalog
         self._counters: dict[str, int] = collections.defaultdict(int)
+        self._compiled: dict[str, tuple[CompiledFrame | None, int]] = {}
 
     def encode(
         self, frame_name: str, values: Mapping[str, float], counter: int | None = None
@@ -175,6 +315,22 @@ class FrameEncoder:
         if counter is None:
             counter = self._counters[frame_name]
         self._counters[frame_name] = (counter + 1) % COUNTER_MODULO
+        try:
+            compiled, frame_id = self._compiled[frame_name]
+        except KeyError:
+            compiled = compiled_frame(self.catalog, frame_name)  # BusError: unknown frame
+            frame_id = self.catalog.frames[frame_name].frame_id
+            self._compiled[frame_name] = (compiled, frame_id)
+        if compiled is not None:
+            stamped = counter % COUNTER_MODULO
+            try:
+                result = compiled.encode(values, stamped)
+            except Exception:  # noqa: BLE001 - encode() below raises the proper error
+                result = None
+            if result is not None:
+                return EncodedFrame(
+                    frame_id, result[0], frame_name, stamped, frozenset(result[1])
+                )
         return encode(self.catalog, frame_name, values, counter)
 
 
@@ -218,8 +374,9 @@ class FrameDecoder:
         self._sequences: dict[tuple[str, int], _Sequence] = collections.defaultdict(_Sequence)
         self._rejected_since: dict[str, int] = dict.fromkeys(names, 0)
         # per arbitration id, everything decode() needs, looked up once: the frame, its
-        # counters, its fast layout (None: cantools decodes), the frame id's CRC prefix, and
-        # (name, analog, scale, offset, top count) of every payload signal
+        # counters, its fast layout (None: cantools decodes), the frame id's CRC prefix,
+        # (name, analog, scale, offset, top count) of every payload signal, and its
+        # CompiledFrame (None: the generic path)
         self._entries = {
             f.frame_id: (
                 f,
@@ -227,6 +384,7 @@ class FrameDecoder:
                 self.catalog.layout(f.name),
                 f.frame_id.to_bytes(2, "big"),
                 tuple((s.name, s.analog, s.scale, s.offset, s.raw_max) for s in f.signals),
+                compiled_frame(self.catalog, f.name),
             )
             for f in self.catalog.frames.values()
         }
@@ -261,7 +419,7 @@ class FrameDecoder:
             return self._reject(
                 UNKNOWN, "unknown", f"unknown arbitration id 0x{arbitration_id:X}", timestamp
             )
-        spec, counters, layout, id_bytes, payload = entry
+        spec, counters, layout, id_bytes, payload, compiled = entry
         name = spec.name
         counters["received"] += 1
         data = bytes(data)
@@ -282,11 +440,11 @@ class FrameDecoder:
                 timestamp,
             )
         counter = data[1] & (COUNTER_MODULO - 1)
-        if layout is not None:
-            raw = layout.unpack(data)
+        if compiled is not None:
+            values, saturated, node = compiled.decode(data)
         else:
-            raw = self.catalog.message(name).decode(data, decode_choices=False, scaling=False)
-        sequence = self._sequences[(name, int(raw.get("node", 0)))]
+            values, saturated, node = self._decode_generic(name, data, layout, payload)
+        sequence = self._sequences[(name, node)]
         last = sequence.last
         if last is not None:
             gap = (counter - last) % COUNTER_MODULO
@@ -308,6 +466,17 @@ class FrameDecoder:
                     )
         sequence.last = counter
         self._rejected_since[name] = 0
+        counters["accepted"] += 1
+        if saturated:
+            counters["saturated"] += 1
+        return DecodedFrame(name, values, counter, frozenset(saturated), timestamp)
+
+    def _decode_generic(self, name: str, data: bytes, layout, payload) -> tuple:
+        """Values, saturated signals and node of a checked frame, via layout or cantools."""
+        if layout is not None:
+            raw = layout.unpack(data)
+        else:
+            raw = self.catalog.message(name).decode(data, decode_choices=False, scaling=False)
         values = {}
         saturated = []
         for signal, analog, scale, offset, raw_max in payload:
@@ -318,10 +487,7 @@ class FrameDecoder:
                     saturated.append(signal)
             else:
                 values[signal] = count
-        counters["accepted"] += 1
-        if saturated:
-            counters["saturated"] += 1
-        return DecodedFrame(name, values, counter, frozenset(saturated), timestamp)
+        return values, saturated, int(raw.get("node", 0))
 
     def total(self, key: str) -> int:
         """Sum of one counter over every frame type."""

@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from config.bus_schema import BusConfig, ZenohSettings
 
 ID_BYTES = 2
+_monotonic = time.monotonic  # the transports' clock (bus.transport.now), bound for the hot path
 CHANNEL_CAPACITY = 1 << 16
 """Capacity of the subscriber's FIFO channel (frames waiting for ``recv``).  A full channel
 would block the zenoh network thread, so it is far larger than any burst the rig sends."""
@@ -157,24 +158,22 @@ class ZenohTransport(Transport):
 
     def _recv(self, timeout: float | None) -> ReceivedFrame | None:
         subscriber = self._subscriber
-        deadline = None if timeout is None else now() + timeout
-        waited = 0  # generation of this call's latest blocking wait (0: none yet)
+        deadline = None if timeout is None else _monotonic() + timeout
+        waited = 0  # generation of this call's latest blocking wait (0: none)
         while True:
-            sample = subscriber.try_recv()
-            if sample is None:
-                if deadline is not None and now() >= deadline:
-                    return None
+            if deadline is None:
+                sample = self._block()
+            elif _monotonic() < deadline:
                 self._generation += 1
                 waited = self._generation
-                if deadline is None:
-                    sample = self._block()
-                else:
-                    self._waker.arm(waited, deadline)
-                    sample = self._block()
-                    self._waker.disarm()
-                if sample is None:
-                    return None
-            stamp = now()
+                self._waker.arm(waited, deadline)
+                sample = self._block()
+                self._waker.disarm()
+            else:  # no time left (or a zero timeout): only what is already there
+                sample = subscriber.try_recv()
+            if sample is None:
+                return None
+            stamp = _monotonic()
             payload = sample.payload.to_bytes()
             if payload[:ID_BYTES] == _WAKE_MARK and str(sample.key_expr) == self._wake_key:
                 woken = int.from_bytes(payload[ID_BYTES:], "big")
@@ -183,9 +182,7 @@ class ZenohTransport(Transport):
                 continue  # a late wake of an earlier wait
             if len(payload) < ID_BYTES:
                 continue
-            return ReceivedFrame(
-                int.from_bytes(payload[:ID_BYTES], "big"), payload[ID_BYTES:], stamp
-            )
+            return ReceivedFrame((payload[0] << 8) | payload[1], payload[ID_BYTES:], stamp)
 
     def _block(self):
         """The next sample, blocking (GIL released); ``None`` once the subscriber is gone."""

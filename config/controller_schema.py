@@ -11,6 +11,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
+from config.schema import FlightCondition
 from config.schema_base import StrictModel
 
 #: A [min, max] pair; YAML gives lists, so the tuple is validated in lax mode.
@@ -195,9 +196,16 @@ class ControllerConfig(StrictModel):
         ``continuous``: the thesis's LQR and observer on the continuous model, applied
         digitally.  ``discrete``: dlqr on the ZOH-discretized model at T (integrators as
         forward-Euler sums) and a discrete reduced-order observer designed at T.
+    operating_point : FlightCondition or None
+        Where the law is flown, if not at its design condition (``flight_condition``): the
+        gains stay those of the design condition, while the deviations (and the D/A's trim
+        offset) are taken about this point's trim.  The thesis's equilibrium shift (fig. 5.5)
+        and every off-nominal operating point use this: its DEC-10 program could not
+        redesign the gains.
     """
 
     design: Literal["continuous", "discrete"] = "continuous"
+    operating_point: FlightCondition | None = None
     weights: LqrWeights = LqrWeights()
     observer: ObserverConfig = ObserverConfig()
     law: LawSettings = LawSettings()

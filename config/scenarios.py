@@ -88,24 +88,40 @@ def load_scenario(name: str, config_dir: str | Path | None = None) -> Scenario:
 
 
 def controller_config(cfg: RigConfig, scenario: Scenario) -> RigConfig:
-    """The config the flight computer sees: scenario overrides and operating point, no plant shifts."""
-    return _with(cfg, scenario.overrides, scenario.equilibrium, f"scenario {scenario.name}")
+    """The config the flight computer sees: scenario overrides, no plant shifts.
+
+    A scenario's ``equilibrium`` becomes ``controller.operating_point``: the law keeps the
+    gains of its design condition and takes its deviations about that point's trim.
+    """
+    return _with(cfg, scenario.overrides, scenario.equilibrium, False, f"scenario {scenario.name}")
 
 
 def plant_config(cfg: RigConfig, scenario: Scenario) -> RigConfig:
-    """The config of the simulated aircraft: the controller's, plus the plant-only shifts."""
+    """The config of the simulated aircraft: the controller's, plus the plant-only shifts.
+
+    Its ``flight_condition`` is the scenario's ``equilibrium`` (where the aircraft flies).
+    """
     return _with(
         cfg,
         [*scenario.overrides, *scenario.plant_overrides],
         scenario.equilibrium,
+        True,
         f"scenario {scenario.name}",
     )
 
 
-def _with(cfg: RigConfig, overrides: list[str], condition: FlightCondition | None, origin: str):
+def _with(
+    cfg: RigConfig,
+    overrides: list[str],
+    condition: FlightCondition | None,
+    as_flight_condition: bool,
+    origin: str,
+) -> RigConfig:
     tree: dict[str, Any] = cfg.model_dump(mode="python")
     if condition is not None:
-        tree["flight_condition"] = condition.model_dump()
+        tree["controller"]["operating_point"] = condition.model_dump()
+        if as_flight_condition:
+            tree["flight_condition"] = condition.model_dump()
     keys = {}
     for text in overrides:
         key, _, raw = text.partition("=")

@@ -143,6 +143,8 @@ def design_controller(cfg: RigConfig, sample_time_s: float | None = None) -> Con
     ctl = cfg.controller
     point, params = _trim_and_params(cfg)
     a_s, b_s = design_model(point.x, point.u, params, augmented=True, scaled=True)
+    if ctl.operating_point is not None:
+        point = trim(cfg.aircraft, ctl.operating_point)
     a_plant, b_plant = analytic_jacobians(point.x, point.u, params)
     q = np.diag(np.asarray(ctl.weights.Q_sqrt_diag, dtype=float) ** 2)
     r = np.diag(np.asarray(ctl.weights.R_diag, dtype=float))

@@ -293,6 +293,8 @@ class FlightComputerNode:
     def run_lockstep(self, transport: Transport) -> None:
         """The harness's sample order over the bus (see the module)."""
         self.mode = "lockstep"
+        self.writer.close()
+        self.writer = BackgroundWriter(threaded=False)
         ls = self.cfg.bus.lockstep
         client = LockstepClient(transport, self.catalog, self.frames, ls.timeout_s, ls.retries)
         self.decoder = client.decoder

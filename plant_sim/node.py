@@ -321,6 +321,8 @@ class PlantNode:
     def run_lockstep(self, transport: Transport) -> None:
         """Serve lockstep requests: ``run_sample(command, T, tau)`` per step."""
         self.mode = "lockstep"
+        self.writer.close()
+        self.writer = BackgroundWriter(threaded=False)
         ls = self.cfg.bus.lockstep
         server = LockstepServer(transport, self.catalog, self.frames, ls.peer_timeout_s)
         self.decoder = server.decoder

@@ -19,7 +19,7 @@ from plant_sim.trim import TrimPoint, trim
 def design_trim(cfg: RigConfig, scenario: Scenario) -> TrimPoint:
     """The controller's equilibrium: nominal aircraft at the scenario's operating point."""
     ctrl = controller_config(cfg, scenario)
-    return trim(ctrl.aircraft, ctrl.flight_condition)
+    return trim(ctrl.aircraft, ctrl.controller.operating_point or ctrl.flight_condition)
 
 
 def build_plant(cfg: RigConfig, scenario: Scenario) -> Plant:

@@ -49,13 +49,20 @@ def closed_form_trim(aircraft: AircraftConfig, condition: FlightCondition) -> Tr
     elevator = -(a.Cmcl * cl + a.Cm0 + a.Cmf * flap) / a.Cme  # 2.14
     cd = a.Cd0 + a.Cdcl * cl**2 + a.Cdf * flap
     thrust_per_hp = a.Ne * (a.Cto + a.Ctv * airspeed + a.Cth * altitude + a.Ctvh * airspeed * altitude)
+    throttle_gain = a.Cbp * a.Cpnt * a.N
+    if throttle_gain == 0.0 or thrust_per_hp == 0.0:
+        raise TrimError(
+            f"no throttle trim: the throttle has no effect on thrust (Cbp*Cpnt*N = {throttle_gain},"
+            f" Ne*(Cto + Ctv V + Cth H + Ctvh V H) = {thrust_per_hp}); check aircraft.Cpnt, "
+            "aircraft.Cbp and the thrust coefficients"
+        )
     throttle = (  # 2.15: Ne Bhp (...) = Q S Cd
         qs * cd / thrust_per_hp
         - a.Cbo
         - a.Cbp * a.Cpo
         - a.N * (a.Cbn + a.Cbp * a.Cpn)
         - (a.Cbh + a.Cbp * a.Cph) * altitude
-    ) / (a.Cbp * a.Cpnt * a.N)
+    ) / throttle_gain
     x = np.array([alpha, airspeed, alpha, 0.0, altitude])
     u = np.array([elevator, flap, throttle])
     return _finish(aircraft, condition, x, u, "closed_form")
@@ -89,7 +96,10 @@ def closed_form_trim_unchecked(aircraft: AircraftConfig, condition: FlightCondit
     try:
         return closed_form_trim(aircraft, condition)
     except TrimError as exc:
-        return exc.point
+        point = getattr(exc, "point", None)  # set when only the control limits failed
+        if point is None:
+            raise
+        return point
 
 
 def trim(aircraft: AircraftConfig, condition: FlightCondition, method: str = "numerical") -> TrimPoint:

@@ -122,3 +122,14 @@ def test_rig_simulate_json_and_scenario_list():
 def test_unknown_scenario_lists_the_catalog():
     result = run_rig("scenario", "no_such_thing", check=False)
     assert result.returncode == 2 and "perturbation" in result.stderr
+
+
+def test_equilibrium_shift_flies_the_nominal_gains_about_the_new_trim(cfg):
+    from config.scenarios import controller_config
+    from flight_computer.design import design_controller
+
+    shifted = design_controller(controller_config(cfg, load_scenario("equilibrium_shift")))
+    nominal = design_controller(cfg)
+    np.testing.assert_array_equal(shifted.F, nominal.F)
+    np.testing.assert_array_equal(shifted.observer.K, nominal.observer.K)
+    assert shifted.trim_x[1] == pytest.approx(170.0) and shifted.trim_x[2] == pytest.approx(0.06)

@@ -146,3 +146,10 @@ def test_single_step_equals_advance_by_one(params, nominal_trim):
     x0 = nominal_trim.x + np.array([0.01, 1.0, 0.0, 0.0, 0.0])
     np.testing.assert_array_equal(step(x0, nominal_trim.u, params, h=1e-3),
                                   advance(x0, nominal_trim.u, params, None, 1e-3, 1))
+
+
+def test_trim_without_throttle_authority_is_a_clear_error():
+    result = run_rig("trim", "--set", "aircraft.Cpnt=0", check=False)
+    assert result.returncode == 2
+    assert "the throttle has no effect on thrust" in result.stderr
+    assert "Traceback" not in result.stderr

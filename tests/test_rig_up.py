@@ -225,3 +225,25 @@ def test_rig_up_command_prints_closing_table(tmp_path):
     assert "control latency" in result.stdout and "verdict" in result.stdout
     summary = json.loads((tmp_path / "cli" / "summary.json").read_text())
     assert summary["scenario"] == "perturbation" and summary["transport"] == "zenoh"
+
+
+@pytest.mark.slow
+def test_sigterm_stops_cleanly_with_final_records(tmp_path):
+    process, run_dir = _start_rig(tmp_path, "term", duration=20.0)
+    try:
+        _wait_running(run_dir, "fc_status.json", t_min=1.0)
+        process.send_signal(signal.SIGTERM)
+        out, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0, err
+    summary = json.loads(out)
+    assert summary["interrupted"] == ["SIGTERM"]
+    assert summary["verdict"] not in ("aborted", "error"), summary["reason"]
+    for role in ("plant", "flight_computer"):
+        assert summary["node_verdicts"][role]["verdict"] == "stopped"
+        assert summary["processes"][role]["returncode"] == 0
+    assert summary["recorded_until_s"]["plant"] == pytest.approx(
+        summary["sim_time_s"]["plant"])
+    assert summary["timing"]["plant_step"]["count"] > 0
