@@ -120,6 +120,33 @@ class ControlLaw:
             self._fz, self._fw = f, np.zeros((3, 0))
         self.reset()
 
+    # ------------------------------------------------------------------ gains
+    #: The precomputed matrices ``step`` uses: ``fz``, ``fw`` (u = fz z + fw w), and in
+    #: observer mode ``k`` (K), ``phi``, ``gy``, ``gu``, ``gr`` (the discretized observer).
+    GAIN_NAMES: tuple[str, ...] = ("fz", "fw", "k", "phi", "gy", "gu", "gr")
+
+    def gains(self) -> dict[str, np.ndarray]:
+        """Copies of the step's gain matrices, by name (see :attr:`GAIN_NAMES`)."""
+        return {
+            name: np.array(getattr(self, f"_{name}"), dtype=float)
+            for name in self.GAIN_NAMES
+            if hasattr(self, f"_{name}")
+        }
+
+    def set_gains(self, gains: dict[str, np.ndarray]) -> None:
+        """Replace gain matrices (a gain schedule); shapes must match the current ones."""
+        current = self.gains()
+        for name, value in gains.items():
+            if name not in current:
+                raise DesignError(f"control law: no gain {name!r}; it has {sorted(current)}")
+            value = np.asarray(value, dtype=float)
+            if value.shape != current[name].shape:
+                raise DesignError(
+                    f"control law: gain {name!r} must have shape {current[name].shape}, "
+                    f"got {value.shape}"
+                )
+            setattr(self, f"_{name}", value)
+
     # ------------------------------------------------------------------ run time
     def reset(self, measurement: Measurement | None = None) -> None:
         """Zero the integrators and the held command; start the observer at a measurement.

@@ -10,7 +10,8 @@ one set, carried across gain changes.
 
 Every gain set is a :class:`~flight_computer.law.ControlLaw` built by the normal factory; the
 scheduled law runs the normal law's step with the interpolated matrices loaded
-(:data:`GAIN_ATTRIBUTES`), so there is one implementation of the step.
+(:meth:`ControlLaw.gains` / :meth:`ControlLaw.set_gains`), so there is one implementation of
+the step.
 """
 
 from __future__ import annotations
@@ -27,25 +28,19 @@ from flight_computer.factory import build_law
 from flight_computer.law import ControlLaw
 from flight_computer.signals import Command, Measurement, Setpoint
 
-#: The law's gain matrices that a schedule replaces (hook: ControlLaw's own attributes).
-GAIN_ATTRIBUTES: tuple[str, ...] = ("_fz", "_fw", "_k", "_phi", "_gy", "_gu", "_gr")
-
-
 def _gains(law: ControlLaw) -> list[np.ndarray]:
-    return [
-        np.asarray(getattr(law, name), dtype=float)
-        for name in GAIN_ATTRIBUTES
-        if hasattr(law, name)
-    ]
+    return list(law.gains().values())
 
 
 def _load_gains(law: ControlLaw, flat: np.ndarray, shapes: Sequence[tuple[int, ...]]) -> None:
-    names = [n for n in GAIN_ATTRIBUTES if hasattr(law, n)]
+    names = list(law.gains())
     cursor = 0
+    unpacked = {}
     for name, shape in zip(names, shapes, strict=True):
         size = int(np.prod(shape))
-        setattr(law, name, flat[cursor : cursor + size].reshape(shape))
+        unpacked[name] = flat[cursor : cursor + size].reshape(shape)
         cursor += size
+    law.set_gains(unpacked)
 
 
 def law_at(cfg: RigConfig, trim_x, trim_u, base: ControlLaw | None = None) -> ControlLaw:
