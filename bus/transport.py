@@ -39,8 +39,9 @@ class ReceivedFrame:
     arbitration_id : int
     data : bytes
     timestamp : float
-        Reception time in seconds of :func:`time.monotonic` (taken as soon as the backend
-        delivered the frame).
+        Reception time in seconds of :func:`time.monotonic`, taken as soon as the backend
+        delivered the frame to Python (Zenoh: when ``recv`` takes it from the subscriber's
+        channel, so a frame that waited in the channel carries the time it was taken).
     """
 
     arbitration_id: int

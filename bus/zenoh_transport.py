@@ -263,23 +263,24 @@ class _Waker:
                     if self._stopped:
                         return
                     armed = self._armed
-                    if armed is None:
-                        self._target = None
-                        if self._armed is None:
-                            self._cond.wait()
-                        continue
-                    remaining = armed[1] - now()
-                    if remaining > 0:
-                        self._target = armed[1]
+                    t = now()
+                    if armed is not None and armed[1] <= t:
+                        # fire once per wait.  Should the receiver re-arm between these
+                        # lines, the (then stale) wake still makes it loop and arm again.
                         if self._armed is armed:
-                            self._cond.wait(remaining)
-                        continue
-                    # fire once per wait.  Should the receiver re-arm between these lines,
-                    # the (then stale) wake still makes it loop and arm again.
-                    if self._armed is armed:
-                        self._armed = None
-                    self._target = None
-                    break
+                            self._armed = None
+                        self._target = None
+                        break
+                    # Sleep towards the armed deadline; while disarmed (between two
+                    # receives) keep sleeping towards the last one rather than idling, so a
+                    # steady receiver never has to notify this thread.
+                    target = armed[1] if armed is not None else self._target
+                    if target is not None and target <= t:
+                        target = None
+                    self._target = target
+                    if self._armed is not armed:
+                        continue  # re-armed meanwhile: look again
+                    self._cond.wait(None if target is None else target - t)
             if not self.wake(armed[0]):
                 return
 

@@ -95,7 +95,7 @@ def node_command(role: str, opts: UpOptions, overrides: list[str], run_dir: Path
     command = [sys.executable, "-m", NODES[role], "--run-dir", str(run_dir), "--scenario",
                opts.scenario, "--duration", repr(duration_s)]
     if opts.config_dir:
-        command += ["--config", str(opts.config_dir)]
+        command += ["--config", str(Path(opts.config_dir).resolve())]  # nodes run in ROOT
     for text in overrides:
         command += ["--set", text]
     if opts.lockstep:
@@ -174,7 +174,7 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     duration = opts.duration_s if opts.duration_s is not None else cfg.rig.duration_s
     mode = "lockstep" if opts.lockstep else "realtime"
     name = f"{scenario.name}-{cfg.bus.transport}{'-lockstep' if opts.lockstep else ''}"
-    run_dir = new_run_dir(name, cfg.rig.runs_dir, opts.run_dir)
+    run_dir = new_run_dir(name, cfg.rig.runs_dir, opts.run_dir).resolve()  # nodes run in ROOT
     write_config(run_dir, cfg, {"run": {"scenario": scenario.name, "overrides": overrides,
                                         "mode": mode, "duration_s": duration}})
     interrupted: list[str] = []
@@ -434,7 +434,11 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         )
         late = {"controls": int((latency["sample_to_apply"] > T).sum()), "sensors": stale}
         reasons = _budget_reasons(cfg, timing, tau)
-        timing_verdict = "budget_exceeded" if reasons else "ok"
+        if not timing["plant_step"]["count"] or not timing["fc_sample"]["count"]:
+            timing_verdict = "not_available"
+            reasons.append("no real-time steps or samples were recorded")
+        else:
+            timing_verdict = "budget_exceeded" if reasons else "ok"
     else:
         fc_wall = statuses["flight_computer"].get("wall_s")
         sim = last_t["flight_computer"]

@@ -129,3 +129,41 @@ def test_closing_table_of_a_lockstep_summary():
                "scheduling": {"plant": None}}
     table = closing_table(summary)
     assert "30.0x real time" in table and "fc_rx sensors" in table
+
+
+@pytest.mark.parametrize("action", ["hold", "trim", "stop"])
+def test_watchdog_acts_as_configured_and_records_the_event(tmp_path, action):
+    from plant_sim.node import PlantNode, _Finished
+
+    cfg = load_config(overrides=[f"rig.watchdog.action={action}"])
+    node = PlantNode(cfg, load_scenario("perturbation"), tmp_path, 1.0)
+    node._t0_ns = time.monotonic_ns()
+    node.plant.apply(0.1, 0.0, 0.5)
+    held = node.plant.u.copy()
+    try:
+        node._watchdog(time.monotonic() + 0.01)  # young controls: nothing happens
+        assert not node.events
+        if action == "stop":
+            with pytest.raises(_Finished, match="watchdog"):
+                node._watchdog(time.monotonic() + 10.0)
+        else:
+            node._watchdog(time.monotonic() + 10.0)
+            node._watchdog(time.monotonic() + 11.0)  # one event per stale episode
+        assert [e["kind"] for e in node.events] == ["watchdog"]
+        if action == "hold":
+            np.testing.assert_array_equal(node.plant.u, held)
+        if action == "trim":
+            np.testing.assert_array_equal(node.plant.u, node.plant.trim_u)
+    finally:
+        node.close()
+    assert "watchdog" in (tmp_path / "plant_events.csv").read_text()
+
+
+def test_node_commands_carry_absolute_paths(tmp_path, monkeypatch):
+    from scripts.rig_runner import UpOptions, node_command
+
+    monkeypatch.chdir(tmp_path)
+    opts = UpOptions(config_dir="cfgdir", lockstep=True)
+    command = node_command("plant", opts, ["bus.transport=can"], tmp_path / "run", 3.0)
+    assert command[command.index("--config") + 1] == str(tmp_path / "cfgdir")
+    assert "--lockstep" in command and ["--set", "bus.transport=can"] == command[-3:-1]
