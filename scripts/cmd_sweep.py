@@ -12,7 +12,7 @@ from config.scenarios import load_scenario
 from scripts.common import add_config_arguments, load_from_args, print_json
 from scripts.plots import plot_sweep
 from scripts.records import new_run_dir, write_config, write_json
-from scripts.sweep import sweep
+from scripts.sweep import in_process_run, sweep
 
 
 def register(subparsers) -> None:
@@ -30,7 +30,12 @@ def register(subparsers) -> None:
                         help="half-width of the final bracket [s] (default 0.002)")
     parser.add_argument("--duration", type=float, default=30.0, help="simulated s per point")
     parser.add_argument("--scenario", default="probe", help="scenario to run at each T")
-    parser.add_argument("--workers", type=int, default=2, help="parallel processes")
+    parser.add_argument("--workers", type=int, default=2,
+                        help="parallel processes (in-process lockstep only; bus runs go one by one)")
+    parser.add_argument("--transport", choices=("zenoh", "can"), default=None,
+                        help="run every point as two processes over this bus (default: in process)")
+    parser.add_argument("--realtime", action="store_true",
+                        help="run every point in real time over the bus (default transport zenoh)")
     parser.add_argument("--run-dir", default=None, help="write here (default runs/<time>-sweep)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -48,10 +53,18 @@ def run(args) -> int:
     """Sweep, write CSV/PNG/JSON into the run directory, print the result."""
     cfg = load_from_args(args)
     scenario = load_scenario(args.scenario, args.config)
-    result = sweep(cfg, scenario, grid(args.t_from, args.t_to, args.step), args.duration,
-                   tolerance_s=args.tolerance, workers=args.workers,
-                   progress=not args.no_progress and not args.json)
     directory = new_run_dir("sweep", None, args.run_dir)
+    runner, workers, mode = in_process_run, args.workers, "lockstep-in-process"
+    if args.transport or args.realtime:
+        from scripts.sweep_bus import BusRunner
+
+        runner = BusRunner(args.config, tuple(args.overrides), args.transport or "zenoh",
+                           args.realtime, str(directory / "points"))
+        workers, mode = 1, runner.mode
+    result = sweep(cfg, scenario, grid(args.t_from, args.t_to, args.step), args.duration,
+                   tolerance_s=args.tolerance, workers=workers, runner=runner,
+                   progress=not args.no_progress and not args.json)
+    result["configuration"]["harness"] = mode
     write_config(directory, cfg)
     write_json(directory / "sweep.json", result)
     write_rows(directory / "sweep.csv", result["rows"])
