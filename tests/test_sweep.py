@@ -51,3 +51,26 @@ def test_rig_sweep_json_contract(tmp_path):
     assert all({"T", "growth_rate", "verdict"} <= set(row) for row in out["rows"])
     for artefact in ("sweep.csv", "sweep.png", "sweep.json", "config.json"):
         assert (tmp_path / artefact).stat().st_size > 0
+
+
+def _zenoh_ports() -> tuple[str, ...]:
+    from bus.can_hub import free_port
+
+    endpoint = f'["tcp/127.0.0.1:{free_port()}"]'
+    return (f"bus.zenoh.listen={endpoint}", f"bus.zenoh.connect={endpoint}")
+
+
+@pytest.mark.parametrize("realtime", [False, True], ids=["lockstep", "realtime"])
+def test_two_process_sweep_points_agree_with_the_in_process_verdicts(tmp_path, realtime):
+    from scripts.sweep_bus import BusRunner
+
+    overrides = _zenoh_ports()
+    cfg = load_config(overrides=list(overrides))
+    runner = BusRunner(None, overrides, "zenoh", realtime, str(tmp_path))
+    for period, expected in ((0.07, "stable"), (0.09, "unstable")):
+        offline = measure_point(cfg, load_scenario("probe"), period, 10.0)
+        over_bus = measure_point(cfg, load_scenario("probe"), period, 10.0, runner=runner)
+        assert offline.verdict == expected
+        assert over_bus.verdict == offline.verdict, (period, over_bus, offline)
+        if not realtime:  # lockstep over the bus is bit-identical to the in-process harness
+            assert over_bus.growth_rate == offline.growth_rate
