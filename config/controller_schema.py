@@ -12,10 +12,8 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from config.schema import FlightCondition
-from config.schema_base import StrictModel
+from config.schema_base import Pair, StrictModel, check_pair
 
-#: A [min, max] pair; YAML gives lists, so the tuple is validated in lax mode.
-Pair = Annotated[tuple[float, float], Field(strict=False)]
 PositiveList = Annotated[list[Annotated[float, Field(gt=0)]], Field(strict=False)]
 NonNegativeList = Annotated[list[Annotated[float, Field(ge=0)]], Field(strict=False)]
 Matrix = Annotated[list[list[float]], Field(strict=False)]
@@ -27,11 +25,6 @@ THESIS_OBSERVER_GAIN: tuple[tuple[float, ...], ...] = (
     (0.079, 98.99, 0.0, 0.0, 0.0),
 )
 
-
-def _check_pair(name: str, pair: tuple[float, float]) -> None:
-    low, high = pair
-    if not low < high:
-        raise ValueError(f"{name} must be [min, max] with min < max, got [{low}, {high}]")
 
 
 class LqrWeights(StrictModel):
@@ -109,7 +102,7 @@ class LawLimits(StrictModel):
     @model_validator(mode="after")
     def _ordered(self) -> LawLimits:
         for name in ("elevator_dev_rad", "flap_dev_rad", "throttle"):
-            _check_pair(name, getattr(self, name))
+            check_pair(name, getattr(self, name))
         if self.throttle[0] < 0.0 or self.throttle[1] > 1.0:
             raise ValueError(f"throttle limits must lie within [0, 1], got {list(self.throttle)}")
         return self

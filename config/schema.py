@@ -7,18 +7,11 @@ from typing import Annotated
 
 from pydantic import Field, model_validator
 
-from config.schema_base import StrictModel
+from config.schema_base import Pair, StrictModel, check_pair
 
 Positive = Annotated[float, Field(gt=0)]
-#: A [min, max] pair; YAML gives lists, so the tuple is validated in lax mode.
-Pair = Annotated[tuple[float, float], Field(strict=False)]
 
 
-
-def _check_pair(name: str, pair: tuple[float, float]) -> None:
-    low, high = pair
-    if not low < high:
-        raise ValueError(f"{name} must be [min, max] with min < max, got [{low}, {high}]")
 
 
 class ControlLimits(StrictModel):
@@ -31,7 +24,7 @@ class ControlLimits(StrictModel):
     @model_validator(mode="after")
     def _ordered(self) -> ControlLimits:
         for name in ("elevator_rad", "flap_rad", "throttle"):
-            _check_pair(name, getattr(self, name))
+            check_pair(name, getattr(self, name))
         if self.throttle[0] < 0.0 or self.throttle[1] > 1.0:
             raise ValueError(f"throttle limits must lie within [0, 1], got {list(self.throttle)}")
         return self
@@ -104,7 +97,7 @@ class DivergenceLimits(StrictModel):
     @model_validator(mode="after")
     def _ordered(self) -> DivergenceLimits:
         for name in type(self).model_fields:
-            _check_pair(name, getattr(self, name))
+            check_pair(name, getattr(self, name))
         return self
 
 

@@ -1,6 +1,11 @@
 """Shared base for every typed config section (pydantic v2, unknown keys refused)."""
 
-from pydantic import BaseModel, ConfigDict
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field
+
+#: A [min, max] pair; YAML gives lists, so the tuple is validated in lax mode.
+Pair = Annotated[tuple[float, float], Field(strict=False)]
 
 
 class StrictModel(BaseModel):
@@ -11,3 +16,10 @@ class StrictModel(BaseModel):
     """
 
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True, validate_default=True)
+
+
+def check_pair(name: str, pair: tuple[float, float]) -> None:
+    """Refuse a [min, max] pair whose min is not below its max (message names the field)."""
+    low, high = pair
+    if not low < high:
+        raise ValueError(f"{name} must be [min, max] with min < max, got [{low}, {high}]")

@@ -1,8 +1,15 @@
 """``python -m flight_computer``: the flight-computer process on its own (endpoints from config).
 
+The node runs a stored controller design and never designs (it does not import the plant
+model): make the design first with the same config, ``--set`` overrides and scenario.
+
 Example::
 
-    python -m flight_computer --run-dir runs/manual --set bus.zenoh.connect='["tcp/127.0.0.1:7447"]'
+    rig design --save design.json
+    python -m flight_computer --run-dir runs/manual --design design.json \
+        --set bus.zenoh.connect='["tcp/127.0.0.1:7447"]'
+
+(``rig up`` does both itself: it writes ``design.json`` into the run directory.)
 
 Prints the final report as one JSON line on stdout; exit code 0 unless the run ended in
 ``error``.
@@ -24,13 +31,24 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m flight_computer", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_node_arguments(parser)
+    parser.add_argument("--design", metavar="FILE", default=None,
+                        help="the stored controller design (`rig design --save FILE`); "
+                             "required: this node does not design")
     args = parser.parse_args(argv)
+    if args.design is None:
+        from flight_computer.node import DESIGN_HINT
+
+        print(f"flight_computer: error: no controller design (--design FILE): this node "
+              f"does not design (it never imports the plant model); {DESIGN_HINT}",
+              file=sys.stderr)
+        return 2
     stop = stop_on_signals()
     try:
         cfg, scenario, duration = load_node_arguments(args)
         from flight_computer.node import FlightComputerNode
 
-        node = FlightComputerNode(cfg, scenario, args.run_dir, duration, stop)
+        node = FlightComputerNode(cfg, scenario, args.run_dir, duration, stop,
+                                  design=args.design)
     except HilrigError as exc:
         print(f"flight_computer: error: {exc}", file=sys.stderr)
         return 2

@@ -13,6 +13,15 @@ Lockstep
     sample ``cmd_k = law.step(meas_k)``, ``meas_{k+1} = exchange(k, cmd_k)`` -- exactly the
     in-process harness's order, so the records match it bit for bit.
 
+Design
+    The node never designs: it does not import the plant model (DESIGN.md: at run time the
+    flight computer knows the aircraft only through the bus).  It runs the law of a stored
+    design, ``--design FILE``, written by ``rig design --save FILE`` (or by ``rig up``, which
+    designs before it starts the processes and puts ``design.json`` in the run directory);
+    see :func:`design_document` and :func:`law_from_document`.  A design made for other
+    settings than the node's (the sample time, the aircraft, the controller weights, ...) is
+    refused with the differing keys.
+
 Records: ``fc.csv`` (the harness's columns plus, in real time, the sample's monotonic time,
 jitter, sensor age, staleness, the controls frame's alive counter and its send time),
 ``fc_events.csv``, ``bus_fc.log`` and ``fc_status.json``.
@@ -25,10 +34,12 @@ read the same monotonic clock.
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, Catalog
@@ -47,11 +58,12 @@ from bus.lockstep import LockstepClient
 from bus.recording import BusRecorder
 from bus.run_log import CsvLog
 from bus.transport import Transport, open_transport
-from config.errors import HilrigError, PeerSilentError
+from config.errors import ConfigError, HilrigError, PeerSilentError
 from config.rig_config import RigConfig
 from config.rig_schema import sensor_frames
 from config.scenarios import Scenario, controller_config
-from flight_computer.factory import build_law
+from flight_computer.controller_design import ControllerDesign, design_from_dict, design_to_dict
+from flight_computer.law import ControlLaw
 from flight_computer.signals import CHANNELS, Command, Measurement, Setpoint
 
 FC_COLUMNS = (
@@ -62,6 +74,124 @@ FC_COLUMNS = (
 """Flight-computer record: the in-process harness's columns, then the real-time ones."""
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
 START_RESEND_S = 0.2
+
+
+DESIGN_FORMAT = "hilrig-controller-design"
+"""``format`` of a stored design (:func:`design_document`)."""
+DESIGN_VERSION = 1
+DESIGN_SECTIONS = ("aircraft", "flight_condition", "controller")
+"""Config sections a design depends on (trim, linearization, weights, observer, law)."""
+DESIGN_HINT = ("run `rig design --save design.json` with the run's --config, --set and "
+               "--scenario, then start the node with --design design.json")
+"""What the operator should do when the node has no (or the wrong) design."""
+
+
+def _plain(obj):
+    """JSON-normalized ``obj`` (tuples -> lists, ...), for comparing config sections."""
+    return json.loads(json.dumps(obj))
+
+
+def design_inputs(ctrl_cfg: RigConfig) -> dict:
+    """The config sections of :data:`DESIGN_SECTIONS` as plain JSON (what a design assumed)."""
+    dump = ctrl_cfg.model_dump(mode="json")
+    return _plain({name: dump[name] for name in DESIGN_SECTIONS})
+
+
+def design_document(design: ControllerDesign, ctrl_cfg: RigConfig,
+                    scenario: str | None = None) -> dict:
+    """The JSON document of a stored design (``rig design --save``, ``design.json``).
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        Made from ``ctrl_cfg`` (at ``ctrl_cfg.controller.law.sample_time_s``).
+    ctrl_cfg : RigConfig
+        The flight computer's config (:func:`config.scenarios.controller_config`).
+    scenario : str, optional
+        Scenario name, for the reader's information.
+
+    Returns
+    -------
+    dict
+        ``format``, ``version``, ``sample_time_s`` and ``computation_delay_s`` (the law's
+        T and tau), ``law`` (the law settings it is for), ``inputs`` (the config sections it
+        was made from, :data:`DESIGN_SECTIONS`), ``scenario`` and ``design``
+        (:func:`flight_computer.controller_design.design_to_dict`).
+    """
+    law = ctrl_cfg.controller.law
+    return {
+        "format": DESIGN_FORMAT, "version": DESIGN_VERSION,
+        "sample_time_s": law.sample_time_s, "computation_delay_s": law.computation_delay_s,
+        "mode": design.mode, "scenario": scenario, "law": _plain(law.model_dump(mode="json")),
+        "inputs": design_inputs(ctrl_cfg), "design": design_to_dict(design),
+    }  # fmt: skip
+
+
+def _differences(stored, current, prefix: str = "") -> list[str]:
+    if isinstance(stored, dict) and isinstance(current, dict):
+        out = []
+        for key in sorted(set(stored) | set(current)):
+            name = f"{prefix}.{key}" if prefix else key
+            if key not in stored or key not in current:
+                where = "missing in the design" if key not in stored else "not in this config"
+                out.append(f"{name} ({where})")
+            else:
+                out += _differences(stored[key], current[key], name)
+        return out
+    return [] if stored == current else [f"{prefix}: design {stored!r}, this run {current!r}"]
+
+
+def read_design(path: str | os.PathLike) -> dict:
+    """The stored design document at ``path`` (checked for its format, not yet its inputs)."""
+    path = Path(path)
+    try:
+        document = json.loads(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"controller design {path}: cannot read it ({exc.strerror}); "
+                          f"{DESIGN_HINT}") from None
+    except ValueError as exc:
+        raise ConfigError(f"controller design {path}: not JSON ({exc}); {DESIGN_HINT}") from None
+    if not isinstance(document, dict) or document.get("format") != DESIGN_FORMAT:
+        raise ConfigError(f"controller design {path}: not a {DESIGN_FORMAT!r} document; "
+                          f"{DESIGN_HINT}")
+    if document.get("version") != DESIGN_VERSION:
+        raise ConfigError(f"controller design {path}: version {document.get('version')!r}, "
+                          f"this node reads version {DESIGN_VERSION}; {DESIGN_HINT}")
+    return document
+
+
+def law_from_document(document: Mapping, ctrl_cfg: RigConfig, origin: str = "design") -> ControlLaw:
+    """The control law of a stored design, refused unless it was made for ``ctrl_cfg``.
+
+    Parameters
+    ----------
+    document : mapping
+        A :func:`design_document` (e.g. from :func:`read_design`).
+    ctrl_cfg : RigConfig
+        The node's flight-computer config; the design's ``inputs`` must equal its
+        :data:`DESIGN_SECTIONS` (so the stored design is the one ``rig design`` would make
+        now, and the law is the same, bit for bit).
+    origin : str
+        Name of the document in messages (its path).
+
+    Raises
+    ------
+    ConfigError
+        The design was made for other settings (names up to 8 differing keys).
+    """
+    problems = _differences(document.get("inputs"), design_inputs(ctrl_cfg))
+    if problems:
+        more = f" (and {len(problems) - 8} more)" if len(problems) > 8 else ""
+        raise ConfigError(
+            f"controller design {origin} was made for other settings than this run's: "
+            + "; ".join(problems[:8]) + more + f"; {DESIGN_HINT}"
+        )
+    try:
+        design = design_from_dict(document["design"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"controller design {origin}: malformed 'design' ({exc!r}); "
+                          f"{DESIGN_HINT}") from None
+    return ControlLaw(design, ctrl_cfg.controller.law)
 
 
 class _Finished(Exception):
@@ -90,19 +220,35 @@ class FlightComputerNode:
     duration_s : float
         Simulated time: samples ``k = 0 .. round(duration / T)``.
     stop : threading.Event, optional
+    design : path or mapping
+        The stored design (``rig design --save``): a file or a :func:`design_document`.
+        Required: the node does not design (it never imports the plant model).
+
+    Raises
+    ------
+    ConfigError
+        No design, or one made for other settings (see :func:`law_from_document`).
     """
 
     role = "flight_computer"
 
     def __init__(self, cfg: RigConfig, scenario: Scenario, run_dir: str | Path,
-                 duration_s: float, stop: threading.Event | None = None) -> None:
+                 duration_s: float, stop: threading.Event | None = None,
+                 design: str | os.PathLike | Mapping | None = None) -> None:
         self.cfg = cfg
+        ctrl = controller_config(cfg, scenario)
+        if design is None:
+            raise ConfigError(f"flight computer: no controller design given (--design FILE); "
+                              f"the node does not design, it never imports the plant model: "
+                              f"{DESIGN_HINT}")
+        if isinstance(design, Mapping):
+            self.law = law_from_document(design, ctrl)
+        else:
+            self.law = law_from_document(read_design(design), ctrl, str(design))
+        self.settings = ctrl.controller.law
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.stop = stop or threading.Event()
-        ctrl = controller_config(cfg, scenario)
-        self.settings = ctrl.controller.law
-        self.law = build_law(ctrl)
         trim_x = self.law.design.trim_x
         self.setpoint = Setpoint(V_ref=float(trim_x[1] + scenario.setpoint_offset.V),
                                  theta_ref=float(trim_x[2] + scenario.setpoint_offset.theta))

@@ -1,6 +1,17 @@
-"""``rig design``: the LQR gain F, closed-loop poles and the reduced-order observer."""
+"""``rig design``: the LQR gain F, closed-loop poles and the reduced-order observer.
+
+``--save FILE`` also writes the design as a JSON document
+(:func:`flight_computer.node.design_document`: the matrices, the law settings and sample
+time it is for, and the config sections it was made from).  The flight-computer process runs
+it with ``python -m flight_computer --design FILE``: that process never designs, so it never
+imports the plant model.  Use the same ``--config``, ``--set`` and ``--scenario`` as the run.
+"""
 
 from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -19,7 +30,42 @@ def register(subparsers) -> None:
     parser.add_argument("--sample-time", type=float, default=None, metavar="T",
                         help="T [s] for controller.design=discrete "
                              "(default controller.law.sample_time_s)")
+    parser.add_argument("--scenario", default=None, metavar="NAME",
+                        help="design for this scenario's flight-computer config (its "
+                             "overrides and operating point; default: the config as given)")
+    parser.add_argument("--save", metavar="FILE", default=None,
+                        help="also write the design as JSON for `python -m flight_computer "
+                             "--design FILE` (the node runs it without the plant model)")
     parser.set_defaults(func=run)
+
+
+def design_config(cfg, scenario=None, sample_time_s: float | None = None):
+    """The flight computer's config a design is made from: the scenario's controller view
+    (:func:`config.scenarios.controller_config`), with the law's T replaced if given."""
+    from config.scenarios import controller_config
+    from flight_computer.factory import law_settings
+
+    ctrl = controller_config(cfg, scenario) if scenario is not None else cfg
+    if sample_time_s is None:
+        return ctrl
+    law = law_settings(ctrl, sample_time_s)
+    return ctrl.model_copy(update={"controller": ctrl.controller.model_copy(update={"law": law})})
+
+
+def save_design(path, ctrl_cfg, scenario_name: str | None = None, design=None) -> dict:
+    """Design from ``ctrl_cfg`` (unless ``design`` is given) and write the JSON document.
+
+    Returns the document (:func:`flight_computer.node.design_document`).
+    """
+    from flight_computer.node import design_document
+
+    if design is None:
+        design = design_controller(ctrl_cfg)
+    document = design_document(design, ctrl_cfg, scenario_name)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(document, indent=1) + "\n")
+    return document
 
 
 def _pairs(values: np.ndarray) -> list[list[float]]:
@@ -51,7 +97,19 @@ def design_summary(design) -> dict:
 def run(args) -> int:
     """Print the design as JSON or as tables."""
     cfg = load_from_args(args)
-    design = design_controller(cfg, args.sample_time)
+    scenario = None
+    if args.scenario is not None:
+        from config.scenarios import load_scenario
+
+        scenario = load_scenario(args.scenario, args.config)
+    if args.save is not None:
+        cfg = design_config(cfg, scenario, args.sample_time)
+        design = design_controller(cfg)
+        save_design(args.save, cfg, args.scenario, design)
+        print(f"rig design: saved to {args.save} (run it with python -m flight_computer "
+              f"--design {args.save})", file=sys.stderr)
+    else:
+        design = design_controller(design_config(cfg, scenario), args.sample_time)
     if args.json:
         print_json(design_summary(design))
         return 0

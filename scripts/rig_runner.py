@@ -1,8 +1,11 @@
 """``rig up``'s engine: start the CAN hub and both node processes, watch them, judge the run.
 
-:func:`run_rig` writes the run directory (DESIGN.md "Records"): ``config.json``, the nodes'
-``truth.csv``, ``controls_rx.csv``, ``fc.csv``, event CSVs, bus logs and status files, the
-processes' stderr, and ``summary.json``.  Every figure of the summary is computed from those
+:func:`run_rig` designs the controller first (the flight-computer process never designs: it
+does not import the plant model) and writes the run directory (DESIGN.md "Records"):
+``config.json``, ``design.json`` (the stored design the flight computer runs, as
+``rig design --save`` writes it), the nodes' ``truth.csv``, ``controls_rx.csv``,
+``fc.csv``, event CSVs, bus logs and status files, the processes' stderr, and
+``summary.json``.  Every figure of the summary is computed from those
 records (:func:`summarize_run`), so a run whose process was killed still gets its figures up
 to that moment and a verdict naming what happened.
 
@@ -32,10 +35,13 @@ from config import load_config
 from config.rig_config import RigConfig
 from config.rig_schema import DEFAULT_SCENARIO
 from config.scenarios import Scenario, controller_config, load_scenario
+from scripts.cmd_design import save_design
 from scripts.records import new_run_dir, write_config, write_json
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = {"plant": "plant_sim", "flight_computer": "flight_computer"}
+DESIGN_FILE = "design.json"
+"""The stored controller design of a run (the flight computer's ``--design``)."""
 STATUS_FILES = {"plant": "plant_status.json", "flight_computer": "fc_status.json"}
 FRAME_KEYS = ("received", "accepted", "lost", "duplicated", "corrupt", "wrong_length")
 
@@ -90,10 +96,12 @@ class _Child:
 
 # ---------------------------------------------------------------------- process handling
 def node_command(role: str, opts: UpOptions, overrides: list[str], run_dir: Path,
-                 duration_s: float) -> list[str]:
-    """The command line that starts one node."""
+                 duration_s: float, design: Path | None = None) -> list[str]:
+    """The command line that starts one node (the flight computer's with ``--design``)."""
     command = [sys.executable, "-m", NODES[role], "--run-dir", str(run_dir), "--scenario",
                opts.scenario, "--duration", repr(duration_s)]
+    if design is not None and role == "flight_computer":
+        command += ["--design", str(Path(design).resolve())]
     if opts.config_dir:
         command += ["--config", str(Path(opts.config_dir).resolve())]  # nodes run in ROOT
     for text in overrides:
@@ -177,6 +185,8 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     run_dir = new_run_dir(name, cfg.rig.runs_dir, opts.run_dir).resolve()  # nodes run in ROOT
     write_config(run_dir, cfg, {"run": {"scenario": scenario.name, "overrides": overrides,
                                         "mode": mode, "duration_s": duration}})
+    design_path = run_dir / DESIGN_FILE
+    save_design(design_path, controller_config(cfg, scenario), scenario.name)
     interrupted: list[str] = []
 
     def on_signal(signum, _frame):
@@ -196,7 +206,8 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
                        cfg.rig.start_timeout_s)
         children["flight_computer"] = _spawn(
             "flight_computer",
-            node_command("flight_computer", opts, overrides, run_dir, duration), run_dir)
+            node_command("flight_computer", opts, overrides, run_dir, duration, design_path),
+            run_dir)
         _watch(children, cfg, duration, opts, run_dir, stream, interrupted)
     finally:
         for child in children.values():
