@@ -209,7 +209,8 @@ class LatenessStats:
                                 np.asarray(self._missed))
 
 
-def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int]) -> dict:
+def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
+                     all_threads: bool = False) -> dict:
     """Ask for ``SCHED_FIFO`` and CPU affinity for the calling thread; fall back cleanly.
 
     Parameters
@@ -219,12 +220,17 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int]) -> dict:
     priority : int
     cpus : sequence of int
         Wanted CPUs (empty: leave the affinity alone).  CPUs this machine lacks are dropped.
+    all_threads : bool
+        Give the affinity to every thread of the process (Linux ``/proc/self/task``), not
+        only the caller: lockstep pins the whole node, its transport's threads included, so
+        a frame's hand-over between them never needs a wake-up on the other CPU.
 
     Returns
     -------
     dict
         ``policy`` (``"SCHED_FIFO"`` or ``"SCHED_OTHER"``), ``priority``, ``affinity`` (the
-        CPUs in force), ``requested`` and ``notes`` (why a request was not granted).
+        CPUs in force), ``requested``, ``scope`` (``"thread"`` or ``"process"``) and
+        ``notes`` (why a request was not granted).
     """
     notes: list[str] = []
     policy = "SCHED_OTHER"
@@ -252,11 +258,28 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int]) -> dict:
                 affinity = sorted(os.sched_getaffinity(0))
             except OSError as exc:
                 notes.append(f"CPU affinity {wanted} refused ({exc})")
+            if all_threads and affinity == sorted(wanted):
+                notes += _pin_other_threads(wanted)
     elif cpus:
         notes.append("CPU affinity unavailable on this platform")
     return {"policy": policy, "priority": granted_priority, "affinity": affinity,
             "requested": {"fifo": fifo, "priority": priority, "cpus": list(cpus)},
-            "notes": notes}
+            "scope": "process" if all_threads else "thread", "notes": notes}
+
+
+def _pin_other_threads(cpus: Sequence[int]) -> list[str]:
+    """Give ``cpus`` to every thread of this process; notes on what could not be done."""
+    try:
+        tids = [int(name) for name in os.listdir("/proc/self/task")]
+    except OSError as exc:
+        return [f"other threads not pinned ({exc})"]
+    refused = []
+    for tid in tids:
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except OSError:  # a thread that ended meanwhile, or a refusal
+            refused.append(tid)
+    return [f"threads {refused} not pinned"] if refused else []
 
 
 def stop_on_signals(

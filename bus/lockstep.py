@@ -1,66 +1,49 @@
 """Lockstep protocol: deterministic step-by-step exchange over any :class:`Transport`.
 
-The flight computer sends a *request* for step ``k`` (a ``sync`` frame with ``kind=request``,
-``step=k``, followed by the ``controls`` frame); the plant integrates to ``(k+1) T`` and
-answers with a *reply* (``sync`` with ``kind=reply``, ``step=k+1``, followed by the sensor
-frames).  A ``start`` request is answered with the sensors of step 0; ``stop`` ends the
-plant's loop.  A ``sync`` header resets the receiver's collection, so a lost frame never
-pairs the wrong payload with a step.
+One frame each way per step (plus one per extra sensor frame)::
 
-The flight computer re-sends a request whose answer did not arrive within ``timeout_s``,
-``retries`` times, then raises :class:`PeerSilentError` naming ``plant``, the frame and the
-step.  The plant answers a repeated request from its cache (the model is not stepped twice),
-and raises :class:`PeerSilentError` naming ``flight_computer`` after ``peer_timeout_s``
-without a request.  No physics lives here.
+    start    flight computer -> sync(kind=start, step=0)
+             plant           -> sync(kind=reply, step=0), then the sensor frames of step 0
+    step k   flight computer -> controls of step k          (its alive counter: c0 + k)
+             plant           -> the sensor frames of step k+1 (alive counters: s0 + k + 1)
+    stop     flight computer -> sync(kind=stop)
+
+The step index of a request and of its answer is carried by the frames' own alive counters
+(the catalog's 4-bit ``counter``; DESIGN.md: "frames carry an alive counter"), so the
+catalog, the DBC and recordings are unchanged and a step costs one frame each way instead of a
+``sync`` header plus a payload.  This is sound because lockstep keeps at most one request in
+flight and both transports deliver in order: any frame that is not the one awaited is a
+repetition of the last one, never a frame 16 steps old.
+
+Retries re-send the *identical* frame (same bytes, same counter), so the receiving
+:class:`FrameDecoder` flags a repetition as ``duplicated``.  The flight computer re-sends a
+request whose answer did not arrive within ``timeout_s``, ``retries`` times, then raises
+:class:`PeerSilentError` naming ``plant``, the frame and the step.  The plant answers a
+repeated request (a ``duplicated`` ``controls`` frame: its answer was lost) by re-sending the
+identical answer from its cache (the model is not stepped twice), refuses a request whose
+counter skips one (:class:`BusError`: a request was lost *and* a later one sent, which
+lockstep never does -- another flight computer is on the bus), and raises
+:class:`PeerSilentError` naming ``flight_computer`` after ``peer_timeout_s`` without a
+request.  No physics lives here.
 """
 
 from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 
-from bus.catalog import NODES, SYNC_KINDS, Catalog
-from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
+from bus.catalog import COUNTER_BITS, NODES, SYNC_KINDS, Catalog
+from bus.codec import DecodedFrame, EncodedFrame, FrameDecoder, FrameEncoder, Rejection
 from bus.transport import Transport, now
 from config.errors import BusError, PeerSilentError
 
 _POLL_S = 0.05
 _KIND_NAMES = {v: k for k, v in SYNC_KINDS.items()}
-
-
-@dataclass
-class _Assembler:
-    """Collects the payload frames that follow a ``sync`` header."""
-
-    payload_frames: tuple[str, ...]
-    header: dict | None = None
-    parts: dict[str, dict] = field(default_factory=dict)
-
-    def feed(self, frame: DecodedFrame) -> tuple[dict, dict] | None:
-        """Add a frame; return ``(header, merged payload)`` once a message is complete."""
-        if frame.name == "sync":
-            self.header = frame.values
-            self.parts = {}
-            if SYNC_KINDS["stop"] == self.header["kind"] or not self.payload_frames:
-                return self.header, {}
-            if self.header["kind"] == SYNC_KINDS["start"]:
-                return self.header, {}
-            return None
-        if self.header is None or frame.name not in self.payload_frames:
-            return None
-        self.parts[frame.name] = frame.values
-        if len(self.parts) == len(self.payload_frames):
-            merged: dict = {}
-            for name in self.payload_frames:
-                merged.update(self.parts[name])
-            header, self.header, self.parts = self.header, None, {}
-            return header, merged
-        return None
+_MODULO = 1 << COUNTER_BITS
 
 
 class _Endpoint:
-    """What both sides share: encoder, decoder, and sending a header plus payload frames."""
+    """What both sides share: encoder, decoder, sending frames, receiving the next one."""
 
     def __init__(self, transport: Transport, catalog: Catalog, node: str) -> None:
         self.transport = transport
@@ -69,30 +52,33 @@ class _Endpoint:
         self.decoder = FrameDecoder(catalog)
         self.node = NODES[node]
 
-    def _send_message(self, kind: str, step: int, payload: Mapping[str, Mapping]) -> None:
-        header = {"step": step, "kind": SYNC_KINDS[kind], "node": self.node}
-        self.transport.send(self.encoder.encode("sync", header))
-        for frame_name, values in payload.items():
-            self.transport.send(self.encoder.encode(frame_name, values))
+    def _sync(self, kind: str, step: int = 0) -> EncodedFrame:
+        return self.encoder.encode("sync", {"step": step, "kind": SYNC_KINDS[kind],
+                                            "node": self.node})
 
-    def _next_message(self, assembler: _Assembler, deadline: float) -> tuple[dict, dict] | None:
-        """Receive until a complete message arrives or ``deadline`` (monotonic s) passes."""
+    def _send_all(self, frames: Sequence[EncodedFrame]) -> None:
+        send = self.transport.send
+        for frame in frames:
+            send(frame)
+
+    def _next_frame(self, deadline: float) -> DecodedFrame | Rejection | None:
+        """The next decoded frame or rejection (``None`` once ``deadline`` passes).
+
+        ``sync`` frames of our own node kind (another instance's traffic) are skipped.
+        """
+        recv, decode = self.transport.recv, self.decoder.decode
         while True:
             remaining = deadline - now()
             if remaining <= 0:
                 return None
-            received = self.transport.recv(min(remaining, _POLL_S))
+            received = recv(min(remaining, _POLL_S))
             if received is None:
                 continue
-            frame = self.decoder.decode(
-                received.arbitration_id, received.data, received.timestamp
-            )
-            if isinstance(frame, DecodedFrame):
-                if frame.name == "sync" and frame.values["node"] == self.node:
-                    continue  # our own kind of traffic from another instance: not for us
-                message = assembler.feed(frame)
-                if message is not None:
-                    return message
+            frame = decode(received.arbitration_id, received.data, received.timestamp)
+            if (isinstance(frame, DecodedFrame) and frame.name == "sync"
+                    and frame.values["node"] == self.node):
+                continue  # our own kind of traffic from another instance: not for us
+            return frame
 
 
 class LockstepClient(_Endpoint):
@@ -114,7 +100,8 @@ class LockstepClient(_Endpoint):
     retries_used : int
         Requests re-sent so far (a recovered loss shows here).
     decoder : FrameDecoder
-        Its ``stats`` count what the plant's frames suffered.
+        Its ``stats`` count what the plant's frames suffered (a repeated answer counts as
+        ``duplicated``).
     """
 
     def __init__(
@@ -130,7 +117,8 @@ class LockstepClient(_Endpoint):
         self.timeout_s = timeout_s
         self.retries = retries
         self.retries_used = 0
-        self._assembler = _Assembler(self.sensor_frames)
+        self._expected: dict[str, int] | None = None  # counters of the next answer's frames
+        self._next_step = 0
 
     @classmethod
     def from_config(cls, transport: Transport, catalog: Catalog, bus_config) -> LockstepClient:
@@ -138,26 +126,12 @@ class LockstepClient(_Endpoint):
         ls = bus_config.lockstep
         return cls(transport, catalog, ls.sensor_frames, ls.timeout_s, ls.retries)
 
-    def _transact(
-        self, kind: str, step: int, answer_step: int, payload: Mapping[str, Mapping]
-    ) -> dict:
-        what = f"{'/'.join(self.sensor_frames)} of step {answer_step}"
-        for attempt in range(self.retries + 1):
-            if attempt:
-                self.retries_used += 1
-            self._send_message(kind, step, payload)
-            deadline = now() + self.timeout_s
-            while True:
-                message = self._next_message(self._assembler, deadline)
-                if message is None:
-                    break
-                header, values = message
-                if header["kind"] == SYNC_KINDS["reply"] and header["step"] == answer_step:
-                    return values
-        raise PeerSilentError(
-            f"lockstep: plant went silent: no {what!r} answer to the {kind} for step {step} "
+    def _silent(self, what: str, step: int, answer_step: int) -> PeerSilentError:
+        frames = "+".join(self.sensor_frames)
+        return PeerSilentError(
+            f"lockstep: plant went silent: no {frames!r} answer to the {what} for step {step} "
             f"after {self.retries + 1} attempts of {self.timeout_s} s "
-            f"(frame 'sync'+{'+'.join(self.sensor_frames)}, step {answer_step})"
+            f"(frame {frames}, step {answer_step})"
         )
 
     def start(self, connect_timeout_s: float = 30.0) -> dict:
@@ -178,9 +152,38 @@ class LockstepClient(_Endpoint):
                 f"lockstep: plant went silent: no link on {self.transport.name} within "
                 f"{connect_timeout_s} s (frame 'sync' start, step 0)"
             )
-        return self._transact("start", 0, 0, {})
+        header_seen = False
+        parts: dict[str, DecodedFrame] = {}
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.retries_used += 1
+            self.transport.send(self._sync("start"))  # a fresh counter: never a duplicate
+            deadline = now() + self.timeout_s
+            while True:
+                frame = self._next_frame(deadline)
+                if frame is None:
+                    break
+                if not isinstance(frame, DecodedFrame):
+                    continue
+                if frame.name == "sync":
+                    if frame.values["kind"] == SYNC_KINDS["reply"] and frame.values["step"] == 0:
+                        header_seen, parts = True, {}
+                elif header_seen and frame.name in self.sensor_frames:
+                    parts[frame.name] = frame
+                    if len(parts) == len(self.sensor_frames):
+                        self._expected = {n: (f.counter + 1) % _MODULO for n, f in parts.items()}
+                        self._next_step = 0
+                        return self._merge(parts)
+        raise self._silent("start", 0, 0)
 
-    def exchange(self, k: int, controls: Mapping[str, float]) -> dict:
+    def _merge(self, parts: Mapping[str, DecodedFrame]) -> dict:
+        merged: dict = {}
+        for name in self.sensor_frames:
+            merged.update(parts[name].values)
+        return merged
+
+    def exchange(self, k: int, controls: Mapping[str, float],
+                 meanwhile: Callable[[], object] | None = None) -> dict:
         """Send the controls of step ``k``; return the plant's sensor values of step ``k+1``.
 
         Parameters
@@ -189,6 +192,10 @@ class LockstepClient(_Endpoint):
             Step index (0, 1, 2, ... with no gaps).
         controls : mapping of str to float
             ``elevator_rad``, ``flap_rad`` (deviations from trim) and ``throttle`` (0..1).
+        meanwhile : callable, optional
+            Called once right after the request is sent, before waiting for the answer:
+            work that need not delay the plant (writing the records of step ``k``) then runs
+            while the plant integrates.
 
         Returns
         -------
@@ -199,13 +206,49 @@ class LockstepClient(_Endpoint):
         ------
         PeerSilentError
             The plant did not answer after the retries (names side, frame and step).
+        BusError
+            No :meth:`start` yet, or ``k`` is not the step after the previous one.
         """
-        return self._transact("request", k, k + 1, {"controls": controls})
+        expected = self._expected
+        if expected is None:
+            raise BusError("lockstep: exchange before the start handshake")
+        if k != self._next_step:
+            raise BusError(f"lockstep: exchange for step {k} after step {self._next_step - 1}; "
+                           f"steps must follow one another")
+        request = self.encoder.encode("controls", controls)  # re-sent as is: same counter
+        names = self.sensor_frames
+        parts: dict[str, DecodedFrame] = {}
+        send = self.transport.send
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.retries_used += 1
+            send(request)
+            if meanwhile is not None:
+                meanwhile()
+                meanwhile = None
+            deadline = now() + self.timeout_s
+            while True:
+                frame = self._next_frame(deadline)
+                if frame is None:
+                    break
+                # a repeated answer is a Rejection ("duplicated"); anything else not awaited
+                # (a stale handshake reply, a foreign counter) is skipped as well
+                if frame.__class__ is DecodedFrame and frame.name in names \
+                        and frame.counter == expected[frame.name]:
+                    parts[frame.name] = frame
+                    if len(parts) == len(names):
+                        for name in names:
+                            expected[name] = (expected[name] + 1) % _MODULO
+                        self._next_step = k + 1
+                        if len(names) == 1:
+                            return frame.values
+                        return self._merge(parts)
+        raise self._silent("request", k, k + 1)
 
     def stop(self, repeats: int = 3) -> None:
         """Tell the plant the run is over (sent a few times; no answer awaited)."""
         for _ in range(repeats):
-            self._send_message("stop", 0, {})
+            self.transport.send(self._sync("stop"))
 
 
 class LockstepServer(_Endpoint):
@@ -241,7 +284,6 @@ class LockstepServer(_Endpoint):
         self.peer_timeout_s = peer_timeout_s
         self.steps = 0
         self.repeats = 0
-        self._assembler = _Assembler(("controls",))
 
     @classmethod
     def from_config(cls, transport: Transport, catalog: Catalog, bus_config) -> LockstepServer:
@@ -249,15 +291,16 @@ class LockstepServer(_Endpoint):
         ls = bus_config.lockstep
         return cls(transport, catalog, ls.sensor_frames, ls.peer_timeout_s)
 
-    def _reply(self, step: int, sensors: Mapping[str, float]) -> None:
-        payload = {name: sensors for name in self.sensor_frames}
-        self._send_message("reply", step, payload)
+    def _answer(self, sensors: Mapping[str, float]) -> list[EncodedFrame]:
+        encode = self.encoder.encode
+        return [encode(name, sensors) for name in self.sensor_frames]
 
     def serve(
         self,
         on_controls: Callable[[int, dict], Mapping[str, float]],
         initial_sensors: Mapping[str, float],
         stop: threading.Event | None = None,
+        after_answer: Callable[[int], object] | None = None,
     ) -> int:
         """Answer requests until the flight computer says stop or ``stop`` is set.
 
@@ -269,6 +312,9 @@ class LockstepServer(_Endpoint):
         initial_sensors : mapping
             Sensor values of step 0 (answer to the ``start`` handshake).
         stop : threading.Event or None
+        after_answer : callable (k) -> object, optional
+            Called once the answer to step ``k`` is sent: work that need not delay the flight
+            computer (the records of step ``k``) then runs while it computes.
 
         Returns
         -------
@@ -282,51 +328,58 @@ class LockstepServer(_Endpoint):
         BusError
             The flight computer skipped a step (determinism would be lost).
         """
-        answered_step: int | None = None  # step of the cached answer (0 after start)
-        cached: Mapping[str, float] | None = None
+        answered: int | None = None  # step of the cached answer (0 after start)
+        cached: list[EncodedFrame] = []
+        expected: int | None = None  # alive counter of the next request
         last_heard = now()
+        send_all = self._send_all
         while stop is None or not stop.is_set():
-            message = self._next_message(self._assembler, min(now() + _POLL_S * 2,
-                                                              last_heard + self.peer_timeout_s))
-            if message is None:
+            frame = self._next_frame(min(now() + _POLL_S * 2, last_heard + self.peer_timeout_s))
+            if frame is None:
                 if now() - last_heard >= self.peer_timeout_s:
-                    expected = 0 if answered_step is None else answered_step
+                    waited = 0 if answered is None else answered
                     raise PeerSilentError(
-                        f"lockstep: flight_computer went silent: no 'sync'+'controls' request "
-                        f"for step {expected} within {self.peer_timeout_s} s "
-                        f"(frame 'controls', step {expected})"
+                        f"lockstep: flight_computer went silent: no 'controls' request for "
+                        f"step {waited} within {self.peer_timeout_s} s "
+                        f"(frame 'controls', step {waited})"
                     )
                 continue
-            last_heard = now()
-            header, controls = message
-            kind = _KIND_NAMES.get(header["kind"])
-            step = int(header["step"])
-            if kind == "stop":
-                break
-            if kind == "start":
-                answer = 0
-                if answered_step is None:
-                    answered_step, cached = 0, dict(initial_sensors)
-                elif answered_step != 0:
-                    continue  # a stale handshake during the run
-                else:
-                    self.repeats += 1
-            elif kind == "request":
-                answer = step + 1
-                if answer == answered_step:
-                    self.repeats += 1  # our answer was lost: say it again, same values
-                elif answered_step is None or answer == answered_step + 1:
-                    cached = dict(on_controls(step, controls))
-                    answered_step = answer
+            name = frame.name
+            if frame.__class__ is DecodedFrame:
+                if name == "controls":
+                    if answered is None:
+                        continue  # no handshake yet: not a request of this run
+                    last_heard = now()
+                    if expected is not None and frame.counter != expected:
+                        raise BusError(
+                            f"lockstep: flight computer's request after step {answered} has "
+                            f"alive counter {frame.counter}, expected {expected}: a request "
+                            f"was skipped (steps must follow one another)"
+                        )
+                    expected = (frame.counter + 1) % _MODULO
+                    cached = self._answer(on_controls(answered, frame.values))
+                    answered += 1
                     self.steps += 1
-                elif answer <= answered_step:
-                    continue  # a stale retry overtaken by later steps
-                else:
-                    raise BusError(
-                        f"lockstep: flight computer jumped to step {step} after step "
-                        f"{answered_step - 1}; steps must follow one another"
-                    )
-            else:
-                continue
-            self._reply(answer, cached)
+                    send_all(cached)
+                    if after_answer is not None:
+                        after_answer(answered - 1)
+                elif name == "sync":
+                    last_heard = now()
+                    kind = _KIND_NAMES.get(frame.values["kind"])
+                    if kind == "stop":
+                        break
+                    if kind != "start":
+                        continue
+                    if answered is None:
+                        answered = 0
+                        cached = [self._sync("reply", 0), *self._answer(initial_sensors)]
+                    elif answered != 0:
+                        continue  # a stale handshake during the run
+                    else:
+                        self.repeats += 1  # our answer to the start was lost
+                    send_all(cached)
+            elif name == "controls" and frame.kind == "duplicated" and answered:
+                last_heard = now()
+                self.repeats += 1  # the request again: our answer was lost, say it again
+                send_all(cached)
         return self.steps

@@ -3,6 +3,13 @@
 The file's suffix picks the format: candump ``.log`` (``can.CanutilsLogWriter``) or Vector
 ``.asc`` (``can.ASCWriter``).  Both are read by ``can.LogReader`` and decoded by
 ``cantools decode <dbc>`` (candump log).  Zenoh runs record exactly the same frames.
+
+A node records every frame it sends and receives, on its timing path, so :meth:`BusRecorder.write`
+must be cheap: for the candump format it formats the line itself (exactly the line
+``CanutilsLogWriter`` writes for a classic data frame with an 11-bit id -- checked by the tests
+against python-can's writer) into a buffer, which the flush thread hands to the file every
+``flush_period``; no ``can.Message`` is built per frame.  The ``.asc`` format goes through
+python-can's writer frame by frame.
 """
 
 from __future__ import annotations
@@ -49,6 +56,13 @@ class BusRecorder:
         self.frames = 0
         self._lock = threading.Lock()
         self._writer = can.Logger(str(self.path))
+        # candump fast path: CanutilsLogWriter's line, its channel naming and its timestamp
+        # rule (a stamp below the first frame's is written as the first frame's)
+        self._candump = isinstance(self._writer, can.CanutilsLogWriter)
+        self._channel_text = (f"can{channel}" if isinstance(channel, int) or channel.isdigit()
+                              else channel)
+        self._first_stamp: float | None = None
+        self._lines: list[str] = []
         self._dirty = False
         self._closed = threading.Event()
         self._flusher = threading.Thread(
@@ -57,7 +71,20 @@ class BusRecorder:
         self._flusher.start()
 
     def write(self, arbitration_id: int, data: bytes, timestamp: float, is_rx: bool) -> None:
-        """Append one frame (``timestamp`` in monotonic seconds)."""
+        """Append one frame (``timestamp`` in monotonic seconds; an 11-bit identifier)."""
+        if self._candump:
+            first = self._first_stamp
+            if first is None:
+                first = self._first_stamp = timestamp or 0.0
+            line = (f"({timestamp if timestamp >= first else first:f}) {self._channel_text} "
+                    f"{arbitration_id:03X}#{data.hex().upper()}{' R' if is_rx else ' T'}\n")
+            with self._lock:
+                if self._closed.is_set():
+                    return
+                self._lines.append(line)
+                self.frames += 1
+                self._dirty = True
+            return
         message = can.Message(
             timestamp=timestamp, arbitration_id=arbitration_id, data=data,
             is_extended_id=False, is_rx=is_rx, channel=self.channel,
@@ -73,8 +100,15 @@ class BusRecorder:
         """Push buffered lines to the operating system."""
         with self._lock:
             if self._dirty and not self._closed.is_set():
+                self._write_lines()
                 self._writer.file.flush()
                 self._dirty = False
+
+    def _write_lines(self) -> None:
+        """Hand the buffered candump lines to the file (with the lock held)."""
+        if self._lines:
+            self._writer.file.write("".join(self._lines))
+            self._lines.clear()
 
     def _flush_loop(self, period: float) -> None:
         while not self._closed.wait(period):
@@ -86,6 +120,7 @@ class BusRecorder:
             if self._closed.is_set():
                 return
             self._closed.set()
+            self._write_lines()
             self._writer.stop()
         self._flusher.join(timeout=2.0)
 

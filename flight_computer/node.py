@@ -445,21 +445,34 @@ class FlightComputerNode:
         client = LockstepClient(transport, self.catalog, self.frames, ls.timeout_s, ls.retries)
         self.decoder = client.decoder
         transport.wait_connected(self.cfg.rig.start_timeout_s)
-        status_every = max(1, round(self.cfg.rig.status_period_s / self.T))
-        started = time.monotonic()
+        # the status (and the flush of the records) on the wall clock, as in real time: per
+        # simulated period it would cost a status file and an fsync every few steps
+        status_period = self.cfg.rig.status_period_s
+        monotonic = time.monotonic
+        started = monotonic()
+        next_status = started
         try:
             values = client.start()
             for k in range(self.steps + 1):
                 self.k = k
                 command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
-                applied, saturated = self._command_values(command)
-                self._row(values, command, applied, saturated)
-                if self.k % status_every == 0:
-                    self.wall_s = time.monotonic() - started
-                    self._write_status()
                 if self.k == self.steps or self.stop.is_set():
+                    self._row(values, command, *self._command_values(command))
                     break
-                values = client.exchange(self.k, applied)
+
+                def records(values=values, command=command) -> None:
+                    # sample k's row (and the status) while the plant integrates; the D/A
+                    # values are those of the frame sent (the encoder quantizes the same way)
+                    nonlocal next_status
+                    self._row(values, command, *self._command_values(command))
+                    now = monotonic()
+                    if now >= next_status:
+                        next_status = now + status_period
+                        self.wall_s = now - started
+                        self._write_status()
+
+                raw = {name: getattr(command, name) for name in CHANNELS}
+                values = client.exchange(self.k, raw, records)
         finally:
             self.retries_used = client.retries_used
             self.wall_s = time.monotonic() - started
@@ -478,7 +491,7 @@ class FlightComputerNode:
                                 recorder=self.recorder) as transport:
                 try:
                     if lockstep:
-                        self.scheduling = {"policy": "not requested (lockstep)", "notes": []}
+                        self.scheduling = _lockstep_scheduling(sched.flight_computer_cpus)
                         self.run_lockstep(transport)
                     else:
                         self.scheduling = apply_scheduling(sched.fifo, sched.priority,
@@ -519,6 +532,14 @@ class FlightComputerNode:
 def _write_flushed(log: CsvLog, row: dict) -> None:
     log.write(row)
     log.flush()
+
+
+def _lockstep_scheduling(cpus) -> dict:
+    """Lockstep: no SCHED_FIFO (no deadline), the whole process (transport threads too)
+    on the node's CPUs (:func:`bus.clock.apply_scheduling`)."""
+    report = apply_scheduling(False, 1, cpus, all_threads=True)
+    report["notes"].insert(0, "lockstep: SCHED_FIFO not requested")
+    return report
 
 
 def _signal_name(stop: threading.Event) -> str:

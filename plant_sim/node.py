@@ -327,26 +327,45 @@ class PlantNode:
         server = LockstepServer(transport, self.catalog, self.frames, ls.peer_timeout_s)
         self.decoder = server.decoder
         period, delay = self.sample_time_s, self.delay_s
-        status_every = max(1, round(self.cfg.rig.status_period_s / period))
+        # load the compiled step before the first request (as real time does before its
+        # clock starts): the first call costs ~10 ms, which step 0 would otherwise wait
+        copy.deepcopy(self.plant).run_sample(dict(self._held), period, delay)
+        # status and record flushes on the wall clock (see the flight computer's lockstep)
+        status_period = self.cfg.rig.status_period_s
+        monotonic = time.monotonic
+        next_status = [monotonic()]
+
+        # the truth row of step k: x_k and the command of sample k (taken before run_sample,
+        # written once the answer is sent, while the flight computer computes)
+        row: list = [None, None]
 
         def on_controls(k: int, controls: dict) -> dict:
             self.k = k
-            self._held = dict(controls)
-            before = self.plant.x.copy()
+            self._held = controls
+            row[0], row[1] = k, self.plant.x.copy()
             try:
                 self.plant.run_sample(controls, period, delay)
             except ModelDomainError as exc:
                 raise _Finished("diverged", f"model domain left at t={k * period:.3f} s: "
                                             f"{exc}") from None
-            self._truth_row(k * period, k, before)  # x_k and the command of sample k
-            if k % status_every == 0:
-                self._write_status()
             reason = divergence(self.plant.x, self.limits)
             if reason:
+                after_answer(k)
                 raise _Finished("diverged", f"t={(k + 1) * period:.3f} s: {reason}")
             return self.plant.sensors()
 
-        server.serve(on_controls, self.plant.sensors(), stop=self.stop)
+        def after_answer(k: int) -> None:
+            if row[0] != k:
+                return
+            self._truth_row(k * period, k, row[1])
+            row[0] = None
+            now = monotonic()
+            if now >= next_status[0]:
+                next_status[0] = now + status_period
+                self._write_status()
+
+        server.serve(on_controls, self.plant.sensors(), stop=self.stop,
+                     after_answer=after_answer)
         self.k = server.steps
         self._truth_row(server.steps * period, server.steps, self.plant.x)
         if self.stop.is_set():
@@ -361,7 +380,7 @@ class PlantNode:
             with open_transport(self.cfg.bus, "plant", recorder=self.recorder) as transport:
                 self._write_status()  # "ready": the transport is open
                 if lockstep:
-                    self.scheduling = {"policy": "not requested (lockstep)", "notes": []}
+                    self.scheduling = _lockstep_scheduling(sched.plant_cpus)
                     self.run_lockstep(transport)
                 else:
                     self.scheduling = apply_scheduling(sched.fifo, sched.priority,
@@ -398,6 +417,14 @@ def _pid() -> int:
     import os
 
     return os.getpid()
+
+
+def _lockstep_scheduling(cpus) -> dict:
+    """Lockstep: no SCHED_FIFO (no deadline), the whole process (transport threads too)
+    on the node's CPUs (:func:`bus.clock.apply_scheduling`)."""
+    report = apply_scheduling(False, 1, cpus, all_threads=True)
+    report["notes"].insert(0, "lockstep: SCHED_FIFO not requested")
+    return report
 
 
 def _signal_name(stop: threading.Event) -> str:

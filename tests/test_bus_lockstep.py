@@ -15,7 +15,7 @@ from bus.lockstep import LockstepClient, LockstepServer
 from bus.testing import REPO, FaultyTransport, can_config, python_command, zenoh_config
 from bus.transport import open_transport
 from config.bus_schema import BusConfig
-from config.errors import PeerSilentError
+from config.errors import BusError, PeerSilentError
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -41,10 +41,10 @@ def plant_main(config_json: str, drop_reply_of_step: str) -> int:
     config = BusConfig.model_validate_json(config_json)
     catalog = Catalog.from_config(config)
     with open_transport(config, "plant") as transport:
-        sync_id = catalog.frame("sync").frame_id
+        sensors_id = catalog.frame("sensors").frame_id
         drop = int(drop_reply_of_step)
-        # the plant sends one sync per answer: answer to step k is sync #(k + 1) (#0 is start)
-        wire = FaultyTransport(transport, drop_ids={sync_id: {drop + 1}} if drop >= 0 else {})
+        # one sensors frame per answer: the answer to step k is sensors #(k + 1) (#0: start)
+        wire = FaultyTransport(transport, drop_ids={sensors_id: {drop + 1}} if drop >= 0 else {})
         server = LockstepServer.from_config(wire, catalog, config)
         steps = server.serve(toy_plant, INITIAL)
         print(json.dumps({"steps": steps, "repeats": server.repeats,
@@ -60,9 +60,14 @@ def start_plant(config: BusConfig, drop_reply_of_step: int = -1) -> subprocess.P
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def run_client(config: BusConfig, steps: int = STEPS) -> tuple[list[dict], LockstepClient]:
+def run_client(config: BusConfig, steps: int = STEPS,
+               drop_request_of_step: int = -1) -> tuple[list[dict], LockstepClient]:
     catalog = Catalog.from_config(config)
-    with open_transport(config, "flight_computer") as transport:
+    with open_transport(config, "flight_computer") as inner:
+        controls_id = catalog.frame("controls").frame_id
+        # one controls frame per request: the request of step k is controls #k
+        drop = {controls_id: {drop_request_of_step}} if drop_request_of_step >= 0 else {}
+        transport = FaultyTransport(inner, drop_ids=drop)
         client = LockstepClient.from_config(transport, catalog, config)
         sensors = client.start()
         trace = [sensors]
@@ -96,18 +101,21 @@ def test_lockstep_is_deterministic_and_recovers_from_a_dropped_frame_over_zenoh(
     lossy_config = lockstep_config(zenoh_config())
     plant = start_plant(lossy_config, drop_reply_of_step=5)
     try:
-        lossy, lossy_client = run_client(lossy_config)
+        lossy, lossy_client = run_client(lossy_config, drop_request_of_step=9)
         lossy_report = finish(plant)
     finally:
         plant.kill()
-    assert lossy == clean  # bit for bit, despite the loss
+    assert lossy == clean  # bit for bit, despite the losses
     # (retries of the start handshake while the plant boots are not answered: no repeats)
     assert clean_report["steps"] == STEPS and clean_report["dropped"] == 0
-    assert lossy_report["dropped"] == 1
-    assert lossy_client.retries_used >= 1
+    assert lossy_report["dropped"] == 1 and lossy_client.transport.dropped == 1
+    assert lossy_client.retries_used >= 2  # the lost answer of step 5, the lost request of 9
     assert lossy_report["repeats"] >= 1  # the retried request was answered from the cache
     assert lossy_report["steps"] == STEPS  # the plant was never stepped twice
     assert set(clean[-1]) == set(INITIAL)
+    # the repeated answer of step 5 reached the flight computer's decoder as a duplicate of
+    # its sensors_aux frame (its sensors frame was the one lost): counted, not absorbed
+    assert lossy_client.decoder.stats["sensors_aux"]["duplicated"] >= 1
     catalog = Catalog.from_config(clean_config)
     expected = catalog.quantize("sensors", toy_plant(STEPS - 1, controls_of(STEPS - 1,
                                                                              clean[-2])))[0]
@@ -172,6 +180,38 @@ def test_silent_flight_computer_is_reported_by_the_plant():
     (error,) = errors
     assert "flight_computer" in str(error) and "controls" in str(error)
     assert "step 1" in str(error)
+
+
+def test_a_skipped_step_is_refused_on_both_sides():
+    config = lockstep_config(zenoh_config(), sensor_frames=["sensors"])
+    catalog = Catalog.from_config(config)
+    errors: list[BaseException] = []
+    with open_transport(config, "plant") as plant_transport, open_transport(
+        config, "flight_computer"
+    ) as fc_transport:
+        server = LockstepServer.from_config(plant_transport, catalog, config)
+
+        def serve() -> None:
+            try:
+                server.serve(toy_plant, INITIAL)
+            except BusError as exc:
+                errors.append(exc)
+
+        thread = threading.Thread(target=serve, daemon=True)
+        thread.start()
+        client = LockstepClient.from_config(fc_transport, catalog, config)
+        sensors = client.start()
+        sensors = client.exchange(0, controls_of(0, sensors))
+        with pytest.raises(BusError, match="steps must follow one another"):
+            client.exchange(2, controls_of(2, sensors))  # the client refuses a gap itself
+        # a request whose alive counter skips one (a second flight computer, say)
+        fc_transport.send(client.encoder.encode("controls", controls_of(1, sensors),
+                                                counter=(client.encoder._counters["controls"]
+                                                         + 3) % 16))
+        thread.join(timeout=30)
+    assert not thread.is_alive()
+    (error,) = errors
+    assert "alive counter" in str(error) and "steps must follow one another" in str(error)
 
 
 def test_server_stops_on_event():

@@ -211,3 +211,20 @@ def test_design_round_trips_through_json(design):
     assert np.allclose(again.closed_loop_poles, design.closed_loop_poles)
     assert np.allclose(again.observer.poles, design.observer.poles)
     assert np.array_equal(again.observer.G2, design.observer.G2)
+
+
+def test_rig_design_save_writes_the_stored_design(tmp_path, capsys):
+    from flight_computer.controller_design import design_from_dict
+
+    path = tmp_path / "design.json"
+    overrides = ["--set", "controller.design=discrete"]
+    assert rig_main(["design", "--save", str(path), "--sample-time", "0.04", "--json",
+                     *overrides]) == 0
+    out = json.loads(capsys.readouterr().out)  # --json: stdout stays pure JSON
+    document = json.loads(path.read_text())
+    assert document["format"] == "hilrig-controller-design"
+    assert document["sample_time_s"] == 0.04 and document["law"]["sample_time_s"] == 0.04
+    assert document["inputs"]["controller"]["law"]["sample_time_s"] == 0.04
+    stored = design_from_dict(document["design"])
+    assert stored.sample_time_s == 0.04
+    assert np.array_equal(stored.F, np.array(out["F"]))

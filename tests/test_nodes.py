@@ -167,3 +167,26 @@ def test_node_commands_carry_absolute_paths(tmp_path, monkeypatch):
     command = node_command("plant", opts, ["bus.transport=can"], tmp_path / "run", 3.0)
     assert command[command.index("--config") + 1] == str(tmp_path / "cfgdir")
     assert "--lockstep" in command and ["--set", "bus.transport=can"] == command[-3:-1]
+
+
+def test_recorder_fast_candump_lines_equal_python_cans_writer(tmp_path):
+    import can
+
+    from bus.recording import BusRecorder, read_log
+
+    rng = np.random.default_rng(3)
+    frames = [(int(rng.choice([0x005, 0x100, 0x110, 0x120, 0x7FF])),
+               bytes(rng.integers(0, 256, int(rng.integers(0, 9)), dtype=np.uint8)),
+               1000.0 + 0.001 * i - (0.5 if i == 3 else 0.0), bool(i % 2))
+              for i in range(60)]  # frame 3 stamped before the first: python-can's rule
+    with BusRecorder(tmp_path / "fast.log") as recorder:
+        for frame in frames:
+            recorder.write(*frame)
+    writer = can.CanutilsLogWriter(str(tmp_path / "can.log"))
+    for arbitration_id, data, stamp, is_rx in frames:
+        writer.on_message_received(can.Message(
+            timestamp=stamp, arbitration_id=arbitration_id, data=data, is_extended_id=False,
+            is_rx=is_rx, channel="vcan0"))
+    writer.stop()
+    assert (tmp_path / "fast.log").read_text() == (tmp_path / "can.log").read_text()
+    assert [bytes(m.data) for m in read_log(tmp_path / "fast.log")] == [f[1] for f in frames]

@@ -1,0 +1,105 @@
+"""The flight computer at run time knows the aircraft only through the bus (DESIGN.md).
+
+Its process (``python -m flight_computer``) never imports ``plant_sim`` (nor the design
+modules that linearize it): it runs a stored design (``rig design --save``), which must give
+exactly the law ``flight_computer.factory.build_law`` makes.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from config import load_config
+from config.errors import ConfigError
+from config.scenarios import controller_config, load_scenario
+from flight_computer.signals import Measurement, Setpoint
+from tests.conftest import REPO
+
+FORBIDDEN = ("plant_sim", "flight_computer.factory", "flight_computer.design")
+
+CHECK_IMPORTS = f"""
+import sys
+forbidden = {FORBIDDEN!r}
+def loaded():
+    return sorted(m for m in sys.modules if any(m == f or m.startswith(f + '.') for f in forbidden))
+import flight_computer.node, flight_computer.__main__
+assert not loaded(), loaded()
+code = flight_computer.__main__.main(sys.argv[1:])
+assert not loaded(), loaded()
+print("plant-free", code)
+"""
+
+
+def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", CHECK_IMPORTS, *args], cwd=REPO,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_node_module_and_main_never_load_the_plant(tmp_path):
+    """Import, build the node from a stored design and run it to its end (no plant there:
+    it gives up after the start timeout) -- ``plant_sim`` is never loaded."""
+    design = tmp_path / "design.json"
+    from scripts.cli import main as rig_main
+
+    assert rig_main(["design", "--save", str(design), "--json"]) == 0
+    result = _run("--run-dir", str(tmp_path / "run"), "--design", str(design), "--duration",
+                  "1", "--set", "rig.start_timeout_s=0.3",
+                  "--set", 'bus.zenoh.connect=["tcp/127.0.0.1:9"]')
+    assert result.returncode == 0, result.stderr
+    assert "plant-free 0" in result.stdout
+    report = json.loads(result.stdout.splitlines()[0])
+    assert report["verdict"] == "aborted" and "no sensor frames" in report["reason"]
+
+
+def test_node_without_a_design_tells_the_operator_what_to_run(tmp_path):
+    result = _run("--run-dir", str(tmp_path / "run"))
+    assert "plant-free 2" in result.stdout, result.stderr
+    assert "rig design --save design.json" in result.stderr
+    assert "--design" in result.stderr
+
+
+def test_stored_design_gives_the_same_law_bit_for_bit(tmp_path):
+    from flight_computer.factory import build_law
+    from flight_computer.node import law_from_document, read_design
+    from scripts.cmd_design import save_design
+
+    cfg = load_config(overrides=["controller.design=discrete",
+                                 "controller.law.sample_time_s=0.04"])
+    scenario = load_scenario("perturbation")
+    ctrl = controller_config(cfg, scenario)
+    save_design(tmp_path / "d.json", ctrl, scenario.name)
+    stored = law_from_document(read_design(tmp_path / "d.json"), ctrl)
+    fresh = build_law(ctrl)
+    for name, gain in fresh.gains().items():
+        np.testing.assert_array_equal(stored.gains()[name], gain, err_msg=name)
+    np.testing.assert_array_equal(stored.design.trim_x, fresh.design.trim_x)
+    setpoint = Setpoint(V_ref=float(fresh.design.trim_x[1]),
+                        theta_ref=float(fresh.design.trim_x[2]))
+    for k in range(20):
+        m = Measurement(V=190.0 + 0.5 * k, theta=0.01 * np.sin(k), H=2000.0 - k)
+        a, b = stored.step(m, setpoint), fresh.step(m, setpoint)
+        assert (a.elevator_rad, a.flap_rad, a.throttle) == (b.elevator_rad, b.flap_rad,
+                                                              b.throttle)
+
+
+def test_a_design_for_other_settings_is_refused_with_the_keys(tmp_path):
+    from flight_computer.node import law_from_document, read_design
+    from scripts.cmd_design import save_design
+
+    scenario = load_scenario("perturbation")
+    save_design(tmp_path / "d.json", controller_config(load_config(), scenario))
+    other = controller_config(load_config(overrides=["controller.law.sample_time_s=0.02",
+                                                     "aircraft.Cla=4.7"]), scenario)
+    with pytest.raises(ConfigError) as info:
+        law_from_document(read_design(tmp_path / "d.json"), other, "d.json")
+    message = str(info.value)
+    assert "controller.law.sample_time_s" in message and "aircraft.Cla" in message
+    assert "rig design --save" in message
+    (tmp_path / "bad.json").write_text('{"format": "something else"}')
+    with pytest.raises(ConfigError, match="rig design --save"):
+        read_design(tmp_path / "bad.json")
