@@ -44,15 +44,26 @@ def python_control_loop(cfg, scenario, duration_s: float) -> np.ndarray:
     for _ in range(round(duration_s / period)):
         sensors = {"airspeed_ft_s": x[1], "pitch_rad": x[2], "altitude_ft": x[4]}
         measured, _ = catalog.quantize("sensors", sensors)
-        command = law.step(Measurement(V=measured["airspeed_ft_s"], theta=measured["pitch_rad"],
-                                       H=measured["altitude_ft"]), setpoint)
-        applied, _ = catalog.quantize("controls", {"elevator_rad": command.elevator_rad,
-                                                   "flap_rad": command.flap_rad,
-                                                   "throttle": command.throttle})
-        u = plant.trim_u + np.array([applied["elevator_rad"], applied["flap_rad"],
-                                     applied["throttle"] - plant.trim_u[2]])
+        command = law.step(
+            Measurement(
+                V=measured["airspeed_ft_s"], theta=measured["pitch_rad"], H=measured["altitude_ft"]
+            ),
+            setpoint,
+        )
+        applied, _ = catalog.quantize(
+            "controls",
+            {
+                "elevator_rad": command.elevator_rad,
+                "flap_rad": command.flap_rad,
+                "throttle": command.throttle,
+            },
+        )
+        u = plant.trim_u + np.array(
+            [applied["elevator_rad"], applied["flap_rad"], applied["throttle"] - plant.trim_u[2]]
+        )
         response = control.input_output_response(
-            system, times, np.tile(u[:, None], (1, 2)), x, solve_ivp_kwargs={"max_step": 1e-3})
+            system, times, np.tile(u[:, None], (1, 2)), x, solve_ivp_kwargs={"max_step": 1e-3}
+        )
         x = response.states[:, -1]
     return x
 
@@ -62,7 +73,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds")
     args = parser.parse_args(argv)
-    cfg = load_config(overrides=["controller.law.sample_time_s=0.05", "simulation.plant_step_s=0.001"])
+    cfg = load_config(
+        overrides=["controller.law.sample_time_s=0.05", "simulation.plant_step_s=0.001"]
+    )
     scenario = load_scenario("perturbation")
     simulate(cfg, scenario, duration_s=0.5)  # warm-up: numba compile/cache load, design
     started = time.perf_counter()

@@ -71,7 +71,8 @@ _FRAMES: dict[str, tuple[int, tuple[_Field, ...], str]] = {
             _Field("kind", bits=2, comment="0 start, 1 request, 2 reply, 3 stop"),
             _NODE,
         ),
-        "Lockstep: header of a request (controls of step k) or reply (sensors of step k).",
+        "Lockstep start and stop (a step's request and reply are the controls and sensors "
+        "frames themselves, matched by their alive counters).",
     ),
     "controls": (
         0x110,

@@ -77,7 +77,7 @@ def list_scenarios(config_dir: str | Path | None = None) -> list[Scenario]:
 
 
 def load_scenario(name: str, config_dir: str | Path | None = None) -> Scenario:
-    """The entry called ``name`` (``NAME`` or ``NAME-full-state``); unknown names list the catalog."""
+    """The entry ``name`` (``NAME`` or ``NAME-full-state``); an unknown name lists the catalog."""
     base_name = name.removesuffix(FULL_STATE_SUFFIX)
     path = scenario_directory(config_dir) / f"{base_name}.yaml"
     if not path.is_file():

@@ -28,6 +28,7 @@ from flight_computer.factory import build_law
 from flight_computer.law import ControlLaw
 from flight_computer.signals import Command, Measurement, Setpoint
 
+
 def _gains(law: ControlLaw) -> list[np.ndarray]:
     return list(law.gains().values())
 

@@ -1,8 +1,8 @@
-"""The linearized aircraft with the :class:`~plant_sim.plant.Plant` interface (``--linear``).
+"""The linearized aircraft, with the :class:`~plant_sim.plant.Plant` interface (``--linear``).
 
-``xdot = A (x - x_e) + B (u - u_e) + d`` about the plant's own equilibrium, integrated exactly (matrix
-exponential) over each interval the controls are held.  Used to separate what the nonlinearity
-does from what sampling, quantization and delay do.
+``xdot = A (x - x_e) + B (u - u_e) + d`` about the plant's own equilibrium, integrated
+exactly (matrix exponential) over each interval the controls are held.  Used to separate what
+the nonlinearity does from what sampling, quantization and delay do.
 """
 
 from __future__ import annotations
@@ -33,7 +33,9 @@ class LinearPlant(Plant):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.point_x is None or self.point_u is None:
-            raise ValueError("LinearPlant needs point_x and point_u, the point it is linearized about")
+            raise ValueError(
+                "LinearPlant needs point_x and point_u, the point it is linearized about"
+            )
         self.point_x = np.array(self.point_x, dtype=float)
         self.point_u = np.array(self.point_u, dtype=float)
         self._a, self._b = analytic_jacobians(self.point_x, self.point_u, self.params)

@@ -21,8 +21,13 @@ SENSOR_SIGNALS = {
     "alpha": "alpha_rad", "V": "airspeed_ft_s", "theta": "pitch_rad",
     "q": "pitch_rate_rad_s", "H": "altitude_ft",
 }  # fmt: skip
-_LIMIT_FIELDS = {"alpha": "alpha_rad", "V": "V_ft_s", "theta": "theta_rad", "q": "q_rad_s",
-                 "H": "H_ft"}
+_LIMIT_FIELDS = {
+    "alpha": "alpha_rad",
+    "V": "V_ft_s",
+    "theta": "theta_rad",
+    "q": "q_rad_s",
+    "H": "H_ft",
+}
 
 
 @dataclass
@@ -94,7 +99,11 @@ class Plant:
 
     def controls(self) -> dict[str, float]:
         """The held controls as absolute positions."""
-        return {"elevator": float(self.u[0]), "flap": float(self.u[1]), "throttle": float(self.u[2])}
+        return {
+            "elevator": float(self.u[0]),
+            "flap": float(self.u[1]),
+            "throttle": float(self.u[2]),
+        }
 
 
 def divergence(x: np.ndarray, limits: DivergenceLimits) -> str | None:

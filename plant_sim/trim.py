@@ -48,7 +48,9 @@ def closed_form_trim(aircraft: AircraftConfig, condition: FlightCondition) -> Tr
     cl = a.Cl0 + a.Cla * alpha + a.Clf * flap
     elevator = -(a.Cmcl * cl + a.Cm0 + a.Cmf * flap) / a.Cme  # 2.14
     cd = a.Cd0 + a.Cdcl * cl**2 + a.Cdf * flap
-    thrust_per_hp = a.Ne * (a.Cto + a.Ctv * airspeed + a.Cth * altitude + a.Ctvh * airspeed * altitude)
+    thrust_per_hp = a.Ne * (
+        a.Cto + a.Ctv * airspeed + a.Cth * altitude + a.Ctvh * airspeed * altitude
+    )
     throttle_gain = a.Cbp * a.Cpnt * a.N
     if throttle_gain == 0.0 or thrust_per_hp == 0.0:
         raise TrimError(
@@ -102,7 +104,9 @@ def closed_form_trim_unchecked(aircraft: AircraftConfig, condition: FlightCondit
         return point
 
 
-def trim(aircraft: AircraftConfig, condition: FlightCondition, method: str = "numerical") -> TrimPoint:
+def trim(
+    aircraft: AircraftConfig, condition: FlightCondition, method: str = "numerical"
+) -> TrimPoint:
     """Trim by ``method`` (``"numerical"`` or ``"closed_form"``)."""
     solvers = {"numerical": numerical_trim, "closed_form": closed_form_trim}
     if method not in solvers:

@@ -9,35 +9,58 @@ from config.scenarios import load_scenario
 from scripts.common import add_config_arguments, load_from_args, print_json
 from scripts.offline_run import run_offline
 
-SUMMARY_KEYS = ("verdict", "reason", "settling_time_s", "overshoot", "peak_control_deviation",
-                "saturation_time_s", "growth_rate_per_s")
+SUMMARY_KEYS = (
+    "verdict",
+    "reason",
+    "settling_time_s",
+    "overshoot",
+    "peak_control_deviation",
+    "saturation_time_s",
+    "growth_rate_per_s",
+)
 
 
 def register(subparsers) -> None:
     """Add the ``simulate`` subcommand."""
     parser = subparsers.add_parser(
-        "simulate", help="offline closed loop in one process (plant + sampled law + converters)",
+        "simulate",
+        help="offline closed loop in one process (plant + sampled law + converters)",
         description="Run the nonlinear (or linear) plant against the sampled control law in "
-                    "lockstep, with the bus catalog's A/D and D/A quantization.",
+        "lockstep, with the bus catalog's A/D and D/A quantization.",
     )
     add_config_arguments(parser)
     add_run_arguments(parser)
-    parser.add_argument("--scenario", default="perturbation", help="catalog entry (rig scenario --list)")
+    parser.add_argument(
+        "--scenario", default="perturbation", help="catalog entry (rig scenario --list)"
+    )
     parser.add_argument("--linear", action="store_true", help="integrate the linearized plant")
-    parser.add_argument("--continuous", action="store_true",
-                        help="continuous-time controller reference (the thesis's DEC-10 runs)")
-    parser.add_argument("--noise", metavar="SIGNAL=STD", action="append", default=[],
-                        help="Gaussian sensor noise before the A/D, e.g. airspeed_ft_s=0.5")
+    parser.add_argument(
+        "--continuous",
+        action="store_true",
+        help="continuous-time controller reference (the thesis's DEC-10 runs)",
+    )
+    parser.add_argument(
+        "--noise",
+        metavar="SIGNAL=STD",
+        action="append",
+        default=[],
+        help="Gaussian sensor noise before the A/D, e.g. airspeed_ft_s=0.5",
+    )
     parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    parser.add_argument("--ideal-converters", action="store_true",
-                        help="no A/D or D/A quantization (full scale still clips)")
+    parser.add_argument(
+        "--ideal-converters",
+        action="store_true",
+        help="no A/D or D/A quantization (full scale still clips)",
+    )
     parser.set_defaults(func=run)
 
 
 def add_run_arguments(parser) -> None:
     """``--duration`` and ``--run-dir`` shared by the offline run commands."""
     parser.add_argument("--duration", type=float, default=None, help="simulated seconds")
-    parser.add_argument("--run-dir", default=None, help="write the run here (default runs/<time>-NAME)")
+    parser.add_argument(
+        "--run-dir", default=None, help="write the run here (default runs/<time>-NAME)"
+    )
 
 
 def parse_noise(items: list[str]) -> dict[str, float]:
@@ -47,7 +70,9 @@ def parse_noise(items: list[str]) -> dict[str, float]:
     for item in items:
         name, _, value = item.partition("=")
         if name not in allowed:
-            raise ConfigError(f"--noise {item!r}: unknown sensor {name!r}; allowed: {', '.join(allowed)}")
+            raise ConfigError(
+                f"--noise {item!r}: unknown sensor {name!r}; allowed: {', '.join(allowed)}"
+            )
         try:
             noise[name] = float(value)
         except ValueError:

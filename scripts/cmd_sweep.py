@@ -18,24 +18,40 @@ from scripts.sweep import in_process_run, sweep
 def register(subparsers) -> None:
     """Add the ``sweep`` subcommand."""
     parser = subparsers.add_parser(
-        "sweep", help="sample-time sweep: measured vs predicted critical T (thesis: 0.08 s)",
+        "sweep",
+        help="sample-time sweep: measured vs predicted critical T (thesis: 0.08 s)",
         description="Run the probe scenario over a range of sample times, estimate the growth "
-                    "rate of each response, and bisect the stable/unstable boundary.",
+        "rate of each response, and bisect the stable/unstable boundary.",
     )
     add_config_arguments(parser)
     parser.add_argument("--from", dest="t_from", type=float, default=0.01, help="first T [s]")
     parser.add_argument("--to", dest="t_to", type=float, default=0.14, help="last T [s]")
     parser.add_argument("--step", type=float, default=0.01, help="grid step [s]")
-    parser.add_argument("--tolerance", type=float, default=0.002,
-                        help="half-width of the final bracket [s] (default 0.002)")
+    parser.add_argument(
+        "--tolerance",
+        type=float,
+        default=0.002,
+        help="half-width of the final bracket [s] (default 0.002)",
+    )
     parser.add_argument("--duration", type=float, default=30.0, help="simulated s per point")
     parser.add_argument("--scenario", default="probe", help="scenario to run at each T")
-    parser.add_argument("--workers", type=int, default=2,
-                        help="parallel processes (in-process lockstep only; bus runs go one by one)")
-    parser.add_argument("--transport", choices=("zenoh", "can"), default=None,
-                        help="run every point as two processes over this bus (default: in process)")
-    parser.add_argument("--realtime", action="store_true",
-                        help="run every point in real time over the bus (default transport zenoh)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="parallel processes (in-process lockstep only; bus runs go one by one)",
+    )
+    parser.add_argument(
+        "--transport",
+        choices=("zenoh", "can"),
+        default=None,
+        help="run every point as two processes over this bus (default: in process)",
+    )
+    parser.add_argument(
+        "--realtime",
+        action="store_true",
+        help="run every point in real time over the bus (default transport zenoh)",
+    )
     parser.add_argument("--run-dir", default=None, help="write here (default runs/<time>-sweep)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -44,8 +60,9 @@ def register(subparsers) -> None:
 def grid(t_from: float, t_to: float, step: float) -> list[float]:
     """The sweep's sample times, validated."""
     if not 0 < t_from < t_to or step <= 0:
-        raise ConfigError(f"rig sweep: need 0 < --from < --to and --step > 0, got "
-                          f"{t_from}, {t_to}, {step}")
+        raise ConfigError(
+            f"rig sweep: need 0 < --from < --to and --step > 0, got {t_from}, {t_to}, {step}"
+        )
     return [round(float(v), 6) for v in np.arange(t_from, t_to + 0.5 * step, step)]
 
 
@@ -58,12 +75,24 @@ def run(args) -> int:
     if args.transport or args.realtime:
         from scripts.sweep_bus import BusRunner
 
-        runner = BusRunner(args.config, tuple(args.overrides), args.transport or "zenoh",
-                           args.realtime, str(directory / "points"))
+        runner = BusRunner(
+            args.config,
+            tuple(args.overrides),
+            args.transport or "zenoh",
+            args.realtime,
+            str(directory / "points"),
+        )
         workers, mode = 1, runner.mode
-    result = sweep(cfg, scenario, grid(args.t_from, args.t_to, args.step), args.duration,
-                   tolerance_s=args.tolerance, workers=workers, runner=runner,
-                   progress=not args.no_progress and not args.json)
+    result = sweep(
+        cfg,
+        scenario,
+        grid(args.t_from, args.t_to, args.step),
+        args.duration,
+        tolerance_s=args.tolerance,
+        workers=workers,
+        runner=runner,
+        progress=not args.no_progress and not args.json,
+    )
     result["configuration"]["harness"] = mode
     write_config(directory, cfg)
     write_json(directory / "sweep.json", result)
@@ -76,11 +105,15 @@ def run(args) -> int:
     print(f"{'T [s]':>8} {'growth [1/s]':>13} {'predicted':>10} {'f_pred [Hz]':>11}  verdict")
     for row in result["rows"]:
         growth = "—" if row["growth_rate"] is None else f"{row['growth_rate']:.4f}"
-        print(f"{row['T']:8.4f} {growth:>13} {row['predicted_growth_rate']:10.4f} "
-              f"{row['predicted_frequency_hz']:11.2f}  {row['verdict']} {row['note']}")
+        print(
+            f"{row['T']:8.4f} {growth:>13} {row['predicted_growth_rate']:10.4f} "
+            f"{row['predicted_frequency_hz']:11.2f}  {row['verdict']} {row['note']}"
+        )
     measured, predicted = result["critical_T_measured"], result["critical_T_predicted"]
-    print(f"critical T measured:  {measured if measured is None else round(measured, 4)} s "
-          f"(bracket {result['bracket']})")
+    print(
+        f"critical T measured:  {measured if measured is None else round(measured, 4)} s "
+        f"(bracket {result['bracket']})"
+    )
     print(f"critical T predicted: {predicted if predicted is None else round(predicted, 4)} s")
     print(f"run directory: {directory}", file=sys.stdout)
     return 0

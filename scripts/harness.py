@@ -92,14 +92,29 @@ class Trajectory:
         directory = Path(directory)
         with CsvLog(directory / "truth.csv", TRUTH_COLUMNS) as log:
             for k, t in enumerate(self.t):
-                log.write([t, *self.truth[k], *self.control_deviation()[k, :2], self.commands[k, 2]])
+                log.write(
+                    [t, *self.truth[k], *self.control_deviation()[k, :2], self.commands[k, 2]]
+                )
         names = ("elevator_rad", "flap_rad", "throttle")
         with CsvLog(directory / "fc.csv", FC_COLUMNS) as log:
             for k, t in enumerate(self.t):
                 m = self.measured[k]
                 flags = frozenset(n for n, s in zip(names, self.saturated[k], strict=True) if s)
-                log.write([t, k, m[1], m[2], m[4], m[0], m[3], *self.estimates[k],
-                           *self.integrators[k], *self.commands[k], flags])
+                log.write(
+                    [
+                        t,
+                        k,
+                        m[1],
+                        m[2],
+                        m[4],
+                        m[0],
+                        m[3],
+                        *self.estimates[k],
+                        *self.integrators[k],
+                        *self.commands[k],
+                        flags,
+                    ]
+                )
 
 
 def simulate(
@@ -160,12 +175,17 @@ def simulate(
             sensors[name] += sigma * rng.standard_normal()
         measured = _adc(catalog, sensors, full_state, quantize)
         command = law.step(_measurement(measured, full_state), setpoint)
-        values = {"elevator_rad": command.elevator_rad, "flap_rad": command.flap_rad,
-                  "throttle": command.throttle}
+        values = {
+            "elevator_rad": command.elevator_rad,
+            "flap_rad": command.flap_rad,
+            "throttle": command.throttle,
+        }
         if not all(np.isfinite(v) for v in values.values()):
             diverged = f"t = {k * period:.3f} s: the control law's output is not finite {values}"
             break
-        applied, dac_saturated = catalog.quantize("controls", values) if quantize else (values, frozenset())
+        applied, dac_saturated = (
+            catalog.quantize("controls", values) if quantize else (values, frozenset())
+        )
         flags = command.saturated | dac_saturated
         rows["t"].append(k * period)
         rows["truth"].append(plant.x.copy())
@@ -227,7 +247,10 @@ def _measurement(measured: dict[str, float], full_state: bool) -> Measurement:
 
 
 def simulate_continuous(
-    cfg: RigConfig, scenario: Scenario, duration_s: float | None = None, record_every_s: float = 0.05
+    cfg: RigConfig,
+    scenario: Scenario,
+    duration_s: float | None = None,
+    record_every_s: float = 0.05,
 ) -> Trajectory:
     """The thesis's DEC-10 reference: plant and controller integrated together, no sampling.
 
@@ -255,7 +278,9 @@ def simulate_continuous(
         x, c = z[:5], z[5:]
         meas = measure(x)
         cmd = controller.output(c, meas, setpoint)
-        u = plant.trim_u + np.array([cmd.elevator_rad, cmd.flap_rad, cmd.throttle - plant.trim_u[2]])
+        u = plant.trim_u + np.array(
+            [cmd.elevator_rad, cmd.flap_rad, cmd.throttle - plant.trim_u[2]]
+        )
         xdot = derivatives(x, u, plant.params, plant.disturbance)
         return np.concatenate([xdot, controller.derivatives(c, meas, setpoint, cmd)]), cmd
 
@@ -271,7 +296,9 @@ def simulate_continuous(
             rows["t"].append(i * h)
             rows["x"].append(z[:5].copy())
             rows["cmd"].append([cmd.elevator_rad, cmd.flap_rad, cmd.throttle])
-            rows["sat"].append([n in cmd.saturated for n in ("elevator_rad", "flap_rad", "throttle")])
+            rows["sat"].append(
+                [n in cmd.saturated for n in ("elevator_rad", "flap_rad", "throttle")]
+            )
             rows["est"].append([cmd.state.alpha_hat, cmd.state.q_hat])
             rows["int"].append([cmd.state.x6, cmd.state.x7])
         if i == steps:

@@ -166,7 +166,10 @@ def summarize(
     if diverged:
         verdict, reason = "diverged", diverged
     elif duration and saturation_time > criteria.saturated_fraction * duration:
-        verdict, reason = "saturated", f"controls saturated {saturation_time:.2f} s of {duration:.2f} s"
+        verdict, reason = (
+            "saturated",
+            f"controls saturated {saturation_time:.2f} s of {duration:.2f} s",
+        )
     elif settle is None and growth is not None and growth > criteria.marginal_growth_per_s:
         verdict, reason = "diverged", f"not settled; the response grows at {growth:.3g} 1/s"
     elif settle is None:

@@ -13,7 +13,9 @@ from scripts.common import to_jsonable
 DEFAULT_RUNS_ROOT = Path("runs")
 
 
-def new_run_dir(name: str, root: str | Path | None = None, explicit: str | Path | None = None) -> Path:
+def new_run_dir(
+    name: str, root: str | Path | None = None, explicit: str | Path | None = None
+) -> Path:
     """Create ``<root>/<UTC time>-<name>`` (or ``explicit``) and return it."""
     if explicit is not None:
         path = Path(explicit)
@@ -37,4 +39,6 @@ def write_json(path: str | Path, data: Any) -> Path:
 
 def write_config(directory: str | Path, cfg: RigConfig, extra: dict | None = None) -> Path:
     """The resolved config of a run, ``config.json``."""
-    return write_json(Path(directory) / "config.json", {**cfg.model_dump(mode="json"), **(extra or {})})
+    return write_json(
+        Path(directory) / "config.json", {**cfg.model_dump(mode="json"), **(extra or {})}
+    )

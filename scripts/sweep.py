@@ -74,7 +74,10 @@ def in_process_run(cfg: RigConfig, scenario: Scenario, duration_s: float):
 
 
 def measure_point(
-    cfg: RigConfig, scenario: Scenario, period: float, duration_s: float,
+    cfg: RigConfig,
+    scenario: Scenario,
+    period: float,
+    duration_s: float,
     runner: Callable = in_process_run,
 ) -> SweepPoint:
     """Run the probe at sample time ``period`` and judge its growth."""
@@ -184,7 +187,11 @@ def sweep(
         "critical_T_predicted": prediction["critical_T"],
         "bracket": list(bracket) if bracket else None,
         "tolerance_s": tolerance_s,
-        "configuration": {**configuration(cfg), "scenario": scenario.name, "duration_s": duration_s},
+        "configuration": {
+            **configuration(cfg),
+            "scenario": scenario.name,
+            "duration_s": duration_s,
+        },
         "rows": [p.as_dict() for p in rows],
     }
 

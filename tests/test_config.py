@@ -23,7 +23,9 @@ def test_defaults_hold_the_errata_resolutions(cfg):
 
 def test_dotted_override_is_applied_and_validated():
     assert load_config(overrides=["aircraft.Xcg=0.15"]).aircraft.Xcg == pytest.approx(0.15)
-    assert load_config(overrides=["aircraft.limits.throttle=[0.1, 0.9]"]).aircraft.limits.throttle == (0.1, 0.9)
+    assert load_config(
+        overrides=["aircraft.limits.throttle=[0.1, 0.9]"]
+    ).aircraft.limits.throttle == (0.1, 0.9)
 
 
 @pytest.mark.parametrize(
@@ -44,7 +46,9 @@ def test_impossible_or_mistyped_value_is_refused_naming_key_value_and_range(over
 
 def test_unknown_key_is_refused_naming_the_file_and_allowed_keys(tmp_path):
     directory = tmp_path / "config"
-    shutil.copytree(DEFAULT_CONFIG_DIR, directory, ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    shutil.copytree(
+        DEFAULT_CONFIG_DIR, directory, ignore=shutil.ignore_patterns("*.py", "__pycache__")
+    )
     path = directory / "aircraft.yaml"
     path.write_text(path.read_text().replace("  Cl0: 0.0765", "  Cl0: 0.0765\n  Clzero: 0.1"))
     with pytest.raises(ConfigError) as err:
@@ -57,7 +61,9 @@ def test_unknown_key_is_refused_naming_the_file_and_allowed_keys(tmp_path):
 
 def test_bad_value_in_a_file_names_the_file(tmp_path):
     directory = tmp_path / "config"
-    shutil.copytree(DEFAULT_CONFIG_DIR, directory, ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    shutil.copytree(
+        DEFAULT_CONFIG_DIR, directory, ignore=shutil.ignore_patterns("*.py", "__pycache__")
+    )
     path = directory / "aircraft.yaml"
     path.write_text(path.read_text().replace("rho: 0.004842", "rho: 0.0"))
     with pytest.raises(ConfigError) as err:

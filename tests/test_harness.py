@@ -19,16 +19,33 @@ CATALOG = [s.name for s in list_scenarios()]
 
 
 def test_catalog_holds_the_thesis_conditions_with_and_without_observer():
-    base = {"perturbation", "perturbation_negative", "disturbance", "setpoint",
-            "equilibrium_shift", "xcg_minus_25", "rho_minus_25", "probe"}
+    base = {
+        "perturbation",
+        "perturbation_negative",
+        "disturbance",
+        "setpoint",
+        "equilibrium_shift",
+        "xcg_minus_25",
+        "rho_minus_25",
+        "probe",
+    }
     assert set(CATALOG) == base | {name + "-full-state" for name in base}
 
 
 @pytest.mark.parametrize("name", CATALOG)
-def test_every_scenario_runs_writes_its_records_and_matches_its_documented_verdict(name, tmp_path, cfg):
+def test_every_scenario_runs_writes_its_records_and_matches_its_documented_verdict(
+    name, tmp_path, cfg
+):
     scenario = load_scenario(name)
     _, summary, directory = run_offline(cfg, scenario, run_dir=tmp_path / name)
-    for artefact in ("config.json", "truth.csv", "fc.csv", "summary.json", "states.png", "controls.png"):
+    for artefact in (
+        "config.json",
+        "truth.csv",
+        "fc.csv",
+        "summary.json",
+        "states.png",
+        "controls.png",
+    ):
         assert (directory / artefact).stat().st_size > 0, artefact
     on_disk = json.loads((directory / "summary.json").read_text())
     assert on_disk["verdict"] == summary["verdict"]
@@ -64,8 +81,12 @@ def test_applied_commands_are_exact_dac_codes(cfg):
 
 def test_linear_and_nonlinear_plants_agree_for_a_small_perturbation(cfg):
     small = load_scenario("perturbation").model_copy(
-        update={"initial_offset": load_scenario("perturbation").initial_offset.model_copy(
-            update={"V": 1.0, "theta": -0.003})})
+        update={
+            "initial_offset": load_scenario("perturbation").initial_offset.model_copy(
+                update={"V": 1.0, "theta": -0.003}
+            )
+        }
+    )
     nonlinear = simulate(cfg, small, quantize=False)
     linear = simulate(cfg, small, linear=True, quantize=False)
     deviation = np.abs(nonlinear.truth - linear.truth).max(axis=0)
@@ -94,8 +115,9 @@ def test_sampled_law_converges_to_the_continuous_reference_as_t_shrinks():
 
 def test_disturbance_and_parameter_shift_reach_the_plant_only(cfg):
     trajectory = simulate(cfg, load_scenario("xcg_minus_25"), duration_s=0.5)
-    np.testing.assert_allclose(trajectory.trim_u, simulate(cfg, load_scenario("perturbation"),
-                                                           duration_s=0.5).trim_u)
+    np.testing.assert_allclose(
+        trajectory.trim_u, simulate(cfg, load_scenario("perturbation"), duration_s=0.5).trim_u
+    )
 
 
 def test_growth_rate_recovers_a_known_exponent():
@@ -115,7 +137,9 @@ def test_divergence_is_reported_not_raised():
 def test_rig_simulate_json_and_scenario_list():
     listing = json.loads(run_rig("scenario", "--list", "--json").stdout)
     assert {entry["name"] for entry in listing} == set(CATALOG)
-    out = json.loads(run_rig("simulate", "--duration", "2", "--json", "--run-dir", "/tmp/hilrig-sim-test").stdout)
+    out = json.loads(
+        run_rig("simulate", "--duration", "2", "--json", "--run-dir", "/tmp/hilrig-sim-test").stdout
+    )
     assert out["scenario"] == "perturbation" and "verdict" in out
 
 

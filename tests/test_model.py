@@ -51,7 +51,9 @@ def test_rig_trim_gives_errata_item_9():
     assert out["controls"]["flap"] == pytest.approx(0.482, abs=1e-3)
     assert out["controls"]["throttle"] == pytest.approx(0.275, abs=1e-3)
     assert out["controls"]["elevator"] == pytest.approx(2.23, abs=0.01)
-    assert out["state"] == pytest.approx({"alpha": 0.0, "V": 190.66, "theta": 0.0, "q": 0.0, "H": 2000.0})
+    assert out["state"] == pytest.approx(
+        {"alpha": 0.0, "V": 190.66, "theta": 0.0, "q": 0.0, "H": 2000.0}
+    )
     assert out["residual"] < 1e-10
 
 
@@ -116,8 +118,14 @@ def test_augmented_system_tracks_v_and_theta(cfg, params, nominal_trim):
 def test_rk4_matches_solve_ivp_over_10_s(params, nominal_trim):
     x0 = nominal_trim.x + np.array([0.0, 15.0, -0.05, 0.0, 0.0])
     u = nominal_trim.u
-    reference = solve_ivp(lambda _t, x: derivatives(x, u, params), (0.0, 10.0), x0,
-                          method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+    reference = solve_ivp(
+        lambda _t, x: derivatives(x, u, params),
+        (0.0, 10.0),
+        x0,
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-12,
+    ).y[:, -1]
     end = advance(x0, u, params, None, 1e-3, 10_000)
     np.testing.assert_allclose(end, reference, rtol=1e-9, atol=1e-9)
 
@@ -129,7 +137,8 @@ def test_disturbance_is_added_to_xdot(params, nominal_trim):
 
 
 @pytest.mark.parametrize(
-    "state", [[0.0, -5.0, 0.0, 0.0, 2000.0], [0.0, np.nan, 0.0, 0.0, 2000.0], [2.0, 190.0, 0.0, 0.0, 0.0]]
+    "state",
+    [[0.0, -5.0, 0.0, 0.0, 2000.0], [0.0, np.nan, 0.0, 0.0, 2000.0], [2.0, 190.0, 0.0, 0.0, 0.0]],
 )
 def test_out_of_domain_state_raises_instead_of_nan(params, nominal_trim, state):
     with pytest.raises(ModelDomainError, match="out of the model's domain"):
@@ -144,8 +153,9 @@ def test_divergent_integration_raises_naming_the_step(params, nominal_trim):
 
 def test_single_step_equals_advance_by_one(params, nominal_trim):
     x0 = nominal_trim.x + np.array([0.01, 1.0, 0.0, 0.0, 0.0])
-    np.testing.assert_array_equal(step(x0, nominal_trim.u, params, h=1e-3),
-                                  advance(x0, nominal_trim.u, params, None, 1e-3, 1))
+    np.testing.assert_array_equal(
+        step(x0, nominal_trim.u, params, h=1e-3), advance(x0, nominal_trim.u, params, None, 1e-3, 1)
+    )
 
 
 def test_trim_without_throttle_authority_is_a_clear_error():
