@@ -10,7 +10,6 @@ linear loop.  Points run in parallel (processes) with a progress bar on stderr.
 from __future__ import annotations
 
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -26,6 +25,7 @@ from plant_sim.linearize import analytic_jacobians
 from plant_sim.parameters import parameter_vector
 from plant_sim.setup import design_trim
 from plant_sim.trim import trim
+from scripts.parallel import process_pool
 
 #: Classes in the order that names a point (the first that applies).
 CLASSES = ("untrimmed", "unstable", "saturated", "oscillatory", "sluggish")
@@ -196,7 +196,7 @@ def run_points(cfg, points, controller, duration=None, workers=None, progress=Tr
             results.append(evaluate(job))
             bar.update()
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with process_pool(workers) as pool:
             for result in pool.map(evaluate, jobs):
                 results.append(result)
                 bar.update()

@@ -10,7 +10,6 @@ then narrowed (k-section with one point per worker per round) to the requested t
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -23,6 +22,7 @@ from flight_computer.analysis import closed_loop_matrix, configuration, predict_
 from flight_computer.factory import build_law
 from scripts.harness import simulate
 from scripts.metrics import GROWTH_STATES, growth_rate
+from scripts.parallel import process_pool
 
 SAMPLE_TIME_KEY = "controller.law.sample_time_s"
 #: Closed-loop modes slower than this [1/s] (the integral action, the altitude) are what the
@@ -158,7 +158,7 @@ def sweep(
         raise ConfigError(f"rig sweep: every T of the grid is <= the computation delay {delay} s")
     bar = tqdm(total=len(periods), desc="sweep", unit="T", disable=not progress, leave=False)
     points: list[SweepPoint] = []
-    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+    with process_pool(workers) as pool:
 
         def run(batch):
             jobs = [(cfg, scenario, float(T), duration_s, runner) for T in batch]

@@ -16,6 +16,32 @@ from plant_sim.trim import trim
 REPO = Path(__file__).resolve().parents[1]
 
 
+def _threads() -> list[int]:
+    return [int(tid) for tid in os.listdir("/proc/self/task")]
+
+
+@pytest.fixture(autouse=True)
+def _keep_the_test_process_scheduling():
+    """Undo any SCHED_FIFO or CPU pinning a test applied to this process (every thread).
+
+    A node run in-process asks for SCHED_FIFO and an affinity; left in force, the rest of the
+    suite (and every process it forks) would run real-time on one CPU, where a spinning
+    thread starves the others.
+    """
+    if not hasattr(os, "sched_getaffinity"):
+        yield
+        return
+    affinity = os.sched_getaffinity(0)
+    yield
+    for tid in _threads():
+        try:
+            if os.sched_getscheduler(tid) != os.SCHED_OTHER:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+            os.sched_setaffinity(tid, affinity)
+        except OSError:  # the thread ended meanwhile
+            pass
+
+
 @pytest.fixture(scope="session")
 def cfg():
     """The default configuration."""

@@ -5,6 +5,7 @@ Fast tests (no two-process runs; those are in ``test_rig_up.py``).
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -70,7 +71,7 @@ def test_distribution_of_nothing_is_explicit():
 
 
 def test_scheduling_falls_back_and_says_which():
-    report = apply_scheduling(False, 10, [0, 999])
+    report = apply_scheduling(False, 10, [*sorted(os.sched_getaffinity(0)), 999])
     assert report["policy"] == "SCHED_OTHER"
     assert any("999" in note for note in report["notes"])
     assert report["affinity"] is None or 999 not in report["affinity"]
@@ -111,7 +112,8 @@ def test_control_latency_matches_by_counter_and_monotonic_time():
 def test_plant_alone_gives_up_with_a_verdict_and_records(tmp_path):
     from plant_sim.node import PlantNode
 
-    cfg = load_config(overrides=["rig.start_timeout_s=0.5",
+    cfg = load_config(overrides=["rig.start_timeout_s=0.5", "rig.scheduling.fifo=false",
+                                 "rig.scheduling.plant_cpus=[]",
                                  'bus.zenoh.listen=["tcp/127.0.0.1:0"]'])
     report = PlantNode(cfg, load_scenario("perturbation"), tmp_path, 1.0).run()
     assert report["verdict"] == "aborted"
