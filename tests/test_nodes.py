@@ -38,14 +38,14 @@ def test_deadlines_are_absolute_and_do_not_drift():
 
 
 def test_a_missed_deadline_is_flagged_once():
-    clock = DeadlineClock(0.001, spin_s=0.0)
-    time.sleep(0.0035)  # deadlines 1..3 pass while "busy"
+    # deadlines 1..3 lie in the past (as after a stall); deadline 4 lies 0.9 s ahead, a margin
+    # no scheduling hiccup of this machine comes near, so the verdicts do not hang on timing
+    clock = DeadlineClock(1.0, spin_s=0.0, start_ns=time.monotonic_ns() - 3_100_000_000)
     flags = []
-    for k in range(1, 6):
+    for k in range(1, 5):
         clock.wait_until(clock.deadline_ns(k))
         flags.append(clock.missed)
-    assert flags[:3] == [True, True, True]
-    assert flags[-1] is False
+    assert flags == [True, True, True, False]
 
 
 def test_overruns_count_missed_deadlines_not_lateness_sums():
