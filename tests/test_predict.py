@@ -14,7 +14,7 @@ from flight_computer.factory import build_law
 from flight_computer.law import Measurement
 from scripts.cli import main as rig_main
 
-#: The README table (flight_computer/README_fc.md): ``rig predict --set ...`` overrides and the
+#: The README table ("Predicted critical sample time"): ``rig predict --set ...`` overrides and the
 #: critical T [s] it printed (None = no crossing up to T_max).
 README_TABLE: list[tuple[str, list[str], float | None]] = [
     ("observer, zoh, continuous design", [], 0.0772),
