@@ -372,3 +372,19 @@ def _jsonable(obj: object) -> object:
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     raise TypeError(f"not JSON serializable: {type(obj).__name__}")
+
+
+class RunFinished(Exception):
+    """Ends a node's run from inside a step, with its verdict (divergence, watchdog stop...)."""
+
+    def __init__(self, verdict: str, reason: str) -> None:
+        super().__init__(reason)
+        self.verdict, self.reason = verdict, reason
+
+
+def lockstep_scheduling(cpus: Sequence[int]) -> dict:
+    """Lockstep: no SCHED_FIFO (there is no deadline); the whole process, transport threads
+    included, on the node's CPUs (:func:`apply_scheduling`)."""
+    report = apply_scheduling(False, 1, cpus, all_threads=True)
+    report["notes"].insert(0, "lockstep: SCHED_FIFO not requested")
+    return report

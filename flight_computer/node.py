@@ -49,7 +49,9 @@ from bus.clock import (
     BackgroundWriter,
     DeadlineClock,
     LatenessStats,
+    RunFinished,
     apply_scheduling,
+    lockstep_scheduling,
     polling,
     write_json_atomic,
 )
@@ -192,12 +194,6 @@ def law_from_document(document: Mapping, ctrl_cfg: RigConfig, origin: str = "des
         raise ConfigError(f"controller design {origin}: malformed 'design' ({exc!r}); "
                           f"{DESIGN_HINT}") from None
     return ControlLaw(design, ctrl_cfg.controller.law)
-
-
-class _Finished(Exception):
-    def __init__(self, verdict: str, reason: str) -> None:
-        super().__init__(reason)
-        self.verdict, self.reason = verdict, reason
 
 
 def measurement_of(values: dict, full_state: bool) -> Measurement:
@@ -353,17 +349,17 @@ class FlightComputerNode:
         deadline = time.monotonic() + self.cfg.rig.start_timeout_s
         while len(self._latest) < len(self.frames):
             if self.stop.is_set():
-                raise _Finished("stopped", "stopped before the plant was heard")
+                raise RunFinished("stopped", "stopped before the plant was heard")
             if time.monotonic() > deadline:
-                raise _Finished("aborted", f"no sensor frames from the plant within "
+                raise RunFinished("aborted", f"no sensor frames from the plant within "
                                            f"{self.cfg.rig.start_timeout_s} s")
             self._receive(transport, 0.05)
         start = {"step": 0, "kind": SYNC_KINDS["start"], "node": NODES["flight_computer"]}
         while self._running_at is None:
             if self.stop.is_set():
-                raise _Finished("stopped", "stopped during the start handshake")
+                raise RunFinished("stopped", "stopped during the start handshake")
             if time.monotonic() > deadline:
-                raise _Finished("aborted", "the plant did not start")
+                raise RunFinished("aborted", "the plant did not start")
             transport.send(self.encoder.encode("sync", start))
             resend = time.monotonic() + START_RESEND_S
             while self._running_at is None and time.monotonic() < resend:
@@ -389,7 +385,7 @@ class FlightComputerNode:
                                              f"(> {self.stale_limit_s * 1e3:.1f} ms)")
             silence = self.cfg.bus.lockstep.peer_timeout_s
             if age > silence:
-                raise _Finished("aborted", f"plant silent for {age:.1f} s (> {silence} s) at "
+                raise RunFinished("aborted", f"plant silent for {age:.1f} s (> {silence} s) at "
                                            f"t={self.k * self.T:.3f} s")
         elif self._stale:
             self._stale = False
@@ -430,10 +426,10 @@ class FlightComputerNode:
             if self.k % status_every == 0:
                 self._write_status()
             if self.stop.is_set():
-                raise _Finished("stopped", f"stopped by {_signal_name(self.stop)} at "
+                raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
                                            f"t={self.k * self.T:.3f} s")
         self.wall_s = time.monotonic() - started
-        raise _Finished("completed", f"{self.steps + 1} samples")
+        raise RunFinished("completed", f"{self.steps + 1} samples")
 
     # ------------------------------------------------------------------ lockstep
     def run_lockstep(self, transport: Transport) -> None:
@@ -478,9 +474,9 @@ class FlightComputerNode:
             self.wall_s = time.monotonic() - started
         client.stop()
         if self.stop.is_set():
-            raise _Finished("stopped", f"stopped by {_signal_name(self.stop)} at "
+            raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
                                        f"t={self.k * self.T:.3f} s")
-        raise _Finished("completed", f"{self.steps + 1} samples")
+        raise RunFinished("completed", f"{self.steps + 1} samples")
 
     # ------------------------------------------------------------------ entry
     def run(self, lockstep: bool = False) -> dict:
@@ -491,7 +487,7 @@ class FlightComputerNode:
                                 recorder=self.recorder) as transport:
                 try:
                     if lockstep:
-                        self.scheduling = _lockstep_scheduling(sched.flight_computer_cpus)
+                        self.scheduling = lockstep_scheduling(sched.flight_computer_cpus)
                         self.run_lockstep(transport)
                     else:
                         self.scheduling = apply_scheduling(sched.fifo, sched.priority,
@@ -500,7 +496,7 @@ class FlightComputerNode:
                 finally:
                     if not lockstep:
                         self._send_stop(transport)
-        except _Finished as done:
+        except RunFinished as done:
             self.verdict, self.reason = done.verdict, done.reason
         except PeerSilentError as exc:
             self.verdict, self.reason = "aborted", str(exc)
@@ -532,14 +528,6 @@ class FlightComputerNode:
 def _write_flushed(log: CsvLog, row: dict) -> None:
     log.write(row)
     log.flush()
-
-
-def _lockstep_scheduling(cpus) -> dict:
-    """Lockstep: no SCHED_FIFO (no deadline), the whole process (transport threads too)
-    on the node's CPUs (:func:`bus.clock.apply_scheduling`)."""
-    report = apply_scheduling(False, 1, cpus, all_threads=True)
-    report["notes"].insert(0, "lockstep: SCHED_FIFO not requested")
-    return report
 
 
 def _signal_name(stop: threading.Event) -> str:

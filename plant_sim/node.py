@@ -33,7 +33,9 @@ from bus.clock import (
     BackgroundWriter,
     DeadlineClock,
     LatenessStats,
+    RunFinished,
     apply_scheduling,
+    lockstep_scheduling,
     polling,
     write_json_atomic,
 )
@@ -59,15 +61,6 @@ RX_COLUMNS = ("t", "k", "counter", "rx_mono_s", "applied_mono_s", "elevator_rad"
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
 ARMED_PUBLISH_S = 0.01
 """Period of the initial-state sensor frames while waiting for the start."""
-
-
-class _Finished(Exception):
-    """Ends a run from inside a step (divergence, watchdog stop)."""
-
-    def __init__(self, verdict: str, reason: str) -> None:
-        super().__init__(reason)
-        self.verdict = verdict
-        self.reason = reason
 
 
 class PlantNode:
@@ -261,7 +254,7 @@ class PlantNode:
                           "throttle": float(self.plant.trim_u[2])}
             self.plant.apply(0.0, 0.0, float(self.plant.trim_u[2]))
         elif action == "stop":
-            raise _Finished("aborted", f"watchdog: controls {age * 1e3:.1f} ms old at "
+            raise RunFinished("aborted", f"watchdog: controls {age * 1e3:.1f} ms old at "
                                        f"t={self.k * self.h:.3f} s")
 
     def run_realtime(self, transport: Transport) -> None:
@@ -271,9 +264,9 @@ class PlantNode:
         copy.deepcopy(self.plant).step()  # load the compiled step before the clock starts
         if not self._wait_for_start(transport):
             if not self.stop.is_set():
-                raise _Finished("aborted", f"no start from the flight computer within "
+                raise RunFinished("aborted", f"no start from the flight computer within "
                                            f"{rig.start_timeout_s} s")
-            raise _Finished("stopped", f"stopped ({_signal_name(self.stop)}) before the start")
+            raise RunFinished("stopped", f"stopped ({_signal_name(self.stop)}) before the start")
         self._heartbeat(transport, "running")
         self._event("start", "flight computer's start received")
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
@@ -298,22 +291,22 @@ class PlantNode:
                             deadline / NS + lateness)
             reason = divergence(self.plant.x, self.limits)
             if reason:
-                raise _Finished("diverged", f"t={self.k * self.h:.3f} s: {reason}")
+                raise RunFinished("diverged", f"t={self.k * self.h:.3f} s: {reason}")
             if self.k % status_every == 0:
                 self._heartbeat(transport, "running")
                 self._write_status()
             if self.stop.is_set():
-                raise _Finished("stopped", f"stopped by {_signal_name(self.stop)} at "
+                raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
                                            f"t={self.k * self.h:.3f} s")
             if self._peer_stopped:
-                raise _Finished("completed", "flight computer's stop received")
+                raise RunFinished("completed", "flight computer's stop received")
             if end_k is not None and self.k >= end_k:
-                raise _Finished("completed", "duration reached without the flight "
+                raise RunFinished("completed", "duration reached without the flight "
                                              "computer's stop")
             try:
                 self.plant.step()
             except ModelDomainError as exc:
-                raise _Finished("diverged", f"model domain left at t={self.k * self.h:.3f} s: "
+                raise RunFinished("diverged", f"model domain left at t={self.k * self.h:.3f} s: "
                                             f"{exc}") from None
             self.k += 1
 
@@ -346,12 +339,12 @@ class PlantNode:
             try:
                 self.plant.run_sample(controls, period, delay)
             except ModelDomainError as exc:
-                raise _Finished("diverged", f"model domain left at t={k * period:.3f} s: "
+                raise RunFinished("diverged", f"model domain left at t={k * period:.3f} s: "
                                             f"{exc}") from None
             reason = divergence(self.plant.x, self.limits)
             if reason:
                 after_answer(k)
-                raise _Finished("diverged", f"t={(k + 1) * period:.3f} s: {reason}")
+                raise RunFinished("diverged", f"t={(k + 1) * period:.3f} s: {reason}")
             return self.plant.sensors()
 
         def after_answer(k: int) -> None:
@@ -369,8 +362,8 @@ class PlantNode:
         self.k = server.steps
         self._truth_row(server.steps * period, server.steps, self.plant.x)
         if self.stop.is_set():
-            raise _Finished("stopped", f"stopped by {_signal_name(self.stop)}")
-        raise _Finished("completed", f"flight computer's stop after {server.steps} steps")
+            raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)}")
+        raise RunFinished("completed", f"flight computer's stop after {server.steps} steps")
 
     # ------------------------------------------------------------------ entry
     def run(self, lockstep: bool = False) -> dict:
@@ -380,13 +373,13 @@ class PlantNode:
             with open_transport(self.cfg.bus, "plant", recorder=self.recorder) as transport:
                 self._write_status()  # "ready": the transport is open
                 if lockstep:
-                    self.scheduling = _lockstep_scheduling(sched.plant_cpus)
+                    self.scheduling = lockstep_scheduling(sched.plant_cpus)
                     self.run_lockstep(transport)
                 else:
                     self.scheduling = apply_scheduling(sched.fifo, sched.priority,
                                                        sched.plant_cpus)
                     self.run_realtime(transport)
-        except _Finished as done:
+        except RunFinished as done:
             self.verdict, self.reason = done.verdict, done.reason
         except PeerSilentError as exc:
             self.verdict, self.reason = "aborted", str(exc)
@@ -417,14 +410,6 @@ def _pid() -> int:
     import os
 
     return os.getpid()
-
-
-def _lockstep_scheduling(cpus) -> dict:
-    """Lockstep: no SCHED_FIFO (no deadline), the whole process (transport threads too)
-    on the node's CPUs (:func:`bus.clock.apply_scheduling`)."""
-    report = apply_scheduling(False, 1, cpus, all_threads=True)
-    report["notes"].insert(0, "lockstep: SCHED_FIFO not requested")
-    return report
 
 
 def _signal_name(stop: threading.Event) -> str:

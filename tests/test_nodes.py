@@ -135,7 +135,8 @@ def test_closing_table_of_a_lockstep_summary():
 
 @pytest.mark.parametrize("action", ["hold", "trim", "stop"])
 def test_watchdog_acts_as_configured_and_records_the_event(tmp_path, action):
-    from plant_sim.node import PlantNode, _Finished
+    from bus.clock import RunFinished
+    from plant_sim.node import PlantNode
 
     cfg = load_config(overrides=[f"rig.watchdog.action={action}"])
     node = PlantNode(cfg, load_scenario("perturbation"), tmp_path, 1.0)
@@ -146,7 +147,7 @@ def test_watchdog_acts_as_configured_and_records_the_event(tmp_path, action):
         node._watchdog(time.monotonic() + 0.01)  # young controls: nothing happens
         assert not node.events
         if action == "stop":
-            with pytest.raises(_Finished, match="watchdog"):
+            with pytest.raises(RunFinished, match="watchdog"):
                 node._watchdog(time.monotonic() + 10.0)
         else:
             node._watchdog(time.monotonic() + 10.0)
