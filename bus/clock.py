@@ -18,16 +18,21 @@ Nothing here imports ``plant_sim`` or ``flight_computer``.
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
+
+from config.errors import HilrigError
+from config.rig_schema import add_node_arguments, load_node_arguments
 
 NS = 1_000_000_000
 """Nanoseconds per second."""
@@ -388,3 +393,30 @@ def lockstep_scheduling(cpus: Sequence[int]) -> dict:
     report = apply_scheduling(False, 1, cpus, all_threads=True)
     report["notes"].insert(0, "lockstep: SCHED_FIFO not requested")
     return report
+
+
+def node_main(prog: str, description: str, make_node: Callable, argv: list[str] | None,
+              add_arguments: Callable | None = None) -> int:
+    """The shared ``main`` of ``python -m plant_sim`` and ``python -m flight_computer``.
+
+    Parses the node arguments (``config.rig_schema.add_node_arguments`` plus
+    ``add_arguments(parser)``), builds the node with ``make_node(args, cfg, scenario,
+    duration_s, stop)``, runs it, prints its final report as one JSON line and returns 0 (or
+    1 for an ``error`` verdict, 2 for a refused configuration).
+    """
+    parser = argparse.ArgumentParser(prog=f"python -m {prog}", description=description,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_node_arguments(parser)
+    if add_arguments is not None:
+        add_arguments(parser)
+    args = parser.parse_args(argv)
+    stop = stop_on_signals()
+    try:
+        cfg, scenario, duration = load_node_arguments(args)
+        node = make_node(args, cfg, scenario, duration, stop)
+    except HilrigError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    report = node.run(lockstep=args.lockstep)
+    print(json.dumps({k: report[k] for k in ("role", "verdict", "reason", "t", "k")}))
+    return 1 if report["verdict"] == "error" else 0

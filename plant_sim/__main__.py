@@ -10,33 +10,20 @@ Prints the final report as one JSON line on stdout; exit code 0 unless the run e
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 
-from bus.clock import stop_on_signals
-from config.errors import HilrigError
-from config.rig_schema import add_node_arguments, load_node_arguments
+from bus.clock import node_main
+
+
+def _plant_node(args, cfg, scenario, duration_s, stop):
+    from plant_sim.node import PlantNode
+
+    return PlantNode(cfg, scenario, args.run_dir, duration_s, stop)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv``, run the plant node, print its report."""
-    parser = argparse.ArgumentParser(prog="python -m plant_sim", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_node_arguments(parser)
-    args = parser.parse_args(argv)
-    stop = stop_on_signals()
-    try:
-        cfg, scenario, duration = load_node_arguments(args)
-        from plant_sim.node import PlantNode
-
-        node = PlantNode(cfg, scenario, args.run_dir, duration, stop)
-    except HilrigError as exc:
-        print(f"plant_sim: error: {exc}", file=sys.stderr)
-        return 2
-    report = node.run(lockstep=args.lockstep)
-    print(json.dumps({k: report[k] for k in ("role", "verdict", "reason", "t", "k")}))
-    return 1 if report["verdict"] == "error" else 0
+    return node_main("plant_sim", __doc__, _plant_node, argv)
 
 
 if __name__ == "__main__":
