@@ -21,6 +21,7 @@ import sys
 from bus.catalog import Catalog
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.transport import Transport, open_transport
+from config.arguments import seconds
 from config.bus_schema import BusConfig
 
 PING_ID = 0x7FF
@@ -64,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--role", default="flight_computer", choices=["plant", "flight_computer",
                                                                      "monitor"])
     parser.add_argument("--mode", default="raw", choices=["raw", "reencode"])
-    parser.add_argument("--idle-timeout", type=float, default=30.0)
+    parser.add_argument("--idle-timeout", type=seconds, default=30.0)
     args = parser.parse_args(argv)
     config = BusConfig.model_validate_json(args.config_json)
     catalog = Catalog.from_config(config)

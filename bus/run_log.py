@@ -2,7 +2,12 @@
 
 A crash loses at most ``flush_period_s`` of rows: the file is flushed (and fsync'ed) on that
 period, and on close.  Both processes and the offline harness write through this one class, so
-their records share one format.
+their records share one format: every cell of a numeric column is a plain decimal float or
+integer (``repr`` of a Python number, NumPy scalars included), a value that does not apply
+(``None`` or ``""``: no timing in lockstep, a state the sensors do not measure) is ``nan``, so
+``numpy.genfromtxt(path, delimiter=",", names=True)`` and ``float()`` over the ``csv`` module's
+cells both read every numeric column.  Text columns (declared with ``text``) hold strings; a
+set of names is written ``a|b``.
 """
 
 from __future__ import annotations
@@ -12,6 +17,8 @@ import os
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+
+import numpy as np
 
 
 class CsvLog:
@@ -25,12 +32,19 @@ class CsvLog:
         Column names, written as the header.
     flush_period_s : float
         Longest time a written row may stay unflushed.
+    text : sequence of str
+        The columns that hold text (all others are numeric).
     """
 
-    def __init__(self, path: str | Path, columns: Sequence[str], flush_period_s: float = 0.5):
+    def __init__(self, path: str | Path, columns: Sequence[str], flush_period_s: float = 0.5,
+                 text: Sequence[str] = ()):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.columns = tuple(columns)
+        unknown = set(text) - set(self.columns)
+        if unknown:
+            raise ValueError(f"{self.path.name}: text columns {sorted(unknown)} are not columns")
+        self._numeric = [name not in text for name in self.columns]
         self._file = self.path.open("w", newline="")
         self._writer = csv.writer(self._file)
         self._writer.writerow(self.columns)
@@ -41,7 +55,9 @@ class CsvLog:
         """Write one row (a mapping by column name, or values in column order)."""
         if isinstance(row, Mapping):
             row = [row.get(name, "") for name in self.columns]
-        self._writer.writerow([_format(v) for v in row])
+        cells = list(row)
+        numeric = self._numeric + [True] * (len(cells) - len(self._numeric))
+        self._writer.writerow([_format(v, n) for v, n in zip(cells, numeric, strict=False)])
         now = time.monotonic()
         if now - self._last_flush >= self._flush_period_s:
             self.flush()
@@ -66,9 +82,16 @@ class CsvLog:
         self.close()
 
 
-def _format(value: object) -> object:
+def _format(value: object, numeric: bool) -> object:
+    """One cell: NumPy scalars as Python numbers, floats by ``repr``, missing numbers ``nan``."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bool):
+        return int(value)
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, frozenset | set):
         return "|".join(sorted(value))
+    if value is None or value == "":
+        return "nan" if numeric else ""
     return value

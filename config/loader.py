@@ -2,7 +2,9 @@
 
 Every ``*.yaml`` file directly in the config directory holds one or more top-level sections
 (``aircraft``, ``flight_condition``, ``controller``, ``bus`` ...).  Overrides use dotted keys,
-``aircraft.Xcg=0.15``; their values are parsed as YAML, so ``[0, 1]`` and ``true`` work.  Any
+``aircraft.Xcg=0.15``; their values are parsed as YAML, so ``[0, 1]`` and ``true`` work, and
+so does every float notation (``5e-3``: :mod:`config.yaml_io`).  Duplicate keys and non-finite
+numbers (``.nan``, ``.inf``) are refused.  Any
 problem is a :class:`~config.errors.ConfigError` that names the file (or the ``--set``), the
 key, the offending value and what is allowed.
 """
@@ -13,11 +15,11 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, get_args, get_origin
 
-import yaml
 from pydantic import BaseModel, ValidationError
 
 from config.errors import ConfigError
 from config.rig_config import RigConfig
+from config.yaml_io import parse_yaml, read_yaml
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parent
 
@@ -45,8 +47,18 @@ def load_config(
     for text in overrides:
         key, value = _parse_override(text)
         _apply(tree, key, value, text)
-        override_keys[key] = text
+        override_keys[key] = f"--set {text}"
     return validate_tree(tree, sources, override_keys)
+
+
+def with_setting(cfg: RigConfig, key: str, value: Any, origin: str) -> RigConfig:
+    """``cfg`` with the dotted ``key`` replaced by ``value``, validated again.
+
+    ``origin`` names where the value came from in error messages (``rig design --sample-time``).
+    """
+    tree = cfg.model_dump(mode="python")
+    _apply(tree, key, value, f"{key}={value!r}")
+    return validate_tree(tree, {}, {key: origin})
 
 
 def validate_tree(
@@ -54,7 +66,10 @@ def validate_tree(
     sources: Mapping[str, str] | None = None,
     override_keys: Mapping[str, str] | None = None,
 ) -> RigConfig:
-    """Validate a raw config tree; errors name the source of each bad key."""
+    """Validate a raw config tree; errors name the source of each bad key.
+
+    ``override_keys`` maps a dotted key to the origin of its value (``--set key=value``).
+    """
     try:
         return RigConfig.model_validate(tree)
     except ValidationError as exc:
@@ -73,10 +88,7 @@ def _read_directory(directory: Path) -> tuple[dict[str, Any], dict[str, str]]:
     if not files:
         raise ConfigError(f"config directory {directory} holds no *.yaml files")
     for path in files:
-        try:
-            content = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+        content = read_yaml(path) or {}
         if not isinstance(content, dict):
             raise ConfigError(f"{path}: top level must be a mapping of sections")
         for section, body in content.items():
@@ -94,10 +106,7 @@ def _parse_override(text: str) -> tuple[str, Any]:
     key = key.strip()
     if not sep or not key or any(not part for part in key.split(".")):
         raise ConfigError(f"--set {text!r}: expected dotted.key=value, e.g. aircraft.Xcg=0.15")
-    try:
-        value = yaml.safe_load(raw) if raw.strip() else raw
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"--set {text!r}: value is not valid YAML: {exc}") from None
+    value = parse_yaml(raw, f"--set {text!r}") if raw.strip() else raw
     return key, value
 
 
@@ -121,6 +130,10 @@ def _describe(
 ) -> str:
     loc = tuple(str(part) for part in err["loc"])
     key = ".".join(loc)
+    if not loc:  # a check across sections: its message names the keys
+        message = str(err["msg"]).removeprefix("Value error, ")
+        named = [text for k, text in override_keys.items() if k in message]
+        return f"{', '.join(named) or 'config'}: {message}"
     origin = _origin(loc, sources, override_keys)
     if err["type"] == "extra_forbidden":
         allowed = ", ".join(_allowed_keys(loc[:-1])) or "none"
@@ -135,7 +148,7 @@ def _origin(loc: tuple[str, ...], sources: Mapping[str, str], overrides: Mapping
     dotted = ".".join(loc)
     for key, text in overrides.items():
         if dotted == key or dotted.startswith(key + ".") or key.startswith(dotted + "."):
-            return f"--set {text}"
+            return text
     if loc and loc[0] in sources:
         return sources[loc[0]]
     return "config"

@@ -134,6 +134,8 @@ DEFAULT_SCENARIO = "perturbation"
 
 def add_node_arguments(parser) -> None:
     """Arguments shared by ``python -m plant_sim`` and ``python -m flight_computer``."""
+    from config.arguments import seconds
+
     parser.add_argument("--config", metavar="DIR", default=None,
                         help="config directory (default: the package's config/)")
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
@@ -141,7 +143,7 @@ def add_node_arguments(parser) -> None:
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
                         help=f"scenario of the catalog (default {DEFAULT_SCENARIO})")
     parser.add_argument("--run-dir", required=True, help="directory of the run's records")
-    parser.add_argument("--duration", type=float, default=None,
+    parser.add_argument("--duration", type=seconds, default=None,
                         help="simulated seconds (default rig.duration_s)")
     parser.add_argument("--lockstep", action="store_true",
                         help="lockstep over the bus instead of the wall clock")

@@ -11,7 +11,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import Field, ValidationError
 
 from config.errors import ConfigError
@@ -19,6 +18,7 @@ from config.loader import DEFAULT_CONFIG_DIR, validate_tree
 from config.rig_config import RigConfig
 from config.schema import FlightCondition
 from config.schema_base import StrictModel
+from config.yaml_io import parse_yaml, read_yaml
 
 FULL_STATE_SUFFIX = "-full-state"
 Verdict = Literal["stable", "oscillatory", "diverged", "saturated"]
@@ -67,8 +67,19 @@ def scenario_directory(config_dir: str | Path | None = None) -> Path:
 
 
 def list_scenarios(config_dir: str | Path | None = None) -> list[Scenario]:
-    """Every catalog entry, observer and full-state variants, sorted by file name."""
+    """Every catalog entry, observer and full-state variants, sorted by file name.
+
+    Raises
+    ------
+    ConfigError
+        The config directory has no ``scenarios/`` folder, or it holds no ``*.yaml``.
+    """
     directory = scenario_directory(config_dir)
+    if not directory.is_dir():
+        raise ConfigError(f"no scenario catalog: {directory} is not a directory (a config "
+                          f"directory holds its scenarios in scenarios/*.yaml)")
+    if not any(directory.glob("*.yaml")):
+        raise ConfigError(f"no scenario catalog: {directory} holds no *.yaml files")
     entries = []
     for path in sorted(directory.glob("*.yaml")):
         base = _read(path)
@@ -129,14 +140,14 @@ def _with(
         parts = key.split(".")
         for part in parts[:-1]:
             node = node.setdefault(part, {})
-        node[parts[-1]] = yaml.safe_load(raw)
+        node[parts[-1]] = parse_yaml(raw, f"{origin}: {text}")
         keys[key] = f"{origin}: {text}"
     return validate_tree(tree, {}, keys)
 
 
 def _read(path: Path) -> Scenario:
+    data = read_yaml(path)
     try:
-        data = yaml.safe_load(path.read_text())
         if not isinstance(data, dict) or set(data) != {"scenario"}:
             raise ConfigError(f"{path}: expected one top-level key 'scenario'")
         return Scenario.model_validate({"name": path.stem, **data["scenario"]})
@@ -145,8 +156,6 @@ def _read(path: Path) -> Scenario:
             f"scenario.{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()
         )
         raise ConfigError(f"{path}: {problems}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
 
 
 def _full_state(base: Scenario) -> Scenario:

@@ -12,10 +12,13 @@ class StrictModel(BaseModel):
     """A config section: unknown keys, wrong types and bad values are refused.
 
     ``strict=True`` keeps YAML strings from being silently coerced into numbers; integers are
-    still accepted where a float is expected.
+    still accepted where a float is expected.  Non-finite numbers (``.nan``, ``.inf``) are
+    refused in every numeric field.
     """
 
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, validate_default=True)
+    model_config = ConfigDict(
+        extra="forbid", strict=True, frozen=True, validate_default=True, allow_inf_nan=False
+    )
 
 
 def check_pair(name: str, pair: tuple[float, float]) -> None:

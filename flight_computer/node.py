@@ -275,8 +275,9 @@ class FlightComputerNode:
         self._last_command: dict = {}
         period = cfg.bus.recording.flush_period_s
         self.writer = BackgroundWriter()
-        self.log = CsvLog(self.run_dir / "fc.csv", FC_COLUMNS, period)
-        self.event_log = CsvLog(self.run_dir / "fc_events.csv", EVENT_COLUMNS, period)
+        self.log = CsvLog(self.run_dir / "fc.csv", FC_COLUMNS, period, text=("saturated",))
+        self.event_log = CsvLog(self.run_dir / "fc_events.csv", EVENT_COLUMNS, period,
+                                text=("kind", "detail"))
         self.recorder = (
             BusRecorder(self.run_dir / f"bus_fc.{cfg.bus.recording.format}",
                         flush_period=period) if cfg.bus.recording.enabled else None

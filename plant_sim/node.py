@@ -118,7 +118,8 @@ class PlantNode:
         self._next_status = 0.0
         self._csv_period = cfg.bus.recording.flush_period_s
         self.truth = CsvLog(self.run_dir / "truth.csv", TRUTH_COLUMNS, self._csv_period)
-        self.event_log = CsvLog(self.run_dir / "plant_events.csv", EVENT_COLUMNS, self._csv_period)
+        self.event_log = CsvLog(self.run_dir / "plant_events.csv", EVENT_COLUMNS,
+                                self._csv_period, text=("kind", "detail"))
         self.rx_log: CsvLog | None = None
         self.writer = BackgroundWriter()
         self.recorder = (

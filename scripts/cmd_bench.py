@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from config.arguments import seconds
 from config.errors import HilrigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -73,6 +74,6 @@ def register(subparsers) -> None:
     parser.add_argument("--output", "-o", help="JSON file to write (default runs/bench-*.json)")
     parser.add_argument("--only", action="append", metavar="NAME",
                         help="run only this benchmark (e.g. bus); repeatable")
-    parser.add_argument("--timeout", type=float, default=300.0, help="per benchmark, seconds")
+    parser.add_argument("--timeout", type=seconds, default=300.0, help="per benchmark, seconds")
     parser.add_argument("--json", action="store_true", help="print the report on stdout")
     parser.set_defaults(func=_bench)

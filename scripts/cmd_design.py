@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from config.arguments import number
 from flight_computer.controller_design import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from flight_computer.design import design_controller
 from scripts.common import add_config_arguments, format_matrix, load_from_args, print_json
@@ -27,7 +28,8 @@ def register(subparsers) -> None:
         description="Design the flight computer's controller and observer (controller.*).",
     )
     add_config_arguments(parser)
-    parser.add_argument("--sample-time", type=float, default=None, metavar="T",
+    parser.add_argument("--sample-time", type=number(float, gt=0, le=1.0), default=None,
+                        metavar="T",
                         help="T [s] for controller.design=discrete "
                              "(default controller.law.sample_time_s)")
     parser.add_argument("--scenario", default=None, metavar="NAME",
@@ -41,15 +43,16 @@ def register(subparsers) -> None:
 
 def design_config(cfg, scenario=None, sample_time_s: float | None = None):
     """The flight computer's config a design is made from: the scenario's controller view
-    (:func:`config.scenarios.controller_config`), with the law's T replaced if given."""
+    (:func:`config.scenarios.controller_config`), with the law's T replaced if given (and
+    validated like any config: tau < T, T a whole multiple of the plant step)."""
+    from config.loader import with_setting
     from config.scenarios import controller_config
-    from flight_computer.factory import law_settings
 
     ctrl = controller_config(cfg, scenario) if scenario is not None else cfg
     if sample_time_s is None:
         return ctrl
-    law = law_settings(ctrl, sample_time_s)
-    return ctrl.model_copy(update={"controller": ctrl.controller.model_copy(update={"law": law})})
+    return with_setting(ctrl, "controller.law.sample_time_s", float(sample_time_s),
+                        f"--sample-time {sample_time_s}")
 
 
 def save_design(path, ctrl_cfg, scenario_name: str | None = None, design=None) -> dict:

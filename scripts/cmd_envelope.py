@@ -2,25 +2,35 @@
 
 Sweeps the configured axes one at a time (or a 2-D ``--grid A,B``), judges each point
 (:func:`scripts.envelope.classify`), prints the table (or ``--json``) and writes
-``envelope.json`` and ``envelope.png`` into a run directory.
+``envelope.json``, ``envelope.csv`` (one row per point) and ``envelope.png`` into a run
+directory.  A Ctrl-C writes the points that finished (the others ``not_run``), marks the
+report ``"interrupted": true`` and exits with 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 import numpy as np
 
+from bus.run_log import CsvLog
+from config.arguments import number, seconds
 from config.envelope_schema import AxisName
-from config.errors import ConfigError
 from scripts import envelope as env
 from scripts.common import add_config_arguments, load_from_args, print_json
 from scripts.records import new_run_dir, write_config, write_json
 
 AXES: tuple[str, ...] = AxisName.__args__  # type: ignore[attr-defined]
 COLOURS = {"ok": "tab:green", "sluggish": "tab:olive", "oscillatory": "tab:orange",
-           "saturated": "tab:purple", "unstable": "tab:red", "untrimmed": "tab:gray"}  # fmt: skip
+           "saturated": "tab:purple", "unstable": "tab:red", "untrimmed": "tab:gray",
+           env.NOT_RUN: "lightgray"}  # fmt: skip
+#: Exit code of an interrupted envelope (128 + SIGINT, as a shell reports it).
+EXIT_INTERRUPTED = 128 + signal.SIGINT
+CSV_COLUMNS = ("controller", "axis", *AXES, "class", "flags", "settling_time_s",
+               "saturation_time_s", "spectral_radius", "min_damping", "peak_elevator",
+               "peak_flap", "peak_throttle", "reason")  # fmt: skip
 
 
 def register(subparsers) -> None:
@@ -34,58 +44,114 @@ def register(subparsers) -> None:
     )
     add_config_arguments(parser)
     parser.add_argument(
-        "--axes", default=",".join(AXES), help=f"comma-separated subset of {', '.join(AXES)}"
+        "--axes", type=axes_type(), default=list(AXES),
+        help=f"comma-separated subset of {', '.join(AXES)}",
     )
-    parser.add_argument("--grid", default=None, metavar="A,B", help="2-D grid of two axes")
+    parser.add_argument("--grid", type=axes_type(2), default=None, metavar="A,B",
+                        help="2-D grid of two axes")
     parser.add_argument(
         "--controller",
         choices=("single", "scheduled", "both"),
         default="single",
         help="single-point design, gain-scheduled law, or both (comparison)",
     )
-    parser.add_argument("--points", type=int, default=None, help="values per axis (override)")
-    parser.add_argument("--duration", type=float, default=None, help="[s] per point (override)")
-    parser.add_argument("--workers", type=int, default=None, help="processes (override)")
+    parser.add_argument("--points", type=number(int, ge=2, le=200), default=None,
+                        help="values per axis (override)")
+    parser.add_argument("--duration", type=seconds, default=None,
+                        help="[s] per point (override)")
+    parser.add_argument("--workers", type=number(int, ge=1, le=64), default=None,
+                        help="processes (override)")
     parser.add_argument("--run-dir", default=None, help="write here instead of runs/<time>-...")
     parser.set_defaults(func=run)
 
 
-def _axes(text: str) -> list[str]:
-    names = [a.strip() for a in text.split(",") if a.strip()]
-    unknown = [a for a in names if a not in AXES]
-    if unknown or not names:
-        raise ConfigError(f"envelope axes {unknown or text!r} unknown; allowed: {', '.join(AXES)}")
-    return names
+def axes_type(exactly: int | None = None):
+    """An ``argparse`` type: comma-separated distinct envelope axes (``exactly`` of them)."""
+
+    def parse(text: str) -> list[str]:
+        names = [a.strip() for a in text.split(",") if a.strip()]
+        unknown = [a for a in names if a not in AXES]
+        if unknown or not names:
+            raise argparse.ArgumentTypeError(
+                f"unknown axes {unknown or text!r}; allowed: {', '.join(AXES)}")
+        if len(set(names)) != len(names) or (exactly and len(names) != exactly):
+            need = f"{exactly} distinct axes" if exactly else "distinct axes"
+            raise argparse.ArgumentTypeError(f"needs {need}, got {text!r}")
+        return names
+
+    parse.__name__ = "axes"
+    return parse
 
 
 def run(args: argparse.Namespace) -> int:
-    """Sweep, write, print."""
+    """Sweep, write, print (exit 130 after a Ctrl-C, with what finished written)."""
     cfg = load_from_args(args)
     controllers = ["single", "scheduled"] if args.controller == "both" else [args.controller]
     kwargs = {"points": args.points, "duration": args.duration, "workers": args.workers}
-    if args.grid:
-        axes = _axes(args.grid)
-        if len(axes) != 2:
-            raise ConfigError(f"--grid needs two axes, got {args.grid!r}")
-        results = {c: env.grid(cfg, tuple(axes), c, **kwargs) for c in controllers}
-    else:
-        axes = _axes(args.axes)
-        results = {c: env.sweep(cfg, axes, c, **kwargs) for c in controllers}
+    results: dict = {}
+    interrupted = False
+    for controller in controllers:
+        try:
+            if args.grid:
+                results[controller] = env.grid(cfg, tuple(args.grid), controller, **kwargs)
+            else:
+                results[controller] = env.sweep(cfg, args.axes, controller, **kwargs)
+        except KeyboardInterrupt:
+            interrupted = True
+        if interrupted or env.unfinished(results[controller]):
+            interrupted = True
+            break
     directory = new_run_dir("envelope", explicit=args.run_dir)
     write_config(directory, cfg)
     report = {"criteria": cfg.envelope.criteria.model_dump(),
               "duration_s": args.duration or cfg.envelope.duration_s,
-              "grid" if args.grid else "sweep": results, "run_dir": str(directory)}  # fmt: skip
+              "grid" if args.grid else "sweep": results, "run_dir": str(directory),
+              "interrupted": interrupted,
+              "controllers_not_run": [c for c in controllers if c not in results]}  # fmt: skip
     write_json(directory / "envelope.json", report)
-    (_plot_grid if args.grid else _plot_sweep)(directory / "envelope.png", results)
+    write_csv(directory / "envelope.csv", cfg, results, bool(args.grid))
+    if results:
+        (_plot_grid if args.grid else _plot_sweep)(directory / "envelope.png", results)
+    if interrupted:
+        done = sum(r["class"] != env.NOT_RUN for r in _rows(results, bool(args.grid)))
+        print(f"rig envelope: interrupted; {done} points finished, written to {directory}",
+              file=sys.stderr)
     if args.json:
         print_json(report)
-        return 0
-    for controller, result in results.items():
-        print(f"== {controller} ==")
-        print(_grid_table(result) if args.grid else _sweep_table(cfg, result))
-    print(f"wrote {directory}", file=sys.stdout)
-    return 0
+    else:
+        for controller, result in results.items():
+            print(f"== {controller} ==")
+            print(_grid_table(result) if args.grid else _sweep_table(cfg, result))
+        print(f"wrote {directory}", file=sys.stdout)
+    return EXIT_INTERRUPTED if interrupted else 0
+
+
+def _rows(results: dict, grid: bool):
+    """``(axis label, row)`` of every point of every controller, in sweep order."""
+    for result in results.values():
+        if grid:
+            yield from ((",".join(result["axes"]), row) for row in result["rows"])
+        else:
+            for axis, data in result.items():
+                yield from ((axis, row) for row in data["rows"])
+
+
+def write_csv(path, cfg, results: dict, grid: bool) -> None:
+    """``envelope.csv``: one row per point; axes not swept at a point hold their nominal value."""
+    nominal = {axis: env.nominal_value(cfg, axis) for axis in AXES}
+    with CsvLog(path, CSV_COLUMNS, text=("controller", "axis", "class", "flags", "reason")) as log:
+        for axis, row in _rows(results, grid):
+            peaks = row.get("peak_control_deviation") or {}
+            log.write({
+                **nominal, **row["point"], "controller": row["controller"], "axis": axis,
+                "class": row["class"], "flags": "+".join(row["flags"]),
+                "settling_time_s": row.get("settling_time_s"),
+                "saturation_time_s": row.get("saturation_time_s"),
+                "spectral_radius": row.get("spectral_radius"),
+                "min_damping": row.get("min_damping"), "peak_elevator": peaks.get("elevator"),
+                "peak_flap": peaks.get("flap"), "peak_throttle": peaks.get("throttle"),
+                "reason": row.get("reason", ""),
+            })  # fmt: skip
 
 
 def _sweep_table(cfg, result: dict) -> str:

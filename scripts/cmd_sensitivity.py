@@ -14,6 +14,7 @@ import sys
 import numpy as np
 
 from bus.run_log import CsvLog
+from config.arguments import number, seconds
 from config.scenarios import FULL_STATE_SUFFIX, Scenario, load_scenario
 from flight_computer.sensitivity import SensitivityResult, trajectory_sensitivity
 from plant_sim.model import STATE_NAMES
@@ -96,8 +97,8 @@ def register(subparsers) -> None:
         const="full_state",
         help="all states fed back (eq. 4.1)",
     )
-    parser.add_argument("--duration", type=float, default=None, help="[s] (default: scenario's)")
-    parser.add_argument("--dt", type=float, default=0.01, help="output interval [s]")
+    parser.add_argument("--duration", type=seconds, default=None, help="[s] (default: scenario's)")
+    parser.add_argument("--dt", type=seconds, default=0.01, help="output interval [s]")
     parser.add_argument(
         "--observer-start",
         choices=("truth", "trim"),
@@ -113,7 +114,7 @@ def register(subparsers) -> None:
     )
     parser.add_argument(
         "--check",
-        type=float,
+        type=number(float, gt=0, lt=1),
         default=None,
         metavar="FRACTION",
         help="also run nonlinear central finite differences at +-FRACTION p",

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
+from config.arguments import number, seconds
 from config.errors import ConfigError
 from config.scenarios import load_scenario
 from scripts.common import add_config_arguments, load_from_args, print_json
@@ -46,7 +48,8 @@ def register(subparsers) -> None:
         default=[],
         help="Gaussian sensor noise before the A/D, e.g. airspeed_ft_s=0.5",
     )
-    parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    parser.add_argument("--seed", type=number(int, ge=0), default=0,
+                        help="noise seed (default 0)")
     parser.add_argument(
         "--ideal-converters",
         action="store_true",
@@ -57,7 +60,7 @@ def register(subparsers) -> None:
 
 def add_run_arguments(parser) -> None:
     """``--duration`` and ``--run-dir`` shared by the offline run commands."""
-    parser.add_argument("--duration", type=float, default=None, help="simulated seconds")
+    parser.add_argument("--duration", type=seconds, default=None, help="simulated seconds")
     parser.add_argument(
         "--run-dir", default=None, help="write the run here (default runs/<time>-NAME)"
     )
@@ -77,8 +80,8 @@ def parse_noise(items: list[str]) -> dict[str, float]:
             noise[name] = float(value)
         except ValueError:
             raise ConfigError(f"--noise {item!r}: {value!r} is not a number") from None
-        if noise[name] < 0:
-            raise ConfigError(f"--noise {item!r}: standard deviation must be >= 0")
+        if not math.isfinite(noise[name]) or noise[name] < 0:
+            raise ConfigError(f"--noise {item!r}: standard deviation must be finite and >= 0")
     return noise
 
 

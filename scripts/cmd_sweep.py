@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
-import csv
 import sys
 
 import numpy as np
 
+from bus.run_log import CsvLog
+from config.arguments import number, seconds
 from config.errors import ConfigError
 from config.scenarios import load_scenario
 from scripts.common import add_config_arguments, load_from_args, print_json
 from scripts.plots import plot_sweep
 from scripts.records import new_run_dir, write_config, write_json
-from scripts.sweep import in_process_run, sweep
+from scripts.sweep import FAILED, in_process_run, sweep, usable_periods
 
 
 def register(subparsers) -> None:
@@ -24,20 +25,22 @@ def register(subparsers) -> None:
         "rate of each response, and bisect the stable/unstable boundary.",
     )
     add_config_arguments(parser)
-    parser.add_argument("--from", dest="t_from", type=float, default=0.01, help="first T [s]")
-    parser.add_argument("--to", dest="t_to", type=float, default=0.14, help="last T [s]")
-    parser.add_argument("--step", type=float, default=0.01, help="grid step [s]")
+    sample_time = number(float, gt=0, le=1.0)
+    parser.add_argument("--from", dest="t_from", type=sample_time, default=0.01,
+                        help="first T [s]")
+    parser.add_argument("--to", dest="t_to", type=sample_time, default=0.14, help="last T [s]")
+    parser.add_argument("--step", type=sample_time, default=0.01, help="grid step [s]")
     parser.add_argument(
         "--tolerance",
-        type=float,
+        type=seconds,
         default=0.002,
         help="half-width of the final bracket [s] (default 0.002)",
     )
-    parser.add_argument("--duration", type=float, default=30.0, help="simulated s per point")
+    parser.add_argument("--duration", type=seconds, default=30.0, help="simulated s per point")
     parser.add_argument("--scenario", default="probe", help="scenario to run at each T")
     parser.add_argument(
         "--workers",
-        type=int,
+        type=number(int, ge=1, le=64),
         default=2,
         help="parallel processes (in-process lockstep only; bus runs go one by one)",
     )
@@ -67,9 +70,14 @@ def grid(t_from: float, t_to: float, step: float) -> list[float]:
 
 
 def run(args) -> int:
-    """Sweep, write CSV/PNG/JSON into the run directory, print the result."""
+    """Sweep, write CSV/PNG/JSON into the run directory, print the result.
+
+    Exit code 1 when a point failed (the others are still judged and written).
+    """
     cfg = load_from_args(args)
     scenario = load_scenario(args.scenario, args.config)
+    periods = grid(args.t_from, args.t_to, args.step)
+    usable_periods(cfg, periods)  # refused before a run directory exists
     directory = new_run_dir("sweep", None, args.run_dir)
     runner, workers, mode = in_process_run, args.workers, "lockstep-in-process"
     if args.transport or args.realtime:
@@ -86,7 +94,7 @@ def run(args) -> int:
     result = sweep(
         cfg,
         scenario,
-        grid(args.t_from, args.t_to, args.step),
+        periods,
         args.duration,
         tolerance_s=args.tolerance,
         workers=workers,
@@ -99,9 +107,12 @@ def run(args) -> int:
     write_rows(directory / "sweep.csv", result["rows"])
     plot_sweep(directory / "sweep.png", result)
     result["run_dir"] = str(directory)
+    failed = [row for row in result["rows"] if row["verdict"] == FAILED]
+    for row in failed:
+        print(f"rig sweep: point T = {row['T']} s failed: {row['note']}", file=sys.stderr)
     if args.json:
         print_json(result)
-        return 0
+        return 1 if failed else 0
     print(f"{'T [s]':>8} {'growth [1/s]':>13} {'predicted':>10} {'f_pred [Hz]':>11}  verdict")
     for row in result["rows"]:
         growth = "—" if row["growth_rate"] is None else f"{row['growth_rate']:.4f}"
@@ -116,12 +127,11 @@ def run(args) -> int:
     )
     print(f"critical T predicted: {predicted if predicted is None else round(predicted, 4)} s")
     print(f"run directory: {directory}", file=sys.stdout)
-    return 0
+    return 1 if failed else 0
 
 
 def write_rows(path, rows: list[dict]) -> None:
-    """Every sweep point as CSV."""
-    with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    """Every sweep point as CSV (a value that does not exist, a failed point's growth, is nan)."""
+    with CsvLog(path, list(rows[0]), text=("verdict", "note")) as log:
+        for row in rows:
+            log.write(row)

@@ -8,6 +8,7 @@ verdict), 1 when it was aborted or failed; CI gates on ``verdict`` and ``timing_
 
 from __future__ import annotations
 
+from config.arguments import seconds
 from scripts.common import add_config_arguments, print_json
 from scripts.rig_runner import UpOptions, closing_table, run_rig
 
@@ -19,7 +20,7 @@ def register(subparsers) -> None:
         description=__doc__,
     )
     add_config_arguments(parser)
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
+    parser.add_argument("--duration", type=seconds, default=None, metavar="S",
                         help="simulated seconds (default rig.duration_s)")
     parser.add_argument("--transport", choices=("zenoh", "can"), default=None,
                         help="override bus.transport")

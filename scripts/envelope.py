@@ -4,12 +4,14 @@ A point is a scenario built from the base excitation and one or two swept values
 (:class:`config.envelope_schema.SweepAxis`), flown with the single-point design (the nominal F
 and K about the point's trim) or the gain-scheduled law, judged by the stated criteria
 (:class:`config.envelope_schema.EnvelopeCriteria`) from the nonlinear run and the sampled
-linear loop.  Points run in parallel (processes) with a progress bar on stderr.
+linear loop.  Points run in parallel (processes) with a progress bar on stderr.  A Ctrl-C
+stops the sweep: the points that finished keep their results, the others are ``not_run``.
 """
 
 from __future__ import annotations
 
 import sys
+from concurrent.futures import as_completed
 from typing import Any
 
 import numpy as np
@@ -30,6 +32,8 @@ from scripts.parallel import process_pool
 #: Classes in the order that names a point (the first that applies).
 CLASSES = ("untrimmed", "unstable", "saturated", "oscillatory", "sluggish")
 OK = "ok"
+#: The class of a point a Ctrl-C kept from running.
+NOT_RUN = "not_run"
 #: Axes that excite the loop with the base scenario's initial perturbation.
 PERTURBED_AXES = ("V", "Xcg", "rho")
 UNITS = {"V": "ft/s", "theta_ref": "rad", "dist_V": "ft/s^2", "dist_theta": "rad/s",
@@ -183,25 +187,50 @@ def evaluate(job: tuple[RigConfig, dict[str, float], str, float | None]) -> dict
 
 
 def run_points(cfg, points, controller, duration=None, workers=None, progress=True) -> list[dict]:
-    """Evaluate ``points`` in parallel over ``workers`` processes, tqdm bar on stderr."""
+    """Evaluate ``points`` in parallel over ``workers`` processes, tqdm bar on stderr.
+
+    A Ctrl-C (``KeyboardInterrupt``) ends the sweep early: the rows of the points that
+    finished are returned, the others have the class :data:`NOT_RUN`
+    (:func:`unfinished` counts them).
+    """
     from tqdm import tqdm
 
     jobs = [(cfg, p, controller, duration) for p in points]
     workers = workers or cfg.envelope.workers
     bar = tqdm(total=len(jobs), desc=f"envelope ({controller})", file=sys.stderr,
                disable=not progress, leave=False)  # fmt: skip
-    results = []
-    if workers == 1:
-        for job in jobs:
-            results.append(evaluate(job))
-            bar.update()
-    else:
-        with process_pool(workers) as pool:
-            for result in pool.map(evaluate, jobs):
-                results.append(result)
+    results: list[dict | None] = [None] * len(jobs)
+    futures: dict = {}
+    try:
+        if workers == 1:
+            for i, job in enumerate(jobs):
+                results[i] = evaluate(job)
                 bar.update()
+        else:
+            with process_pool(workers, ignore_interrupt=True) as pool:
+                futures = {pool.submit(evaluate, job): i for i, job in enumerate(jobs)}
+                try:
+                    for future in as_completed(futures):
+                        results[futures[future]] = future.result()
+                        bar.update()
+                except KeyboardInterrupt:  # the running points finish, the queued ones not
+                    pool.shutdown(wait=False, cancel_futures=True)
+    except KeyboardInterrupt:
+        pass
+    for future, i in futures.items():  # points that finished while the pool wound down
+        if results[i] is None and future.done() and not future.cancelled():
+            if future.exception() is None:
+                results[i] = future.result()
     bar.close()
-    return results
+    return [r if r is not None else {"point": p, "controller": controller, "class": NOT_RUN,
+                                     "flags": [], "reason": "interrupted before this point ran"}
+            for p, r in zip(points, results, strict=True)]  # fmt: skip
+
+
+def unfinished(result: dict[str, Any]) -> int:
+    """Points of a :func:`sweep` or :func:`grid` result that did not run (interrupted)."""
+    rows = result["rows"] if "rows" in result else [r for d in result.values() for r in d["rows"]]
+    return sum(r["class"] == NOT_RUN for r in rows)
 
 
 def boundaries(cfg: RigConfig, axis: str, rows: list[dict]) -> dict[str, Any]:
@@ -209,6 +238,9 @@ def boundaries(cfg: RigConfig, axis: str, rows: list[dict]) -> dict[str, Any]:
     values = [r["point"][axis] for r in rows]
     nominal = nominal_value(cfg, axis)
     centre = int(np.argmin(np.abs(np.array(values) - nominal)))
+    if rows[centre]["class"] == NOT_RUN:
+        return {"low": None, "high": None, "low_limit": None, "high_limit": None,
+                "note": "the nominal point did not run (interrupted)"}  # fmt: skip
     if rows[centre]["class"] != OK:
         return {
             "low": None,

@@ -96,7 +96,7 @@ class Trajectory:
                     [t, *self.truth[k], *self.control_deviation()[k, :2], self.commands[k, 2]]
                 )
         names = ("elevator_rad", "flap_rad", "throttle")
-        with CsvLog(directory / "fc.csv", FC_COLUMNS) as log:
+        with CsvLog(directory / "fc.csv", FC_COLUMNS, text=("saturated",)) as log:
             for k, t in enumerate(self.t):
                 m = self.measured[k]
                 flags = frozenset(n for n, s in zip(names, self.saturated[k], strict=True) if s)

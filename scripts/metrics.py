@@ -126,6 +126,25 @@ def overshoot(error: np.ndarray) -> float:
     return float(max(0.0, np.max(beyond)))
 
 
+def saturated_time(t: np.ndarray, saturated: np.ndarray) -> float:
+    """Seconds with some control saturated: each sample's flag holds until the next sample.
+
+    The last sample has no interval after it, so the figure never exceeds ``t[-1] - t[0]``.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times [s].
+    saturated : ndarray of bool, shape (N, m)
+        Whether each channel was saturated at each sample.
+    """
+    t = np.asarray(t, dtype=float)
+    if len(t) < 2:
+        return 0.0
+    held = np.asarray(saturated, dtype=bool).reshape(len(t), -1).any(axis=1)[:-1]
+    return float(np.diff(t)[held].sum())
+
+
 def summarize(
     t: np.ndarray,
     states: np.ndarray,
@@ -156,9 +175,8 @@ def summarize(
     states = np.asarray(states, dtype=float)
     v_error = states[:, 1] - setpoint[0]
     theta_error = states[:, 2] - setpoint[1]
-    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     saturated = np.asarray(saturated, dtype=bool).reshape(len(t), -1)
-    saturation_time = float(saturated.any(axis=1).sum() * dt)
+    saturation_time = saturated_time(t, saturated)
     growth = growth_rate(t, states[:, GROWTH_STATES])
     settle = settling_time(t, v_error, theta_error, criteria)
     peaks = np.max(np.abs(control_deviation), axis=0) if len(control_deviation) else np.zeros(3)

@@ -4,16 +4,26 @@ Workers come from a *forkserver*, not a fork of the caller: the caller may hold 
 sessions, BLAS thread pools, a test runner's), and a forked copy of a threaded process can
 spin or deadlock on a lock whose owner did not come along.  A forkserver forks from a clean,
 single-threaded server, so each worker starts from a known state.
+
+With ``ignore_interrupt`` the workers ignore SIGINT: a Ctrl-C (sent to the whole foreground
+process group) then reaches only the caller, which decides what to keep
+(:func:`scripts.envelope.run_points` writes the points that finished).
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import signal
 from concurrent.futures import ProcessPoolExecutor
 
 
-def process_pool(workers: int) -> ProcessPoolExecutor:
+def _ignore_interrupt() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def process_pool(workers: int, ignore_interrupt: bool = False) -> ProcessPoolExecutor:
     """A pool of ``workers`` (at least one) processes started by a forkserver."""
     return ProcessPoolExecutor(
-        max_workers=max(1, int(workers)), mp_context=multiprocessing.get_context("forkserver")
+        max_workers=max(1, int(workers)), mp_context=multiprocessing.get_context("forkserver"),
+        initializer=_ignore_interrupt if ignore_interrupt else None,
     )

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from config.errors import ConfigError
 from config.rig_config import RigConfig
 from scripts.common import to_jsonable
 
@@ -16,7 +17,13 @@ DEFAULT_RUNS_ROOT = Path("runs")
 def new_run_dir(
     name: str, root: str | Path | None = None, explicit: str | Path | None = None
 ) -> Path:
-    """Create ``<root>/<UTC time>-<name>`` (or ``explicit``) and return it."""
+    """Create ``<root>/<UTC time>-<name>`` (or ``explicit``) and return it.
+
+    Raises
+    ------
+    ConfigError
+        The path exists and is not a directory, or cannot be created (naming it and why).
+    """
     if explicit is not None:
         path = Path(explicit)
     else:
@@ -26,7 +33,12 @@ def new_run_dir(
         while path.exists():
             suffix += 1
             path = Path(root or DEFAULT_RUNS_ROOT) / f"{stamp}-{name}-{suffix}"
-    path.mkdir(parents=True, exist_ok=True)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"run directory {path} exists and is not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"run directory {path} cannot be created: {exc.strerror}") from None
     return path
 
 

@@ -5,6 +5,10 @@ the dominant growth rate of the recorded response is estimated
 (:func:`scripts.metrics.growth_rate`, up to the first control saturation).  Points are
 classified stable / marginal / unstable; the first stable-to-unstable bracket of the grid is
 then narrowed (k-section with one point per worker per round) to the requested tolerance.
+Every T, the refinement's included, is a whole multiple of ``simulation.plant_step_s``
+(:func:`config.rig_config.check_sample_time`), so the bracket's resolution is one plant step.
+A point whose run fails (a node process that died, records missing) is kept with the verdict
+``failed`` and its cause in ``note``; the sweep goes on without it.
 """
 
 from __future__ import annotations
@@ -15,8 +19,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from tqdm import tqdm
 
-from config.errors import ConfigError
-from config.rig_config import RigConfig
+from config.errors import ConfigError, HilrigError
+from config.loader import with_setting
+from config.rig_config import RigConfig, check_sample_time
 from config.scenarios import Scenario
 from flight_computer.analysis import closed_loop_matrix, configuration, predict_critical_T
 from flight_computer.factory import build_law
@@ -48,13 +53,16 @@ class SweepPoint:
         return asdict(self)
 
 
+class PointFailed(HilrigError):
+    """A sweep point's run did not produce a response to judge (the message says why)."""
+
+
+FAILED = "failed"
+
+
 def with_sample_time(cfg: RigConfig, period: float) -> RigConfig:
     """``cfg`` with ``controller.law.sample_time_s`` replaced (validated)."""
-    from config.loader import validate_tree
-
-    tree = cfg.model_dump(mode="python")
-    tree["controller"]["law"]["sample_time_s"] = float(period)
-    return validate_tree(tree, {}, {SAMPLE_TIME_KEY: f"--sweep T={period}"})
+    return with_setting(cfg, SAMPLE_TIME_KEY, float(period), f"rig sweep: T = {period}")
 
 
 def classify(growth: float | None, marginal: float) -> str:
@@ -80,9 +88,21 @@ def measure_point(
     duration_s: float,
     runner: Callable = in_process_run,
 ) -> SweepPoint:
-    """Run the probe at sample time ``period`` and judge its growth."""
+    """Run the probe at sample time ``period`` and judge its growth.
+
+    A run that fails (:class:`PointFailed`, another :class:`~config.errors.HilrigError`, an
+    ``OSError``) gives the verdict ``failed`` with the cause in ``note``.
+    """
     point_cfg = with_sample_time(cfg, period)
-    trajectory = runner(point_cfg, scenario, duration_s)
+    rate, frequency, rho = predicted_mode(point_cfg, period)
+    try:
+        trajectory = runner(point_cfg, scenario, duration_s)
+    except (HilrigError, OSError) as exc:
+        return SweepPoint(
+            T=float(period), growth_rate=None, verdict=FAILED, predicted_growth_rate=rate,
+            predicted_spectral_radius=rho, predicted_frequency_hz=frequency,
+            first_saturation_s=None, note=f"{type(exc).__name__}: {exc}",
+        )  # fmt: skip
     end = growth_window_end(trajectory)
     first_saturation = float(trajectory.t[end]) if end < len(trajectory.t) else None
     growth = growth_rate(trajectory.t[:end], trajectory.truth[:end][:, GROWTH_STATES])
@@ -93,7 +113,6 @@ def measure_point(
         verdict, note = "unstable", f"diverged: {trajectory.diverged}"
     elif growth is None and first_saturation is not None:
         verdict, note = "unstable", f"saturated at t = {first_saturation:.2f} s, before a fit"
-    rate, frequency, rho = predicted_mode(point_cfg, period)
     return SweepPoint(
         T=float(period), growth_rate=growth, verdict=verdict, predicted_growth_rate=rate,
         predicted_spectral_radius=rho, predicted_frequency_hz=frequency,
@@ -134,6 +153,34 @@ def _unstable(point: SweepPoint) -> bool:
     return point.verdict == "unstable"
 
 
+def usable_periods(cfg: RigConfig, periods: Sequence[float]) -> list[float]:
+    """The grid's T above the computation delay (the law needs tau < T), each checked.
+
+    Raises
+    ------
+    ConfigError
+        A T is not a whole multiple of ``simulation.plant_step_s`` (naming both), or no T is
+        above the delay.
+    """
+    for period in periods:
+        try:
+            check_sample_time(period, cfg.simulation.plant_step_s)
+        except ValueError as exc:
+            raise ConfigError(f"rig sweep: grid point T = {period} s: {exc}") from None
+    delay = cfg.controller.law.computation_delay_s
+    usable = [T for T in periods if T > delay]
+    if not usable:
+        raise ConfigError(f"rig sweep: every T of the grid is <= the computation delay {delay} s")
+    return usable
+
+
+def _on_plant_steps(cfg: RigConfig, values, low: float, high: float) -> list[float]:
+    """``values`` moved to the nearest plant-step multiple, strictly inside ``(low, high)``."""
+    h = cfg.simulation.plant_step_s
+    snapped = {round(round(v / h) * h, 9) for v in values}
+    return sorted(v for v in snapped if low < v < high)
+
+
 def sweep(
     cfg: RigConfig,
     scenario: Scenario,
@@ -152,10 +199,7 @@ def sweep(
     ``critical_T_predicted``, ``configuration``, ``rows`` (every point, sorted by T), and the
     bracket ``[T_stable, T_unstable]`` the measurement ends with.
     """
-    delay = cfg.controller.law.computation_delay_s
-    periods = [T for T in periods if T > delay]
-    if not periods:
-        raise ConfigError(f"rig sweep: every T of the grid is <= the computation delay {delay} s")
+    periods = usable_periods(cfg, periods)
     bar = tqdm(total=len(periods), desc="sweep", unit="T", disable=not progress, leave=False)
     points: list[SweepPoint] = []
     with process_pool(workers) as pool:
@@ -170,7 +214,9 @@ def sweep(
         bracket = _first_bracket(sorted(points, key=lambda p: p.T))
         while bracket and bracket[1] - bracket[0] > 2 * tolerance_s:
             low, high = bracket
-            inner = np.linspace(low, high, workers + 2)[1:-1]
+            inner = _on_plant_steps(cfg, np.linspace(low, high, workers + 2)[1:-1], low, high)
+            if not inner:
+                break
             bar.total += len(inner)
             run(inner)
             ordered = sorted(points, key=lambda p: p.T)
@@ -193,10 +239,12 @@ def sweep(
             "duration_s": duration_s,
         },
         "rows": [p.as_dict() for p in rows],
+        "failed": [p.T for p in rows if p.verdict == FAILED],
     }
 
 
 def _first_bracket(points: Sequence[SweepPoint]) -> tuple[float, float] | None:
+    points = [p for p in points if p.verdict != FAILED]
     for before, after in zip(points, points[1:], strict=False):
         if not _unstable(before) and _unstable(after):
             return (before.T, after.T)

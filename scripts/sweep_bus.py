@@ -3,7 +3,10 @@
 The runner starts both node processes through :func:`scripts.rig_runner.run_rig`, keeps each
 point's run directory under the sweep's, and turns its records back into the sampled
 trajectory the growth fit reads: truth at the flight computer's sample instants (the plant's
-``truth.csv``, every plant step in real time) and the saturation flags of ``fc.csv``.
+``truth.csv``, every plant step in real time) and the saturation flags of ``fc.csv``.  A run
+that did not give a response to judge (a process failed, the run was aborted, interrupted or
+stopped before its first sample) raises :class:`scripts.sweep.PointFailed` naming the cause,
+and the sweep records the point as failed.
 """
 
 from __future__ import annotations
@@ -18,8 +21,11 @@ from config.scenarios import Scenario
 from plant_sim.model import STATE_NAMES
 from plant_sim.setup import design_trim
 from scripts.rig_runner import UpOptions, read_csv, run_rig
+from scripts.sweep import PointFailed
 
 _CHANNELS = ("elevator_rad", "flap_rad", "throttle")
+#: Verdicts of a bus run that did not give a response to judge (not the loop's doing).
+RUN_FAILURES = ("aborted", "error", "failed", "interrupted")
 
 
 @dataclass(frozen=True)
@@ -35,17 +41,30 @@ class RecordedRun:
 
 
 def read_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, summary: dict) -> RecordedRun:
-    """Truth at the sample instants and the saturation flags of a finished run directory."""
+    """Truth at the sample instants and the saturation flags of a finished run directory.
+
+    Raises
+    ------
+    PointFailed
+        The run failed (:data:`RUN_FAILURES`) or left no samples in ``truth.csv``/``fc.csv``.
+    """
+    verdict = summary.get("verdict")
+    if verdict in RUN_FAILURES:
+        raise PointFailed(f"run {verdict}: {summary.get('reason') or 'no reason given'} "
+                          f"(records in {run_dir})")
     truth = read_csv(run_dir / "truth.csv")
     fc = read_csv(run_dir / "fc.csv")
+    for name, record in (("truth.csv", truth), ("fc.csv", fc)):
+        if len(record.get("t", ())) == 0:
+            raise PointFailed(f"no samples in {run_dir / name} (run {verdict}: "
+                              f"{summary.get('reason') or 'no reason given'})")
     sample_t = np.asarray(fc["t"], dtype=float)
     truth_t = np.asarray(truth["t"], dtype=float)
     rows = np.clip(np.searchsorted(truth_t, sample_t - 1e-9), 0, len(truth_t) - 1)
     states = np.column_stack([np.asarray(truth[name], dtype=float)[rows] for name in STATE_NAMES])
     flags = [str(v) if isinstance(v, str) else "" for v in fc["saturated"]]
     saturated = np.array([[c in f.split("|") for c in _CHANNELS] for f in flags], dtype=bool)
-    verdict = summary.get("verdict")
-    diverged = summary.get("reason") if verdict in ("diverged", "aborted", "error") else None
+    diverged = summary.get("reason") if verdict == "diverged" else None
     return RecordedRun(t=sample_t, truth=states, saturated=saturated,
                        trim_x=design_trim(cfg, scenario).x, diverged=diverged, run_dir=run_dir)
 
