@@ -7,7 +7,9 @@ integer (``repr`` of a Python number, NumPy scalars included), a value that does
 (``None`` or ``""``: no timing in lockstep, a state the sensors do not measure) is ``nan``, so
 ``numpy.genfromtxt(path, delimiter=",", names=True)`` and ``float()`` over the ``csv`` module's
 cells both read every numeric column.  Text columns (declared with ``text``) hold strings; a
-set of names is written ``a|b``.
+set of names is written ``a|b``.  ``genfromtxt`` knows neither quotes nor line breaks inside a
+cell and ends a line at ``#``, so a text cell's commas become ``;``, its line breaks spaces and
+its ``#`` ``no.`` (the JSON status files keep the full text).
 """
 
 from __future__ import annotations
@@ -91,7 +93,12 @@ def _format(value: object, numeric: bool) -> object:
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, frozenset | set):
-        return "|".join(sorted(value))
+        value = "|".join(sorted(value))
     if value is None or value == "":
         return "nan" if numeric else ""
+    if isinstance(value, str):
+        return value.translate(_PLAIN_TEXT)
     return value
+
+
+_PLAIN_TEXT = str.maketrans({",": ";", "\n": " ", "\r": " ", "#": "no."})

@@ -60,12 +60,17 @@ def nominal_trim(cfg):
     return trim(cfg.aircraft, cfg.flight_condition)
 
 
-def run_rig(*args: str, check: bool = True, timeout: float = 300) -> subprocess.CompletedProcess:
-    """Run the installed ``rig`` console script in a subprocess (as a user would)."""
+def rig_command() -> list[str]:
+    """The installed ``rig`` console script (or ``python -m scripts.cli`` without one)."""
     rig = Path(sys.executable).with_name("rig")
-    command = [str(rig)] if rig.exists() else [sys.executable, "-m", "scripts.cli"]
+    return [str(rig)] if rig.exists() else [sys.executable, "-m", "scripts.cli"]
+
+
+def run_rig(*args: str, check: bool = True, timeout: float = 300,
+            cwd: str | Path = REPO) -> subprocess.CompletedProcess:
+    """Run the installed ``rig`` console script in a subprocess (as a user would), in ``cwd``."""
     result = subprocess.run(
-        [*command, *args], capture_output=True, text=True, timeout=timeout, cwd=REPO,
+        [*rig_command(), *args], capture_output=True, text=True, timeout=timeout, cwd=cwd,
         env={**os.environ, "MPLBACKEND": "Agg"},
     )
     if check and result.returncode != 0:
