@@ -105,14 +105,12 @@ def run(args) -> int:
         from config.scenarios import load_scenario
 
         scenario = load_scenario(args.scenario, args.config)
+    cfg = design_config(cfg, scenario, args.sample_time)
+    design = design_controller(cfg)
     if args.save is not None:
-        cfg = design_config(cfg, scenario, args.sample_time)
-        design = design_controller(cfg)
         save_design(args.save, cfg, args.scenario, design)
         print(f"rig design: saved to {args.save} (run it with python -m flight_computer "
               f"--design {args.save})", file=sys.stderr)
-    else:
-        design = design_controller(design_config(cfg, scenario), args.sample_time)
     if args.json:
         print_json(design_summary(design))
         return 0

@@ -73,7 +73,7 @@ def axes_type(exactly: int | None = None):
         unknown = [a for a in names if a not in AXES]
         if unknown or not names:
             raise argparse.ArgumentTypeError(
-                f"unknown axes {unknown or text!r}; allowed: {', '.join(AXES)}")
+                f"unknown axes {unknown} in {text!r}; allowed: {', '.join(AXES)}")
         if len(set(names)) != len(names) or (exactly and len(names) != exactly):
             need = f"{exactly} distinct axes" if exactly else "distinct axes"
             raise argparse.ArgumentTypeError(f"needs {need}, got {text!r}")
@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     if results:
         (_plot_grid if args.grid else _plot_sweep)(directory / "envelope.png", results)
     if interrupted:
-        done = sum(r["class"] != env.NOT_RUN for r in _rows(results, bool(args.grid)))
+        done = sum(r["class"] != env.NOT_RUN for _, r in _rows(results, bool(args.grid)))
         print(f"rig envelope: interrupted; {done} points finished, written to {directory}",
               file=sys.stderr)
     if args.json:
