@@ -9,6 +9,7 @@ and clients open ``can.Bus(interface="remote", channel="ws://127.0.0.1:<port>/")
 
 from __future__ import annotations
 
+import signal
 import socket
 import subprocess
 import sys
@@ -90,6 +91,7 @@ class CanHub:
         BusError
             The hub exited or did not listen within ``start_timeout``.
         """
+        self._check_port_free()
         command = [sys.executable, "-m", "can_remote", "-i", "virtual", "-c", self.channel,
                    "-H", self.host, "-p", str(self.port)]
         self._process = subprocess.Popen(
@@ -102,12 +104,39 @@ class CanHub:
                 err = self._process.stderr.read().decode(errors="replace")[-500:]
                 self._process = None
                 raise BusError(f"CAN hub on {self.host}:{self.port} exited: {err.strip()}")
-            if wait_for_port(self.host, self.port, 0.2):
+            if wait_for_port(self.host, self.port, 0.2) and self._process.poll() is None:
                 return self
         self.stop()
         raise BusError(
             f"CAN hub on {self.host}:{self.port} did not listen within {self.start_timeout} s"
         )
+
+    def _check_port_free(self) -> None:
+        """Refuse a port another program listens on: it would pass for the hub."""
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                probe.bind((self.host, self.port))
+            except OSError as exc:
+                raise BusError(
+                    f"CAN hub port {self.host}:{self.port} is taken by another program "
+                    f"({exc.strerror or exc}); stop it or choose another bus.can.hub_port"
+                ) from None
+
+    def poll(self) -> int | None:
+        """The hub's exit code once it ended (negative: killed by that signal), else ``None``.
+
+        A hub that was never started, or was stopped by :meth:`stop`, gives ``None``.
+        """
+        return None if self._process is None else self._process.poll()
+
+    def exit_info(self) -> dict:
+        """``returncode`` and ``signal`` (name or ``None``) of an ended hub (else ``{}``)."""
+        code = self.poll()
+        if code is None:
+            return {"running": self._process is not None}
+        name = signal.Signals(-code).name if code < 0 else None
+        return {"returncode": code, "signal": name}
 
     def stop(self) -> None:
         """Stop the hub process (by its own PID; idempotent)."""

@@ -9,9 +9,15 @@ until ``spin_s`` before the deadline and then spins on the clock.
 Lateness of an iteration is ``start_time - deadline``.  An *overrun* is a deadline that had
 already passed when the loop came to wait for it (the previous iteration's work, or a stall,
 ran past it).  Deadlines are counted once each, so a step that takes 3 periods (or a 3-period
-stall) counts 3, and the fast catch-up iterations after it count nothing more.  After a stall
-the loop catches up (runs the missed iterations back to back), so simulated time stays
-locked to the wall clock.
+stall) counts 3, and the fast catch-up iterations after it count nothing more.  What a loop
+does after a stall depends on what it is:
+
+* the plant (the physics) catches up -- :meth:`DeadlineClock.wait_until` on every step,
+  the missed ones run back to back -- so simulated time stays locked to the wall clock;
+* a sampled controller must not replay samples it missed (twenty integrator steps in a few
+  milliseconds, on one stale measurement): :meth:`DeadlineClock.wait_skipping` skips every
+  deadline that lies a whole period or more in the past, counts each as an overrun, and
+  waits for the next deadline still ahead.
 
 Nothing here imports ``plant_sim`` or ``flight_computer``.
 """
@@ -105,6 +111,47 @@ class DeadlineClock:
             if now >= deadline_ns:
                 return now - deadline_ns
 
+    def wait_skipping(
+        self, k: int, idle: Callable[[float], object] | None = None, last_k: int | None = None
+    ) -> tuple[int, int, int]:
+        """Wait for iteration ``k``, skipping the deadlines that already lie a period behind.
+
+        A real-time sampler does not replay what a stall made it miss.  If, on entry or on
+        waking up (a stall may also hit inside the wait), the deadline of ``k`` is a whole
+        period or more in the past, every deadline that passed is skipped and the loop waits
+        for the first one still ahead; a deadline missed by less than a period is run late,
+        in its own period (flagged in :attr:`missed`, as :meth:`wait_until` does).
+
+        Parameters
+        ----------
+        k : int
+            The iteration the loop would run next.
+        idle : callable, optional
+            As for :meth:`wait_until`.
+        last_k : int, optional
+            The loop's last iteration: never skipped (run late if its deadline passed).
+
+        Returns
+        -------
+        k_run : int
+            The iteration to run now (``k`` plus the skipped ones).
+        lateness_ns : int
+            Lateness of ``k_run`` at return (>= 0).
+        skipped : int
+            Deadlines skipped (``k_run - k``), each a missed deadline.
+        """
+        first = k
+        while True:
+            behind = time.monotonic_ns() - self.deadline_ns(k)
+            if behind >= self.period_ns:
+                ahead = behind // self.period_ns + 1  # deadline(k + ahead) lies ahead
+                if last_k is not None:
+                    ahead = max(0, min(ahead, last_k - k))
+                k += ahead
+            lateness = self.wait_until(self.deadline_ns(k), idle)
+            if lateness < self.period_ns or (last_k is not None and k >= last_k):
+                return k, lateness, k - first
+
 
 def polling(drain: Callable[[], object], poll_s: float) -> Callable[[float], None]:
     """An ``idle`` for :meth:`DeadlineClock.wait_until` that polls instead of blocking.
@@ -195,8 +242,9 @@ class LatenessStats:
         self.overruns = 0
         self.max_s = 0.0
 
-    def add(self, lateness_s: float, missed: bool) -> None:
-        """Record one iteration's lateness [s] and whether its deadline was missed."""
+    def add(self, lateness_s: float, missed: bool | int) -> None:
+        """Record one iteration's lateness [s] and the deadlines it missed (a flag, or a
+        count when skipped deadlines are attributed to it: :meth:`DeadlineClock.wait_skipping`)."""
         self._values.append(lateness_s)
         self._missed.append(missed)
         self.overruns += missed
@@ -387,6 +435,45 @@ class RunFinished(Exception):
         self.verdict, self.reason = verdict, reason
 
 
+FAILING_VERDICTS = ("error", "failed")
+"""Node verdicts of a run that broke: ``error`` (a :class:`~config.errors.HilrigError`: the
+project refused or lost something and said why), ``failed`` (any other exception)."""
+
+
+def failure_cause(exc: BaseException) -> str:
+    """One line naming an exception that is not the project's own: ``Type: message``, and
+    the exception it was raised while handling, if any (often the first failure)."""
+
+    def name(error: BaseException) -> str:
+        text = " ".join(str(error).split())
+        return f"{type(error).__name__}: {text}" if text else type(error).__name__
+
+    context = exc.__cause__ or (None if exc.__suppress_context__ else exc.__context__)
+    return name(exc) + (f" (while handling {name(context)})" if context is not None else "")
+
+
+def node_outcome(exc: BaseException) -> tuple[str, str]:
+    """A node's ``(verdict, reason)`` for the exception that ended its run.
+
+    :class:`RunFinished` carries its own; a :class:`~config.errors.PeerSilentError` is
+    ``aborted``; another :class:`~config.errors.HilrigError` is ``error``; anything else is
+    ``failed`` with :func:`failure_cause` (its traceback goes to stderr), never
+    ``completed``.
+    """
+    from config.errors import PeerSilentError
+
+    if isinstance(exc, RunFinished):
+        return exc.verdict, exc.reason
+    if isinstance(exc, PeerSilentError):
+        return "aborted", str(exc)
+    if isinstance(exc, HilrigError):
+        return "error", str(exc)
+    import traceback
+
+    traceback.print_exception(exc, file=sys.stderr)
+    return "failed", failure_cause(exc)
+
+
 def lockstep_scheduling(cpus: Sequence[int]) -> dict:
     """Lockstep: no SCHED_FIFO (there is no deadline); the whole process, transport threads
     included, on the node's CPUs (:func:`apply_scheduling`)."""
@@ -402,7 +489,7 @@ def node_main(prog: str, description: str, make_node: Callable, argv: list[str] 
     Parses the node arguments (``config.rig_schema.add_node_arguments`` plus
     ``add_arguments(parser)``), builds the node with ``make_node(args, cfg, scenario,
     duration_s, stop)``, runs it, prints its final report as one JSON line and returns 0 (or
-    1 for an ``error`` verdict, 2 for a refused configuration).
+    1 for a :data:`FAILING_VERDICTS` verdict, 2 for a refused configuration).
     """
     parser = argparse.ArgumentParser(prog=f"python -m {prog}", description=description,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -419,4 +506,4 @@ def node_main(prog: str, description: str, make_node: Callable, argv: list[str] 
         return 2
     report = node.run(lockstep=args.lockstep)
     print(json.dumps({k: report[k] for k in ("role", "verdict", "reason", "t", "k")}))
-    return 1 if report["verdict"] == "error" else 0
+    return 1 if report["verdict"] in FAILING_VERDICTS else 0

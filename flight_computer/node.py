@@ -52,6 +52,7 @@ from bus.clock import (
     RunFinished,
     apply_scheduling,
     lockstep_scheduling,
+    node_outcome,
     polling,
     write_json_atomic,
 )
@@ -60,7 +61,7 @@ from bus.lockstep import LockstepClient
 from bus.recording import BusRecorder
 from bus.run_log import CsvLog
 from bus.transport import Transport, open_transport
-from config.errors import ConfigError, HilrigError, PeerSilentError
+from config.errors import ConfigError, HilrigError
 from config.rig_config import RigConfig
 from config.rig_schema import sensor_frames
 from config.scenarios import Scenario, controller_config
@@ -72,8 +73,11 @@ FC_COLUMNS = (
     "t", "k", "V_meas", "theta_meas", "H_meas", "alpha_meas", "q_meas", "alpha_hat", "q_hat",
     "x6", "x7", "elevator_rad", "flap_rad", "throttle", "saturated",
     "sample_mono_s", "jitter_s", "overrun", "sensor_age_s", "stale", "counter", "sent_mono_s",
+    "skipped",
 )  # fmt: skip
-"""Flight-computer record: the in-process harness's columns, then the real-time ones."""
+"""Flight-computer record: the in-process harness's columns, then the real-time ones
+(``overrun``: deadlines missed before this sample ran, ``skipped``: samples skipped before
+it; both 0 normally)."""
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
 START_RESEND_S = 0.2
 
@@ -261,6 +265,8 @@ class FlightComputerNode:
         self.jitter = LatenessStats(self.T)
         self.ages: list[float] = []
         self.stale_samples = 0
+        self.skipped_samples = 0
+        self.gaps = 0
         self.events: list[dict] = []
         self.scheduling: dict | None = None
         self.verdict, self.reason = "completed", ""
@@ -301,7 +307,8 @@ class FlightComputerNode:
             values["altitude_ft"], values.get("alpha_rad", ""),
             values.get("pitch_rate_rad_s", ""), state.alpha_hat, state.q_hat, state.x6,
             state.x7, applied["elevator_rad"], applied["flap_rad"], applied["throttle"],
-            saturated, *([realtime[c] for c in FC_COLUMNS[15:]] if realtime else [""] * 7),
+            saturated,
+            *([realtime[c] for c in FC_COLUMNS[15:]] if realtime else [""] * len(FC_COLUMNS[15:])),
         ])  # fmt: skip
         self._last_command = applied
 
@@ -313,6 +320,7 @@ class FlightComputerNode:
             "verdict": self.verdict if final else "running", "reason": self.reason,
             "controls": self._last_command, "overruns": self.jitter.overruns,
             "stale_samples": self.stale_samples, "stale_limit_s": self.stale_limit_s,
+            "skipped_samples": self.skipped_samples, "gaps": self.gaps,
             "wall_s": self.wall_s, "retries_used": self.retries_used,
             "frames": self.decoder.stats, "frame_reasons": list(self.decoder.reasons)[-10:],
             "scheduling": self.scheduling, "events": self.events[-50:],
@@ -391,8 +399,24 @@ class FlightComputerNode:
             self._stale = False
             self._event("sensors_fresh", f"sensor age back to {age * 1e3:.1f} ms")
 
+    def _skipped(self, k: int, skipped: int) -> None:
+        """Record a gap: ``skipped`` samples before sample ``k`` were not run."""
+        self.skipped_samples += skipped
+        self.gaps += 1
+        self._event("samples_skipped", f"{skipped} sample(s) missed ({skipped * self.T:.3f} s, "
+                                       f"k={k - skipped}..{k - 1}) and skipped; the law runs "
+                                       f"once at k={k}, integrators held over the gap")
+
     def run_realtime(self, transport: Transport) -> None:
-        """Sample on absolute deadlines until the duration or a stop (see the module)."""
+        """Sample on absolute deadlines until the duration or a stop (see the module).
+
+        A sample whose deadline lies a whole period or more in the past (a stall of this
+        process or of the machine) is not replayed: the missed samples are skipped and
+        counted as overruns (:meth:`bus.clock.DeadlineClock.wait_skipping`), the law runs
+        once at the next deadline with its ordinary step, so the integrators are held over
+        the gap, and the gap is recorded (``skipped`` column, a ``samples_skipped`` event,
+        ``skipped_samples`` in the status).
+        """
         t0 = self._start(transport)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         clock = DeadlineClock(self.T, self.cfg.rig.scheduling.spin_s, start_ns=t0)
@@ -401,11 +425,17 @@ class FlightComputerNode:
 
         idle = polling(lambda: self._receive(transport, 0.0), self.cfg.rig.scheduling.poll_s)
         started = time.monotonic()
-        for k in range(self.steps + 1):
+        k = 0
+        while k <= self.steps:
+            k, late_ns, skipped = clock.wait_skipping(k, idle, last_k=self.steps)
             self.k = k
             deadline = clock.deadline_ns(k)
-            jitter = clock.wait_until(deadline, idle) / NS
-            missed = clock.missed and self.k > 0  # sample 0 is due at the handshake
+            jitter = late_ns / NS
+            # deadlines missed: the skipped ones, plus this one if it runs late (sample 0 is
+            # due at the handshake)
+            missed = skipped + int(clock.missed and k > 0)
+            if skipped:
+                self._skipped(k, skipped)
             self._receive(transport, 0.0)
             sample_s = deadline / NS + jitter
             self.jitter.add(jitter, missed)
@@ -420,14 +450,15 @@ class FlightComputerNode:
             transport.send(frame)
             self._row(values, command, applied, saturated, {
                 "sample_mono_s": sample_s, "jitter_s": jitter, "sensor_age_s": age,
-                "stale": int(age > self.stale_limit_s), "overrun": int(missed),
-                "counter": frame.counter,
+                "stale": int(age > self.stale_limit_s), "overrun": missed,
+                "skipped": skipped, "counter": frame.counter,
                 "sent_mono_s": time.monotonic()})
-            if self.k % status_every == 0:
+            if self.k % status_every == 0 or skipped:
                 self._write_status()
             if self.stop.is_set():
                 raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
                                            f"t={self.k * self.T:.3f} s")
+            k += 1
         self.wall_s = time.monotonic() - started
         raise RunFinished("completed", f"{self.steps + 1} samples")
 
@@ -496,12 +527,8 @@ class FlightComputerNode:
                 finally:
                     if not lockstep:
                         self._send_stop(transport)
-        except RunFinished as done:
-            self.verdict, self.reason = done.verdict, done.reason
-        except PeerSilentError as exc:
-            self.verdict, self.reason = "aborted", str(exc)
-        except HilrigError as exc:
-            self.verdict, self.reason = "error", str(exc)
+        except Exception as exc:  # noqa: BLE001 - every ending gets a verdict and an event
+            self.verdict, self.reason = node_outcome(exc)
         finally:
             self._event("end", f"{self.verdict}: {self.reason}")
             self.close()

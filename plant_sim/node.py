@@ -36,6 +36,7 @@ from bus.clock import (
     RunFinished,
     apply_scheduling,
     lockstep_scheduling,
+    node_outcome,
     polling,
     write_json_atomic,
 )
@@ -44,7 +45,7 @@ from bus.lockstep import LockstepServer
 from bus.recording import BusRecorder
 from bus.run_log import CsvLog
 from bus.transport import Transport, open_transport
-from config.errors import HilrigError, ModelDomainError, PeerSilentError
+from config.errors import ModelDomainError
 from config.rig_config import RigConfig
 from config.rig_schema import sensor_frames
 from config.scenarios import Scenario, controller_config, plant_config
@@ -299,7 +300,7 @@ class PlantNode:
                 raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
                                            f"t={self.k * self.h:.3f} s")
             if self._peer_stopped:
-                raise RunFinished("completed", "flight computer's stop received")
+                self._stop_received(self.k * self.h)
             if end_k is not None and self.k >= end_k:
                 raise RunFinished("completed", "duration reached without the flight "
                                              "computer's stop")
@@ -309,6 +310,17 @@ class PlantNode:
                 raise RunFinished("diverged", f"model domain left at t={self.k * self.h:.3f} s: "
                                             f"{exc}") from None
             self.k += 1
+
+    def _stop_received(self, t: float, detail: str = "") -> None:
+        """End the run on the flight computer's stop: ``completed`` at the end of the run,
+        ``interrupted`` if the stop came a sample or more before it (the stop's sender gave
+        up early, or it is not this run's flight computer)."""
+        T = self.sample_time_s
+        end = None if self.duration_s is None else round(self.duration_s / T) * T
+        if end is not None and t < end - T + 1e-9:
+            raise RunFinished("interrupted", f"flight computer's stop{detail} received at "
+                                             f"t={t:.3f} s, before the end (t={end:.3f} s)")
+        raise RunFinished("completed", f"flight computer's stop{detail} received")
 
     # ------------------------------------------------------------------ lockstep
     def run_lockstep(self, transport: Transport) -> None:
@@ -363,7 +375,7 @@ class PlantNode:
         self._truth_row(server.steps * period, server.steps, self.plant.x)
         if self.stop.is_set():
             raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)}")
-        raise RunFinished("completed", f"flight computer's stop after {server.steps} steps")
+        self._stop_received(server.steps * period, f" after {server.steps} steps")
 
     # ------------------------------------------------------------------ entry
     def run(self, lockstep: bool = False) -> dict:
@@ -379,12 +391,8 @@ class PlantNode:
                     self.scheduling = apply_scheduling(sched.fifo, sched.priority,
                                                        sched.plant_cpus)
                     self.run_realtime(transport)
-        except RunFinished as done:
-            self.verdict, self.reason = done.verdict, done.reason
-        except PeerSilentError as exc:
-            self.verdict, self.reason = "aborted", str(exc)
-        except HilrigError as exc:
-            self.verdict, self.reason = "error", str(exc)
+        except Exception as exc:  # noqa: BLE001 - every ending gets a verdict and an event
+            self.verdict, self.reason = node_outcome(exc)
         finally:
             self._event("end", f"{self.verdict}: {self.reason}")
             self.close()

@@ -3,13 +3,17 @@
 Default: Zenoh peer to peer on loopback, the ``perturbation`` scenario, ``rig.duration_s``
 (30 s).  Prints a live status line on stderr and the closing table (or ``--json``: the
 summary) on stdout.  Exit code 0 when the run went to its end (whatever the response's
-verdict), 1 when it was aborted or failed; CI gates on ``verdict`` and ``timing_verdict``.
+verdict), 1 when it failed or was aborted (a part broke: the verdict line names it and the
+cause), 3 when it was interrupted (a signal, or a node stopped early: named, with the
+simulated time reached), 2 for refused arguments; CI gates on ``verdict`` and
+``timing_verdict``.
 """
 
 from __future__ import annotations
 
 from scripts.common import add_config_arguments, print_json
 from scripts.rig_runner import UpOptions, closing_table, run_rig
+from scripts.run_ending import exit_code
 
 
 def register(subparsers) -> None:
@@ -43,4 +47,4 @@ def run(args) -> int:
         print_json(summary)
     else:
         print(closing_table(summary))
-    return 1 if summary["verdict"] in ("aborted", "error") else 0
+    return exit_code(summary["verdict"])

@@ -31,12 +31,15 @@ import numpy as np
 
 from bus.can_hub import CanHub
 from bus.clock import distribution, lateness_summary
+from bus.run_log import CsvLog
 from config import load_config
+from config.errors import BusError
 from config.rig_config import RigConfig
 from config.rig_schema import DEFAULT_SCENARIO
 from config.scenarios import Scenario, controller_config, load_scenario
 from scripts.cmd_design import save_design
 from scripts.records import new_run_dir, write_config, write_json
+from scripts.run_ending import exit_code, one_line, run_ending
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = {"plant": "plant_sim", "flight_computer": "flight_computer"}
@@ -44,6 +47,9 @@ DESIGN_FILE = "design.json"
 """The stored controller design of a run (the flight computer's ``--design``)."""
 STATUS_FILES = {"plant": "plant_status.json", "flight_computer": "fc_status.json"}
 FRAME_KEYS = ("received", "accepted", "lost", "duplicated", "corrupt", "wrong_length")
+RIG_EVENTS = "rig_events.csv"
+"""The runner's own event log: parts started and ended, signals, the hub's death."""
+EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
 
 
 @dataclass
@@ -195,53 +201,147 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     hub = None
     children: dict[str, _Child] = {}
+    log = RunnerLog(run_dir)
     started = time.monotonic()
     try:
         bus = cfg.bus
-        if bus.transport == "can" and bus.can.interface == "remote" and bus.can.start_hub:
-            hub = CanHub.from_config(bus.can).start()
-        children["plant"] = _spawn("plant", node_command("plant", opts, overrides, run_dir,
-                                                         duration), run_dir)
-        _wait_for_file(run_dir / STATUS_FILES["plant"], children["plant"],
-                       cfg.rig.start_timeout_s)
-        children["flight_computer"] = _spawn(
-            "flight_computer",
-            node_command("flight_computer", opts, overrides, run_dir, duration, design_path),
-            run_dir)
-        _watch(children, cfg, duration, opts, run_dir, stream, interrupted)
+        needs_hub = bus.transport == "can" and bus.can.interface == "remote" \
+            and bus.can.start_hub
+        if needs_hub:
+            hub = _start_hub(CanHub.from_config(bus.can), log)
+        if hub is not None or not needs_hub:
+            _start_nodes(children, opts, overrides, run_dir, duration, design_path, cfg, log)
+            _watch(children, cfg, duration, opts, run_dir, stream, interrupted, hub, log)
     finally:
         for child in children.values():
             _terminate(child)
             child.stderr_file.close()
+            log.event(f"{child.role}_ended", _exit_text(child.exit_info()))
         if hub is not None:
             hub.stop()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     exits = {role: child.exit_info() for role, child in children.items()}
     summary = summarize_run(run_dir, cfg, scenario, mode, exits, interrupted,
-                            wall_s=time.monotonic() - started, duration_s=duration)
+                            wall_s=time.monotonic() - started, duration_s=duration,
+                            failures=log.failures)
+    log.event("verdict", f"{summary['verdict']}: {summary['reason']}")
+    log.close()
+    summary["events"]["rig"] = log.events
     write_json(run_dir / "summary.json", summary)
     return summary
 
 
+class RunnerLog:
+    """The runner's event log (:data:`RIG_EVENTS`) and the failures it saw.
+
+    ``t`` of an event is the plant's simulated time at that moment (from its status file).
+
+    Parameters
+    ----------
+    run_dir : path
+    """
+
+    def __init__(self, run_dir: Path) -> None:
+        self.run_dir = Path(run_dir)
+        self._log = CsvLog(self.run_dir / RIG_EVENTS, EVENT_COLUMNS, 0.0)
+        self.events: list[dict] = []
+        self.failures: list[dict] = []
+        """``part``, ``cause``, ``t_s`` of each part that broke (first first)."""
+
+    def t(self) -> float:
+        """The simulated time reached (newest of the two status files)."""
+        times = [float((_read_json(self.run_dir / name) or {}).get("t") or 0.0)
+                 for name in STATUS_FILES.values()]
+        return max(times)
+
+    def event(self, kind: str, detail: str) -> None:
+        """Write one event (flushed at once)."""
+        row = {"t": self.t(), "mono_s": time.monotonic(), "kind": kind, "detail": detail}
+        self.events.append(row)
+        self._log.write(row)
+        self._log.flush()
+
+    def fail(self, part: str, cause: str) -> None:
+        """Record that ``part`` broke (and the event ``<part>_failed``)."""
+        t = self.t()
+        self.failures.append({"part": part, "cause": cause, "t_s": t})
+        self.event(f"{part}_failed", cause)
+
+    def close(self) -> None:
+        """Close the file."""
+        self._log.close()
+
+
+def _exit_text(info: dict) -> str:
+    if info.get("running"):
+        return "still running"
+    how = (f"killed by {info['signal']}" if info.get("signal")
+           else f"exited with code {info['returncode']}")
+    return how + (" (stopped by rig up)" if info.get("by_runner") else "")
+
+
+def _start_hub(hub: CanHub, log: RunnerLog) -> CanHub | None:
+    """Start the CAN hub; ``None`` (and a failure in ``log``) if it cannot."""
+    try:
+        hub.start()
+    except BusError as exc:
+        log.fail("hub", f"did not start: {one_line(str(exc))}")
+        return None
+    log.event("hub_started", f"pid {hub.pid}, {hub.url}")
+    return hub
+
+
+def _start_nodes(children: dict, opts: UpOptions, overrides: list[str], run_dir: Path,
+                 duration: float, design_path: Path, cfg: RigConfig, log: RunnerLog) -> None:
+    """The plant, then (once its transport is open) the flight computer."""
+    plant = children["plant"] = _spawn(
+        "plant", node_command("plant", opts, overrides, run_dir, duration), run_dir)
+    log.event("plant_started", f"pid {plant.process.pid}")
+    _wait_for_file(run_dir / STATUS_FILES["plant"], plant, cfg.rig.start_timeout_s)
+    if (_read_json(run_dir / STATUS_FILES["plant"]) or {}).get("final"):
+        try:  # the plant ended already (its transport did not open): let it exit
+            plant.process.wait(timeout=cfg.rig.stop_grace_s + 3.0)
+        except subprocess.TimeoutExpired:
+            pass
+    if plant.process.poll() is not None:
+        return  # the plant could not start: there is nothing for a flight computer to join
+    fc = children["flight_computer"] = _spawn(
+        "flight_computer",
+        node_command("flight_computer", opts, overrides, run_dir, duration, design_path),
+        run_dir)
+    log.event("flight_computer_started", f"pid {fc.process.pid}")
+
+
 def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: UpOptions,
-           run_dir: Path, stream, interrupted: list[str]) -> None:
-    """Poll the children until both ended; forward a Ctrl-C/SIGTERM; stop a lone survivor."""
+           run_dir: Path, stream, interrupted: list[str], hub: CanHub | None = None,
+           log: RunnerLog | None = None) -> None:
+    """Poll the children until both ended; forward a Ctrl-C/SIGTERM; stop a lone survivor.
+
+    The CAN hub the runner started is watched too: if it ends, the run is lost (both nodes
+    talk only through it), so the nodes are stopped and the hub is named as the failure.
+    """
     rig = cfg.rig
+    log = log or RunnerLog(run_dir)
     limit = rig.start_timeout_s * 2 + duration * (3.0 if opts.lockstep else 1.0) + 60.0
     deadline = time.monotonic() + limit
     next_status = 0.0
     tty = hasattr(stream, "isatty") and stream.isatty()
     forwarded = False
+    hub_lost = False
     while True:
         alive = [c for c in children.values() if c.process.poll() is None]
         if not alive:
             break
+        if hub is not None and not hub_lost and hub.poll() is not None:
+            hub_lost = True
+            log.fail("hub", f"process (pid {hub.pid}, {hub.url}) {_exit_text(hub.exit_info())}"
+                            f" at t={log.t():.3f} s")
+            _stop_all(alive)
         if interrupted and not forwarded:
             forwarded = True
-            for child in alive:
-                child.terminated_by_us = True
-                child.process.terminate()
+            log.event("signal", f"rig up got {interrupted[0]}; stopping the nodes")
+            _stop_all(alive)
         if len(alive) < len(children):
             # one node ended: give the other its grace, then stop it
             for child in alive:
@@ -253,7 +353,7 @@ def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: U
         if time.monotonic() > deadline:
             for child in alive:
                 _terminate(child)
-            interrupted.append(f"timeout after {limit:.0f} s")
+            log.fail("runner", f"timeout: the nodes did not end within {limit:.0f} s")
             continue
         if opts.status and time.monotonic() >= next_status:
             line = status_line(run_dir)
@@ -263,6 +363,13 @@ def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: U
         time.sleep(0.05)
     if opts.status and tty:
         stream.write("\n")
+
+
+def _stop_all(children: list[_Child]) -> None:
+    """SIGTERM every child (by its PID) without waiting; the watch loop waits."""
+    for child in children:
+        child.terminated_by_us = True
+        child.process.terminate()
 
 
 # ---------------------------------------------------------------------- records -> figures
@@ -384,29 +491,14 @@ def _budget_reasons(cfg: RigConfig, timing: dict, tau: float) -> list[str]:
     return reasons
 
 
-def _process_verdict(exits: dict, statuses: dict, last_t: dict) -> tuple[str, str] | None:
-    for role, info in exits.items():
-        label = "plant" if role == "plant" else "flight computer"
-        if info.get("signal") and not info.get("by_runner"):
-            return "aborted", (f"{label} process died (signal {-info['returncode']}, "
-                               f"{info['signal']}) at t={last_t[role]:.3f} s")
-        if info.get("returncode") not in (0, None) and not info.get("signal"):
-            return "aborted", (f"{label} process failed (exit code {info['returncode']}) at "
-                               f"t={last_t[role]:.3f} s")
-        if info.get("signal") and not statuses.get(role, {}).get("final"):
-            return "aborted", (f"{label} process ended by {info['signal']} without a final "
-                               f"record at t={last_t[role]:.3f} s")
-    for role in ("plant", "flight_computer"):
-        status = statuses.get(role) or {}
-        if status.get("verdict") in ("diverged", "aborted", "error"):
-            return status["verdict"], f"{role}: {status.get('reason', '')}"
-    return None
-
-
 def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, exits: dict,
                   interrupted: list[str] | None = None, wall_s: float | None = None,
-                  duration_s: float | None = None) -> dict:
-    """Every figure and the verdicts of one run, from its records (see the module)."""
+                  duration_s: float | None = None, failures: list[dict] | None = None) -> dict:
+    """Every figure and the verdicts of one run, from its records (see the module).
+
+    A run that did not reach its end gets the verdict of :func:`scripts.run_ending.run_ending`
+    (``ended_by`` names the part, the cause and the simulated time), else its response's.
+    """
     run_dir = Path(run_dir)
     law = controller_config(cfg, scenario).controller.law
     T, tau, h = law.sample_time_s, law.computation_delay_s, cfg.simulation.plant_step_s
@@ -430,7 +522,10 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         timing.update(
             plant_step=lateness_summary(truth.get("lateness_s", np.array([])), h,
                                         truth.get("overrun")),
-            fc_sample=lateness_summary(fc.get("jitter_s", np.array([])), T, fc.get("overrun")),
+            fc_sample={**lateness_summary(fc.get("jitter_s", np.array([])), T,
+                                          fc.get("overrun")),
+                       "skipped_samples": int(np.nansum(fc.get("skipped", np.array([])))),
+                       "gaps": int(np.sum(fc.get("skipped", np.array([])) > 0))},
             sensor_age={**distribution(ages), "stale_samples": stale,
                         "stale_limit_s": statuses["flight_computer"].get("stale_limit_s")},
             control_latency={
@@ -462,10 +557,10 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
     response = _response(cfg, scenario, truth, fc, h, mode, diverged)
     verdict, reason = (response["verdict"], response["reason"]) if response else (
         "aborted", "no closed-loop samples recorded")
-    problem = _process_verdict(exits, statuses, last_t)
-    if problem is not None and not (interrupted and problem[0] == "aborted"
-                                    and "without a final" in problem[1]):
-        verdict, reason = problem
+    end_s = round(duration_s / T) * T if duration_s is not None else None
+    ending = run_ending(exits, statuses, last_t, run_dir, failures, interrupted, end_s, T)
+    if ending is not None:
+        verdict, reason = ending.verdict, ending.reason
     expected = scenario.expected_verdict.get(law.measurement)
     return {
         "run_dir": str(run_dir), "scenario": scenario.name, "mode": mode,
@@ -473,6 +568,8 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         "sim_time_s": last_t, "recorded_until_s": recorded_t, "wall_s": wall_s, "sample_time_s": T,
         "computation_delay_s": tau, "plant_step_s": h,
         "verdict": verdict, "reason": reason, "expected_verdict": expected,
+        "ended_by": ending.as_dict() if ending is not None else None,
+        "exit_code": exit_code(verdict),
         "timing_verdict": timing_verdict, "timing_reasons": reasons,
         "interrupted": interrupted or [], "processes": exits,
         "node_verdicts": {r: {"verdict": s.get("verdict"), "reason": s.get("reason")}
@@ -500,7 +597,7 @@ def closing_table(summary: dict) -> str:
              f"scenario  {summary['scenario']}  ({summary['mode']} over {summary['transport']})",
              f"verdict   {summary['verdict']}: {summary['reason']}"
              + (f"  (expected {summary['expected_verdict']})"
-                if summary.get("expected_verdict") else ""),
+                if summary.get("expected_verdict") and not summary.get("ended_by") else ""),
              f"timing    {summary['timing_verdict']}"
              + ("".join(f"\n          - {r}" for r in summary["timing_reasons"]))]
     timing = summary["timing"]
@@ -514,7 +611,8 @@ def closing_table(summary: dict) -> str:
             f"{step['overruns']:>5} ({(step['overrun_fraction'] or 0):.3%})",
             f"FC sample jitter    {_ms(fc['p50_s']):>8} {_ms(fc['p99_s']):>8} "
             f"{_ms(fc['p999_s']):>8} {_ms(fc['max_s']):>8} {fc['count']:>7} "
-            f"{fc['overruns']:>5}",
+            f"{fc['overruns']:>5}  skipped {fc.get('skipped_samples', 0)} in "
+            f"{fc.get('gaps', 0)} gap(s)",
             f"sensor age          {_ms(age['p50_s']):>8} {_ms(age['p99_s']):>8} "
             f"{_ms(age['p999_s']):>8} {_ms(age['max_s']):>8} {age['count']:>7}  "
             f"stale {age['stale_samples']}",

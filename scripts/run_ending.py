@@ -1,0 +1,165 @@
+"""How a ``rig up`` run ended: the part that ended it, the cause, the verdict, the exit code.
+
+A run that went to its end keeps the verdict of its response (stable, oscillatory, ...) and
+exits 0.  One that did not is judged here, from the processes' exit codes, the nodes' final
+status files and what the runner itself saw (a signal, the CAN hub dying):
+
+* ``failed`` (exit code 1): a part broke -- the CAN hub died or could not start, a node
+  exited non-zero (a refused configuration, a port taken, an exception); the reason names
+  the part and the cause in one line;
+* ``aborted`` (exit code 1): a node was killed, or the rig stopped a node that kept no final
+  record, or a node gave up (watchdog stop, silent peer);
+* ``interrupted`` (exit code 3): the run was stopped before its end -- ``rig up`` got SIGINT
+  or SIGTERM, a node was stopped by a signal, or the plant got a stop frame early; the reason
+  names the signal or the node and the simulated time reached.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+EXIT_CODES = {"failed": 1, "aborted": 1, "error": 1, "interrupted": 3}
+"""Exit code of ``rig up`` per verdict of a run that did not reach its end (else 0; 2 stays
+for refused arguments and configurations)."""
+LABELS = {"plant": "plant", "flight_computer": "flight computer", "hub": "CAN hub",
+          "runner": "rig up"}
+"""How a part is named in a reason."""
+_BROKEN = ("diverged", "aborted", "error", "failed")
+_SOURCE_LOCATION = re.compile(r"\s+at \S+\.rs:\d+\.?")
+
+
+@dataclass(frozen=True)
+class Ending:
+    """What ended a run early.
+
+    Attributes
+    ----------
+    verdict : str
+        ``failed``, ``aborted``, ``interrupted`` (or a node's ``diverged``/``error``).
+    reason : str
+        One line naming the part and the cause (the closing table's verdict line).
+    part : str
+        ``plant``, ``flight_computer``, ``hub`` or ``runner``.
+    cause : str
+        What happened to that part.
+    t_s : float
+        Simulated time reached [s].
+    """
+
+    verdict: str
+    reason: str
+    part: str
+    cause: str
+    t_s: float
+
+    def as_dict(self) -> dict:
+        """The summary's ``ended_by``."""
+        return asdict(self)
+
+
+def exit_code(verdict: str) -> int:
+    """``rig up``'s exit code for a run verdict (:data:`EXIT_CODES`, else 0)."""
+    return EXIT_CODES.get(verdict, 0)
+
+
+def one_line(text: str, limit: int = 400) -> str:
+    """``text`` on one line, without Rust source locations, at most ``limit`` characters."""
+    text = " ".join(_SOURCE_LOCATION.sub("", str(text)).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def node_cause(run_dir: Path, role: str, status: dict) -> str:
+    """Why a node ended: its final status's reason, else the last line of its stderr."""
+    if status.get("final") and status.get("reason"):
+        return one_line(status["reason"])
+    try:
+        lines = (Path(run_dir) / f"{role}.stderr.log").read_text(errors="replace").splitlines()
+    except OSError:
+        lines = []
+    lines = [line for line in lines if line.strip()]
+    return one_line(lines[-1]) if lines else "no status and no error output"
+
+
+def signal_ending(signal_name: str, t_s: float, end_s: float | None) -> Ending:
+    """``rig up`` itself got ``signal_name`` at simulated time ``t_s``."""
+    of = f" of {end_s:.3f} s" if end_s is not None else ""
+    cause = f"interrupted by {signal_name}"
+    return Ending("interrupted", f"rig up {cause} at t={t_s:.3f} s{of}", "runner", cause, t_s)
+
+
+def run_ending(exits: dict, statuses: dict, last_t: dict, run_dir: Path,
+               failures: list[dict] | None = None, interrupted: list[str] | None = None,
+               end_s: float | None = None, sample_time_s: float | None = None) -> Ending | None:
+    """The ending of a run that did not reach its end, or ``None`` if it did.
+
+    Parameters
+    ----------
+    exits : dict
+        Per role, :meth:`scripts.rig_runner._Child.exit_info`.
+    statuses : dict
+        Per role, the node's last status file (``{}`` if none).
+    last_t : dict
+        Per role, the simulated time reached [s].
+    run_dir : path
+    failures : list of dict, optional
+        What the runner saw break (``part``, ``cause``, ``t_s``), first first.
+    interrupted : list of str, optional
+        Signals ``rig up`` received.
+    end_s : float, optional
+        The flight computer's last sample time (the run's end) [s].
+    sample_time_s : float, optional
+
+    Returns
+    -------
+    Ending or None
+        In this order: a part the runner saw break; a node killed; a node that exited
+        non-zero; a node's own verdict diverged/aborted/error/failed; a signal to ``rig up``;
+        a node stopped early (a signal or an early stop frame); a node the runner stopped
+        without a final record; a run that ended before ``end_s``.
+    """
+    t_run = max([float(v) for v in last_t.values()] or [0.0])
+    if failures:
+        first = failures[0]
+        label = LABELS.get(first["part"], first["part"])
+        return Ending("failed", f"{label} {first['cause']}", first["part"], first["cause"],
+                      first.get("t_s", t_run))
+    roles = [r for r in ("plant", "flight_computer") if r in exits]
+    for role in roles:
+        info, t = exits[role], last_t.get(role, 0.0)
+        if info.get("signal") and not info.get("by_runner"):
+            cause = f"process died (signal {-info['returncode']}, {info['signal']})"
+            return Ending("aborted", f"{LABELS[role]} {cause} at t={t:.3f} s", role, cause, t)
+    for role in roles:
+        info, t = exits[role], last_t.get(role, 0.0)
+        if info.get("returncode") not in (0, None) and not info.get("signal"):
+            cause = node_cause(run_dir, role, statuses.get(role) or {})
+            return Ending("failed", f"{LABELS[role]} failed (exit code {info['returncode']}) "
+                          f"at t={t:.3f} s: {cause}", role, cause, t)
+    for role in roles:
+        status = statuses.get(role) or {}
+        if status.get("verdict") in _BROKEN:
+            cause = one_line(status.get("reason", ""))
+            return Ending(status["verdict"], f"{role}: {cause}", role, cause,
+                          last_t.get(role, 0.0))
+    if interrupted:
+        return signal_ending(interrupted[0], t_run, end_s)
+    for verdict in ("stopped", "interrupted"):
+        for role in roles:
+            status = statuses.get(role) or {}
+            if status.get("verdict") == verdict and not exits[role].get("by_runner"):
+                cause = one_line(status.get("reason", ""))
+                return Ending("interrupted", f"{LABELS[role]} {verdict} early: {cause}", role,
+                              cause, last_t.get(role, 0.0))
+    for role in roles:
+        info, t = exits[role], last_t.get(role, 0.0)
+        if info.get("signal") and not (statuses.get(role) or {}).get("final"):
+            cause = f"process ended by {info['signal']} without a final record"
+            return Ending("aborted", f"{LABELS[role]} {cause} at t={t:.3f} s", role, cause, t)
+    fc_t = last_t.get("flight_computer", 0.0)
+    if end_s is not None and sample_time_s and "flight_computer" in exits \
+            and fc_t < end_s - sample_time_s + 1e-9:
+        cause = f"the run ended at t={fc_t:.3f} s, before its end (t={end_s:.3f} s)"
+        return Ending("interrupted", cause, "flight_computer", cause, fc_t)
+    return None
