@@ -7,7 +7,9 @@ Real time
     frame (recording its age; older than ``rig.sensor_stale_periods`` publication periods is
     *stale* and recorded as an event), runs the law, waits the computation delay tau (to
     ``t0 + k T + tau``) and sends the ``controls`` frame through the D/A.  At the end it
-    sends ``sync``/``stop``.
+    sends ``sync``/``stop``.  After a stall it does not replay the samples it missed: they
+    are skipped, counted as overruns and recorded, and the law runs once at the next
+    deadline with its integrators held over the gap (:meth:`FlightComputerNode.run_realtime`).
 Lockstep
     :class:`bus.lockstep.LockstepClient`: ``meas_0`` from the start handshake, then per
     sample ``cmd_k = law.step(meas_k)``, ``meas_{k+1} = exchange(k, cmd_k)`` -- exactly the

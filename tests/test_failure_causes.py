@@ -40,6 +40,7 @@ def test_zenoh_port_taken_names_the_plant_and_the_cause(tmp_path, listener):
     out, err = finish(process)
     assert process.returncode == 1, err
     line = verdict_line(out)
+    print(line)
     assert line.startswith("verdict   failed: plant failed (exit code 1) at t=0.000 s: "
                            "zenoh:"), line
     assert "Address already in use" in line and f"127.0.0.1:{listener}" in line
@@ -69,6 +70,7 @@ def test_killed_can_hub_is_named_and_the_nodes_say_they_failed(tmp_path):
         out, err = finish(process)
     assert process.returncode == 1, err
     line = verdict_line(out)
+    print(line)
     assert line.startswith(f"verdict   failed: CAN hub process (pid {hub_pid}, "), line
     assert "killed by SIGKILL at t=" in line
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -93,6 +95,7 @@ def test_hub_port_taken_by_another_program_is_not_mistaken_for_the_hub(tmp_path,
     out, err = finish(process)
     assert process.returncode == 1, err
     line = verdict_line(out)
+    print(line)
     assert line == (f"verdict   failed: CAN hub did not start: CAN hub port 127.0.0.1:{listener} "
                     f"is taken by another program (Address already in use); stop it or choose "
                     f"another bus.can.hub_port"), line

@@ -237,10 +237,11 @@ def test_sigterm_stops_cleanly_with_final_records(tmp_path):
     finally:
         if process.poll() is None:
             process.kill()
-    assert process.returncode == 0, err
+    # issue 10 (defect 4): a run stopped before its end is "interrupted" and exits 3
+    assert process.returncode == 3, err
     summary = json.loads(out)
     assert summary["interrupted"] == ["SIGTERM"]
-    assert summary["verdict"] not in ("aborted", "error"), summary["reason"]
+    assert summary["verdict"] == "interrupted", summary["reason"]
     for role in ("plant", "flight_computer"):
         assert summary["node_verdicts"][role]["verdict"] == "stopped"
         assert summary["processes"][role]["returncode"] == 0

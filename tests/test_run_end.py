@@ -34,6 +34,7 @@ def test_ctrl_c_interrupts_with_the_signal_and_time_reached(tmp_path):
     out, err = finish(process)
     assert process.returncode == EXIT_CODES["interrupted"] == 3, err
     line = verdict_line(out)
+    print(line)
     assert line.startswith("verdict   interrupted: rig up interrupted by SIGINT at t="), line
     summary = json.loads((run_dir / "summary.json").read_text())
     ended = summary["ended_by"]
@@ -55,6 +56,7 @@ def test_a_node_stopped_early_interrupts_the_run_and_is_named(tmp_path):
     out, err = finish(process)
     assert process.returncode == 3, err
     summary = json.loads(out)
+    print(summary["reason"])
     assert summary["verdict"] == "interrupted"
     assert summary["reason"].startswith("flight computer stopped early: stopped by SIGTERM at "
                                         "t="), summary["reason"]
