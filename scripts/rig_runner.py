@@ -314,15 +314,14 @@ def _start_nodes(children: dict, opts: UpOptions, overrides: list[str], run_dir:
 
 
 def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: UpOptions,
-           run_dir: Path, stream, interrupted: list[str], hub: CanHub | None = None,
-           log: RunnerLog | None = None) -> None:
+           run_dir: Path, stream, interrupted: list[str], hub: CanHub | None,
+           log: RunnerLog) -> None:
     """Poll the children until both ended; forward a Ctrl-C/SIGTERM; stop a lone survivor.
 
     The CAN hub the runner started is watched too: if it ends, the run is lost (both nodes
     talk only through it), so the nodes are stopped and the hub is named as the failure.
     """
     rig = cfg.rig
-    log = log or RunnerLog(run_dir)
     limit = rig.start_timeout_s * 2 + duration * (3.0 if opts.lockstep else 1.0) + 60.0
     deadline = time.monotonic() + limit
     next_status = 0.0

@@ -78,7 +78,8 @@ def assert_realtime_figures(summary: dict) -> None:
     assert 0 <= step["overruns"] <= step["count"]
     assert 0.0 <= step["overrun_fraction"] <= 1.0
     fc = timing["fc_sample"]
-    assert fc["count"] == round(DURATION / summary["sample_time_s"]) + 1
+    # every planned sample ran, or was skipped after a stall of a period or more (issue 10)
+    assert fc["count"] + fc["skipped_samples"] == round(DURATION / summary["sample_time_s"]) + 1
     assert 0.0 <= fc["p99_s"] < 5.0
     age = timing["sensor_age"]
     assert age["count"] == fc["count"] and 0.0 <= age["p50_s"] < 1.0
