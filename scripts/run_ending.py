@@ -150,8 +150,9 @@ def run_ending(exits: dict, statuses: dict, last_t: dict, run_dir: Path,
             status = statuses.get(role) or {}
             if status.get("verdict") == verdict and not exits[role].get("by_runner"):
                 cause = one_line(status.get("reason", ""))
-                return Ending("interrupted", f"{LABELS[role]} {verdict} early: {cause}", role,
-                              cause, last_t.get(role, 0.0))
+                how = "stopped early" if verdict == "stopped" else "interrupted"
+                return Ending("interrupted", f"{LABELS[role]} {how}: {cause}", role, cause,
+                              last_t.get(role, 0.0))
     for role in roles:
         info, t = exits[role], last_t.get(role, 0.0)
         if info.get("signal") and not (statuses.get(role) or {}).get("final"):

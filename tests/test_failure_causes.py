@@ -103,3 +103,35 @@ def test_hub_port_taken_by_another_program_is_not_mistaken_for_the_hub(tmp_path,
     assert [e["kind"] for e in log] == ["hub_failed", "verdict"]
     assert "taken by another program" in log[0]["detail"]
     assert not (run_dir / "plant_events.csv").exists()  # no node joined a foreign server
+
+
+def test_an_exception_of_the_can_library_ends_the_node_with_failed(tmp_path):
+    """The plant waits for its start on a real python-can-remote hub; the hub is killed: the
+    CAN library's exception ends the node ``failed: <cause>``, never ``completed``."""
+    import threading
+    import time
+
+    from bus.can_hub import CanHub
+    from config import load_config
+    from config.scenarios import load_scenario
+    from plant_sim.node import PlantNode
+
+    with CanHub(port=free_port()) as hub:
+        cfg = load_config(overrides=[
+            "bus.transport=can", f"bus.can.hub_port={hub.port}", "rig.start_timeout_s=20",
+            "rig.scheduling.fifo=false", "rig.scheduling.plant_cpus=[]"])
+        node = PlantNode(cfg, load_scenario("perturbation"), tmp_path, 1.0)
+        report: dict = {}
+        thread = threading.Thread(target=lambda: report.update(node.run()))
+        thread.start()
+        deadline = time.monotonic() + 30.0
+        while not (tmp_path / "plant_status.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)  # the transport is open
+        os.kill(hub.pid, signal.SIGKILL)
+        thread.join(30.0)
+    assert not thread.is_alive()
+    print(report["reason"])
+    assert report["verdict"] == "failed"
+    assert re.match(r"\w+(Error|Exception|Closed)\w*: ", report["reason"]), report["reason"]
+    end = events(tmp_path / "plant_events.csv")[-1]
+    assert end["kind"] == "end" and end["detail"] == f"failed: {report['reason']}"
