@@ -330,13 +330,14 @@ def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: U
     hub_lost = False
     while True:
         alive = [c for c in children.values() if c.process.poll() is None]
-        if not alive:
-            break
         if hub is not None and not hub_lost and hub.poll() is not None:
+            # checked before the nodes' end: they may notice the loss and exit first
             hub_lost = True
             log.fail("hub", f"process (pid {hub.pid}, {hub.url}) {_exit_text(hub.exit_info())}"
                             f" at t={log.t():.3f} s")
             _stop_all(alive)
+        if not alive:
+            break
         if interrupted and not forwarded:
             forwarded = True
             log.event("signal", f"rig up got {interrupted[0]}; stopping the nodes")
