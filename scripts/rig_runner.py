@@ -7,7 +7,10 @@ does not import the plant model) and writes the run directory (DESIGN.md "Record
 ``fc.csv``, event CSVs, bus logs and status files, the processes' stderr, and
 ``summary.json``.  Every figure of the summary is computed from those
 records (:func:`summarize_run`), so a run whose process was killed still gets its figures up
-to that moment and a verdict naming what happened.
+to that moment and a verdict naming what happened (:mod:`scripts.run_ending`: the part, the
+cause, the simulated time reached, the exit code).  The runner keeps its own event log,
+``rig_events.csv`` (parts started with their PIDs and ended, signals, failures, the verdict),
+and watches the CAN hub it started: if the hub ends, it stops the nodes and names the hub.
 
 Control latency (sample -> plant application) is measured by matching each row of the
 plant's ``controls_rx.csv`` to the flight computer's ``fc.csv`` row with the same alive
@@ -210,7 +213,8 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
         if needs_hub:
             hub = _start_hub(CanHub.from_config(bus.can), log)
         if hub is not None or not needs_hub:
-            _start_nodes(children, opts, overrides, run_dir, duration, design_path, cfg, log)
+            _start_nodes(children, opts, overrides, run_dir, duration, design_path, cfg, log,
+                         interrupted)
             _watch(children, cfg, duration, opts, run_dir, stream, interrupted, hub, log)
     finally:
         for child in children.values():
@@ -235,7 +239,8 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
 class RunnerLog:
     """The runner's event log (:data:`RIG_EVENTS`) and the failures it saw.
 
-    ``t`` of an event is the plant's simulated time at that moment (from its status file).
+    ``t`` of an event is the simulated time reached at that moment (the newer of the two
+    nodes' status files).
 
     Parameters
     ----------
@@ -293,8 +298,10 @@ def _start_hub(hub: CanHub, log: RunnerLog) -> CanHub | None:
 
 
 def _start_nodes(children: dict, opts: UpOptions, overrides: list[str], run_dir: Path,
-                 duration: float, design_path: Path, cfg: RigConfig, log: RunnerLog) -> None:
-    """The plant, then (once its transport is open) the flight computer."""
+                 duration: float, design_path: Path, cfg: RigConfig, log: RunnerLog,
+                 interrupted: list[str]) -> None:
+    """The plant, then (once its transport is open, and unless ``rig up`` was interrupted
+    meanwhile) the flight computer."""
     plant = children["plant"] = _spawn(
         "plant", node_command("plant", opts, overrides, run_dir, duration), run_dir)
     log.event("plant_started", f"pid {plant.process.pid}")
@@ -304,8 +311,8 @@ def _start_nodes(children: dict, opts: UpOptions, overrides: list[str], run_dir:
             plant.process.wait(timeout=cfg.rig.stop_grace_s + 3.0)
         except subprocess.TimeoutExpired:
             pass
-    if plant.process.poll() is not None:
-        return  # the plant could not start: there is nothing for a flight computer to join
+    if plant.process.poll() is not None or interrupted:
+        return  # the plant could not start (nothing for a flight computer to join), or Ctrl-C
     fc = children["flight_computer"] = _spawn(
         "flight_computer",
         node_command("flight_computer", opts, overrides, run_dir, duration, design_path),
