@@ -68,3 +68,47 @@ def test_a_node_stopped_early_interrupts_the_run_and_is_named(tmp_path):
     assert "before the end" in plant["reason"]
     assert events(run_dir / "plant_events.csv")[-1]["detail"].startswith("interrupted: ")
     assert_records_kept(run_dir, summary)
+
+
+def test_run_ending_names_the_first_cause_and_gives_the_exit_code(tmp_path):
+    from scripts.run_ending import exit_code, run_ending
+
+    done = {"returncode": 0, "signal": None, "by_runner": False}
+    by_rig = {"returncode": 0, "signal": None, "by_runner": True}
+    final = {"final": True, "verdict": "completed", "reason": "61 samples", "t": 3.0}
+    stopped = {"final": True, "verdict": "stopped", "reason": "stopped by SIGTERM at t=1.0",
+               "t": 1.0}
+    t = {"plant": 3.0, "flight_computer": 3.0}
+
+    def ending(exits, statuses, **kw):
+        return run_ending(exits, statuses, kw.pop("last_t", t), tmp_path, end_s=3.0,
+                          sample_time_s=0.05, **kw)
+
+    # a run that reached its end has no ending and exits 0
+    assert ending({"plant": done, "flight_computer": done},
+                  {"plant": final, "flight_computer": final}) is None
+    assert exit_code("saturated") == 0
+    # the hub the runner saw die comes first, even if a node failed after it
+    hub = ending({"plant": {"returncode": 1, "signal": None, "by_runner": False},
+                  "flight_computer": by_rig}, {"plant": final, "flight_computer": stopped},
+                 failures=[{"part": "hub", "cause": "process (pid 1) killed by SIGKILL",
+                            "t_s": 1.2}])
+    assert (hub.verdict, hub.part, hub.t_s) == ("failed", "hub", 1.2)
+    assert hub.reason == "CAN hub process (pid 1) killed by SIGKILL" and exit_code("failed") == 1
+    # a node stopped by someone else interrupts the run; one the rig stopped does not count
+    early = {"plant": 1.0, "flight_computer": 1.0}
+    node = ending({"plant": by_rig, "flight_computer": done},
+                  {"plant": stopped, "flight_computer": stopped}, last_t=early)
+    assert node.verdict == "interrupted" and node.part == "flight_computer"
+    assert node.reason == "flight computer stopped early: stopped by SIGTERM at t=1.0"
+    # a signal to rig up names the signal and the time reached
+    sig = ending({"plant": by_rig, "flight_computer": by_rig},
+                 {"plant": stopped, "flight_computer": stopped}, last_t=early,
+                 interrupted=["SIGINT"])
+    assert sig.reason == "rig up interrupted by SIGINT at t=1.000 s of 3.000 s"
+    assert exit_code(sig.verdict) == 3
+    # no final record, no signal, but the flight computer stopped short of the end
+    short = ending({"plant": done, "flight_computer": done},
+                   {"plant": final, "flight_computer": {**final, "t": 2.0}},
+                   last_t={"plant": 2.0, "flight_computer": 2.0})
+    assert short.verdict == "interrupted" and "before its end (t=3.000 s)" in short.reason
