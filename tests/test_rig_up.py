@@ -209,7 +209,9 @@ def test_sigkill_leaves_records_and_names_it(tmp_path, victim, status, label):
     assert summary["recorded_until_s"][victim] >= killed_at - 1.0
     # the records are complete up to the kill: rows are contiguous from t = 0
     assert truth["k"][0] == 0 and np.all(np.diff(truth["k"]) == 1)
-    assert fc["k"][0] == 0 and np.all(np.diff(fc["k"]) == 1)
+    # (the flight computer skips the samples a stall made it miss, issue 10: its k jumps by
+    # exactly 1 + the recorded skip; no row is missing)
+    assert fc["k"][0] == 0 and np.all(np.diff(fc["k"]) == 1 + fc["skipped"][1:])
     assert summary["timing"]["plant_step"]["count"] == len(truth["t"])
     assert summary["processes"][victim]["signal"] == "SIGKILL"
     if victim == "flight_computer":  # the plant's watchdog noticed the silence and acted
