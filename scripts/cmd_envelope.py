@@ -4,13 +4,12 @@ Sweeps the configured axes one at a time (or a 2-D ``--grid A,B``), judges each 
 (:func:`scripts.envelope.classify`), prints the table (or ``--json``) and writes
 ``envelope.json``, ``envelope.csv`` (one row per point) and ``envelope.png`` into a run
 directory.  A Ctrl-C writes the points that finished (the others ``not_run``), marks the
-report ``"interrupted": true`` and exits with 130.
+report ``"interrupted": true`` and exits with 3 (``rig up``'s code for ``interrupted``).
 """
 
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 
 import numpy as np
@@ -21,13 +20,14 @@ from config.envelope_schema import AxisName
 from scripts import envelope as env
 from scripts.common import add_config_arguments, load_from_args, print_json
 from scripts.records import new_run_dir, write_config, write_json
+from scripts.run_ending import EXIT_CODES
 
 AXES: tuple[str, ...] = AxisName.__args__  # type: ignore[attr-defined]
 COLOURS = {"ok": "tab:green", "sluggish": "tab:olive", "oscillatory": "tab:orange",
            "saturated": "tab:purple", "unstable": "tab:red", "untrimmed": "tab:gray",
            env.NOT_RUN: "lightgray"}  # fmt: skip
-#: Exit code of an interrupted envelope (128 + SIGINT, as a shell reports it).
-EXIT_INTERRUPTED = 128 + signal.SIGINT
+#: Exit code of an interrupted envelope: the one of an interrupted ``rig up``.
+EXIT_INTERRUPTED = EXIT_CODES["interrupted"]
 CSV_COLUMNS = ("controller", "axis", *AXES, "class", "flags", "settling_time_s",
                "saturation_time_s", "spectral_radius", "min_damping", "peak_elevator",
                "peak_flap", "peak_throttle", "reason")  # fmt: skip
@@ -84,7 +84,7 @@ def axes_type(exactly: int | None = None):
 
 
 def run(args: argparse.Namespace) -> int:
-    """Sweep, write, print (exit 130 after a Ctrl-C, with what finished written)."""
+    """Sweep, write, print (exit 3 after a Ctrl-C, with what finished written)."""
     cfg = load_from_args(args)
     controllers = ["single", "scheduled"] if args.controller == "both" else [args.controller]
     kwargs = {"points": args.points, "duration": args.duration, "workers": args.workers}

@@ -249,7 +249,7 @@ class RunnerLog:
 
     def __init__(self, run_dir: Path) -> None:
         self.run_dir = Path(run_dir)
-        self._log = CsvLog(self.run_dir / RIG_EVENTS, EVENT_COLUMNS, 0.0)
+        self._log = CsvLog(self.run_dir / RIG_EVENTS, EVENT_COLUMNS, 0.0, text=("kind", "detail"))
         self.events: list[dict] = []
         self.failures: list[dict] = []
         """``part``, ``cause``, ``t_s`` of each part that broke (first first)."""

@@ -309,7 +309,7 @@ def test_ctrl_c_on_envelope_writes_what_finished(tmp_path):
     reader.join(timeout=10)
     stderr = b"".join(err).decode(errors="replace")
     print(stderr[-500:])
-    assert process.returncode == 130, stderr
+    assert process.returncode == 3, stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr
     assert "rig envelope: interrupted;" in stderr
     report = json.loads((run_dir / "envelope.json").read_text())

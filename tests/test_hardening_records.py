@@ -29,7 +29,7 @@ TEXT_COLUMNS = {"saturated", "kind", "detail", "verdict", "note", "controller", 
 #: not measure, timing figures lockstep has not, a growth never fitted, a point never settled.
 MAY_BE_NAN = {
     "fc.csv": {"alpha_meas", "q_meas", "sample_mono_s", "jitter_s", "overrun", "sensor_age_s",
-               "stale", "counter", "sent_mono_s"},
+               "stale", "counter", "sent_mono_s", "skipped"},
     "truth.csv": {"lateness_s", "overrun", "mono_s"},
     "sweep.csv": {"growth_rate", "first_saturation_s"},
     "envelope.csv": {"settling_time_s", "saturation_time_s", "spectral_radius", "min_damping",
