@@ -196,8 +196,9 @@ def sweep(
     Sample times not above the computation delay are left out (the law needs tau < T).
 
     Returns the ``rig sweep --json`` document: ``critical_T_measured``,
-    ``critical_T_predicted``, ``configuration``, ``rows`` (every point, sorted by T), and the
-    bracket ``[T_stable, T_unstable]`` the measurement ends with.
+    ``critical_T_predicted``, ``configuration``, ``rows`` (every point, sorted by T), the
+    bracket ``[T_stable, T_unstable]`` the measurement ends with, and ``failed`` (the T of the
+    points whose run failed).
     """
     periods = usable_periods(cfg, periods)
     bar = tqdm(total=len(periods), desc="sweep", unit="T", disable=not progress, leave=False)
