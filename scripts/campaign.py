@@ -1,0 +1,416 @@
+"""Campaign engine: every run of a plan on the offline harness, locally or on a Dask cluster.
+
+Each run is one call of :func:`run_one` (the in-process harness: the same plant step and law
+step as the rig) with the plan's values applied as config overrides.  Runs go to a Dask
+distributed cluster: a ``LocalCluster`` of worker processes by default (both cores), or the
+scheduler at ``--scheduler tcp://HOST:PORT`` (workers need only the installed package).  The
+same task function runs either way, so a cluster's table equals the local one bit for bit.
+
+Every finished run is appended to ``results.jsonl`` in the campaign directory as it arrives;
+a restarted campaign reads it back and runs only what is missing.  ``campaign.json`` holds
+the campaign's fingerprint, so a directory is never resumed with another plan.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import logging
+import math
+from collections.abc import Callable
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from config.errors import ConfigError, HilrigError
+from config.rig_config import RigConfig
+from config.scenarios import Scenario
+from scripts.campaign_plan import FIGURES, NOISE_PREFIX, CampaignSpec, Plan, theta_column
+
+RESULTS_FILE = "results.jsonl"
+FINGERPRINT_FILE = "campaign.json"
+TABLE_FILE = "runs.csv"
+#: Record interval of the continuous loop [s] (the sampled loop records every sample).
+CONTINUOUS_RECORD_S = 0.01
+#: Quantities only the sampled loop has (the continuous reference has no converters, no T).
+SAMPLED_ONLY = ("bus.", "controller.law.", NOISE_PREFIX)
+
+
+@dataclass(frozen=True)
+class CampaignContext:
+    """What every run of a campaign shares (sent once to each worker).
+
+    Attributes
+    ----------
+    cfg : RigConfig
+        Base config with ``--set`` and the campaign's ``overrides`` applied.
+    scenario : Scenario
+        The catalog scenario every run starts from.
+    duration_s : float
+        Simulated time per run [s].
+    loop : {"sampled", "continuous"}
+        The rig's sampled law (:func:`scripts.harness.simulate`) or the continuous controller
+        (:func:`scripts.harness.simulate_continuous`, the form eqs. 4.1/4.2 linearize).
+    quantize : bool
+        A/D and D/A converters on (sampled loop only).
+    probe_times_s : tuple of float
+        Times of the ``theta_dev_at_<t>_s`` figures [s].
+    seed : int
+        Campaign seed; run ``k``'s noise generator is seeded from ``(seed, k)``.
+    """
+
+    cfg: RigConfig
+    scenario: Scenario
+    duration_s: float
+    loop: str
+    quantize: bool
+    probe_times_s: tuple[float, ...]
+    seed: int
+
+
+def make_context(
+    spec: CampaignSpec,
+    cfg: RigConfig,
+    scenario: Scenario,
+    duration_s: float | None,
+    seed: int,
+    path: Path,
+) -> CampaignContext:
+    """The shared context; refuses quantities the chosen loop does not have."""
+    if spec.loop == "continuous":
+        for name in spec.dispersions:
+            if name.startswith(SAMPLED_ONLY):
+                raise ConfigError(
+                    f"{path}: campaign.dispersions.{name}: the continuous loop has no sampling, "
+                    "converters or sensor noise; use loop: sampled"
+                )
+    return CampaignContext(
+        cfg=cfg, scenario=scenario, duration_s=float(duration_s or spec.duration_s
+                                                     or scenario.duration_s),
+        loop=spec.loop, quantize=spec.quantize,
+        probe_times_s=tuple(spec.theta_probe_times_s), seed=seed,
+    )  # fmt: skip
+
+
+def noise_seed(seed: int, index: int) -> int:
+    """The noise generator's seed of run ``index`` (independent of where it runs)."""
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+
+def run_case(
+    context: CampaignContext, names: tuple[str, ...], values: tuple[float, ...]
+) -> tuple[Scenario, dict[str, float]]:
+    """The scenario with the run's overrides, and its sensor noise.
+
+    ``aircraft.*`` shifts the plant only (the controller keeps its nominal design, as the
+    thesis's parameter studies do); ``bus.*`` and ``controller.*`` change both sides.
+    """
+    scenario = context.scenario
+    plant, both, noise = list(scenario.plant_overrides), list(scenario.overrides), {}
+    for name, value in zip(names, values, strict=True):
+        if name.startswith(NOISE_PREFIX):
+            noise[name.removeprefix(NOISE_PREFIX)] = float(value)
+        elif name.startswith("aircraft."):
+            plant.append(f"{name}={float(value)!r}")
+        elif name == "bus.converter_bits":
+            both.append(f"{name}={int(value)}")
+        else:
+            both.append(f"{name}={float(value)!r}")
+    case = scenario.model_copy(update={"plant_overrides": plant, "overrides": both})
+    return case, noise
+
+
+def run_one(
+    context: CampaignContext, index: int, names: tuple[str, ...], values: tuple[float, ...]
+) -> dict:
+    """One campaign run: its inputs and figures of merit, as one table row.
+
+    A run whose overrides the config refuses, or whose trim or design fails, gets the verdict
+    ``failed`` and the error as its reason (the campaign goes on).
+    """
+    from scripts.harness import simulate, simulate_continuous
+
+    seed = noise_seed(context.seed, index)
+    row: dict = {"run": index, **dict(zip(names, map(float, values), strict=True)),
+                 "noise_seed": seed}  # fmt: skip
+    try:
+        case, noise = run_case(context, names, values)
+        if context.loop == "continuous":
+            trajectory = simulate_continuous(
+                context.cfg, case, context.duration_s, record_every_s=CONTINUOUS_RECORD_S
+            )
+        else:
+            trajectory = simulate(
+                context.cfg, case, context.duration_s, sensor_noise=noise, seed=seed,
+                quantize=context.quantize,
+            )  # fmt: skip
+        summary = trajectory.summary(context.cfg)
+    except HilrigError as exc:
+        return {**row, **{f: math.nan for f in FIGURES}, "verdict": "failed",
+                **{theta_column(t): math.nan for t in context.probe_times_s},
+                "reason": f"{type(exc).__name__}: {exc}".replace("\n", " ")}  # fmt: skip
+    theta = trajectory.truth[:, 2] - trajectory.trim_x[2]
+    end = trajectory.t[-1] if len(trajectory.t) else -1.0
+    return {
+        **row,
+        "verdict": summary.verdict,
+        "settling_time_s": _number(summary.settling_time_s),
+        "overshoot_V_ft_s": summary.overshoot["V_ft_s"],
+        "overshoot_theta_rad": summary.overshoot["theta_rad"],
+        "peak_elevator": summary.peak_control_deviation["elevator"],
+        "peak_flap": summary.peak_control_deviation["flap"],
+        "peak_throttle": summary.peak_control_deviation["throttle"],
+        "saturation_time_s": summary.saturation_time_s,
+        "growth_rate_per_s": _number(summary.growth_rate_per_s),
+        **{
+            theta_column(t): float(np.interp(t, trajectory.t, theta)) if t <= end else math.nan
+            for t in context.probe_times_s
+        },
+        "reason": summary.reason,
+    }
+
+
+def _number(value: float | None) -> float:
+    return math.nan if value is None else float(value)
+
+
+def fingerprint(spec: CampaignSpec, plan: Plan, context: CampaignContext) -> str:
+    """SHA-256 of everything that decides the table: file, plan, config, scenario, duration."""
+    digest = hashlib.sha256()
+    for part in (
+        spec.model_dump_json(), context.cfg.model_dump_json(), context.scenario.model_dump_json(),
+        json.dumps([plan.names, context.duration_s, context.seed]),
+    ):  # fmt: skip
+        digest.update(part.encode())
+    digest.update(np.ascontiguousarray(plan.values, dtype=float).tobytes())
+    return digest.hexdigest()
+
+
+class ResultStore:
+    """``results.jsonl``: one JSON line per finished run, appended and flushed as it arrives."""
+
+    def __init__(self, directory: Path) -> None:
+        self.path = Path(directory) / RESULTS_FILE
+
+    def load(self) -> dict[int, dict]:
+        """Finished runs by index; a torn last line (a killed writer) is dropped from the file."""
+        if not self.path.exists():
+            return {}
+        rows: dict[int, dict] = {}
+        good = 0
+        with open(self.path, "rb") as handle:
+            for line in handle:
+                try:
+                    row = json.loads(line)
+                except ValueError:
+                    break
+                if not line.endswith(b"\n"):
+                    break
+                rows[int(row["run"])] = row
+                good += len(line)
+        with open(self.path, "r+b") as handle:
+            handle.truncate(good)
+        return rows
+
+    @contextmanager
+    def appender(self):
+        """A function writing one row per call (one line, flushed)."""
+        with open(self.path, "a", encoding="utf-8") as handle:
+
+            def append(row: dict) -> None:
+                handle.write(json.dumps(row) + "\n")
+                handle.flush()
+
+            yield append
+
+
+def claim_directory(directory: Path, stamp: str, description: dict) -> None:
+    """Write the fingerprint, or check it matches the one a previous start wrote."""
+    path = directory / FINGERPRINT_FILE
+    if path.exists():
+        previous = json.loads(path.read_text())
+        if previous.get("fingerprint") != stamp:
+            raise ConfigError(
+                f"{directory}: holds results of another campaign (file, seed, runs, duration "
+                "or config differ); choose another --run-dir to start afresh"
+            )
+        return
+    path.write_text(json.dumps({"fingerprint": stamp, **description}, indent=2) + "\n")
+
+
+@contextmanager
+def dask_client(scheduler: str | None, workers: int):
+    """A Dask client: on ``scheduler`` if given, else on a local cluster of worker processes."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except OSError as exc:
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+        with client:
+            yield client
+        return
+    with LocalCluster(
+        n_workers=max(1, int(workers)), threads_per_worker=1, processes=True,
+        host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+    ) as cluster, Client(cluster) as client:  # fmt: skip
+        yield client
+
+
+def execute(
+    plan: Plan,
+    context: CampaignContext,
+    directory: Path,
+    scheduler: str | None = None,
+    workers: int = 2,
+    progress: bool = True,
+    on_row: Callable[[dict], None] | None = None,
+) -> tuple[list[dict], int]:
+    """Run every run of ``plan`` not yet in ``directory``'s store.
+
+    Returns
+    -------
+    (rows, resumed)
+        Every run's row sorted by index, and how many were already done before this start.
+    """
+    from distributed import as_completed
+
+    store = ResultStore(directory)
+    done = store.load()
+    resumed = len(done)
+    todo = [k for k in range(plan.runs) if k not in done]
+    bar = tqdm(total=plan.runs, initial=plan.runs - len(todo), desc="campaign", unit="run",
+               disable=not progress, leave=False)  # fmt: skip
+    if todo:
+        with dask_client(scheduler, workers) as client, store.appender() as append:
+            shared = client.scatter(context, broadcast=True)
+            futures = [
+                client.submit(run_one, shared, k, plan.names, tuple(map(float, plan.values[k])),
+                              pure=False)  # fmt: skip
+                for k in todo
+            ]
+            for future in as_completed(futures):
+                row = future.result()
+                append(row)
+                done[row["run"]] = row
+                bar.update(1)
+                future.release()
+                if on_row:
+                    on_row(row)
+    bar.close()
+    return [done[k] for k in range(plan.runs)], resumed
+
+
+def table_columns(plan: Plan, context: CampaignContext) -> list[str]:
+    """The table's columns: run, inputs, noise seed, figures, reason."""
+    thetas = [theta_column(t) for t in context.probe_times_s]
+    return ["run", *plan.names, "noise_seed", *FIGURES, *thetas, "reason"]
+
+
+def write_table(path: Path, rows: list[dict], columns: list[str]) -> Path:
+    """All runs as CSV, one row per run (floats written exactly, ``repr``)."""
+    with open(path, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=columns, lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({c: row[c] for c in columns})
+    return path
+
+
+def read_table(path: Path) -> list[dict]:
+    """A table written by :func:`write_table`, numbers parsed back to floats."""
+    with open(path, newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    for row in rows:
+        for key, value in row.items():
+            if key not in ("verdict", "reason"):
+                row[key] = float(value)
+    return rows
+
+
+def run_campaign(
+    file: str | Path,
+    config_dir: str | Path | None = None,
+    overrides: tuple[str, ...] = (),
+    runs: int | None = None,
+    duration_s: float | None = None,
+    seed: int | None = None,
+    run_dir: str | Path | None = None,
+    scheduler: str | None = None,
+    workers: int = 2,
+    progress: bool = True,
+    loop: str | None = None,
+) -> dict:
+    """Load, plan, run (or resume), tabulate, summarize and plot one campaign.
+
+    Parameters
+    ----------
+    file : path or str
+        Campaign file, or the name of an example in ``config/campaigns``.
+    overrides : tuple of str
+        ``--set`` overrides, applied after the file's own ``overrides``.
+    runs, duration_s, seed : optional
+        Replace the file's ``runs``, ``duration_s`` and ``seed``.
+    run_dir : path, optional
+        Campaign directory (default ``runs/<time>-campaign-<name>``); an existing one with
+        the same campaign is resumed.
+    scheduler : str, optional
+        ``tcp://HOST:PORT`` of a Dask scheduler (default: a local cluster of ``workers``).
+    loop : {"sampled", "continuous"}, optional
+        Replace the file's ``loop``.
+
+    Returns
+    -------
+    dict
+        The ``summary.json`` document, plus ``run_dir``.
+    """
+    import time
+
+    from config import load_config
+    from config.scenarios import load_scenario
+    from scripts.campaign_plan import build_plan, load_campaign, resolve_campaign_path
+    from scripts.campaign_results import nominal_values, numeric_figures, summarize, write_plots
+    from scripts.records import new_run_dir, write_config, write_json
+
+    path = resolve_campaign_path(str(file), config_dir)
+    spec = load_campaign(path)
+    if loop is not None:
+        spec = spec.model_copy(update={"loop": loop})
+    try:
+        load_config(config_dir, spec.overrides)
+        scenario = load_scenario(spec.scenario, config_dir)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: campaign.overrides / campaign.scenario: {exc}") from None
+    cfg = load_config(config_dir, [*spec.overrides, *overrides])
+    plan = build_plan(spec, cfg.simulation.plant_step_s, runs, seed)
+    context = make_context(spec, cfg, scenario, duration_s, plan.seed, path)
+    directory = new_run_dir(f"campaign-{spec.name}", explicit=run_dir)
+    claim_directory(directory, fingerprint(spec, plan, context),
+                    {"file": str(path), "runs": plan.runs, "seed": plan.seed})  # fmt: skip
+    write_config(directory, cfg, {"scenario": scenario.model_dump(), "campaign": spec.model_dump()})
+    started = time.perf_counter()
+    rows, resumed = execute(plan, context, directory, scheduler, workers, progress)
+    wall = time.perf_counter() - started
+    columns = table_columns(plan, context)
+    write_table(directory / TABLE_FILE, rows, columns)
+    figures = [f for f in (spec.figures or numeric_figures(columns)) if f != "verdict"]
+    summary = summarize(rows, plan, figures, nominal_values(cfg, plan.names))
+    files = write_plots(directory, rows, plan, figures, summary)
+    document = {
+        "campaign": spec.name, "file": str(path), "scenario": scenario.name, "loop": spec.loop,
+        "quantize": spec.quantize, "sampling": plan.sampling, "seed": plan.seed,
+        "base_samples": plan.base_samples, "duration_s": context.duration_s,
+        "inputs": list(plan.names),
+        "execution": {"scheduler": scheduler or f"local cluster, {workers} processes",
+                      "resumed_runs": resumed, "executed_runs": plan.runs - resumed,
+                      "wall_s": wall, "runs_per_s": (plan.runs - resumed) / wall if wall else None},
+        **summary,
+        "files": [TABLE_FILE, RESULTS_FILE, FINGERPRINT_FILE, "summary.json", *files],
+    }  # fmt: skip
+    write_json(directory / "summary.json", document)
+    return {**document, "run_dir": str(directory)}
