@@ -18,6 +18,7 @@ import hashlib
 import json
 import logging
 import math
+import time
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -270,14 +271,17 @@ def execute(
     workers: int = 2,
     progress: bool = True,
     on_row: Callable[[dict], None] | None = None,
-) -> tuple[list[dict], int]:
+) -> tuple[list[dict], dict]:
     """Run every run of ``plan`` not yet in ``directory``'s store.
 
     Returns
     -------
-    (rows, resumed)
-        Every run's row sorted by index, and how many were already done before this start.
+    (rows, execution)
+        Every run's row sorted by index; ``resumed_runs`` (done before this start),
+        ``executed_runs``, ``startup_s`` (cluster start or connection, context sent) and
+        ``compute_s`` (first submission to last result).
     """
+
     from distributed import as_completed
 
     store = ResultStore(directory)
@@ -286,12 +290,16 @@ def execute(
     todo = [k for k in range(plan.runs) if k not in done]
     bar = tqdm(total=plan.runs, initial=plan.runs - len(todo), desc="campaign", unit="run",
                disable=not progress, leave=False)  # fmt: skip
+    started = time.perf_counter()
+    startup = compute = 0.0
     if todo:
         with dask_client(scheduler, workers) as client, store.appender() as append:
             shared = client.scatter(context, broadcast=True)
+            startup = time.perf_counter() - started
             futures = [
-                client.submit(run_one, shared, k, plan.names, tuple(map(float, plan.values[k])),
-                              pure=False)  # fmt: skip
+                client.submit(
+                    run_one, shared, k, plan.names, tuple(map(float, plan.values[k])), pure=False
+                )  # fmt: skip
                 for k in todo
             ]
             for future in as_completed(futures):
@@ -302,8 +310,12 @@ def execute(
                 future.release()
                 if on_row:
                     on_row(row)
+            compute = time.perf_counter() - started - startup
     bar.close()
-    return [done[k] for k in range(plan.runs)], resumed
+    execution = {"resumed_runs": resumed, "executed_runs": len(todo), "startup_s": startup,
+                 "compute_s": compute,
+                 "runs_per_s": len(todo) / compute if compute > 0 else None}  # fmt: skip
+    return [done[k] for k in range(plan.runs)], execution
 
 
 def table_columns(plan: Plan, context: CampaignContext) -> list[str]:
@@ -369,7 +381,6 @@ def run_campaign(
     dict
         The ``summary.json`` document, plus ``run_dir``.
     """
-    import time
 
     from config import load_config
     from config.scenarios import load_scenario
@@ -394,7 +405,7 @@ def run_campaign(
                     {"file": str(path), "runs": plan.runs, "seed": plan.seed})  # fmt: skip
     write_config(directory, cfg, {"scenario": scenario.model_dump(), "campaign": spec.model_dump()})
     started = time.perf_counter()
-    rows, resumed = execute(plan, context, directory, scheduler, workers, progress)
+    rows, execution = execute(plan, context, directory, scheduler, workers, progress)
     wall = time.perf_counter() - started
     columns = table_columns(plan, context)
     write_table(directory / TABLE_FILE, rows, columns)
@@ -407,8 +418,7 @@ def run_campaign(
         "base_samples": plan.base_samples, "duration_s": context.duration_s,
         "inputs": list(plan.names),
         "execution": {"scheduler": scheduler or f"local cluster, {workers} processes",
-                      "resumed_runs": resumed, "executed_runs": plan.runs - resumed,
-                      "wall_s": wall, "runs_per_s": (plan.runs - resumed) / wall if wall else None},
+                      "wall_s": wall, **execution},
         **summary,
         "files": [TABLE_FILE, RESULTS_FILE, FINGERPRINT_FILE, "summary.json", *files],
     }  # fmt: skip

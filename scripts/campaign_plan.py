@@ -177,8 +177,10 @@ def load_campaign(path: str | Path) -> CampaignSpec:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read the campaign file: {exc.strerror}") from None
-    if not isinstance(data, dict) or set(data) != {"campaign"} or not isinstance(
-        data["campaign"], dict
+    if (
+        not isinstance(data, dict)
+        or set(data) != {"campaign"}
+        or not isinstance(data["campaign"], dict)
     ):
         raise ConfigError(f"{path}: expected one top-level mapping 'campaign'")
     try:

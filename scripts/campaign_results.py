@@ -155,7 +155,7 @@ def plot_histograms(path: Path, rows: list[dict], figures: list[str]) -> Path:
         axis.hist(values[np.isfinite(values)], bins=30, color="tab:blue", alpha=0.8)
         axis.set_title(name, fontsize=9)
         axis.grid(True, alpha=0.3)
-    for axis in list(axes.flat)[len(figures):]:
+    for axis in list(axes.flat)[len(figures) :]:
         axis.set_visible(False)
     fig.suptitle(f"Figures of merit over {len(rows)} runs", fontsize=10)
     fig.tight_layout()

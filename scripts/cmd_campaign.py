@@ -21,20 +21,37 @@ def register(subparsers) -> None:
     )
     add_config_arguments(parser)
     parser.add_argument("file", help="campaign file, or an example's name (e.g. xcg_rho_noise)")
-    parser.add_argument("--runs", type=int, default=None,
-                        help="number of runs (saltelli: base samples N); default: the file's")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated s per run (default: the file's, else the scenario's)")
+    parser.add_argument(
+        "--runs",
+        type=int,
+        default=None,
+        help="number of runs (saltelli: base samples N); default: the file's",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="simulated s per run (default: the file's, else the scenario's)",
+    )
     parser.add_argument("--seed", type=int, default=None, help="plan seed (default: the file's)")
-    parser.add_argument("--run-dir", default=None,
-                        help="campaign directory; an existing one is resumed")
-    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                        help="Dask scheduler to run on (default: a local cluster)")
-    parser.add_argument("--workers", type=int, default=2,
-                        help="local worker processes (default 2, both cores)")
-    parser.add_argument("--loop", choices=("sampled", "continuous"), default=None,
-                        help="replace the file's loop: the rig's sampled law or the continuous "
-                        "controller")
+    parser.add_argument(
+        "--run-dir", default=None, help="campaign directory; an existing one is resumed"
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="Dask scheduler to run on (default: a local cluster)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=2, help="local worker processes (default 2, both cores)"
+    )
+    parser.add_argument(
+        "--loop",
+        choices=("sampled", "continuous"),
+        default=None,
+        help="replace the file's loop: the rig's sampled law or the continuous controller",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)  # fmt: skip
 

@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 import yaml
 
-from bus.can_hub import free_port, wait_for_port
 from config.errors import ConfigError
 from config.scenarios import load_scenario
 from flight_computer.sensitivity import trajectory_sensitivity
 from scripts.campaign import TABLE_FILE, ResultStore, read_table, run_campaign
 from scripts.campaign_plan import build_plan, load_campaign, resolve_campaign_path
 from scripts.campaign_results import sobol_indices
+from scripts.dask_processes import dask_processes
 from tests.conftest import REPO
 
 BIN = Path(sys.executable).parent
@@ -61,36 +61,13 @@ def local_reference(mixed_file, tmp_path_factory) -> str:
 
 @pytest.fixture(scope="module")
 def dask_cluster():
-    """A real ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1 (free ports)."""
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    env = {**os.environ, "MPLBACKEND": "Agg"}
-    common = ["--host", "127.0.0.1", "--no-dashboard"]
-    processes = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--port", str(port), *common],
-                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
-    try:
-        assert wait_for_port("127.0.0.1", port, 60.0), "dask scheduler did not listen"
-        for _ in range(2):
-            processes.append(subprocess.Popen(
-                [str(BIN / "dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
-                 "--no-nanny", *common],
-                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            ))  # fmt: skip
-        from distributed import Client
+    """A real ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1 (free port)."""
+    from distributed import Client
 
+    with dask_processes(workers=2) as address:
         with Client(address, timeout="30s") as client:
-            client.wait_for_workers(2, timeout=120)
             assert len(client.scheduler_info()["workers"]) == 2
         yield address
-        with Client(address, timeout="30s") as client:
-            client.shutdown()  # scheduler and workers close themselves
-    finally:
-        for process in reversed(processes):
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
 
 
 # ----------------------------------------------------------------------------- plans
@@ -117,8 +94,14 @@ def test_latin_hypercube_has_one_point_per_stratum(mixed_file):
 
 
 def test_sample_times_are_rounded_to_the_plant_step_and_said_so(tmp_path):
-    path = write_campaign(tmp_path, "t", runs=50, dispersions={
-        "controller.law.sample_time_s": {"distribution": "uniform", "low": 0.02, "high": 0.09}})
+    path = write_campaign(
+        tmp_path,
+        "t",
+        runs=50,
+        dispersions={
+            "controller.law.sample_time_s": {"distribution": "uniform", "low": 0.02, "high": 0.09}
+        },
+    )
     plan = build_plan(load_campaign(path), 0.001)
     steps = plan.values[:, 0] / 0.001
     np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)
@@ -159,8 +142,12 @@ def test_unknown_keys_scenarios_and_loop_conflicts_are_refused(tmp_path):
     path = write_campaign(tmp_path, "scenario", scenario="nope", dispersions=xcg)
     with pytest.raises(ConfigError, match=r"scenario\.yaml.*campaign\.scenario.*unknown scenario"):
         run_campaign(path, run_dir=tmp_path / "x", progress=False)
-    path = write_campaign(tmp_path, "cont", loop="continuous", dispersions={
-        "bus.converter_bits": {"distribution": "uniform", "low": 8, "high": 12}})
+    path = write_campaign(
+        tmp_path,
+        "cont",
+        loop="continuous",
+        dispersions={"bus.converter_bits": {"distribution": "uniform", "low": 8, "high": 12}},
+    )
     with pytest.raises(ConfigError, match=r"bus\.converter_bits: the continuous loop has no"):
         run_campaign(path, run_dir=tmp_path / "y", progress=False)
     with pytest.raises(ConfigError, match="examples in config/campaigns: .*thesis_xcg"):
@@ -235,9 +222,16 @@ def test_a_directory_is_never_resumed_with_another_plan(mixed_file, tmp_path):
 
 def test_sobol_pipeline_recovers_analytic_indices(tmp_path):
     """y = 4 u0 + u1 on the unit square: S1 = ST = 16/17 and 1/17 (uniform inputs)."""
-    path = write_campaign(tmp_path, "s", sampling="saltelli", runs=1024, dispersions={
-        "aircraft.Xcg": {"distribution": "uniform", "low": 0.0, "high": 1.0},
-        "aircraft.rho": {"distribution": "uniform", "low": 0.0, "high": 1.0}})
+    path = write_campaign(
+        tmp_path,
+        "s",
+        sampling="saltelli",
+        runs=1024,
+        dispersions={
+            "aircraft.Xcg": {"distribution": "uniform", "low": 0.0, "high": 1.0},
+            "aircraft.rho": {"distribution": "uniform", "low": 0.0, "high": 1.0},
+        },
+    )
     plan = build_plan(load_campaign(path), 0.001)
     rows = [{"y": 4 * a + b} for a, b in plan.values]
     indices = sobol_indices(rows, plan, ["y"])["y"]
