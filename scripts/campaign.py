@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import itertools
 import json
 import logging
 import math
 import time
-from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +37,9 @@ FINGERPRINT_FILE = "campaign.json"
 TABLE_FILE = "runs.csv"
 #: Record interval of the continuous loop [s] (the sampled loop records every sample).
 CONTINUOUS_RECORD_S = 0.01
+#: Tasks kept submitted per worker thread: enough to keep every worker busy, few enough that
+#: a 10^4-run campaign does not sit on the scheduler at once.
+IN_FLIGHT_PER_WORKER = 8
 #: Quantities only the sampled loop has (the continuous reference has no converters, no T).
 SAMPLED_ONLY = ("bus.", "controller.law.", NOISE_PREFIX)
 
@@ -258,7 +261,7 @@ def dask_client(scheduler: str | None, workers: int):
         return
     with LocalCluster(
         n_workers=max(1, int(workers)), threads_per_worker=1, processes=True,
-        host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+        host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL,
     ) as cluster, Client(cluster) as client:  # fmt: skip
         yield client
 
@@ -270,7 +273,6 @@ def execute(
     scheduler: str | None = None,
     workers: int = 2,
     progress: bool = True,
-    on_row: Callable[[dict], None] | None = None,
 ) -> tuple[list[dict], dict]:
     """Run every run of ``plan`` not yet in ``directory``'s store.
 
@@ -296,20 +298,23 @@ def execute(
         with dask_client(scheduler, workers) as client, store.appender() as append:
             shared = client.scatter(context, broadcast=True)
             startup = time.perf_counter() - started
-            futures = [
-                client.submit(
-                    run_one, shared, k, plan.names, tuple(map(float, plan.values[k])), pure=False
-                )  # fmt: skip
-                for k in todo
-            ]
-            for future in as_completed(futures):
+            pending = iter(todo)
+
+            def submit(k: int):
+                values = tuple(map(float, plan.values[k]))
+                return client.submit(run_one, shared, k, plan.names, values, pure=False)
+
+            window = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
+            queue = as_completed([submit(k) for k in itertools.islice(pending, window)])
+            for future in queue:
                 row = future.result()
+                future.release()
                 append(row)
                 done[row["run"]] = row
                 bar.update(1)
-                future.release()
-                if on_row:
-                    on_row(row)
+                following = next(pending, None)
+                if following is not None:
+                    queue.add(submit(following))
             compute = time.perf_counter() - started - startup
     bar.close()
     execution = {"resumed_runs": resumed, "executed_runs": len(todo), "startup_s": startup,

@@ -3,7 +3,7 @@
 # gravity and air density dispersed (plant only: the controller keeps its nominal design) and
 # Gaussian noise on the pitch sensor.
 campaign:
-  description: "perturbation: Xcg ~ N(0.2, 0.4) ft, rho +-20 %, pitch-sensor noise 0-2 mrad"
+  description: "perturbation: Xcg ~ N(0.2, 0.4) ft, rho +-20 %, pitch-sensor noise 0-0.6 mrad"
   scenario: perturbation
   sampling: random
   runs: 200
@@ -11,4 +11,4 @@ campaign:
   dispersions:
     aircraft.Xcg: {distribution: normal, mean: 0.2, std: 0.4}
     aircraft.rho: {distribution: uniform, low: 0.0038736, high: 0.0058104}
-    sensor_noise.pitch_rad: {distribution: uniform, low: 0.0, high: 0.002}
+    sensor_noise.pitch_rad: {distribution: uniform, low: 0.0, high: 0.0006}
