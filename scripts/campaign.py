@@ -262,6 +262,7 @@ def dask_client(scheduler: str | None, workers: int):
     with LocalCluster(
         n_workers=max(1, int(workers)), threads_per_worker=1, processes=True,
         host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL,
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # health/metrics port: any free
     ) as cluster, Client(cluster) as client:  # fmt: skip
         yield client
 

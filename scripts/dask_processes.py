@@ -47,8 +47,9 @@ def dask_processes(workers: int = 2, start_timeout_s: float = 120.0):
     address = f"tcp://{HOST}:{port}"
     env = {**os.environ, "MPLBACKEND": "Agg"}
     common = ["--host", HOST, "--no-dashboard"]
+    scheduler = ["--port", str(port), "--dashboard-address", f"{HOST}:0"]
     quiet = {"env": env, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
-    processes = [subprocess.Popen([_dask(), "scheduler", "--port", str(port), *common], **quiet)]
+    processes = [subprocess.Popen([_dask(), "scheduler", *scheduler, *common], **quiet)]
     try:
         if not wait_for_port(HOST, port, start_timeout_s):
             raise ConfigError(f"dask scheduler did not listen on {address}")
