@@ -100,9 +100,13 @@ def print_summary(result: dict) -> None:
                   f"{entry['p50']:11.4g} {entry['p95']:11.4g}")  # fmt: skip
     for name, entry in result["slopes"].items():
         for figure, fit in entry.items():
-            if figure.startswith("theta_dev_at_"):
-                print(f"slope of {figure} vs {name}: nominal * slope = "
-                      f"{fit['normalized']:+.4g} ± {fit['normalized_stderr']:.2g}")  # fmt: skip
+            if not figure.startswith("theta_dev_at_"):
+                continue
+            if entry["nominal"]:
+                value, error, label = fit["normalized"], fit["normalized_stderr"], "nominal * slope"
+            else:
+                value, error, label = fit["slope"], fit["stderr"], "slope"
+            print(f"slope of {figure} vs {name}: {label} = {value:+.4g} ± {error:.2g}")
     for figure, entry in result.get("sobol", {}).items():
         if "skipped" in entry:
             print(f"Sobol {figure}: skipped ({entry['skipped']})")
