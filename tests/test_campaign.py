@@ -17,7 +17,14 @@ import yaml
 from config.errors import ConfigError
 from config.scenarios import load_scenario
 from flight_computer.sensitivity import trajectory_sensitivity
-from scripts.campaign import TABLE_FILE, ResultStore, read_table, run_campaign
+from scripts.campaign import (
+    TABLE_FILE,
+    CampaignContext,
+    ResultStore,
+    read_table,
+    run_campaign,
+    run_one,
+)
 from scripts.campaign_plan import build_plan, load_campaign, resolve_campaign_path
 from scripts.campaign_results import sobol_indices
 from scripts.dask_processes import dask_processes
@@ -280,3 +287,11 @@ def test_thesis_link_campaign_slope_matches_local_sensitivity(dask_cluster, tmp_
     # Comparing unlike forms fails the same tolerance: the T = 0.05 s sampled loop is another
     # system (its sensitivity tends to the continuous one as T -> 0, README "Campaigns").
     assert abs(sampled_fit["normalized"] - expected) > 5 * THESIS_LINK_TOLERANCE * abs(expected)
+
+
+def test_a_run_the_config_refuses_is_failed_with_its_reason(cfg):
+    context = CampaignContext(cfg, load_scenario("probe"), 1.0, "sampled", True, (1.2,), 0)
+    row = run_one(context, 3, ("controller.law.computation_delay_s",), (0.06,))
+    assert row["verdict"] == "failed"
+    assert "computation_delay_s" in row["reason"] and "must be < sample_time_s" in row["reason"]
+    assert np.isnan(row["theta_dev_at_1.2_s"]) and np.isnan(row["settling_time_s"])
