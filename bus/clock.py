@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bus.rt_privileges import fifo_refusal_cause
 from config.errors import HilrigError
 from config.rig_schema import add_node_arguments, load_node_arguments
 
@@ -248,7 +249,8 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
                 policy, granted_priority = "SCHED_FIFO", priority
             except (PermissionError, OSError) as exc:
-                notes.append(f"SCHED_FIFO refused ({exc}); running SCHED_OTHER")
+                notes.append(f"SCHED_FIFO refused ({exc}; {fifo_refusal_cause(priority)}); "
+                             "running SCHED_OTHER")
     affinity: list[int] | None = None
     if hasattr(os, "sched_getaffinity"):
         available = sorted(os.sched_getaffinity(0))

@@ -4,12 +4,16 @@ Default: Zenoh peer to peer on loopback, the ``perturbation`` scenario, ``rig.du
 (30 s).  Prints a live status line on stderr and the closing table (or ``--json``: the
 summary) on stdout.  Exit code 0 when the run went to its end (whatever the response's
 verdict), 1 when it was aborted or failed; CI gates on ``verdict`` and ``timing_verdict``.
+
+With the nodes in their own containers (``docker compose up rig``): ``--external-nodes``
+prepares and announces the run, waits for the nodes and judges it; ``--node ROLE`` runs one
+node of the announced run (:mod:`scripts.supervise`).
 """
 
 from __future__ import annotations
 
 from scripts.common import add_config_arguments, print_json
-from scripts.rig_runner import UpOptions, closing_table, run_rig
+from scripts.rig_runner import NODES, UpOptions, closing_table, run_rig
 
 
 def register(subparsers) -> None:
@@ -29,16 +33,31 @@ def register(subparsers) -> None:
     parser.add_argument("--run-dir", default=None, metavar="DIR",
                         help="run directory (default <rig.runs_dir>/<stamp>-<scenario>-...)")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
+    external = parser.add_mutually_exclusive_group()
+    external.add_argument("--external-nodes", action="store_true",
+                          help="start no node: announce the run in rig.runs_dir, wait for the "
+                               "nodes started elsewhere (`rig up --node`), judge the run")
+    external.add_argument("--node", choices=sorted(NODES), default=None, metavar="ROLE",
+                          help="run one node (plant | flight_computer) of the run a "
+                               "`rig up --external-nodes` announces; --set adds to its settings")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
     """Run the rig; print the closing table or the JSON summary."""
-    summary = run_rig(UpOptions(
+    opts = UpOptions(
         config_dir=args.config, overrides=list(args.overrides), scenario=args.scenario,
         duration_s=args.duration, transport=args.transport, lockstep=args.lockstep,
         run_dir=args.run_dir, status=not args.quiet,
-    ))
+    )
+    if args.node or args.external_nodes:
+        from scripts.supervise import run_node, supervise
+
+        if args.node:
+            return run_node(args.node, opts)
+        summary = supervise(opts)
+    else:
+        summary = run_rig(opts)
     if args.json:
         print_json(summary)
     else:

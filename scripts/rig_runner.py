@@ -159,6 +159,43 @@ def _wait_for_file(path: Path, child: _Child, timeout: float) -> None:
         time.sleep(0.02)
 
 
+@dataclass
+class PreparedRun:
+    """A run directory ready for the nodes (:func:`prepare_run`)."""
+
+    cfg: RigConfig
+    scenario: Scenario
+    overrides: list[str]
+    """The ``--set`` strings the nodes get (``--transport`` included)."""
+    run_dir: Path
+    duration_s: float
+    mode: str
+    design_path: Path
+
+
+def prepare_run(opts: UpOptions) -> PreparedRun:
+    """Load the config, make the run directory, write ``config.json`` and ``design.json``."""
+    overrides = list(opts.overrides)
+    if opts.transport:
+        overrides.append(f"bus.transport={opts.transport}")
+    cfg = load_config(opts.config_dir, overrides)
+    scenario = load_scenario(opts.scenario, opts.config_dir)
+    duration = opts.duration_s if opts.duration_s is not None else cfg.rig.duration_s
+    mode = "lockstep" if opts.lockstep else "realtime"
+    name = f"{scenario.name}-{cfg.bus.transport}{'-lockstep' if opts.lockstep else ''}"
+    run_dir = new_run_dir(name, cfg.rig.runs_dir, opts.run_dir).resolve()  # nodes run in ROOT
+    write_config(run_dir, cfg, {"run": {"scenario": scenario.name, "overrides": overrides,
+                                        "mode": mode, "duration_s": duration}})
+    design_path = run_dir / DESIGN_FILE
+    save_design(design_path, controller_config(cfg, scenario), scenario.name)
+    return PreparedRun(cfg, scenario, overrides, run_dir, duration, mode, design_path)
+
+
+def run_time_limit(cfg: RigConfig, duration: float, lockstep: bool) -> float:
+    """Wall seconds after which a run that has not ended is stopped (``timeout``)."""
+    return cfg.rig.start_timeout_s * 2 + duration * (3.0 if lockstep else 1.0) + 60.0
+
+
 def run_rig(opts: UpOptions, stream=None) -> dict:
     """Run both nodes (and the CAN hub if needed) and return the summary.
 
@@ -174,19 +211,9 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
         The content of ``summary.json`` (also written to the run directory).
     """
     stream = stream or sys.stderr
-    overrides = list(opts.overrides)
-    if opts.transport:
-        overrides.append(f"bus.transport={opts.transport}")
-    cfg = load_config(opts.config_dir, overrides)
-    scenario = load_scenario(opts.scenario, opts.config_dir)
-    duration = opts.duration_s if opts.duration_s is not None else cfg.rig.duration_s
-    mode = "lockstep" if opts.lockstep else "realtime"
-    name = f"{scenario.name}-{cfg.bus.transport}{'-lockstep' if opts.lockstep else ''}"
-    run_dir = new_run_dir(name, cfg.rig.runs_dir, opts.run_dir).resolve()  # nodes run in ROOT
-    write_config(run_dir, cfg, {"run": {"scenario": scenario.name, "overrides": overrides,
-                                        "mode": mode, "duration_s": duration}})
-    design_path = run_dir / DESIGN_FILE
-    save_design(design_path, controller_config(cfg, scenario), scenario.name)
+    run = prepare_run(opts)
+    cfg, scenario, overrides, run_dir = run.cfg, run.scenario, run.overrides, run.run_dir
+    duration, mode, design_path = run.duration_s, run.mode, run.design_path
     interrupted: list[str] = []
 
     def on_signal(signum, _frame):
@@ -228,7 +255,7 @@ def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: U
            run_dir: Path, stream, interrupted: list[str]) -> None:
     """Poll the children until both ended; forward a Ctrl-C/SIGTERM; stop a lone survivor."""
     rig = cfg.rig
-    limit = rig.start_timeout_s * 2 + duration * (3.0 if opts.lockstep else 1.0) + 60.0
+    limit = run_time_limit(cfg, duration, opts.lockstep)
     deadline = time.monotonic() + limit
     next_status = 0.0
     tty = hasattr(stream, "isatty") and stream.isatty()

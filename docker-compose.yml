@@ -1,0 +1,84 @@
+# The whole rig in containers:  docker compose up rig --exit-code-from rig
+# (Compose v2 `docker compose` and Compose v1.29 `docker-compose` both read this file.)
+#
+#   rig              the run supervisor: prepares the run (config.json, design.json), starts the
+#                    CAN hub when TRANSPORT=can, announces the run in the runs volume, waits for
+#                    the nodes, judges the run, writes summary.json and prints the closing
+#                    table; its exit code is the run's (rig up's)
+#   plant            python -m plant_sim of the announced run (the AD-5)
+#   flight-computer  python -m flight_computer of the announced run, with its design.json
+#   (telemetry, the MAVLink bridge, is not here yet: the project has no bridge to run)
+#
+# Environment (with defaults): SCENARIO=perturbation DURATION=30 TRANSPORT=zenoh
+#   RIG_SET="key=value ..." (more --set for the run), ZENOH_PORT=7447, CAN_HUB_PORT=54701,
+#   CAN_INTERFACE=remote, CAN_CHANNEL=vcan0, PLANT_CPUS=1, FC_CPUS=0, RIG_RTPRIO=99,
+#   HILRIG_IMAGE=hilrig:latest, BASE_IMAGE=python:3.11-slim (build only).
+# Variants (README "Containers"): -f docker-compose.host.yml (host networking, 127.0.0.1),
+#   -f docker-compose.can.yml (CAN over the hub), -f docker-compose.socketcan.yml (vcan0),
+#   -f docker-compose.rt.yml (real-time CPU time on cgroup v1 hosts with RT group scheduling).
+
+x-node: &node
+  image: ${HILRIG_IMAGE:-hilrig:latest}
+  volumes:
+    - runs:/hilrig/runs
+  # real time: SCHED_FIFO needs CAP_SYS_NICE (root here) or an RLIMIT_RTPRIO; each node runs
+  # on its own CPU.  Refused privileges are named in the summary's scheduling notes.
+  cap_add:
+    - SYS_NICE
+  ulimits:
+    rtprio:
+      soft: ${RIG_RTPRIO:-99}
+      hard: ${RIG_RTPRIO:-99}
+  stop_grace_period: 20s
+
+services:
+  plant:
+    <<: *node
+    command: ["rig", "up", "--node", "plant"]
+    cpuset: "${PLANT_CPUS:-1}"
+
+  flight-computer:
+    <<: *node
+    command: ["rig", "up", "--node", "flight_computer"]
+    cpuset: "${FC_CPUS:-0}"
+
+  rig:
+    image: ${HILRIG_IMAGE:-hilrig:latest}
+    build:
+      context: .
+      network: host   # RUN steps without a bridge network (engines started with --bridge=none)
+      args:
+        BASE_IMAGE: ${BASE_IMAGE:-python:3.11-slim}
+    volumes:
+      - runs:/hilrig/runs
+    depends_on:
+      - plant
+      - flight-computer
+    stop_grace_period: 30s
+    environment:
+      SCENARIO: ${SCENARIO:-perturbation}
+      DURATION: ${DURATION:-30}
+      TRANSPORT: ${TRANSPORT:-zenoh}
+      RIG_SET: ${RIG_SET:-}
+      ZENOH_PORT: ${ZENOH_PORT:-7447}
+      CAN_HUB_PORT: ${CAN_HUB_PORT:-54701}
+      CAN_INTERFACE: ${CAN_INTERFACE:-remote}
+      CAN_CHANNEL: ${CAN_CHANNEL:-vcan0}
+    # the nodes find each other by service name: the plant listens on its own address, the
+    # flight computer connects to it; the rig serves the CAN hub (multicast scouting is off)
+    command:
+      - sh
+      - -c
+      - >-
+        set --;
+        for s in $$RIG_SET; do set -- "$$@" --set "$$s"; done;
+        exec rig up --external-nodes --scenario "$$SCENARIO" --duration "$$DURATION"
+        --transport "$$TRANSPORT"
+        --set "bus.zenoh.listen=[\"tcp/plant:$$ZENOH_PORT\"]"
+        --set "bus.zenoh.connect=[\"tcp/plant:$$ZENOH_PORT\"]"
+        --set "bus.can.interface=$$CAN_INTERFACE" --set "bus.can.channel=$$CAN_CHANNEL"
+        --set bus.can.hub_host=rig --set "bus.can.hub_port=$$CAN_HUB_PORT"
+        "$$@"
+
+volumes:
+  runs:

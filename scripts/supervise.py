@@ -1,0 +1,258 @@
+"""The rig with its nodes started elsewhere (``docker compose up rig``): supervisor and node side.
+
+``rig up --external-nodes`` (the compose service ``rig``) is :func:`scripts.rig_runner.run_rig`
+without the processes: it prepares the run (:func:`~scripts.rig_runner.prepare_run`:
+``config.json``, ``design.json``), starts the CAN hub when the config asks for it, then
+announces the run in the shared runs directory (:data:`ANNOUNCE`, written last, atomically),
+waits for both nodes and judges the run with :func:`~scripts.rig_runner.summarize_run`
+(``summary.json``; the closing table and the exit code are ``rig up``'s).
+
+``rig up --node ROLE`` (the services ``plant`` and ``flight-computer``) waits for an
+announcement made after this process started, starts that node with
+:func:`~scripts.rig_runner.node_command` (the run's scenario, duration, mode and ``--set``
+overrides; the flight computer with the run's ``design.json``), passes SIGTERM/SIGINT and the
+supervisor's stop request (:data:`STOP_FILE`) on to it, and writes the node's exit
+(:data:`EXIT_FILES`) into the run directory, since the supervisor cannot see the exit codes
+of processes in other containers.
+
+The supervisor knows a node has ended from its exit file; a node whose status file stops
+being rewritten for :data:`SILENT_S` without a final status and without an exit file (its
+container was killed) is judged ``aborted``.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import sys
+import time
+from pathlib import Path
+
+from bus.can_hub import CanHub
+from bus.clock import write_json_atomic
+from config import load_config
+from scripts.records import write_json
+from scripts.rig_runner import (
+    STATUS_FILES,
+    UpOptions,
+    _read_json,
+    _spawn,
+    _terminate,
+    node_command,
+    prepare_run,
+    run_time_limit,
+    status_line,
+    summarize_run,
+)
+
+ANNOUNCE = ".run-{rig_id}.json"
+"""In ``rig.runs_dir``: the run the supervisor prepared (run dir, scenario, duration, ...)."""
+STOP_FILE = "stop_request"
+"""In the run directory: the supervisor asks the nodes to stop (a signal, a timeout)."""
+EXIT_FILES = {"plant": "plant_exit.json", "flight_computer": "fc_exit.json"}
+SILENT_S = 15.0
+"""A running node's status older than this (wall seconds) means its container is gone."""
+STATUS_EVERY_S = 5.0
+"""The supervisor's status line (container logs are not a terminal: one line each time)."""
+
+
+def _boot_s() -> float:
+    return time.clock_gettime(time.CLOCK_BOOTTIME)
+
+
+def process_start_boot_s() -> float:
+    """When this process started, in ``CLOCK_BOOTTIME`` seconds (shared by all containers).
+
+    In a container whose first process this is, that is the container's start, which
+    compose orders before the supervisor's (``depends_on``).
+    """
+    import os
+
+    fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+    return int(fields[19]) / os.sysconf("SC_CLK_TCK")
+
+
+def announce_path(cfg) -> Path:
+    """Where the supervisor of ``cfg``'s rig announces its run."""
+    return Path(cfg.rig.runs_dir).resolve() / ANNOUNCE.format(rig_id=cfg.bus.rig_id)
+
+
+# ---------------------------------------------------------------------- supervisor
+def supervise(opts: UpOptions, stream=None) -> dict:
+    """Prepare the run, announce it, wait for the nodes, judge; return the summary.
+
+    Parameters
+    ----------
+    opts : UpOptions
+        As for ``rig up`` (``run_dir``: an explicit run directory, which the nodes must see
+        at the same path).
+    stream : file, optional
+        Where the status line goes (default ``sys.stderr``).
+    """
+    stream = stream or sys.stderr
+    run = prepare_run(opts)
+    cfg, run_dir = run.cfg, run.run_dir
+    interrupted: list[str] = []
+    previous = {s: signal.signal(s, lambda n, _f: interrupted.append(signal.Signals(n).name))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    announce = announce_path(cfg)
+    hub = None
+    started = time.monotonic()
+    try:
+        bus = cfg.bus
+        if bus.transport == "can" and bus.can.interface == "remote" and bus.can.start_hub:
+            hub = CanHub.from_config(bus.can).start()
+        write_json_atomic(announce, {
+            "run_dir": str(run_dir), "design": str(run.design_path),
+            "scenario": run.scenario.name, "duration_s": run.duration_s, "mode": run.mode,
+            "config_dir": opts.config_dir, "overrides": run.overrides,
+            "announced_boot_s": _boot_s(), "supervisor": socket.gethostname()})
+        print(f"rig: run {run_dir} announced; waiting for the nodes", file=stream, flush=True)
+        exits = _wait_for_nodes(run, opts, stream, interrupted)
+    finally:
+        announce.unlink(missing_ok=True)
+        if hub is not None:
+            hub.stop()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    lost = {role: info["lost"] for role, info in exits.items() if info.get("lost")}
+    summary = summarize_run(run_dir, cfg, run.scenario, run.mode, exits, interrupted,
+                            wall_s=time.monotonic() - started, duration_s=run.duration_s)
+    if lost and summary["verdict"] not in ("aborted", "error"):
+        summary["verdict"], summary["reason"] = "aborted", "; ".join(lost.values())
+    write_json(run_dir / "summary.json", summary)
+    return summary
+
+
+def _wait_for_nodes(run, opts: UpOptions, stream, interrupted: list[str]) -> dict:
+    """Poll the exit and status files until both nodes ended; the ``exits`` of the summary.
+
+    Like ``rig up``'s watch: a signal or the run's time limit asks both nodes to stop, and
+    when one node ended the other gets ``rig.stop_grace_s`` (+3 s) before it is asked.  A
+    node that has not ended :data:`SILENT_S` + 10 s after being asked counts as lost.
+    """
+    rig = run.cfg.rig
+    run_dir = run.run_dir
+    exits: dict[str, dict] = {}
+    limit = run_time_limit(run.cfg, run.duration_s, opts.lockstep)
+    deadline = time.monotonic() + limit
+    start_by = time.monotonic() + 2 * rig.start_timeout_s
+    grace_by = asked_at = None
+    next_status = time.monotonic() + STATUS_EVERY_S
+    while True:
+        now = time.monotonic()
+        give_up = asked_at is not None and now > asked_at + rig.stop_grace_s + SILENT_S + 10.0
+        for role in EXIT_FILES:
+            if role not in exits:
+                info = _node_end(run_dir, role, now > start_by, give_up)
+                if info is not None:
+                    exits[role] = info
+        if len(exits) == len(EXIT_FILES):
+            return exits
+        reason = None
+        if exits and grace_by is None:
+            grace_by = now + rig.stop_grace_s + 3.0
+        if interrupted and not interrupted[-1].startswith("timeout"):
+            reason = f"supervisor got {interrupted[-1]}"
+        elif now > deadline:
+            reason = f"timeout after {limit:.0f} s"
+        elif grace_by is not None and now > grace_by:
+            reason = "the other node ended"
+        if reason and asked_at is None:
+            if reason.startswith("timeout"):
+                interrupted.append(reason)
+            request_stop(run_dir, reason)
+            asked_at = now
+        if opts.status and now >= next_status:
+            print(status_line(run_dir), file=stream, flush=True)
+            next_status = now + STATUS_EVERY_S
+        time.sleep(0.1)
+
+
+def _node_end(run_dir: Path, role: str, late: bool, give_up: bool) -> dict | None:
+    """The node's exit info once it ended (``None`` while it runs or may still start).
+
+    ``late``: the node should have started by now; ``give_up``: it was asked to stop long ago.
+    """
+    info = _read_json(run_dir / EXIT_FILES[role])
+    if info is not None:
+        return info
+    path = run_dir / STATUS_FILES[role]
+    label = "plant" if role == "plant" else "flight computer"
+    try:
+        age = time.time() - path.stat().st_mtime
+    except FileNotFoundError:
+        if late:
+            return {"returncode": None, "signal": None, "by_runner": False,
+                    "lost": f"{label} container never started its node (no {path.name})"}
+        return None
+    status = _read_json(path) or {}
+    if (age > SILENT_S or give_up) and not status.get("final"):
+        return {"returncode": None, "signal": None, "by_runner": False,
+                "lost": f"{label} container stopped reporting at t={status.get('t', 0):.3f} s "
+                        f"(status {age:.0f} s old, no exit record: killed or hung?)"}
+    if give_up:  # final status but no exit record: the node ended, its container did not say
+        return {"returncode": None, "signal": None, "by_runner": False}
+    return None
+
+
+def request_stop(run_dir: Path, reason: str) -> None:
+    """Ask the nodes of ``run_dir`` to stop (their ``rig up --node`` forwards SIGTERM)."""
+    write_json_atomic(run_dir / STOP_FILE, {"reason": reason, "boot_s": _boot_s()})
+
+
+# ---------------------------------------------------------------------- node side
+def wait_for_announcement(path: Path, since_boot_s: float, stop: list) -> dict | None:
+    """The supervisor's announcement made after ``since_boot_s`` (``None`` if stopped first)."""
+    while not stop:
+        info = _read_json(path)
+        if info and info.get("announced_boot_s", 0.0) >= since_boot_s \
+                and Path(info["design"]).exists():
+            return info
+        time.sleep(0.1)
+    return None
+
+
+def run_node(role: str, opts: UpOptions, stream=None) -> int:
+    """``rig up --node ROLE``: wait for the supervisor's run, run the node, record its exit.
+
+    ``opts.overrides`` are added after the run's own (settings local to this node's host).
+    Returns the node's exit code (128 + N for signal N), 0 when stopped before a run came.
+    """
+    stream = stream or sys.stderr
+    since = process_start_boot_s()
+    stop: list[str] = []
+    previous = {s: signal.signal(s, lambda n, _f: stop.append(signal.Signals(n).name))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        path = announce_path(load_config(opts.config_dir, opts.overrides))
+        print(f"rig: {role} waiting for the supervisor's run ({path})", file=stream, flush=True)
+        info = wait_for_announcement(path, since, stop)
+        if info is None:
+            return 0
+        run_dir = Path(info["run_dir"])
+        node_opts = UpOptions(config_dir=info.get("config_dir"), scenario=info["scenario"],
+                              lockstep=info["mode"] == "lockstep")
+        command = node_command(role, node_opts, [*info["overrides"], *opts.overrides],
+                               run_dir, info["duration_s"], Path(info["design"]))
+        child = _spawn(role, command, run_dir)
+        print(f"rig: {role} started (pid {child.process.pid}) in {run_dir}", file=stream,
+              flush=True)
+        try:
+            while child.process.poll() is None:
+                if stop or (run_dir / STOP_FILE).exists():
+                    _terminate(child, timeout=30.0)
+                    break
+                time.sleep(0.1)
+        finally:
+            _terminate(child)
+            child.stderr_file.close()
+        exit_info = child.exit_info()
+        write_json_atomic(run_dir / EXIT_FILES[role], exit_info)
+        print(f"rig: {role} ended: {json.dumps(exit_info)}", file=stream, flush=True)
+        code = child.process.returncode
+        return 128 - code if code < 0 else code
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)

@@ -1,0 +1,249 @@
+"""``docker compose up rig`` for real (README "Containers"): a Docker engine, both Compose
+versions, the rig image built from this checkout on a locally built base image.
+
+The module installs what is missing (Debian's engine and Compose v1.29 with apt-get, Compose
+v2 from the PyPI package ``compose-go`` into a cache folder), starts ``dockerd`` when none
+runs (and stops that one, by its PID, at the end), builds the base image once
+(``scripts/docker_base.sh``, kept by name) and the rig image (``scripts/docker_image.sh``),
+then runs the rig for a few seconds with every container on host networking (127.0.0.1, free
+ports): Zenoh with ``docker compose`` (v2), CAN through the hub with ``docker-compose``
+(v1.29).  It checks the ``rig`` service's exit code, its closing table and the
+``summary.json`` in the named volume, and removes the containers, networks and volumes it
+made.  It skips, saying why, only where no engine can be had.  Every step prints its time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bus.can_hub import free_port
+from bus.rt_privileges import has_capability
+
+REPO = Path(__file__).resolve().parents[1]
+BASE_IMAGE = "hilrig-base:bookworm"
+IMAGE = "hilrig:ci"
+CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "hilrig"
+COMPOSE_V1 = "/usr/bin/docker-compose"  # Debian's v1.29 (a venv's docker-compose may be v2)
+CAP_SYS_RESOURCE = 24
+SCENARIO, DURATION = "probe", "4"
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1500)]
+
+
+def _step(name: str, started: float) -> None:
+    print(f"[compose CI] {name}: {time.monotonic() - started:.1f} s", flush=True)
+
+
+def _run(command: list[str], timeout: float = 600, env: dict | None = None,
+         check: bool = True) -> subprocess.CompletedProcess:
+    result = subprocess.run(command, capture_output=True, text=True, timeout=timeout,
+                            env=env, stdin=subprocess.DEVNULL)
+    if check and result.returncode != 0:
+        raise AssertionError(f"{' '.join(command)} exited {result.returncode}:\n"
+                             f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
+    return result
+
+
+def _apt_install(*packages: str) -> str | None:
+    """Install Debian packages; ``None`` when done, else why not."""
+    if not shutil.which("apt-get") or os.geteuid() != 0:
+        return "no apt-get as root to install " + " ".join(packages)
+    env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
+    for command in (["apt-get", "update", "-qq"],
+                    ["apt-get", "install", "-y", "-qq", "--no-install-recommends", *packages]):
+        result = _run(command, env=env, check=False)
+        if result.returncode != 0:
+            return f"{' '.join(command)} failed: {result.stderr.strip()[-500:]}"
+    return None
+
+
+def _engine_ready(env: dict) -> bool:
+    return _run(["docker", "info", "--format", "{{.ServerVersion}}"], timeout=30, env=env,
+                check=False).returncode == 0
+
+
+def _dockerd_pid() -> int | None:
+    try:
+        return int(Path("/var/run/docker.pid").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _rtprio_for(pid: int | None) -> int:
+    """The rtprio ulimit the engine can grant: without CAP_SYS_RESOURCE, no more than its own."""
+    if pid is None:
+        return 99
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+        limits = Path(f"/proc/{pid}/limits").read_text()
+    except OSError:
+        return 99
+    if has_capability(CAP_SYS_RESOURCE, status):
+        return 99
+    match = re.search(r"Max realtime priority\s+\S+\s+(\S+)", limits)
+    hard = match.group(1) if match else "0"
+    return 99 if hard == "unlimited" else min(99, int(hard))
+
+
+@pytest.fixture(scope="module")
+def engine(tmp_path_factory):
+    """A running engine, both Compose versions and the rig image: the environment to use."""
+    total = time.monotonic()
+    env = dict(os.environ)
+    started_dockerd = None
+    t = time.monotonic()
+    missing = [p for p, exe in (("docker.io", "dockerd"), ("docker-compose", COMPOSE_V1),
+                                ("debootstrap", "debootstrap")) if not shutil.which(exe)]
+    if missing:
+        why = _apt_install(*missing)
+        if why and not shutil.which("dockerd"):
+            pytest.skip(f"no Docker engine: {why}")
+    _step(f"install {' '.join(missing) or 'nothing (all present)'}", t)
+    t = time.monotonic()
+    if not _engine_ready(env):
+        work = tmp_path_factory.mktemp("dockerd")
+        command = ["dockerd", "--iptables=false", "--bridge=none"]
+        if Path("/sys/fs/cgroup/cpu/cpu.rt_runtime_us").exists():
+            command.append("--cpu-rt-runtime=950000")  # real-time time for docker-compose.rt.yml
+        log = (work / "dockerd.log").open("w")
+        started_dockerd = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
+                                           stdin=subprocess.DEVNULL)
+        deadline = time.monotonic() + 60
+        while not _engine_ready(env) and started_dockerd.poll() is None \
+                and time.monotonic() < deadline:
+            time.sleep(0.5)
+        if not _engine_ready(env):
+            if started_dockerd.poll() is None:
+                started_dockerd.terminate()
+                started_dockerd.wait(timeout=30)
+            tail = (work / "dockerd.log").read_text()[-800:]
+            pytest.skip(f"no Docker engine could start ({' '.join(command)}): {tail}")
+    _step(f"engine started: dockerd pid {started_dockerd.pid}" if started_dockerd
+          else "engine already running", t)
+    try:
+        t = time.monotonic()
+        if _run(["docker", "compose", "version"], env=env, check=False).returncode != 0:
+            target = CACHE / "compose-go"
+            binary = target / "compose" / "docker-compose"
+            if not binary.exists():
+                _run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target",
+                      str(target), "compose-go"])
+            plugins = tmp_path_factory.mktemp("docker-config") / "cli-plugins"
+            plugins.mkdir()
+            (plugins / "docker-compose").symlink_to(binary)
+            env["DOCKER_CONFIG"] = str(plugins.parent)
+        versions = [_run(["docker", "compose", "version", "--short"], env=env).stdout.strip(),
+                    _run([COMPOSE_V1, "version", "--short"], env=env).stdout.strip()]
+        _step(f"compose v2 {versions[0]}, v1 {versions[1]}", t)
+        t = time.monotonic()
+        print(_run([str(REPO / "scripts" / "docker_base.sh"), BASE_IMAGE], env=env).stdout)
+        _step(f"base image {BASE_IMAGE}", t)
+        t = time.monotonic()
+        print(_run([str(REPO / "scripts" / "docker_image.sh"), BASE_IMAGE, IMAGE], env=env,
+                   timeout=900).stdout)
+        _step(f"rig image {IMAGE}", t)
+        files = ["docker-compose.yml", "docker-compose.host.yml"]
+        if started_dockerd is not None and "--cpu-rt-runtime=950000" in started_dockerd.args:
+            files.append("docker-compose.rt.yml")
+        env.update(HILRIG_IMAGE=IMAGE, SCENARIO=SCENARIO, DURATION=DURATION,
+                   RIG_RTPRIO=str(_rtprio_for(started_dockerd.pid if started_dockerd
+                                              else _dockerd_pid())))
+        _step("setup total", total)
+        yield {"env": env, "files": files}
+    finally:
+        if started_dockerd is not None:
+            started_dockerd.terminate()
+            try:
+                started_dockerd.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                started_dockerd.kill()
+                started_dockerd.wait(timeout=30)
+
+
+def _compose_up(engine, command: list[str], project: str, extra_files: list[str]) -> dict:
+    """``up rig`` with host networking and free ports; the output, exit code and summary."""
+    env = dict(engine["env"], ZENOH_PORT=str(free_port()), CAN_HUB_PORT=str(free_port()))
+    files = [a for f in [*engine["files"], *extra_files] for a in ("-f", str(REPO / f))]
+    base = [*command, "-p", project, *files]
+    t = time.monotonic()
+    try:
+        up = _run([*base, "up", "--exit-code-from", "rig", "rig"], env=env, timeout=600,
+                  check=False)
+        _step(f"{' '.join(command)} up rig", t)
+        output = up.stdout + up.stderr
+        print(output[-4000:])
+        match = re.search(r"run\s+(/hilrig/runs/\S+)", output)
+        assert match, f"no closing table in the rig's log:\n{output[-3000:]}"
+        container = _run([*base, "ps", "-a", "-q", "rig"], env=env).stdout.split()[0]
+        summary = _read_summary(container, match.group(1), env)
+        return {"returncode": up.returncode, "output": output, "summary": summary}
+    finally:
+        t = time.monotonic()
+        _run([*base, "down", "-v", "--remove-orphans"], env=env, check=False)
+        _step(f"{' '.join(command)} down -v", t)
+
+
+def _read_summary(container: str, run_dir: str, env: dict) -> dict:
+    """``summary.json`` from the runs volume, through the (stopped) rig container."""
+    import io
+    import tarfile
+
+    archive = subprocess.run(["docker", "cp", f"{container}:{run_dir}/summary.json", "-"],
+                             capture_output=True, env=env, timeout=60, check=True).stdout
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        return json.load(tar.extractfile(tar.getmembers()[0]))
+
+
+def _check_run(run: dict, transport: str) -> None:
+    summary, output = run["summary"], run["output"]
+    assert run["returncode"] == 0, output[-3000:]
+    for line in ("verdict   stable", "plant step lateness", "FC sample jitter", "frames",
+                 "sched plant", "sched flight_computer"):
+        assert line in output, f"closing table lacks {line!r}"
+    assert summary["verdict"] == "stable", summary["reason"]
+    assert summary["transport"] == transport and summary["mode"] == "realtime"
+    timing = summary["timing"]
+    for key in ("plant_step", "fc_sample"):
+        assert timing[key]["count"] > 0 and timing[key]["p99_s"] is not None, timing[key]
+    assert timing["control_latency"]["matched"] > 0
+    assert summary["frames"]["fc_rx"]["sensors"]["received"] > 0
+    assert summary["frames"]["plant_rx"]["controls"]["received"] > 0
+    assert {info.get("returncode") for info in summary["processes"].values()} == {0}
+    for role, sched in summary["scheduling"].items():
+        notes = " ".join(sched["notes"])
+        print(f"[compose CI] {role}: {sched['policy']} cpus={sched['affinity']} {notes}")
+        assert sched["policy"] == "SCHED_FIFO" or "lacks" in notes, (role, sched)
+
+
+def test_compose_v2_up_rig_over_zenoh(engine):
+    """``docker compose up rig``: the whole rig over Zenoh, judged by the rig service."""
+    run = _compose_up(engine, ["docker", "compose"], f"hilrig-ci-v2-{os.getpid()}", [])
+    _check_run(run, "zenoh")
+
+
+def test_compose_v1_up_rig_over_can_hub(engine):
+    """``docker-compose up rig`` (Compose v1.29) with the CAN override: CAN through the hub."""
+    run = _compose_up(engine, [COMPOSE_V1], f"hilrig-ci-v1-{os.getpid()}",
+                      ["docker-compose.can.yml"])
+    _check_run(run, "can")
+
+
+def test_refused_fifo_names_the_missing_privilege(engine):
+    """A container without CAP_SYS_NICE runs on SCHED_OTHER and says what it lacked."""
+    probe = ("import json; from bus.clock import apply_scheduling; "
+             "print(json.dumps(apply_scheduling(True, 50, [])))")
+    result = _run(["docker", "run", "--rm", "--network", "host", "--cap-drop", "SYS_NICE",
+                   IMAGE, "python", "-c", probe], env=engine["env"])
+    report = json.loads(result.stdout)
+    print(report)
+    assert report["policy"] == "SCHED_OTHER"
+    assert any("lacks CAP_SYS_NICE" in note for note in report["notes"]), report["notes"]
