@@ -119,8 +119,10 @@ def supervise(opts: UpOptions, stream=None) -> dict:
     lost = {role: info["lost"] for role, info in exits.items() if info.get("lost")}
     summary = summarize_run(run_dir, cfg, run.scenario, run.mode, exits, interrupted,
                             wall_s=time.monotonic() - started, duration_s=run.duration_s)
-    if lost and summary["verdict"] not in ("aborted", "error"):
-        summary["verdict"], summary["reason"] = "aborted", "; ".join(lost.values())
+    if lost and summary["verdict"] != "error":  # the loss first: it is what stopped the run
+        before = summary["reason"] if summary["verdict"] == "aborted" else ""
+        summary["verdict"] = "aborted"
+        summary["reason"] = "; ".join([*lost.values(), *([before] if before else [])])
     write_json(run_dir / "summary.json", summary)
     return summary
 

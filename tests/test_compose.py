@@ -94,6 +94,15 @@ def _rtprio_for(pid: int | None) -> int:
     return 99 if hard == "unlimited" else min(99, int(hard))
 
 
+def _has_rt_budget(pid: int | None) -> bool:
+    """Whether the engine gives its containers real-time CPU time (``--cpu-rt-runtime``)."""
+    try:
+        args = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except (OSError, TypeError):
+        return False
+    return any(a.startswith(b"--cpu-rt-runtime=") and a != b"--cpu-rt-runtime=0" for a in args)
+
+
 @pytest.fixture(scope="module")
 def engine(tmp_path_factory):
     """A running engine, both Compose versions and the rig image: the environment to use."""
@@ -152,11 +161,12 @@ def engine(tmp_path_factory):
                    timeout=900).stdout)
         _step(f"rig image {IMAGE}", t)
         files = ["docker-compose.yml", "docker-compose.host.yml"]
-        if started_dockerd is not None and "--cpu-rt-runtime=950000" in started_dockerd.args:
+        pid = started_dockerd.pid if started_dockerd else _dockerd_pid()
+        if _has_rt_budget(pid):
             files.append("docker-compose.rt.yml")
         env.update(HILRIG_IMAGE=IMAGE, SCENARIO=SCENARIO, DURATION=DURATION,
-                   RIG_RTPRIO=str(_rtprio_for(started_dockerd.pid if started_dockerd
-                                              else _dockerd_pid())))
+                   RIG_RTPRIO=str(_rtprio_for(pid)))
+        print(f"[compose CI] files {files}, RIG_RTPRIO={env['RIG_RTPRIO']}")
         _step("setup total", total)
         yield {"env": env, "files": files}
     finally:
