@@ -1,20 +1,26 @@
 # One image for every service of docker-compose.yml (plant, flight-computer, rig).
 #
 # The project is installed into a virtual environment (/opt/hilrig) from wheels built from
-# this checkout on the host (scripts/docker_image.sh puts them in build/docker-wheels/), so the
-# build needs no network.  Without those wheels (a fresh clone built by `docker compose up`)
-# pip installs the checkout and its dependencies from the package index instead.
+# this checkout on the host (scripts/docker_image.sh puts the dependencies' wheels in
+# docker/wheels/deps/ and the project's in docker/wheels/hilrig/), so the build needs no
+# network; the dependencies' layer stays cached while they do not change.  Without those
+# wheels (a fresh clone built by `docker compose up`) pip installs the checkout and its
+# dependencies from the package index instead.
 #
 # BASE_IMAGE: any image with Python 3.11 and its venv module: python:3.11-slim (default, for
 # hosts with an image registry) or a local Debian bookworm base (scripts/docker_base.sh).
 ARG BASE_IMAGE=python:3.11-slim
 
 FROM ${BASE_IMAGE} AS install
-COPY . /src
+COPY docker/wheels/deps/ /wheels/
 RUN python3 -m venv /opt/hilrig \
- && if ls /src/build/docker-wheels/hilrig-*.whl >/dev/null 2>&1; then \
-        /opt/hilrig/bin/pip install --no-cache-dir --no-index \
-            --find-links /src/build/docker-wheels hilrig; \
+ && if ls /wheels/*.whl >/dev/null 2>&1; then \
+        /opt/hilrig/bin/pip install --no-cache-dir --no-index --no-deps /wheels/*.whl; \
+    fi
+COPY . /src
+RUN if ls /src/docker/wheels/hilrig/hilrig-*.whl >/dev/null 2>&1; then \
+        /opt/hilrig/bin/pip install --no-cache-dir --no-index --find-links /wheels \
+            /src/docker/wheels/hilrig/hilrig-*.whl; \
     else \
         /opt/hilrig/bin/pip install --no-cache-dir /src; \
     fi \

@@ -1,7 +1,7 @@
 #!/bin/sh
 # Build the rig image (Dockerfile) from this checkout, with no network inside the build:
 # the project and every dependency are built or fetched as wheels on the host first
-# (build/docker-wheels/), then installed into the image's venv from there.
+# (docker/wheels/deps, docker/wheels/hilrig), then installed into the image's venv from there.
 # Usage: scripts/docker_image.sh [BASE_IMAGE] [TAG]
 #   BASE_IMAGE  default python:3.11-slim; hilrig-base:bookworm from scripts/docker_base.sh
 #   TAG         default hilrig:latest (the image docker-compose.yml runs)
@@ -14,12 +14,13 @@ tag="${2:-hilrig:latest}"
 if [ -z "${PYTHON:-}" ]; then
     if [ -x "$root/.venv/bin/python" ]; then PYTHON="$root/.venv/bin/python"; else PYTHON=python3.11; fi
 fi
-wheels="$root/build/docker-wheels"
-rm -rf "$wheels"
-mkdir -p "$wheels"
-"$PYTHON" -m pip wheel -q -w "$wheels" "$root" 2>"$wheels/pip.log" \
-    || { grep -v '^WARNING: Location' "$wheels/pip.log" >&2; exit 1; }
-rm -f "$wheels/pip.log"
+wheels="$root/docker/wheels"
+mkdir -p "$root/build"
+rm -rf "$root/build/wheels" "$wheels/deps/"*.whl "$wheels/hilrig/"*.whl
+"$PYTHON" -m pip wheel -q -w "$root/build/wheels" "$root" 2>"$root/build/pip-wheel.log" \
+    || { grep -v '^WARNING: Location' "$root/build/pip-wheel.log" >&2; exit 1; }
+mv "$root/build/wheels/"hilrig-*.whl "$wheels/hilrig/"
+mv "$root/build/wheels/"*.whl "$wheels/deps/"
 # the classic builder: an engine without BuildKit/buildx (Debian's 20.10) builds this file too
 log="$root/build/docker-build.log"
 DOCKER_BUILDKIT=0 docker build --build-arg "BASE_IMAGE=$base" -t "$tag" "$root" >"$log" 2>&1 \
