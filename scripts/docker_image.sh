@@ -23,6 +23,11 @@ mv "$root/build/wheels/"hilrig-*.whl "$wheels/hilrig/"
 mv "$root/build/wheels/"*.whl "$wheels/deps/"
 # the classic builder: an engine without BuildKit/buildx (Debian's 20.10) builds this file too
 log="$root/build/docker-build.log"
+old="$(docker image inspect -f '{{.Id}}' "$tag" 2>/dev/null || true)"
 DOCKER_BUILDKIT=0 docker build --build-arg "BASE_IMAGE=$base" -t "$tag" "$root" >"$log" 2>&1 \
     || { tail -30 "$log" >&2; exit 1; }
+# the image this tag named before is not kept (each holds its own copy of the venv)
+if [ -n "$old" ] && [ "$old" != "$(docker image inspect -f '{{.Id}}' "$tag")" ]; then
+    docker rmi "$old" >/dev/null 2>&1 || true
+fi
 echo "docker_image: built $tag from $base (log: build/docker-build.log)"
