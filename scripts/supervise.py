@@ -17,7 +17,7 @@ of processes in other containers.
 
 The supervisor knows a node has ended from its exit file; a node whose status file stops
 being rewritten for :data:`SILENT_S` without a final status and without an exit file (its
-container was killed) is judged ``aborted``.
+container was killed) is a failure of that part (:mod:`scripts.run_ending`: ``failed``).
 """
 
 from __future__ import annotations
@@ -116,13 +116,11 @@ def supervise(opts: UpOptions, stream=None) -> dict:
             hub.stop()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-    lost = {role: info["lost"] for role, info in exits.items() if info.get("lost")}
+    failures = [{"part": role, "cause": info["lost"], "t_s": info.get("t_s", 0.0)}
+                for role, info in exits.items() if info.get("lost")]
     summary = summarize_run(run_dir, cfg, run.scenario, run.mode, exits, interrupted,
-                            wall_s=time.monotonic() - started, duration_s=run.duration_s)
-    if lost and summary["verdict"] != "error":  # the loss first: it is what stopped the run
-        before = summary["reason"] if summary["verdict"] == "aborted" else ""
-        summary["verdict"] = "aborted"
-        summary["reason"] = "; ".join([*lost.values(), *([before] if before else [])])
+                            wall_s=time.monotonic() - started, duration_s=run.duration_s,
+                            failures=failures)
     write_json(run_dir / "summary.json", summary)
     return summary
 
@@ -181,18 +179,18 @@ def _node_end(run_dir: Path, role: str, late: bool, give_up: bool) -> dict | Non
     if info is not None:
         return info
     path = run_dir / STATUS_FILES[role]
-    label = "plant" if role == "plant" else "flight computer"
     try:
         age = time.time() - path.stat().st_mtime
     except FileNotFoundError:
         if late:
             return {"returncode": None, "signal": None, "by_runner": False,
-                    "lost": f"{label} container never started its node (no {path.name})"}
+                    "lost": f"container never started its node (no {path.name})"}
         return None
     status = _read_json(path) or {}
     if (age > SILENT_S or give_up) and not status.get("final"):
         return {"returncode": None, "signal": None, "by_runner": False,
-                "lost": f"{label} container stopped reporting at t={status.get('t', 0):.3f} s "
+                "t_s": float(status.get("t") or 0.0),
+                "lost": f"container stopped reporting at t={status.get('t', 0):.3f} s "
                         f"(status {age:.0f} s old, no exit record: killed or hung?)"}
     if give_up:  # final status but no exit record: the node ended, its container did not say
         return {"returncode": None, "signal": None, "by_runner": False}

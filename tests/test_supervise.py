@@ -76,7 +76,7 @@ def test_supervisor_judges_nodes_it_did_not_start(tmp_path):
 
 @pytest.mark.slow
 def test_a_killed_node_container_aborts_the_run(tmp_path):
-    """SIGKILL of a node's container (wrapper and node at once): ``aborted``, naming it."""
+    """SIGKILL of a node's container (wrapper and node at once): ``failed``, naming it."""
     supervisor, nodes = _rig(tmp_path, ["--duration", "60", "--scenario", "probe"])
     status = None
     deadline = time.monotonic() + 120
@@ -97,6 +97,6 @@ def test_a_killed_node_container_aborts_the_run(tmp_path):
     print(summary["verdict"], summary["reason"],
           f"noticed after {time.monotonic() - started:.1f} s")
     assert supervisor.returncode == 1
-    assert summary["verdict"] == "aborted"
-    assert "plant container stopped reporting" in summary["reason"]
+    assert summary["verdict"] == "failed"
+    assert summary["reason"].startswith("plant container stopped reporting")
     assert summary["processes"]["plant"]["lost"]
