@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from config.arguments import count, number, seconds
 from config.errors import ConfigError
 from scripts.campaign import run_campaign
 from scripts.common import add_config_arguments, print_json
@@ -23,17 +24,18 @@ def register(subparsers) -> None:
     parser.add_argument("file", help="campaign file, or an example's name (e.g. xcg_rho_noise)")
     parser.add_argument(
         "--runs",
-        type=int,
+        type=count,
         default=None,
         help="number of runs (saltelli: base samples N); default: the file's",
     )
     parser.add_argument(
         "--duration",
-        type=float,
+        type=seconds,
         default=None,
         help="simulated s per run (default: the file's, else the scenario's)",
     )
-    parser.add_argument("--seed", type=int, default=None, help="plan seed (default: the file's)")
+    parser.add_argument("--seed", type=number(int, ge=0), default=None,
+                        help="plan seed (default: the file's)")
     parser.add_argument(
         "--run-dir", default=None, help="campaign directory; an existing one is resumed"
     )
@@ -44,7 +46,8 @@ def register(subparsers) -> None:
         help="Dask scheduler to run on (default: a local cluster)",
     )
     parser.add_argument(
-        "--workers", type=int, default=2, help="local worker processes (default 2, both cores)"
+        "--workers", type=number(int, ge=1, le=64), default=2,
+        help="local worker processes (default 2, both cores)",
     )
     parser.add_argument(
         "--loop",

@@ -159,6 +159,10 @@ NUMERIC_OPTIONS = [
     (["design"], "--sample-time", ["0", "-0.05", "nan", "2"]),
     (["up"], "--duration", ["0", "-1", "nan", "inf"]),
     (["bench"], "--timeout", ["0", "nan"]),
+    (["campaign", "xcg_rho_noise"], "--runs", ["0", "1.5"]),
+    (["campaign", "xcg_rho_noise"], "--duration", ["0", "nan"]),
+    (["campaign", "xcg_rho_noise"], "--seed", ["-1"]),
+    (["campaign", "xcg_rho_noise"], "--workers", ["0"]),
 ]
 
 
