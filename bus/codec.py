@@ -36,8 +36,13 @@ STAT_KEYS = (
     "wrong_length",
     "unknown",
     "saturated",
+    "out_of_order",
 )
 """Counters kept per frame type by :class:`FrameDecoder`."""
+BEHIND_WINDOW = 3
+"""A frame whose counter is 1 .. 3 behind the last accepted one arrived after a newer frame:
+it is rejected as ``out_of_order`` (never applied); if the gap it fills was counted as lost,
+that loss is taken back (the frame was late, not lost).  Gaps up to 12 still count as losses."""
 
 
 def frame_crc(arbitration_id: int, data: bytes) -> int:
@@ -337,6 +342,7 @@ class FrameEncoder:
 @dataclass
 class _Sequence:
     last: int | None = None
+    missing: tuple = ()  # counters of the frames last counted as lost
 
 
 @dataclass
@@ -357,7 +363,9 @@ class FrameDecoder:
         lost, less the frames of that type already rejected as corrupt or of wrong length
         since the last accepted one, so each fault is counted once; the frame after the gap
         is accepted).  A repeated counter is rejected as
-        ``duplicated``; a CRC mismatch as ``corrupt``.
+        ``duplicated``; a CRC mismatch as ``corrupt``; a counter up to
+        :data:`BEHIND_WINDOW` behind the last accepted one as ``out_of_order`` (a late frame:
+        a loss counted for it is taken back).
     reasons : collections.deque of str
         The most recent rejection and loss reasons.
     """
@@ -455,15 +463,29 @@ class FrameDecoder:
                     f"frame {name!r}: counter {counter} repeated (duplicate frame)",
                     timestamp,
                 )
+            if gap >= COUNTER_MODULO - BEHIND_WINDOW:
+                if counter in sequence.missing:  # late, not lost: take the loss back
+                    sequence.missing = tuple(c for c in sequence.missing if c != counter)
+                    counters["lost"] -= 1
+                return self._reject(
+                    name,
+                    "out_of_order",
+                    f"frame {name!r}: counter {counter} behind {last} (arrived late)",
+                    timestamp,
+                )
             if gap != 1:
                 # frames already rejected as corrupt fill the gap: each fault is counted once
                 missing = gap - 1 - min(gap - 1, self._rejected_since[name])
                 if missing:
                     counters["lost"] += missing
+                    sequence.missing = tuple((counter - 1 - i) % COUNTER_MODULO
+                                             for i in range(missing))
                     self.reasons.append(
                         f"frame {name!r}: counter jumped {last} -> {counter}, "
                         f"{missing} frame(s) lost"
                     )
+            else:
+                sequence.missing = ()
         sequence.last = counter
         self._rejected_since[name] = 0
         counters["accepted"] += 1

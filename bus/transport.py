@@ -73,6 +73,8 @@ class Transport(ABC):
     def __init__(self, recorder: BusRecorder | None = None) -> None:
         self.recorder = recorder
         self.closed = False
+        self.sent: dict[int, int] = {}
+        """Frames sent so far, per arbitration id (the soak's accounting starts here)."""
 
     # -- public API -------------------------------------------------------------------------
     def send(self, frame: FrameLike) -> None:
@@ -94,6 +96,7 @@ class Transport(ABC):
             raise BusError(
                 f"{self.name}: send of 0x{frame.arbitration_id:X} failed: {exc}"
             ) from exc
+        self.sent[frame.arbitration_id] = self.sent.get(frame.arbitration_id, 0) + 1
         if self.recorder is not None:
             self.recorder.write(frame.arbitration_id, data, now(), is_rx=False)
 
@@ -174,9 +177,20 @@ def open_transport(
     if bus_config.transport == "zenoh":
         from bus.zenoh_transport import ZenohTransport
 
-        return ZenohTransport.from_config(bus_config, role, recorder=recorder)
-    if bus_config.transport == "can":
+        transport = ZenohTransport.from_config(bus_config, role, recorder=recorder)
+    elif bus_config.transport == "can":
         from bus.can_transport import CanTransport
 
-        return CanTransport.from_config(bus_config, role, recorder=recorder)
-    raise BusError(f"bus.transport: unknown transport {bus_config.transport!r}")
+        transport = CanTransport.from_config(bus_config, role, recorder=recorder)
+    else:
+        raise BusError(f"bus.transport: unknown transport {bus_config.transport!r}")
+    from bus.faults import injection_from_env
+
+    return injection_from_env(transport, role)  # `rig soak --fault-site sender` only
+
+
+def sent_frames(transport: Transport | None) -> dict[str, int]:
+    """``{"0x110": n, ...}``: the frames a transport sent, per identifier (status files)."""
+    if transport is None:
+        return {}
+    return {f"0x{i:03X}": n for i, n in sorted(transport.sent.items())}

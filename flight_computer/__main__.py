@@ -27,6 +27,9 @@ def _design_argument(parser) -> None:
     parser.add_argument("--design", metavar="FILE", default=None,
                         help="the stored controller design (`rig design --save FILE`); "
                              "required: this node does not design")
+    parser.add_argument("--rejoin", action="store_true",
+                        help="the plant is already running (a restarted flight computer): "
+                             "initialize the observer from the first measurements")
 
 
 def _flight_computer_node(args, cfg, scenario, duration_s, stop):
@@ -35,7 +38,8 @@ def _flight_computer_node(args, cfg, scenario, duration_s, stop):
     if args.design is None:
         raise ConfigError("no controller design (--design FILE): this node does not design "
                           f"(it never imports the plant model); {DESIGN_HINT}")
-    return FlightComputerNode(cfg, scenario, args.run_dir, duration_s, stop, design=args.design)
+    return FlightComputerNode(cfg, scenario, args.run_dir, duration_s, stop, design=args.design,
+                              rejoin=args.rejoin)
 
 
 def main(argv: list[str] | None = None) -> int:

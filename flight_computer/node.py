@@ -59,7 +59,7 @@ from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.lockstep import LockstepClient
 from bus.recording import BusRecorder
 from bus.run_log import CsvLog
-from bus.transport import Transport, open_transport
+from bus.transport import Transport, open_transport, sent_frames
 from config.errors import ConfigError, HilrigError, PeerSilentError
 from config.rig_config import RigConfig
 from config.rig_schema import sensor_frames
@@ -219,6 +219,10 @@ class FlightComputerNode:
     design : path or mapping
         The stored design (``rig design --save``): a file or a :func:`design_document`.
         Required: the node does not design (it never imports the plant model).
+    rejoin : bool
+        The plant is already flying (a restarted flight computer): the law is reset with
+        the first sample's measurements (``ControlLaw.reset(measurement)``: integrators at
+        zero, the observer started at the measured state) and an event says so.
 
     Raises
     ------
@@ -230,8 +234,10 @@ class FlightComputerNode:
 
     def __init__(self, cfg: RigConfig, scenario: Scenario, run_dir: str | Path,
                  duration_s: float, stop: threading.Event | None = None,
-                 design: str | os.PathLike | Mapping | None = None) -> None:
+                 design: str | os.PathLike | Mapping | None = None,
+                 rejoin: bool = False) -> None:
         self.cfg = cfg
+        self.rejoin = rejoin
         ctrl = controller_config(cfg, scenario)
         if design is None:
             raise ConfigError(f"flight computer: no controller design given (--design FILE); "
@@ -273,6 +279,7 @@ class FlightComputerNode:
         self._running_at: float | None = None
         self._stale = False
         self._last_command: dict = {}
+        self.transport: Transport | None = None
         period = cfg.bus.recording.flush_period_s
         self.writer = BackgroundWriter()
         self.log = CsvLog(self.run_dir / "fc.csv", FC_COLUMNS, period)
@@ -314,7 +321,8 @@ class FlightComputerNode:
             "controls": self._last_command, "overruns": self.jitter.overruns,
             "stale_samples": self.stale_samples, "stale_limit_s": self.stale_limit_s,
             "wall_s": self.wall_s, "retries_used": self.retries_used,
-            "frames": self.decoder.stats, "frame_reasons": list(self.decoder.reasons)[-10:],
+            "frames": self.decoder.stats, "sent": sent_frames(self.transport),
+            "frame_reasons": list(self.decoder.reasons)[-10:],
             "scheduling": self.scheduling, "events": self.events[-50:],
         }
 
@@ -412,6 +420,12 @@ class FlightComputerNode:
             values, age = self._newest(sample_s)
             self.ages.append(age)
             self._check_age(age)
+            if k == 0 and self.rejoin:
+                self.law.reset(measurement_of(values, self.full_state))
+                self._event("rejoin", f"observer initialized from measurements "
+                                      f"V={values['airspeed_ft_s']:.2f} "
+                                      f"theta={values['pitch_rad']:+.4f} "
+                                      f"H={values['altitude_ft']:.1f}")
             command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
             applied, saturated = self._command_values(command)
             if tau_ns:
@@ -485,6 +499,7 @@ class FlightComputerNode:
         try:
             with open_transport(self.cfg.bus, "flight_computer",
                                 recorder=self.recorder) as transport:
+                self.transport = transport
                 try:
                     if lockstep:
                         self.scheduling = lockstep_scheduling(sched.flight_computer_cpus)

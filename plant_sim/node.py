@@ -43,7 +43,7 @@ from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.lockstep import LockstepServer
 from bus.recording import BusRecorder
 from bus.run_log import CsvLog
-from bus.transport import Transport, open_transport
+from bus.transport import Transport, open_transport, sent_frames
 from config.errors import HilrigError, ModelDomainError, PeerSilentError
 from config.rig_config import RigConfig
 from config.rig_schema import sensor_frames
@@ -120,6 +120,7 @@ class PlantNode:
         self.truth = CsvLog(self.run_dir / "truth.csv", TRUTH_COLUMNS, self._csv_period)
         self.event_log = CsvLog(self.run_dir / "plant_events.csv", EVENT_COLUMNS, self._csv_period)
         self.rx_log: CsvLog | None = None
+        self.transport: Transport | None = None
         self.writer = BackgroundWriter()
         self.recorder = (
             BusRecorder(self.run_dir / f"bus_plant.{cfg.bus.recording.format}",
@@ -152,7 +153,8 @@ class PlantNode:
             "steps": self.stats.count, "overruns": self.stats.overruns,
             "max_lateness_s": self.stats.max_s,
             "timing": self.stats.summary() if final and self.mode == "realtime" else None,
-            "frames": self.decoder.stats, "frame_reasons": list(self.decoder.reasons)[-10:],
+            "frames": self.decoder.stats, "sent": sent_frames(self.transport),
+            "frame_reasons": list(self.decoder.reasons)[-10:],
             "scheduling": self.scheduling, "events": self.events[-50:],
             "watchdog": {"periods": self.cfg.rig.watchdog.periods,
                          "action": self.cfg.rig.watchdog.action,
@@ -371,6 +373,7 @@ class PlantNode:
         sched = self.cfg.rig.scheduling
         try:
             with open_transport(self.cfg.bus, "plant", recorder=self.recorder) as transport:
+                self.transport = transport
                 self._write_status()  # "ready": the transport is open
                 if lockstep:
                     self.scheduling = lockstep_scheduling(sched.plant_cpus)

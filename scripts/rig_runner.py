@@ -65,6 +65,16 @@ class UpOptions:
         Explicit run directory (default ``<rig.runs_dir>/<stamp>-<scenario>-<transport>``).
     status : bool
         Print the live status line on stderr.
+    role_overrides : dict of str to list of str
+        Extra ``--set`` strings for one node only (``rig soak`` points the flight computer
+        at the fault proxy).
+    node_env : dict of str to str
+        Extra environment of the node processes.
+    supervisor : object, optional
+        ``rig soak``'s hooks: ``start(run_dir, cfg)`` before the nodes, ``tick(children,
+        spawn)`` every poll (it may kill and replace a child; it returns the roles it keeps
+        down on purpose, which the runner then does not treat as ended) and ``stop()`` after
+        the nodes (see :mod:`scripts.soak`).
     """
 
     config_dir: str | None = None
@@ -75,6 +85,9 @@ class UpOptions:
     lockstep: bool = False
     run_dir: str | None = None
     status: bool = True
+    role_overrides: dict[str, list[str]] = field(default_factory=dict)
+    node_env: dict[str, str] = field(default_factory=dict)
+    supervisor: object | None = None
 
 
 @dataclass
@@ -104,17 +117,20 @@ def node_command(role: str, opts: UpOptions, overrides: list[str], run_dir: Path
         command += ["--design", str(Path(design).resolve())]
     if opts.config_dir:
         command += ["--config", str(Path(opts.config_dir).resolve())]  # nodes run in ROOT
-    for text in overrides:
+    for text in [*overrides, *opts.role_overrides.get(role, [])]:
         command += ["--set", text]
     if opts.lockstep:
         command.append("--lockstep")
     return command
 
 
-def _spawn(role: str, command: list[str], run_dir: Path) -> _Child:
+def _spawn(role: str, command: list[str], run_dir: Path, env: dict | None = None) -> _Child:
+    import os
+
     stderr = (run_dir / f"{role}.stderr.log").open("w")
     process = subprocess.Popen(command, cwd=ROOT, stdin=subprocess.DEVNULL,
-                               stdout=(run_dir / f"{role}.stdout.log").open("w"), stderr=stderr)
+                               stdout=(run_dir / f"{role}.stdout.log").open("w"), stderr=stderr,
+                               env={**os.environ, **env} if env else None)
     return _Child(role, process, stderr_file=stderr)
 
 
@@ -200,19 +216,23 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
         bus = cfg.bus
         if bus.transport == "can" and bus.can.interface == "remote" and bus.can.start_hub:
             hub = CanHub.from_config(bus.can).start()
+        if opts.supervisor is not None:
+            opts.supervisor.start(run_dir, cfg)
         children["plant"] = _spawn("plant", node_command("plant", opts, overrides, run_dir,
-                                                         duration), run_dir)
+                                                         duration), run_dir, opts.node_env)
         _wait_for_file(run_dir / STATUS_FILES["plant"], children["plant"],
                        cfg.rig.start_timeout_s)
         children["flight_computer"] = _spawn(
             "flight_computer",
             node_command("flight_computer", opts, overrides, run_dir, duration, design_path),
-            run_dir)
+            run_dir, opts.node_env)
         _watch(children, cfg, duration, opts, run_dir, stream, interrupted)
     finally:
         for child in children.values():
             _terminate(child)
             child.stderr_file.close()
+        if opts.supervisor is not None:
+            opts.supervisor.stop()
         if hub is not None:
             hub.stop()
         for signum, handler in previous.items():
@@ -233,7 +253,10 @@ def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: U
     next_status = 0.0
     tty = hasattr(stream, "isatty") and stream.isatty()
     forwarded = False
+    held: set = set()
     while True:
+        if opts.supervisor is not None:
+            held = opts.supervisor.tick(children, _spawn)
         alive = [c for c in children.values() if c.process.poll() is None]
         if not alive:
             break
@@ -242,7 +265,7 @@ def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: U
             for child in alive:
                 child.terminated_by_us = True
                 child.process.terminate()
-        if len(alive) < len(children):
+        if len(alive) + len(held - {c.role for c in alive}) < len(children):
             # one node ended: give the other its grace, then stop it
             for child in alive:
                 try:

@@ -1,0 +1,98 @@
+"""``rig soak``: the real-time (or lockstep) rig for a long run under scripted faults, judged.
+
+Runs the rig for ``--duration`` seconds (``--lockstep``: ``--steps`` samples) over Zenoh, the
+CAN hub or SocketCAN, with seeded transport faults (``--faults``) in the fault proxy or the
+sending transport and process faults (``--kill-fc``), then judges it: the loop's verdict,
+every frame accounted for, the timing budgets, each process's memory growth, complete and
+flushed records, each process fault recovered.  Prints the table (or ``--json``: the report),
+writes ``soak.json`` into the run directory; exit code 0 when the soak passes, 1 when it
+fails, 2 for bad options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from bus.faults import parse_faults
+from scripts.common import add_config_arguments, print_json
+from scripts.soak import TRANSPORTS, SoakOptions, run_soak
+from scripts.soak_report import soak_table
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"{text} must be a finite number > 0")
+    return value
+
+
+def _steps(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text} must be at least 1")
+    return value
+
+
+def register(subparsers) -> None:
+    """Add ``rig soak``."""
+    parser = subparsers.add_parser("soak", help="long rig run under scripted faults, judged",
+                                   description=__doc__)
+    add_config_arguments(parser)
+    parser.add_argument("--duration", type=_positive, default=60.0, metavar="S",
+                        help="seconds of the run (default 60)")
+    parser.add_argument("--lockstep", action="store_true", help="lockstep instead of real time")
+    parser.add_argument("--steps", type=_steps, default=None, metavar="N",
+                        help="with --lockstep: N samples (instead of --duration)")
+    parser.add_argument("--transport", choices=TRANSPORTS, default="zenoh")
+    parser.add_argument("--channel", default=None,
+                        help="SocketCAN device with --transport socketcan (default vcan0)")
+    parser.add_argument("--faults", default=None, metavar="SPEC",
+                        help="drop=0.01,burst=5,delay=2ms,jitter=1ms,duplicate=0.005,"
+                             "reorder=0.005,corrupt=0.005 or a YAML file with these keys")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the faults (default 0)")
+    parser.add_argument("--fault-site", choices=("proxy", "sender"), default=None,
+                        help="inject in the fault proxy (default; not on socketcan) or in "
+                             "the sending transport")
+    parser.add_argument("--kill-fc", type=_positive, action="append", default=[], metavar="T",
+                        help="kill the flight computer (SIGKILL) T seconds into the run and "
+                             "start it again (repeatable)")
+    parser.add_argument("--down", type=_positive, default=1.0, metavar="S",
+                        help="how long the killed flight computer stays down (default 1 s)")
+    parser.add_argument("--rss-bound-mb", type=_positive, default=10.0, metavar="MB",
+                        help="largest RSS growth of any process from minute 1 (default 10)")
+    parser.add_argument("--scenario", default="perturbation", help="scenario of the catalog")
+    parser.add_argument("--run-dir", default=None, metavar="DIR")
+    parser.add_argument("--quiet", action="store_true", help="no live status line")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Run the soak; print the table or the JSON report."""
+    duration = args.duration
+    if args.steps is not None:
+        if not args.lockstep:
+            raise SystemExit("rig soak: error: --steps needs --lockstep")
+        from config import load_config
+        from config.scenarios import controller_config, load_scenario
+
+        cfg = load_config(args.config, args.overrides)
+        law = controller_config(cfg, load_scenario(args.scenario, args.config)).controller.law
+        duration = args.steps * law.sample_time_s
+    report = run_soak(SoakOptions(
+        duration_s=duration, transport=args.transport, channel=args.channel,
+        faults=parse_faults(args.faults), seed=args.seed, fault_site=args.fault_site,
+        kill_fc_at_s=list(args.kill_fc), down_s=args.down, lockstep=args.lockstep,
+        rss_bound_mb=args.rss_bound_mb, scenario=args.scenario, config_dir=args.config,
+        overrides=list(args.overrides), run_dir=args.run_dir, status=not args.quiet))
+    if args.json:
+        print_json(report)
+    else:
+        print(soak_table(report))
+    return 0 if report["verdict"] == "pass" else 1

@@ -1,0 +1,322 @@
+"""``rig soak``'s engine: the rig under scripted faults, watched, then judged (DESIGN.md).
+
+:func:`run_soak` runs the rig through :func:`scripts.rig_runner.run_rig` with a
+:class:`SoakSupervisor` hooked in.  The supervisor starts the fault proxy
+(:mod:`bus.fault_proxy`; for the CAN hub also the flight computer's own hub) before the
+nodes, samples every process's resident memory (``VmRSS`` of ``/proc/<pid>/status``) and
+the size of every record once a second (``rss.csv``, ``records.csv``, flushed as they go),
+and injects the process faults: the flight computer killed (SIGKILL) at a set time and
+started again ``--down`` seconds later with ``--rejoin`` into ``fc-restart-<n>/``.  Once the
+rig has ended, :func:`scripts.soak_report.build_report` judges the records.
+
+Where faults go: with Zenoh and the CAN hub in the proxy (a separate process); with
+``socketcan`` (one kernel bus: no second side to relay to) in the sending transport of each
+node (:class:`bus.faults.FaultInjectingTransport`, selected by the ``HILRIG_FAULTS``
+environment variable of the node processes), which ``--fault-site sender`` also selects on
+the other transports.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from bus.can_hub import CanHub, free_port
+from bus.can_transport import socketcan_available
+from bus.faults import FAULT_ENV, FaultPlan, FaultSpec
+from config.errors import ConfigError
+from scripts.rig_runner import DESIGN_FILE, ROOT, UpOptions, node_command, run_rig
+
+TRANSPORTS = ("zenoh", "can", "socketcan")
+SAMPLE_PERIOD_S = 1.0
+PROXY_READY_S = 20.0
+
+
+@dataclass
+class SoakOptions:
+    """What ``rig soak`` was asked for.
+
+    Attributes
+    ----------
+    duration_s : float
+        Real-time seconds (or, with ``lockstep``, simulated seconds).
+    transport : {"zenoh", "can", "socketcan"}
+    channel : str or None
+        SocketCAN device (default ``vcan0``).
+    faults : FaultSpec
+    seed : int
+    fault_site : {"proxy", "sender"} or None
+        Default: the proxy, except on ``socketcan`` (the sending transport).
+    kill_fc_at_s : list of float
+        Times (seconds of the run) at which the flight computer is killed with SIGKILL.
+    down_s : float
+        How long it stays down before it is started again (with ``--rejoin``).
+    rss_bound_mb : float
+        Largest growth of any process's RSS from the reference sample to the end.
+    rss_from_s : float
+        The reference sample's time (minute 1; shorter runs use half their length).
+    """
+
+    duration_s: float = 60.0
+    transport: str = "zenoh"
+    channel: str | None = None
+    faults: FaultSpec = field(default_factory=FaultSpec)
+    seed: int = 0
+    fault_site: str | None = None
+    kill_fc_at_s: list[float] = field(default_factory=list)
+    down_s: float = 1.0
+    lockstep: bool = False
+    rss_bound_mb: float = 10.0
+    rss_from_s: float = 60.0
+    scenario: str = "perturbation"
+    config_dir: str | None = None
+    overrides: list[str] = field(default_factory=list)
+    run_dir: str | None = None
+    status: bool = True
+
+    def site(self) -> str:
+        """Where the transport faults are injected."""
+        if self.fault_site:
+            return self.fault_site
+        return "sender" if self.transport == "socketcan" else "proxy"
+
+
+def check_options(opts: SoakOptions) -> None:
+    """Refuse impossible combinations before anything starts (clear messages)."""
+    if opts.transport not in TRANSPORTS:
+        raise ConfigError(f"--transport {opts.transport!r}: choose from {', '.join(TRANSPORTS)}")
+    if opts.transport == "socketcan":
+        ok, reason = socketcan_available()
+        if not ok:
+            raise ConfigError(f"--transport socketcan --channel {opts.channel or 'vcan0'}: "
+                              f"{reason}; run the soak where a vcan0 exists (a Linux host "
+                              f"with the vcan module, or the project's qemu guest), or use "
+                              f"--transport can (python-can-remote hub)")
+        if opts.site() == "proxy":
+            raise ConfigError("--fault-site proxy: on socketcan both nodes share one kernel "
+                              "bus, so there is no second side to relay to; use "
+                              "--fault-site sender")
+    if opts.site() not in ("proxy", "sender"):
+        raise ConfigError(f"--fault-site {opts.site()!r}: choose proxy or sender")
+    if opts.lockstep and opts.kill_fc_at_s:
+        raise ConfigError("--kill-fc: process faults need the real-time rig (not --lockstep)")
+    for at in opts.kill_fc_at_s:
+        if not 0.0 < at < opts.duration_s:
+            raise ConfigError(f"--kill-fc {at:g}: must be within the run (0 .. "
+                              f"{opts.duration_s:g} s)")
+        if at + opts.down_s >= opts.duration_s - 2.0:
+            raise ConfigError(f"--kill-fc {at:g} with --down {opts.down_s:g}: the restarted "
+                              f"flight computer needs at least 2 s before the end "
+                              f"({opts.duration_s:g} s)")
+
+
+def transport_overrides(opts: SoakOptions) -> list[str]:
+    """``--set`` strings that select the transport on free ports."""
+    if opts.transport == "zenoh":
+        endpoint = f'["tcp/127.0.0.1:{free_port()}"]'
+        return ["bus.transport=zenoh", f"bus.zenoh.listen={endpoint}",
+                f"bus.zenoh.connect={endpoint}"]
+    if opts.transport == "can":
+        return ["bus.transport=can", "bus.can.interface=remote", "bus.can.start_hub=true",
+                f"bus.can.hub_port={free_port()}"]
+    return ["bus.transport=can", "bus.can.interface=socketcan",
+            f"bus.can.channel={opts.channel or 'vcan0'}"]
+
+
+def rss_kb(pid: int) -> int | None:
+    """Resident set size of ``pid`` [kB] (``VmRSS``), ``None`` once it is gone."""
+    try:
+        with open(f"/proc/{pid}/status") as handle:
+            for line in handle:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1])
+    except (OSError, ValueError):
+        return None
+    return None
+
+
+class SoakSupervisor:
+    """The hooks :func:`scripts.rig_runner.run_rig` calls (see the module)."""
+
+    def __init__(self, opts: SoakOptions, up: UpOptions, overrides: list[str],
+                 duration_s: float) -> None:
+        self.opts, self.up, self.overrides, self.duration_s = opts, up, overrides, duration_s
+        self.events: list[dict] = []
+        self.proxy: subprocess.Popen | None = None
+        self.fc_hub: CanHub | None = None
+        self.run_dir: Path | None = None
+        self.started: float | None = None
+        self.fc_dirs: list[Path] = []
+        self.retired: list = []
+        self._kills = sorted(opts.kill_fc_at_s)
+        self._restart_due: float | None = None
+        self._next_sample = 0.0
+        self._rss = self._records = None
+        self._files: list = []
+
+    # ------------------------------------------------------------ runner hooks
+    def start(self, run_dir: Path, cfg) -> None:
+        self.run_dir = run_dir
+        self.fc_dirs = [run_dir]
+        self._files = [(run_dir / "rss.csv").open("w", newline=""),
+                       (run_dir / "records.csv").open("w", newline="")]
+        self._rss, self._records = (csv.writer(f) for f in self._files)
+        self._rss.writerow(("t", "process", "pid", "rss_kb"))
+        self._records.writerow(("t", "file", "bytes"))
+        if self.opts.site() == "proxy":
+            self._start_proxy(run_dir, cfg)
+        self.started = time.monotonic()
+        self._event("soak_start", f"faults {self.opts.faults} at the {self.opts.site()}, "
+                                  f"seed {self.opts.seed}")
+
+    def _start_proxy(self, run_dir: Path, cfg) -> None:
+        bus = cfg.bus
+        if bus.transport == "zenoh":
+            endpoint = f"tcp/127.0.0.1:{free_port()}"
+            plant_side = bus.model_copy(update={"zenoh": bus.zenoh.model_copy(
+                update={"connect": list(bus.zenoh.listen)})})
+            fc_side = bus.model_copy(update={"zenoh": bus.zenoh.model_copy(
+                update={"listen": [endpoint], "connect": [endpoint]})})
+            self.up.role_overrides["flight_computer"] = [f'bus.zenoh.connect=["{endpoint}"]']
+        else:
+            self.fc_hub = CanHub(bus.can.hub_host, 0, bus.can.channel,
+                                 bus.can.hub_start_timeout_s).start()
+            plant_side = bus
+            fc_side = bus.model_copy(update={"can": bus.can.model_copy(
+                update={"hub_port": self.fc_hub.port})})
+            self.up.role_overrides["flight_computer"] = [f"bus.can.hub_port={self.fc_hub.port}"]
+        plan = FaultPlan(self.opts.faults, self.opts.seed, str(run_dir))
+        command = [sys.executable, "-m", "bus.fault_proxy", "--plant-side",
+                   plant_side.model_dump_json(), "--fc-side", fc_side.model_dump_json(),
+                   "--plan", plan.to_json(), "--run-dir", str(run_dir)]
+        env = {k: v for k, v in os.environ.items() if k != FAULT_ENV}
+        self.proxy = subprocess.Popen(command, cwd=ROOT, stdin=subprocess.DEVNULL,
+                                      stdout=(run_dir / "proxy.stdout.log").open("w"),
+                                      stderr=(run_dir / "proxy.stderr.log").open("w"), env=env)
+        deadline = time.monotonic() + PROXY_READY_S
+        while not (run_dir / "faults_proxy.json").exists():
+            if self.proxy.poll() is not None or time.monotonic() > deadline:
+                err = (run_dir / "proxy.stderr.log").read_text()[-800:]
+                raise ConfigError(f"fault proxy did not start: {err.strip() or 'timeout'}")
+            time.sleep(0.05)
+
+    def tick(self, children: dict, spawn) -> set:
+        now = time.monotonic()
+        elapsed = now - (self.started or now)
+        if now >= self._next_sample:
+            self._next_sample = now + SAMPLE_PERIOD_S
+            self._sample(elapsed, children)
+        fc = children.get("flight_computer")
+        if self._kills and fc is not None and elapsed >= self._kills[0] \
+                and fc.process.poll() is None and self._restart_due is None:
+            self._kills.pop(0)
+            fc.terminated_by_us = True
+            os.kill(fc.process.pid, signal.SIGKILL)
+            fc.process.wait(timeout=10)
+            self.retired.append(fc)
+            self._event("fc_kill", f"flight computer (pid {fc.process.pid}) killed with "
+                                   f"SIGKILL at {elapsed:.2f} s of the run")
+            self._restart_due = now + self.opts.down_s
+        if self._restart_due is not None and now >= self._restart_due:
+            self._restart_due = None
+            n = len(self.fc_dirs)
+            run_dir = self.run_dir / f"fc-restart-{n}"
+            run_dir.mkdir(exist_ok=True)
+            self.fc_dirs.append(run_dir)
+            remaining = max(1.0, self.duration_s - elapsed)
+            command = node_command("flight_computer", self.up, self.overrides, run_dir,
+                                   remaining, self.run_dir / DESIGN_FILE) + ["--rejoin"]
+            children["flight_computer"] = spawn("flight_computer", command, run_dir,
+                                                self.up.node_env)
+            self._event("fc_restart", f"flight computer started again (pid "
+                                      f"{children['flight_computer'].process.pid}, --rejoin, "
+                                      f"{remaining:.1f} s left) into {run_dir.name}/")
+        return {"flight_computer"} if self._restart_due is not None else set()
+
+    def _sample(self, elapsed: float, children: dict) -> None:
+        processes = {role: c.process.pid for role, c in children.items()}
+        if self.proxy is not None:
+            processes["fault_proxy"] = self.proxy.pid
+        if self.fc_hub is not None and self.fc_hub.pid:
+            processes["can_hub_fc"] = self.fc_hub.pid
+        for name, pid in processes.items():
+            value = rss_kb(pid)
+            if value is not None:
+                self._rss.writerow((f"{elapsed:.3f}", name, pid, value))
+        for path in self._record_files():
+            if path.exists():
+                self._records.writerow((f"{elapsed:.3f}", str(path.relative_to(self.run_dir)),
+                                        path.stat().st_size))
+        for handle in self._files:
+            handle.flush()
+
+    def _record_files(self) -> list[Path]:
+        files = [self.run_dir / n for n in ("truth.csv", "bus_plant.log", "controls_rx.csv")]
+        for d in self.fc_dirs:
+            files += [d / "fc.csv", d / "bus_fc.log"]
+        if self.proxy is not None:
+            files += [self.run_dir / "proxy_from_plant.log", self.run_dir / "proxy_from_fc.log"]
+        return files
+
+    def stop(self) -> None:
+        if self.proxy is not None and self.proxy.poll() is None:
+            self.proxy.terminate()
+            try:
+                self.proxy.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                self.proxy.kill()
+                self.proxy.wait(timeout=5)
+                self._event("proxy_killed", "fault proxy did not stop within 15 s")
+        if self.fc_hub is not None:
+            self.fc_hub.stop()
+        for child in self.retired:
+            child.stderr_file.close()
+        for handle in self._files:
+            handle.close()
+
+    def _event(self, kind: str, detail: str) -> None:
+        self.events.append({"mono_s": time.monotonic(), "kind": kind, "detail": detail})
+        if self.run_dir is not None:
+            with (self.run_dir / "soak_events.jsonl").open("a") as handle:
+                handle.write(json.dumps(self.events[-1]) + "\n")
+
+
+def run_soak(opts: SoakOptions, stream=None) -> dict:
+    """Run the soak and return its report (also written as ``soak.json`` in the run dir).
+
+    Raises
+    ------
+    ConfigError
+        Impossible options (:func:`check_options`), a bad ``--set``, a proxy that did not
+        start.
+    """
+    from config import load_config
+    from scripts.records import new_run_dir, write_json
+    from scripts.soak_report import build_report
+
+    check_options(opts)
+    overrides = [*transport_overrides(opts), *opts.overrides]
+    if opts.transport == "socketcan":
+        overrides.append("bus.can.start_hub=false")
+    cfg = load_config(opts.config_dir, overrides)  # refuses a bad --set before anything runs
+    mode = "-lockstep" if opts.lockstep else ""
+    run_dir = new_run_dir(f"soak-{opts.scenario}-{opts.transport}{mode}", cfg.rig.runs_dir,
+                          opts.run_dir).resolve()
+    up = UpOptions(config_dir=opts.config_dir, overrides=overrides, scenario=opts.scenario,
+                   duration_s=opts.duration_s, lockstep=opts.lockstep, run_dir=str(run_dir),
+                   status=opts.status)
+    if opts.site() == "sender" and opts.faults.active:
+        up.node_env = {FAULT_ENV: FaultPlan(opts.faults, opts.seed, str(run_dir)).to_json()}
+    supervisor = SoakSupervisor(opts, up, overrides, opts.duration_s)
+    up.supervisor = supervisor
+    summary = run_rig(up, stream)
+    report = build_report(opts, summary, supervisor)
+    write_json(run_dir / "soak.json", report)
+    return report

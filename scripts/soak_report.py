@@ -1,0 +1,469 @@
+"""``rig soak``'s judge: frame accounting, memory, records, process faults, the table.
+
+Frame accounting, per direction and frame type
+    *sent* is every frame the sender put on the bus: the fault proxy's log of the frames it
+    took (``proxy_from_<node>.log``; the proxy starts before and stops after the nodes, so it
+    sees every one) or, with the faults in the sending transport, the sender's own bus log.
+    A frame's *index* is its position among the sent frames of its type.  Each frame a
+    receiver recorded is matched to its index (same bytes, sent before it arrived, the index
+    nearest the one expected next; a corrupted copy through the fault log's bytes).  The
+    receiver's *window* is the span of indices it received (per receiver process and sender
+    process: a restarted flight computer is a new sender); frames outside it were sent while
+    nobody was listening (``not_listening``: before the start, while the flight computer was
+    down, after the end).  The receiver's own :class:`bus.codec.FrameDecoder` is run again
+    over its recording, so its counts are the node's (and are compared with the node's
+    status file when the node ended cleanly), and inside each window::
+
+        unaccounted = sent_in_window + duplicates_injected_in_window
+                      - (accepted + lost + rejected)
+
+    which must be 0 (``rejected`` = corrupt, wrong length, unknown, duplicated, out of order).
+Memory
+    Each process's RSS growth from its reference sample (minute 1, or half the process's life
+    when shorter) to its last sample, against ``--rss-bound-mb``.
+Records
+    truth rows = plant steps, FC rows = samples (per flight-computer process), bus log frames
+    sent = the node's sent counter; and how long each record went without growing.
+"""
+
+from __future__ import annotations
+
+import bisect
+import csv
+import glob
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from bus.catalog import Catalog
+from bus.codec import DecodedFrame, FrameDecoder
+from config import load_config
+from scripts.rig_runner import read_csv
+
+MATCH_SLACK_S = 0.005
+"""A receiver's timestamp may precede the sender's log stamp (taken after the send) by this."""
+FLUSH_LIMIT_S = 5.0
+"""A record that went longer without growing while its node ran was not flushed as it went."""
+REJECTED = ("corrupt", "wrong_length", "unknown", "duplicated", "out_of_order")
+INJECTED = {"drop": "dropped", "duplicate": "duplicated", "corrupt": "corrupted",
+            "reorder": "reordered"}
+
+
+# ------------------------------------------------------------------------ reading records
+def read_candump(path: Path, rx: bool | None = None) -> list[tuple[float, int, bytes]]:
+    """``(t, id, data)`` of a candump log's lines (only received or sent ones if asked)."""
+    out = []
+    if not path.exists():
+        return out
+    with path.open() as handle:
+        for line in handle:
+            parts = line.split()
+            if len(parts) < 3 or "#" not in parts[2]:
+                continue  # a torn last line
+            if rx is not None and (parts[-1] == "R") != rx:
+                continue
+            ident, _, data = parts[2].partition("#")
+            try:
+                out.append((float(parts[0].strip("()")), int(ident, 16), bytes.fromhex(data)))
+            except ValueError:
+                continue
+    return out
+
+
+def _json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def _fault_rows(paths: list[Path], stream: str) -> dict:
+    """``{(id, index): (action, data)}`` of the faults injected on ``stream``."""
+    rows = {}
+    for path in paths:
+        if not path.exists():
+            continue
+        with path.open(newline="") as handle:
+            for row in csv.DictReader(handle):
+                if row.get("stream") == stream:
+                    rows[(int(row["frame_id"]), int(row["index"]))] = (row["action"],
+                                                                       row["data"])
+    return rows
+
+
+# ------------------------------------------------------------------------ accounting
+class _Matcher:
+    """Finds the index of a received frame among the sent ones (see the module)."""
+
+    def __init__(self, sent: list[tuple[float, int, bytes]], faults: dict) -> None:
+        self.by_bytes: dict = defaultdict(list)  # (id, data) -> [(t, index)]
+        counts: dict[int, int] = defaultdict(int)
+        self.times: dict[int, list[float]] = defaultdict(list)
+        for t, ident, data in sent:
+            self.by_bytes[(ident, data)].append((t, counts[ident]))
+            self.times[ident].append(t)
+            counts[ident] += 1
+        for (ident, index), (action, data) in faults.items():
+            if action == "corrupt" and data:
+                t = self.times[ident][index] if index < len(self.times[ident]) else 0.0
+                self.by_bytes[(ident, bytes.fromhex(data))].append((t, index))
+        self.columns = {}  # (id, data) -> (send times, indices), both ascending
+        for key, entries in self.by_bytes.items():
+            entries.sort()
+            self.columns[key] = ([e[0] for e in entries], [e[1] for e in entries])
+        self.sent_per_id = dict(counts)
+
+    def receiver(self) -> dict[int, int]:
+        """A new receiver's expectations (index of the next frame per id)."""
+        return {}
+
+    def match(self, t: float, ident: int, data: bytes, expected: dict[int, int]) -> int | None:
+        """Index of a received frame: the first candidate from the one expected next (a few
+        behind allowed: late and duplicated frames), else the latest sent before it came."""
+        columns = self.columns.get((ident, data))
+        if columns is None:
+            return None
+        times, indices = columns
+        usable = bisect.bisect_right(times, t + MATCH_SLACK_S)  # sent before it came
+        if not usable:
+            return None
+        best = None
+        if ident in expected:
+            first = bisect.bisect_left(indices, expected[ident] - 4)
+            if first < usable:
+                best = indices[first]
+        if best is None:
+            best = indices[usable - 1]
+        expected[ident] = max(expected.get(ident, 0), best + 1)
+        return best
+
+
+def _segment_of(index: int, bounds: list[int]) -> int:
+    return int(np.searchsorted(bounds, index, side="right")) - 1
+
+
+def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: list[dict],
+                      sender_starts: list[float]) -> dict:
+    """Accounting of one direction, per frame type (see the module).
+
+    Parameters
+    ----------
+    catalog : Catalog
+    sent : list of (t, id, data)
+        Every frame sent, in order.
+    faults : dict
+        :func:`_fault_rows` of this direction.
+    receivers : list of dict
+        Per receiver process: ``frames`` (its recorded receptions) and ``status``.
+    sender_starts : list of float
+        Monotonic start times of the sender's processes after the first (restarts).
+    """
+    matcher = _Matcher(sent, faults)
+    bounds = {ident: [0] + [int(np.searchsorted(times, s)) for s in sender_starts]
+              for ident, times in matcher.times.items()}
+    rows: dict[str, dict] = {}
+
+    def row(name: str) -> dict:
+        if name not in rows:
+            rows[name] = {"sent": 0, "window_sent": 0, "not_listening": 0, "received": 0,
+                          "accepted": 0, "lost": 0, "rejected": dict.fromkeys(REJECTED, 0),
+                          "injected": dict.fromkeys(INJECTED.values(), 0),
+                          "injected_in_window": dict.fromkeys(INJECTED.values(), 0),
+                          "unmatched": 0, "node": None}
+        return rows[name]
+
+    names = {f.frame_id: f.name for f in catalog.frames.values()}
+    for ident, n in matcher.sent_per_id.items():
+        row(names.get(ident, f"0x{ident:03X}"))["sent"] = n
+    for (ident, _index), (action, _d) in faults.items():
+        row(names.get(ident, f"0x{ident:03X}"))["injected"][INJECTED[action]] += 1
+    for receiver in receivers:
+        decoders: dict[int, FrameDecoder] = {}
+        windows: dict[tuple[int, int], list[int]] = {}
+        expected = matcher.receiver()
+        for t, ident, data in receiver["frames"]:
+            index = matcher.match(t, ident, data, expected)
+            name = names.get(ident, f"0x{ident:03X}")
+            r = row(name)
+            if index is None:
+                r["unmatched"] += 1
+                continue
+            segment = _segment_of(index, bounds.get(ident, [0]))
+            decoder = decoders.setdefault(segment, FrameDecoder(catalog))
+            before = dict(decoder.stats.get(name, {}))
+            result = decoder.decode(ident, data, t)
+            r["received"] += 1
+            window = windows.setdefault((ident, segment), [index, index])
+            window[0], window[1] = min(window[0], index), max(window[1], index)
+            if isinstance(result, DecodedFrame):
+                r["accepted"] += 1
+            else:
+                r["rejected"][result.kind] += 1
+            r["lost"] += decoder.stats.get(name, {}).get("lost", 0) - before.get("lost", 0)
+        for (ident, _segment), (first, last) in windows.items():
+            r = row(names.get(ident, f"0x{ident:03X}"))
+            r["window_sent"] += last - first + 1
+            for (fid, index), (action, _d) in faults.items():
+                if fid == ident and first <= index <= last:
+                    r["injected_in_window"][INJECTED[action]] += 1
+        status = receiver.get("status") or {}
+        if status.get("final"):
+            for name, stats in (status.get("frames") or {}).items():
+                if name in rows and stats.get("received"):
+                    node = rows[name]["node"] or defaultdict(int)
+                    for key in ("received", "accepted", "lost", *REJECTED):
+                        node[key] += stats.get(key, 0)
+                    rows[name]["node"] = node
+    for r in rows.values():
+        r["not_listening"] = r["sent"] - r["window_sent"]
+        rejected = sum(r["rejected"].values())
+        r["unaccounted"] = (r["window_sent"] + r["injected_in_window"]["duplicated"]
+                            - r["accepted"] - r["lost"] - rejected)
+        r["lost_not_injected"] = r["lost"] - r["injected_in_window"]["dropped"]
+        if r["node"] is not None:
+            r["node"] = dict(r["node"])
+    return rows
+
+
+# ------------------------------------------------------------------------ the report
+def _rss(run_dir: Path, opts) -> dict:
+    series: dict[tuple[str, int], list] = defaultdict(list)
+    path = run_dir / "rss.csv"
+    if path.exists():
+        with path.open(newline="") as handle:
+            for row in csv.DictReader(handle):
+                series[(row["process"], int(row["pid"]))].append((float(row["t"]),
+                                                                  int(row["rss_kb"])))
+    out = []
+    for (name, pid), samples in series.items():
+        first_t, last_t = samples[0][0], samples[-1][0]
+        ref_t = first_t + min(opts.rss_from_s, (last_t - first_t) / 2)
+        ref = next(s for s in samples if s[0] >= ref_t)
+        growth_mb = (samples[-1][1] - ref[1]) / 1024
+        out.append({"process": name, "pid": pid, "samples": len(samples),
+                    "from_s": ref[0], "to_s": last_t, "rss_from_mb": ref[1] / 1024,
+                    "rss_end_mb": samples[-1][1] / 1024, "rss_max_mb": max(s[1] for s in
+                                                                          samples) / 1024,
+                    "growth_mb": growth_mb, "ok": growth_mb < opts.rss_bound_mb})
+    return {"bound_mb": opts.rss_bound_mb, "reference": f"{opts.rss_from_s:g} s (or half of "
+            f"a shorter process life)", "processes": out,
+            "ok": bool(out) and all(p["ok"] for p in out)}
+
+
+def _flushing(run_dir: Path) -> dict:
+    sizes: dict[str, list] = defaultdict(list)
+    path = run_dir / "records.csv"
+    if path.exists():
+        with path.open(newline="") as handle:
+            for row in csv.DictReader(handle):
+                sizes[row["file"]].append((float(row["t"]), int(row["bytes"])))
+    out = {}
+    for name, samples in sizes.items():
+        grew = [t for (t, b), (_, b0) in zip(samples[1:], samples[:-1], strict=True) if b > b0]
+        gaps = np.diff(grew) if len(grew) > 1 else np.array([])
+        out[name] = {"growths": len(grew), "max_gap_s": float(gaps.max()) if gaps.size
+                     else None}
+    ok = bool(out) and all(v["growths"] >= 2 and (v["max_gap_s"] or 0) <= FLUSH_LIMIT_S
+                           for v in out.values())
+    return {"files": out, "limit_s": FLUSH_LIMIT_S, "ok": ok}
+
+
+def _records(run_dir: Path, fc_dirs: list[Path]) -> dict:
+    checks = []
+
+    def check(what: str, status: dict, recorded: int, expected: int | None) -> None:
+        final = bool(status.get("final"))
+        checks.append({"what": what, "recorded": recorded, "expected": expected,
+                       "final": final, "ok": (recorded == expected) if final else None})
+
+    plant = _json(run_dir / "plant_status.json")
+    truth = read_csv(run_dir / "truth.csv")
+    check("truth rows = plant steps", plant, len(truth.get("t", [])), plant.get("k", -1) + 1)
+    for role, status, log in [("plant", plant, run_dir / "bus_plant.log")] + [
+            ("flight computer" + (f" {d.name}" if d != run_dir else ""),
+             _json(d / "fc_status.json"), d / "bus_fc.log") for d in fc_dirs]:
+        check(f"{role}: bus log frames = frames sent", status,
+              len(read_candump(log, rx=False)), sum((status.get("sent") or {}).values()))
+    for d in fc_dirs:
+        status = _json(d / "fc_status.json")
+        rows = read_csv(d / "fc.csv")
+        check(f"FC rows = samples{'' if d == run_dir else ' (' + d.name + ')'}", status,
+              len(rows.get("t", [])), status.get("k", -1) + 1)
+    return {"checks": checks, "ok": all(c["ok"] is not False for c in checks)}
+
+
+def _process_faults(run_dir: Path, supervisor, fc_dirs: list[Path], T: float) -> list[dict]:
+    events = supervisor.events
+    plant_events = read_csv(run_dir / "plant_events.csv")
+    kinds = list(plant_events.get("kind", []))
+    monos = list(plant_events.get("mono_s", []))
+    out = []
+    kills = [e for e in events if e["kind"] == "fc_kill"]
+    restarts = [e for e in events if e["kind"] == "fc_restart"]
+    for n, kill in enumerate(kills):
+        m = kill["mono_s"]
+        detected = next((t for k, t in zip(kinds, monos, strict=True)
+                         if k == "watchdog" and t >= m), None)
+        restart = restarts[n]["mono_s"] if n < len(restarts) else None
+        recovered = next((t for k, t in zip(kinds, monos, strict=True)
+                          if k == "watchdog_clear" and restart is not None and t >= restart),
+                         None)
+        fc = read_csv(fc_dirs[n + 1] / "fc.csv") if n + 1 < len(fc_dirs) else {}
+        first_sample = float(fc["sample_mono_s"][0]) if len(fc.get("sample_mono_s", [])) \
+            else None
+        rejoin = [e for e in (_json(fc_dirs[n + 1] / "fc_status.json").get("events") or [])
+                  if e.get("kind") == "rejoin"] if n + 1 < len(fc_dirs) else []
+        out.append({
+            "fault": "flight computer killed (SIGKILL) and restarted",
+            "injected_mono_s": m, "detail": kill["detail"],
+            "detected": None if detected is None else {
+                "by": "plant watchdog", "after_s": detected - m},
+            "restarted_after_s": None if restart is None else restart - m,
+            "observer_reinitialized": rejoin[0]["detail"] if rejoin else None,
+            "recovered": None if recovered is None else {
+                "by": "plant applies the new flight computer's controls",
+                "recovery_s": recovered - m},
+            "lost": {"samples_not_run": None if first_sample is None
+                     else max(0, round((first_sample - m) / T) - 1)},
+            "ok": recovered is not None,
+        })
+    return out
+
+
+def build_report(opts, summary: dict, supervisor) -> dict:
+    """The soak's report from the rig's summary and the run's records (see the module)."""
+    run_dir = Path(summary["run_dir"])
+    cfg = load_config(opts.config_dir, supervisor.overrides)
+    catalog = Catalog.from_config(cfg.bus)
+    fc_dirs = supervisor.fc_dirs or [run_dir]
+    site = opts.site()
+    restarts = [e["mono_s"] for e in supervisor.events if e["kind"] == "fc_restart"]
+    fc_frames = [read_candump(d / "bus_fc.log", rx=True) for d in fc_dirs]
+    plant_rx = read_candump(run_dir / "bus_plant.log", rx=True)
+    if site == "proxy":
+        fault_files = [run_dir / "faults_proxy.csv"]
+        from_plant = read_candump(run_dir / "proxy_from_plant.log")
+        from_fc = read_candump(run_dir / "proxy_from_fc.log")
+        injector = _json(run_dir / "faults_proxy.json")
+    else:
+        fault_files = [Path(p) for p in sorted(glob.glob(str(run_dir / "faults_*.csv")))]
+        from_plant = read_candump(run_dir / "bus_plant.log", rx=False)
+        from_fc = sorted((f for d in fc_dirs for f in read_candump(d / "bus_fc.log", rx=False)),
+                         key=lambda f: f[0])
+        injector = {"site": "sender", "counts": {}}
+        for path in sorted(glob.glob(str(run_dir / "faults_*.json"))):
+            part = _json(Path(path))
+            for stream, ids in (part.get("counts") or {}).items():
+                injector["counts"].setdefault(stream, {}).update(ids)
+    accounting = {
+        "plant->flight_computer": account_direction(
+            catalog, from_plant, _fault_rows(fault_files, "plant->flight_computer"),
+            [{"frames": f, "status": _json(d / "fc_status.json")}
+             for f, d in zip(fc_frames, fc_dirs, strict=True)], []),
+        "flight_computer->plant": account_direction(
+            catalog, from_fc, _fault_rows(fault_files, "flight_computer->plant"),
+            [{"frames": plant_rx, "status": _json(run_dir / "plant_status.json")}], restarts),
+    }
+    unaccounted = sum(r["unaccounted"] for d in accounting.values() for r in d.values())
+    unmatched = sum(r["unmatched"] for d in accounting.values() for r in d.values())
+    T = summary.get("sample_time_s") or 0.05
+    process_faults = _process_faults(run_dir, supervisor, fc_dirs, T)
+    rss = _rss(run_dir, opts)
+    records = _records(run_dir, fc_dirs)
+    flushing = _flushing(run_dir)
+    expected = summary.get("expected_verdict") or "stable"
+    loop_ok = summary.get("verdict") == expected and all(
+        (v or {}).get("verdict") not in ("diverged", "aborted", "error")
+        for v in summary.get("node_verdicts", {}).values())
+    problems = []
+    if not loop_ok:
+        problems.append(f"loop: verdict {summary.get('verdict')} ({summary.get('reason')}), "
+                        f"expected {expected}")
+    if unaccounted:
+        problems.append(f"frames: {unaccounted} unaccounted")
+    if unmatched:
+        problems.append(f"frames: {unmatched} received frames match no frame sent")
+    if not rss["ok"]:
+        problems.append("memory: " + "; ".join(
+            f"{p['process']} grew {p['growth_mb']:.1f} MB" for p in rss["processes"]
+            if not p["ok"]) if rss["processes"] else "memory: no RSS samples")
+    if not records["ok"]:
+        problems += [f"records: {c['what']}: {c['recorded']} != {c['expected']}"
+                     for c in records["checks"] if c["ok"] is False]
+    if not flushing["ok"]:
+        problems.append("records: not flushed as the run went (see flushing)")
+    problems += [f"process fault not recovered: {p['detail']}" for p in process_faults
+                 if not p["ok"]]
+    return {
+        "verdict": "pass" if not problems else "fail", "problems": problems,
+        "run_dir": str(run_dir), "transport": opts.transport,
+        "channel": opts.channel if opts.transport == "socketcan" else None,
+        "mode": "lockstep" if opts.lockstep else "realtime",
+        "duration_s": opts.duration_s, "wall_s": summary.get("wall_s"),
+        "seed": opts.seed, "faults": {"spec": opts.faults.as_dict(), "text": str(opts.faults),
+                                      "site": site, "injected": injector.get("counts", {}),
+                                      "errors": injector.get("errors", [])},
+        "loop": {"ok": loop_ok, "verdict": summary.get("verdict"),
+                 "reason": summary.get("reason"), "expected": expected,
+                 "node_verdicts": summary.get("node_verdicts")},
+        "frames": {"ok": not unaccounted and not unmatched, "unaccounted": unaccounted,
+                   "unmatched": unmatched, "per_direction": accounting},
+        "timing": {"verdict": summary.get("timing_verdict"),
+                   "breaches": summary.get("timing_reasons", []),
+                   "figures": summary.get("timing")},
+        "memory": rss, "records": records, "flushing": flushing,
+        "process_faults": process_faults, "events": supervisor.events,
+        "rig_summary": {k: summary.get(k) for k in ("verdict", "reason", "timing_verdict",
+                                                   "processes", "sim_time_s")},
+    }
+
+
+def soak_table(report: dict) -> str:
+    """The report as the table ``rig soak`` prints."""
+    lines = [f"soak      {report['verdict'].upper()}  {report['run_dir']}",
+             f"rig       {report['mode']} over {report['transport']}"
+             + (f" ({report['channel']})" if report.get("channel") else "")
+             + f", {report['duration_s']:g} s, seed {report['seed']}",
+             f"faults    {report['faults']['text']}  (in the {report['faults']['site']})"]
+    for problem in report["problems"]:
+        lines.append(f"  ! {problem}")
+    loop = report["loop"]
+    lines.append(f"loop      {loop['verdict']}: {loop['reason']} (expected {loop['expected']})")
+    timing = report["timing"]
+    lines.append(f"timing    {timing['verdict']}"
+                 + "".join(f"\n          - {b}" for b in timing["breaches"]))
+    lines.append("frames              sent  window  notlst  drop   dup  corr  reord |  accept"
+                 "    lost  reject  unacc")
+    for direction, rows in report["frames"]["per_direction"].items():
+        arrow = "plant>fc" if direction.startswith("plant") else "fc>plant"
+        for name, r in sorted(rows.items()):
+            inj = r["injected_in_window"]
+            lines.append(
+                f"  {arrow} {name:<10}{r['sent']:>8}{r['window_sent']:>8}"
+                f"{r['not_listening']:>8}{inj['dropped']:>6}{inj['duplicated']:>6}"
+                f"{inj['corrupted']:>6}{inj['reordered']:>7} |{r['accepted']:>8}{r['lost']:>8}"
+                f"{sum(r['rejected'].values()):>8}{r['unaccounted']:>7}")
+    lines.append(f"  unaccounted {report['frames']['unaccounted']}, unmatched "
+                 f"{report['frames']['unmatched']}")
+    mem = report["memory"]
+    lines.append(f"memory    bound {mem['bound_mb']:g} MB from {mem['reference']}")
+    for p in mem["processes"]:
+        lines.append(f"  {p['process']:<16} pid {p['pid']:<8} {p['rss_from_mb']:7.1f} -> "
+                     f"{p['rss_end_mb']:7.1f} MB  growth {p['growth_mb']:+6.2f} MB  "
+                     f"({p['samples']} samples){'' if p['ok'] else '  TOO MUCH'}")
+    for c in report["records"]["checks"]:
+        mark = {True: "ok", False: "MISMATCH", None: "(killed: not final)"}[c["ok"]]
+        lines.append(f"records   {c['what']}: {c['recorded']} / {c['expected']} {mark}")
+    gaps = [v["max_gap_s"] for v in report["flushing"]["files"].values() if v["max_gap_s"]]
+    lines.append(f"flushing  longest time a record did not grow: "
+                 f"{max(gaps) if gaps else 0:.1f} s (limit {report['flushing']['limit_s']:g} s)")
+    for p in report["process_faults"]:
+        det, rec = p["detected"], p["recovered"]
+        detected = "-" if det is None else f"{det['after_s'] * 1e3:.0f} ms"
+        recovered = "NO" if rec is None else f"{rec['recovery_s']:.2f} s"
+        lines.append(f"process   {p['fault']}: detected {detected} after, restarted "
+                     f"{p['restarted_after_s'] or 0:.2f} s after, recovered {recovered} "
+                     f"after; samples not run {p['lost']['samples_not_run']}")
+    return "\n".join(lines)
