@@ -55,7 +55,8 @@ class SoakOptions:
     fault_site : {"proxy", "sender"} or None
         Default: the proxy, except on ``socketcan`` (the sending transport).
     kill_fc_at_s : list of float
-        Times (seconds of the run) at which the flight computer is killed with SIGKILL.
+        Times (seconds of the closed loop: the plant's time) at which the flight computer is
+        killed with SIGKILL.
     down_s : float
         How long it stays down before it is started again (with ``--rejoin``).
     rss_bound_mb : float
@@ -157,7 +158,7 @@ class SoakSupervisor:
         self.retired: list = []
         self._kills = sorted(opts.kill_fc_at_s)
         self._restart_due: float | None = None
-        self._next_sample = 0.0
+        self._next_sample = self._next_look = 0.0
         self._rss = self._records = None
         self._files: list = []
 
@@ -207,6 +208,13 @@ class SoakSupervisor:
                 raise ConfigError(f"fault proxy did not start: {err.strip() or 'timeout'}")
             time.sleep(0.05)
 
+    def _loop_time(self) -> float:
+        """Seconds of the closed loop so far (the plant's simulated time, = wall time)."""
+        try:
+            return float(json.loads((self.run_dir / "plant_status.json").read_text())["t"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return 0.0
+
     def tick(self, children: dict, spawn) -> set:
         now = time.monotonic()
         elapsed = now - (self.started or now)
@@ -214,15 +222,20 @@ class SoakSupervisor:
             self._next_sample = now + SAMPLE_PERIOD_S
             self._sample(elapsed, children)
         fc = children.get("flight_computer")
-        if self._kills and fc is not None and elapsed >= self._kills[0] \
-                and fc.process.poll() is None and self._restart_due is None:
+        if self._kills and fc is not None and fc.process.poll() is None \
+                and self._restart_due is None and now >= self._next_look:
+            self._next_look = now + 0.1
+            loop_t = self._loop_time()
+        else:
+            loop_t = -1.0
+        if self._kills and loop_t >= self._kills[0]:
             self._kills.pop(0)
             fc.terminated_by_us = True
             os.kill(fc.process.pid, signal.SIGKILL)
             fc.process.wait(timeout=10)
             self.retired.append(fc)
             self._event("fc_kill", f"flight computer (pid {fc.process.pid}) killed with "
-                                   f"SIGKILL at {elapsed:.2f} s of the run")
+                                   f"SIGKILL at t={loop_t:.2f} s of the loop")
             self._restart_due = now + self.opts.down_s
         if self._restart_due is not None and now >= self._restart_due:
             self._restart_due = None
@@ -230,7 +243,7 @@ class SoakSupervisor:
             run_dir = self.run_dir / f"fc-restart-{n}"
             run_dir.mkdir(exist_ok=True)
             self.fc_dirs.append(run_dir)
-            remaining = max(1.0, self.duration_s - elapsed)
+            remaining = max(1.0, self.duration_s - self._loop_time())
             command = node_command("flight_computer", self.up, self.overrides, run_dir,
                                    remaining, self.run_dir / DESIGN_FILE) + ["--rejoin"]
             children["flight_computer"] = spawn("flight_computer", command, run_dir,

@@ -46,6 +46,10 @@ MATCH_SLACK_S = 0.005
 """A receiver's timestamp may precede the sender's log stamp (taken after the send) by this."""
 FLUSH_LIMIT_S = 5.0
 """A record that went longer without growing while its node ran was not flushed as it went."""
+BOUNDED_FACTOR = 10.0
+"""The soak's loop criterion: within this many settle bands of the set point at the end."""
+FC_TRAFFIC = ("controls_rx.csv", "proxy_from_fc.log")
+"""Records of the flight computer's traffic: they do not grow while it is down."""
 REJECTED = ("corrupt", "wrong_length", "unknown", "duplicated", "out_of_order")
 INJECTED = {"drop": "dropped", "duplicate": "duplicated", "corrupt": "corrupted",
             "reorder": "reordered"}
@@ -120,8 +124,8 @@ class _Matcher:
         return {}
 
     def match(self, t: float, ident: int, data: bytes, expected: dict[int, int]) -> int | None:
-        """Index of a received frame: the first candidate from the one expected next (a few
-        behind allowed: late and duplicated frames), else the latest sent before it came."""
+        """Index of a received frame: the first candidate from the one expected next, else
+        (a late or duplicated frame) the latest one sent before it came."""
         columns = self.columns.get((ident, data))
         if columns is None:
             return None
@@ -131,7 +135,7 @@ class _Matcher:
             return None
         best = None
         if ident in expected:
-            first = bisect.bisect_left(indices, expected[ident] - 4)
+            first = bisect.bisect_left(indices, expected[ident])
             if first < usable:
                 best = indices[first]
         if best is None:
@@ -261,6 +265,8 @@ def _flushing(run_dir: Path) -> dict:
                 sizes[row["file"]].append((float(row["t"]), int(row["bytes"])))
     out = {}
     for name, samples in sizes.items():
+        if name in FC_TRAFFIC:
+            continue
         grew = [t for (t, b), (_, b0) in zip(samples[1:], samples[:-1], strict=True) if b > b0]
         gaps = np.diff(grew) if len(grew) > 1 else np.array([])
         out[name] = {"growths": len(grew), "max_gap_s": float(gaps.max()) if gaps.size
@@ -332,6 +338,30 @@ def _process_faults(run_dir: Path, supervisor, fc_dirs: list[Path], T: float) ->
     return out
 
 
+def _final_state(run_dir: Path, summary: dict, cfg, last_s: float = 5.0) -> dict:
+    """The loop at the end: bounded (the soak's criterion) and settled (the scenario's bands).
+
+    Bounded: over the last ``last_s`` seconds V and theta stay within
+    :data:`BOUNDED_FACTOR` times the settle bands of the set point (a loop that a stall of the
+    host or the faults disturb, but that does not run away); settled: within the bands.
+    """
+    truth = read_csv(run_dir / "truth.csv")
+    setpoint = (summary.get("response") or {}).get("setpoint")
+    if not setpoint or not len(truth.get("t", [])):
+        return {"ok": False, "settled": False, "detail": "no truth rows or no set point"}
+    bands = cfg.simulation.response
+    tail = truth["t"] >= truth["t"][-1] - last_s
+    dv = float(np.max(np.abs(truth["V"][tail] - setpoint["V_ft_s"])))
+    dth = float(np.max(np.abs(truth["theta"][tail] - setpoint["theta_rad"])))
+    band_v, band_th = bands.settle_band_V_ft_s, bands.settle_band_theta_rad
+    ok = dv <= BOUNDED_FACTOR * band_v and dth <= BOUNDED_FACTOR * band_th
+    return {"ok": ok, "settled": dv <= band_v and dth <= band_th, "last_s": last_s,
+            "max_V_error_ft_s": dv, "max_theta_error_rad": dth,
+            "detail": f"last {last_s:g} s: |V - Vref| <= {dv:.3f} ft/s, |theta - theta_ref| "
+                      f"<= {dth:.4f} rad (bounded: {BOUNDED_FACTOR:g}x the bands "
+                      f"{band_v:g} ft/s, {band_th:g} rad)"}
+
+
 def build_report(opts, summary: dict, supervisor) -> dict:
     """The soak's report from the rig's summary and the run's records (see the module)."""
     run_dir = Path(summary["run_dir"])
@@ -374,13 +404,18 @@ def build_report(opts, summary: dict, supervisor) -> dict:
     records = _records(run_dir, fc_dirs)
     flushing = _flushing(run_dir)
     expected = summary.get("expected_verdict") or "stable"
-    loop_ok = summary.get("verdict") == expected and all(
-        (v or {}).get("verdict") not in ("diverged", "aborted", "error")
-        for v in summary.get("node_verdicts", {}).values())
+    final = _final_state(run_dir, summary, cfg)
+    nodes_ok = all((v or {}).get("verdict") not in ("diverged", "aborted", "error")
+                   for v in summary.get("node_verdicts", {}).values())
+    # with a killed flight computer the rig's verdict covers its first process only
+    verdict_ok = bool(process_faults) or summary.get("verdict") == expected
+    loop_ok = final["ok"] and nodes_ok and verdict_ok
     problems = []
-    if not loop_ok:
+    if not verdict_ok or not nodes_ok:
         problems.append(f"loop: verdict {summary.get('verdict')} ({summary.get('reason')}), "
                         f"expected {expected}")
+    if not final["ok"]:
+        problems.append(f"loop: not bounded at the end ({final['detail']})")
     if unaccounted:
         problems.append(f"frames: {unaccounted} unaccounted")
     if unmatched:
@@ -405,7 +440,7 @@ def build_report(opts, summary: dict, supervisor) -> dict:
         "seed": opts.seed, "faults": {"spec": opts.faults.as_dict(), "text": str(opts.faults),
                                       "site": site, "injected": injector.get("counts", {}),
                                       "errors": injector.get("errors", [])},
-        "loop": {"ok": loop_ok, "verdict": summary.get("verdict"),
+        "loop": {"ok": loop_ok, "final_state": final, "verdict": summary.get("verdict"),
                  "reason": summary.get("reason"), "expected": expected,
                  "node_verdicts": summary.get("node_verdicts")},
         "frames": {"ok": not unaccounted and not unmatched, "unaccounted": unaccounted,
@@ -430,7 +465,8 @@ def soak_table(report: dict) -> str:
     for problem in report["problems"]:
         lines.append(f"  ! {problem}")
     loop = report["loop"]
-    lines.append(f"loop      {loop['verdict']}: {loop['reason']} (expected {loop['expected']})")
+    lines.append(f"loop      {loop['verdict']}: {loop['reason']} (expected {loop['expected']})"
+                 f"\n          end: {loop['final_state']['detail']}")
     timing = report["timing"]
     lines.append(f"timing    {timing['verdict']}"
                  + "".join(f"\n          - {b}" for b in timing["breaches"]))
