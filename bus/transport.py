@@ -88,6 +88,7 @@ class Transport(ABC):
         if self.closed:
             raise BusError(f"{self.name}: send on a closed transport")
         data = bytes(frame.data)
+        stamp = now()  # when the frame was handed over: never after a receiver has it
         try:
             self._send(frame.arbitration_id, data)
         except BusError:
@@ -98,7 +99,7 @@ class Transport(ABC):
             ) from exc
         self.sent[frame.arbitration_id] = self.sent.get(frame.arbitration_id, 0) + 1
         if self.recorder is not None:
-            self.recorder.write(frame.arbitration_id, data, now(), is_rx=False)
+            self.recorder.write(frame.arbitration_id, data, stamp, is_rx=False)
 
     def recv(self, timeout: float | None = None) -> ReceivedFrame | None:
         """Wait up to ``timeout`` seconds (``None``: forever) for the next frame.

@@ -15,9 +15,11 @@ Frame accounting, per direction and frame type
     status file when the node ended cleanly), and inside each window::
 
         unaccounted = sent_in_window + duplicates_injected_in_window
-                      - (accepted + lost + rejected)
+                      - (accepted + lost + rejected + resent_after_drop)
 
-    which must be 0 (``rejected`` = corrupt, wrong length, unknown, duplicated, out of order).
+    which must be 0 (``rejected`` = corrupt, wrong length, unknown, duplicated, out of
+    order; ``resent_after_drop`` = dropped frames the sender sent again unchanged, a lockstep
+    retry, which the receiver cannot see: no gap in the alive counter).
 Memory
     Each process's RSS growth from its reference sample (minute 1, or half the process's life
     when shorter) to its last sample, against ``--rss-bound-mb``.
@@ -42,8 +44,9 @@ from bus.codec import DecodedFrame, FrameDecoder
 from config import load_config
 from scripts.rig_runner import read_csv
 
-MATCH_SLACK_S = 0.005
-"""A receiver's timestamp may precede the sender's log stamp (taken after the send) by this."""
+MATCH_SLACK_S = 0.001
+"""Tolerance of "sent before it came" (both stamps are CLOCK_MONOTONIC; the sender stamps a
+frame before it goes on the wire, the proxy when it takes it)."""
 FLUSH_LIMIT_S = 5.0
 """A record that went longer without growing while its node ran was not flushed as it went."""
 BOUNDED_FACTOR = 10.0
@@ -105,9 +108,11 @@ class _Matcher:
         self.by_bytes: dict = defaultdict(list)  # (id, data) -> [(t, index)]
         counts: dict[int, int] = defaultdict(int)
         self.times: dict[int, list[float]] = defaultdict(list)
+        self.data: dict[int, list[bytes]] = defaultdict(list)
         for t, ident, data in sent:
             self.by_bytes[(ident, data)].append((t, counts[ident]))
             self.times[ident].append(t)
+            self.data[ident].append(data)
             counts[ident] += 1
         for (ident, index), (action, data) in faults.items():
             if action == "corrupt" and data:
@@ -119,13 +124,20 @@ class _Matcher:
             self.columns[key] = ([e[0] for e in entries], [e[1] for e in entries])
         self.sent_per_id = dict(counts)
 
+    def resent(self, ident: int, index: int) -> bool:
+        """Whether the frame after ``index`` is the same frame sent again (a lockstep retry:
+        the receiver never saw the dropped copy, nor a gap)."""
+        data = self.data[ident]
+        return index + 1 < len(data) and data[index + 1] == data[index]
+
     def receiver(self) -> dict[int, int]:
         """A new receiver's expectations (index of the next frame per id)."""
         return {}
 
     def match(self, t: float, ident: int, data: bytes, expected: dict[int, int]) -> int | None:
-        """Index of a received frame: the first candidate from the one expected next, else
-        (a late or duplicated frame) the latest one sent before it came."""
+        """Index of a received frame among the candidates sent before it came: the first one
+        from the index expected next, else (a late or duplicated frame) the latest one
+        before that; for a receiver's first frame, the latest one sent before it came."""
         columns = self.columns.get((ident, data))
         if columns is None:
             return None
@@ -133,13 +145,14 @@ class _Matcher:
         usable = bisect.bisect_right(times, t + MATCH_SLACK_S)  # sent before it came
         if not usable:
             return None
-        best = None
         if ident in expected:
             first = bisect.bisect_left(indices, expected[ident])
-            if first < usable:
-                best = indices[first]
-        if best is None:
-            best = indices[usable - 1]
+            # the next one expected or after (a gap), else the latest before it (a duplicate
+            # or a late frame)
+            best = indices[first] if first < usable else indices[usable - 1]
+        else:  # a new receiver: the latest sent before it came (else the first after)
+            before = bisect.bisect_right(times, t + MATCH_SLACK_S)
+            best = indices[before - 1] if before else indices[0]
         expected[ident] = max(expected.get(ident, 0), best + 1)
         return best
 
@@ -175,7 +188,7 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
                           "accepted": 0, "lost": 0, "rejected": dict.fromkeys(REJECTED, 0),
                           "injected": dict.fromkeys(INJECTED.values(), 0),
                           "injected_in_window": dict.fromkeys(INJECTED.values(), 0),
-                          "unmatched": 0, "node": None}
+                          "unmatched": 0, "resent_after_drop": 0, "node": None}
         return rows[name]
 
     names = {f.frame_id: f.name for f in catalog.frames.values()}
@@ -212,6 +225,8 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
             for (fid, index), (action, _d) in faults.items():
                 if fid == ident and first <= index <= last:
                     r["injected_in_window"][INJECTED[action]] += 1
+                    if action == "drop" and matcher.resent(ident, index):
+                        r["resent_after_drop"] += 1
         status = receiver.get("status") or {}
         if status.get("final"):
             for name, stats in (status.get("frames") or {}).items():
@@ -224,7 +239,7 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
         r["not_listening"] = r["sent"] - r["window_sent"]
         rejected = sum(r["rejected"].values())
         r["unaccounted"] = (r["window_sent"] + r["injected_in_window"]["duplicated"]
-                            - r["accepted"] - r["lost"] - rejected)
+                            - r["accepted"] - r["lost"] - rejected - r["resent_after_drop"])
         r["lost_not_injected"] = r["lost"] - r["injected_in_window"]["dropped"]
         if r["node"] is not None:
             r["node"] = dict(r["node"])

@@ -14,6 +14,17 @@ from plant_sim.parameters import parameter_vector
 from plant_sim.trim import trim
 
 REPO = Path(__file__).resolve().parents[1]
+SOAK_REPORTS: list[tuple[str, str]] = []
+"""(test, table) of every soak a test ran: printed at the end of the pytest output."""
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    """Print the soak reports last, so they close the CI log."""
+    if SOAK_REPORTS:
+        terminalreporter.section("soak reports")
+        for name, table in SOAK_REPORTS:
+            terminalreporter.write_line(f"--- {name}")
+            terminalreporter.write_line(table)
 
 
 def _threads() -> list[int]:

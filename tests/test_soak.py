@@ -1,0 +1,154 @@
+"""``rig soak``: real rigs (separate processes over Zenoh and the CAN hub) under faults, judged.
+
+The short soaks run in seconds; the two ``soak``-marked ones are the CI soaks of at least
+5 minutes each (deselect them locally with ``-m "not soak"``); their tables are printed at
+the end of the pytest output (``tests/conftest.py``).  Timing never decides a test: the
+machine is shared, so the budgets may break; the report lists each breach.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from bus.can_transport import socketcan_available
+from tests.conftest import SOAK_REPORTS, run_rig
+
+FAULTS = "drop=0.01,burst=5,delay=2ms,jitter=1ms,duplicate=0.005,reorder=0.005,corrupt=0.005"
+
+
+def _soak(tmp_path: Path, *args: str, timeout: float = 600) -> tuple[dict, int]:
+    result = run_rig("soak", "--json", "--quiet", "--run-dir", str(tmp_path / "run"), *args,
+                     check=False, timeout=timeout)
+    assert result.returncode in (0, 1), result.stderr[-3000:]
+    report = json.loads(result.stdout)  # --json: only JSON on stdout
+    assert report == json.loads((tmp_path / "run" / "soak.json").read_text())
+    return report, result.returncode
+
+
+def _table(report: dict) -> str:
+    from scripts.soak_report import soak_table
+
+    return soak_table(report)
+
+
+def _check_accounting(report: dict) -> None:
+    """Every frame accounted for, and the receiver's counts are the injector's faults."""
+    frames = report["frames"]
+    assert frames["unaccounted"] == 0 and frames["unmatched"] == 0, _table(report)
+    for direction in frames["per_direction"].values():
+        for row in direction.values():
+            injected = row["injected_in_window"]
+            assert row["unaccounted"] == 0
+            assert row["lost"] == injected["dropped"]  # loopback loses nothing by itself
+            assert row["rejected"]["corrupt"] == injected["corrupted"]
+            assert row["rejected"]["duplicated"] >= injected["duplicated"]
+            assert row["window_sent"] + row["not_listening"] == row["sent"]
+            if row["node"] is not None:  # the node's own counts are the replayed ones
+                assert row["node"]["accepted"] >= row["accepted"] - 2
+
+
+def _check_records_and_memory(report: dict, processes: set[str]) -> None:
+    assert report["records"]["ok"], _table(report)
+    assert all(c["ok"] for c in report["records"]["checks"] if c["final"])
+    assert report["flushing"]["ok"], report["flushing"]
+    names = {p["process"] for p in report["memory"]["processes"]}
+    assert processes <= names
+    for p in report["memory"]["processes"]:
+        assert p["samples"] >= 3 and p["rss_end_mb"] > 10  # a Python process, sampled
+
+
+@pytest.mark.skipif(socketcan_available()[0], reason="this host has SocketCAN")
+def test_socketcan_soak_is_refused_here_naming_af_can(tmp_path):
+    result = run_rig("soak", "--transport", "socketcan", "--channel", "vcan0", "--duration",
+                     "5", "--run-dir", str(tmp_path / "run"), check=False, timeout=60)
+    assert result.returncode == 2
+    assert "AF_CAN" in result.stderr and "vcan0" in result.stderr
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("spec, words", [("drop=2", ["drop=2", "allowed 0 .. 0.5"]),
+                                         ("burst=99", ["burst=99", "allowed 1 .. 6"])])
+def test_a_bad_fault_spec_is_refused_naming_the_key(tmp_path, spec, words):
+    result = run_rig("soak", "--faults", spec, "--duration", "5", check=False, timeout=60)
+    assert result.returncode == 2
+    for word in words:
+        assert word in result.stderr
+
+
+def test_zenoh_soak_with_seeded_faults_accounts_for_every_frame(tmp_path):
+    report, code = _soak(tmp_path, "--duration", "25", "--faults", FAULTS, "--seed", "4")
+    print(_table(report))
+    _check_accounting(report)
+    sensors = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
+    for kind in ("dropped", "duplicated", "corrupted", "reordered"):
+        assert sensors["injected_in_window"][kind] > 0, kind
+    assert sensors["rejected"]["out_of_order"] > 0  # the reordered frames, late, not lost
+    assert report["faults"]["site"] == "proxy" and report["faults"]["injected"]
+    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy"})
+    assert report["loop"]["ok"], report["loop"]
+    assert code == (0 if report["verdict"] == "pass" else 1)
+
+
+def test_lockstep_faults_in_the_sender_reproduce_from_the_seed(tmp_path):
+    args = ("--lockstep", "--steps", "300", "--transport", "can", "--fault-site", "sender",
+            "--faults", "drop=0.01,duplicate=0.01,corrupt=0.01,reorder=0.01", "--seed", "9")
+    first, _ = _soak(tmp_path / "a", *args)
+    second, _ = _soak(tmp_path / "b", *args)
+    print(_table(first))
+    for report in (first, second):
+        _check_accounting(report)
+        assert report["verdict"] == "pass", report["problems"]
+    rows = [r["frames"]["per_direction"] for r in (first, second)]
+    assert rows[0] == rows[1]  # the same faults, the same counts
+    for name in ("fc.csv", "truth.csv"):
+        assert (tmp_path / "a" / "run" / name).read_bytes() == \
+            (tmp_path / "b" / "run" / name).read_bytes()
+
+
+def test_a_killed_flight_computer_restarts_and_the_loop_recovers(tmp_path):
+    report, code = _soak(tmp_path, "--duration", "30", "--kill-fc", "12", "--down", "1")
+    print(_table(report))
+    [fault] = report["process_faults"]
+    assert fault["detected"]["by"] == "plant watchdog"
+    assert 0 < fault["detected"]["after_s"] < 5
+    assert fault["observer_reinitialized"].startswith("observer initialized from measurements")
+    assert fault["recovered"]["recovery_s"] > fault["restarted_after_s"] > 0.9
+    assert fault["lost"]["samples_not_run"] > 0
+    kinds = [e["kind"] for e in report["events"]]
+    assert kinds == ["soak_start", "fc_kill", "fc_restart"]
+    _check_accounting(report)
+    heard = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
+    assert heard["not_listening"] > 0  # sent while the flight computer was down
+    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy"})
+    assert report["loop"]["ok"], report["loop"]
+    assert code == (0 if report["verdict"] == "pass" else 1)
+
+
+@pytest.mark.soak
+@pytest.mark.timeout(1200)
+def test_ci_soak_zenoh_five_minutes_with_seeded_faults(tmp_path):
+    report, code = _soak(tmp_path, "--duration", "300", "--faults", FAULTS, "--seed", "14",
+                         timeout=1100)
+    SOAK_REPORTS.append(("zenoh, 300 s, seeded transport faults", _table(report)))
+    _check_accounting(report)
+    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy"})
+    assert report["memory"]["ok"], report["memory"]
+    assert report["loop"]["ok"], report["loop"]
+    assert code == 0, report["problems"]
+
+
+@pytest.mark.soak
+@pytest.mark.timeout(1200)
+def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(tmp_path):
+    report, code = _soak(tmp_path, "--duration", "300", "--transport", "can", "--kill-fc",
+                         "150", "--down", "2", timeout=1100)
+    SOAK_REPORTS.append(("CAN hub, 300 s, flight computer killed at 150 s", _table(report)))
+    [fault] = report["process_faults"]
+    assert fault["recovered"] is not None, fault
+    _check_accounting(report)
+    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy", "can_hub_fc"})
+    assert report["memory"]["ok"], report["memory"]
+    assert code == 0, report["problems"]
