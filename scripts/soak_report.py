@@ -21,8 +21,9 @@ Frame accounting, per direction and frame type
     order; ``resent_after_drop`` = dropped frames the sender sent again unchanged, a lockstep
     retry, which the receiver cannot see: no gap in the alive counter).
 Memory
-    Each process's RSS growth from its reference sample (minute 1, or half the process's life
-    when shorter) to its last sample, against ``--rss-bound-mb``.
+    Each process's RSS growth from its reference sample (minute 1, or three quarters of the
+    process's life when shorter: its start-up is not growth) to its last sample, against
+    ``--rss-bound-mb``.
 Records
     truth rows = plant steps, FC rows = samples (per flight-computer process), bus log frames
     sent = the node's sent counter; and how long each record went without growing.
@@ -188,7 +189,8 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
                           "accepted": 0, "lost": 0, "rejected": dict.fromkeys(REJECTED, 0),
                           "injected": dict.fromkeys(INJECTED.values(), 0),
                           "injected_in_window": dict.fromkeys(INJECTED.values(), 0),
-                          "unmatched": 0, "resent_after_drop": 0, "node": None}
+                          "unmatched": 0, "resent_after_drop": 0, "node": None,
+                          "replayed_final": None}
         return rows[name]
 
     names = {f.frame_id: f.name for f in catalog.frames.values()}
@@ -200,6 +202,7 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
         decoders: dict[int, FrameDecoder] = {}
         windows: dict[tuple[int, int], list[int]] = {}
         expected = matcher.receiver()
+        mine: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
         for t, ident, data in receiver["frames"]:
             index = matcher.match(t, ident, data, expected)
             name = names.get(ident, f"0x{ident:03X}")
@@ -214,10 +217,13 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
             r["received"] += 1
             window = windows.setdefault((ident, segment), [index, index])
             window[0], window[1] = min(window[0], index), max(window[1], index)
+            mine[name]["received"] += 1
             if isinstance(result, DecodedFrame):
                 r["accepted"] += 1
+                mine[name]["accepted"] += 1
             else:
                 r["rejected"][result.kind] += 1
+                mine[name][result.kind] += 1
             r["lost"] += decoder.stats.get(name, {}).get("lost", 0) - before.get("lost", 0)
         for (ident, _segment), (first, last) in windows.items():
             r = row(names.get(ident, f"0x{ident:03X}"))
@@ -227,22 +233,29 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
                     r["injected_in_window"][INJECTED[action]] += 1
                     if action == "drop" and matcher.resent(ident, index):
                         r["resent_after_drop"] += 1
+        for decoder in decoders.values():
+            for name, stats in decoder.stats.items():
+                if stats["lost"]:
+                    mine[name]["lost"] += stats["lost"]
         status = receiver.get("status") or {}
-        if status.get("final"):
+        if status.get("final"):  # the node's own counts next to the replayed ones
             for name, stats in (status.get("frames") or {}).items():
                 if name in rows and stats.get("received"):
                     node = rows[name]["node"] or defaultdict(int)
+                    replayed = rows[name]["replayed_final"] or defaultdict(int)
                     for key in ("received", "accepted", "lost", *REJECTED):
                         node[key] += stats.get(key, 0)
-                    rows[name]["node"] = node
+                        replayed[key] += mine[name][key]
+                    rows[name]["node"], rows[name]["replayed_final"] = node, replayed
     for r in rows.values():
         r["not_listening"] = r["sent"] - r["window_sent"]
         rejected = sum(r["rejected"].values())
         r["unaccounted"] = (r["window_sent"] + r["injected_in_window"]["duplicated"]
                             - r["accepted"] - r["lost"] - rejected - r["resent_after_drop"])
-        r["lost_not_injected"] = r["lost"] - r["injected_in_window"]["dropped"]
+        r["lost_not_injected"] = (r["lost"] - r["injected_in_window"]["dropped"]
+                                  + r["resent_after_drop"])
         if r["node"] is not None:
-            r["node"] = dict(r["node"])
+            r["node"], r["replayed_final"] = dict(r["node"]), dict(r["replayed_final"])
     return rows
 
 
@@ -258,7 +271,7 @@ def _rss(run_dir: Path, opts) -> dict:
     out = []
     for (name, pid), samples in series.items():
         first_t, last_t = samples[0][0], samples[-1][0]
-        ref_t = first_t + min(opts.rss_from_s, (last_t - first_t) / 2)
+        ref_t = first_t + min(opts.rss_from_s, 0.75 * (last_t - first_t))
         ref = next(s for s in samples if s[0] >= ref_t)
         growth_mb = (samples[-1][1] - ref[1]) / 1024
         out.append({"process": name, "pid": pid, "samples": len(samples),
@@ -266,7 +279,7 @@ def _rss(run_dir: Path, opts) -> dict:
                     "rss_end_mb": samples[-1][1] / 1024, "rss_max_mb": max(s[1] for s in
                                                                           samples) / 1024,
                     "growth_mb": growth_mb, "ok": growth_mb < opts.rss_bound_mb})
-    return {"bound_mb": opts.rss_bound_mb, "reference": f"{opts.rss_from_s:g} s (or half of "
+    return {"bound_mb": opts.rss_bound_mb, "reference": f"{opts.rss_from_s:g} s (or 3/4 of "
             f"a shorter process life)", "processes": out,
             "ok": bool(out) and all(p["ok"] for p in out)}
 

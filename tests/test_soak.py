@@ -42,12 +42,16 @@ def _check_accounting(report: dict) -> None:
         for row in direction.values():
             injected = row["injected_in_window"]
             assert row["unaccounted"] == 0
-            assert row["lost"] == injected["dropped"]  # loopback loses nothing by itself
+            # loopback loses nothing by itself; a lockstep retry re-sends a dropped frame
+            assert row["lost"] == injected["dropped"] - row["resent_after_drop"]
+            assert row["lost_not_injected"] == 0
             assert row["rejected"]["corrupt"] == injected["corrupted"]
             assert row["rejected"]["duplicated"] >= injected["duplicated"]
             assert row["window_sent"] + row["not_listening"] == row["sent"]
             if row["node"] is not None:  # the node's own counts are the replayed ones
-                assert row["node"]["accepted"] >= row["accepted"] - 2
+                assert row["node"]["received"] == row["replayed_final"]["received"]
+                # (the plant's decoder may reject a restarted sender's first frames as old)
+                assert abs(row["node"]["accepted"] - row["replayed_final"]["accepted"]) <= 3
 
 
 def _check_records_and_memory(report: dict, processes: set[str]) -> None:
