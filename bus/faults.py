@@ -37,9 +37,10 @@ from bus.clock import write_json_atomic
 from bus.transport import ReceivedFrame, Transport
 from config.errors import ConfigError
 
-MAX_BURST = 6
-"""Longest burst of dropped frames: two bursts back to back (12 frames) still leave a gap the
-4-bit alive counter tells apart from a frame that is a few counts behind (a late one)."""
+MAX_BURST = 5
+"""Longest burst of dropped frames: two bursts back to back (10 frames) still leave a gap the
+4-bit alive counter tells apart from a frame that is a few counts behind (late or replayed:
+the decoder's window is 3 to 4 counts)."""
 MAX_RATE = 0.5
 """Largest probability of any one fault per frame."""
 MAX_DELAY_S = 1.0

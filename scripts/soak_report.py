@@ -54,7 +54,10 @@ BOUNDED_FACTOR = 10.0
 """The soak's loop criterion: within this many settle bands of the set point at the end."""
 FC_TRAFFIC = ("controls_rx.csv", "proxy_from_fc.log")
 """Records of the flight computer's traffic: they do not grow while it is down."""
-REJECTED = ("corrupt", "wrong_length", "unknown", "duplicated", "out_of_order")
+REJECTED = ("corrupt", "wrong_length", "unknown", "foreign", "duplicated", "replayed",
+            "out_of_order")
+"""Rejection kinds of :class:`bus.codec.FrameDecoder` (``foreign`` and ``replayed`` once the
+run tag and the freshness check count them; any other kind is added as it appears)."""
 INJECTED = {"drop": "dropped", "duplicate": "duplicated", "corrupt": "corrupted",
             "reorder": "reordered"}
 
@@ -222,7 +225,7 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
                 r["accepted"] += 1
                 mine[name]["accepted"] += 1
             else:
-                r["rejected"][result.kind] += 1
+                r["rejected"][result.kind] = r["rejected"].get(result.kind, 0) + 1
                 mine[name][result.kind] += 1
             r["lost"] += decoder.stats.get(name, {}).get("lost", 0) - before.get("lost", 0)
         for (ident, _segment), (first, last) in windows.items():
