@@ -76,6 +76,10 @@ FC_COLUMNS = (
 """Flight-computer record: the in-process harness's columns, then the real-time ones."""
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
 START_RESEND_S = 0.2
+HOLD_AFTER_S = 1.0
+"""Real time: with sensors older than this (the plant is gone or its frames are), the law is
+not stepped (its integrators would wind up on a stale measurement) and no command is sent
+(the plant's watchdog takes over); once sensors are fresh again the law is reset from them."""
 
 
 DESIGN_FORMAT = "hilrig-controller-design"
@@ -279,6 +283,8 @@ class FlightComputerNode:
         self._running_at: float | None = None
         self._stale = False
         self._last_command: dict = {}
+        self._last_step: tuple | None = None  # (command, applied, saturated) of the last step
+        self._holding = False
         self.transport: Transport | None = None
         period = cfg.bus.recording.flush_period_s
         self.writer = BackgroundWriter()
@@ -420,14 +426,30 @@ class FlightComputerNode:
             values, age = self._newest(sample_s)
             self.ages.append(age)
             self._check_age(age)
-            if k == 0 and self.rejoin:
+            if (k == 0 and self.rejoin) or (self._holding and age <= HOLD_AFTER_S):
                 self.law.reset(measurement_of(values, self.full_state))
-                self._event("rejoin", f"observer initialized from measurements "
-                                      f"V={values['airspeed_ft_s']:.2f} "
-                                      f"theta={values['pitch_rad']:+.4f} "
-                                      f"H={values['altitude_ft']:.1f}")
+                self._event("rejoin" if k == 0 else "resync",
+                            f"observer initialized from measurements "
+                            f"V={values['airspeed_ft_s']:.2f} theta={values['pitch_rad']:+.4f} "
+                            f"H={values['altitude_ft']:.1f}")
+                self._holding = False
+            if age > HOLD_AFTER_S and self._last_step is not None:
+                if not self._holding:
+                    self._holding = True
+                    self._event("hold", f"sensors {age:.2f} s old (> {HOLD_AFTER_S} s): law "
+                                        f"held, no commands sent")
+                self._row(values, *self._last_step, {
+                    "sample_mono_s": sample_s, "jitter_s": jitter, "sensor_age_s": age,
+                    "stale": 1, "overrun": int(missed), "counter": "", "sent_mono_s": ""})
+                if self.k % status_every == 0:
+                    self._write_status()
+                if self.stop.is_set():
+                    raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
+                                               f"t={self.k * self.T:.3f} s")
+                continue
             command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
             applied, saturated = self._command_values(command)
+            self._last_step = (command, applied, saturated)
             if tau_ns:
                 clock.wait_until(deadline + tau_ns, idle)
             frame = self.encoder.encode("controls", applied)

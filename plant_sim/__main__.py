@@ -15,15 +15,21 @@ import sys
 from bus.clock import node_main
 
 
+def _resume_argument(parser) -> None:
+    parser.add_argument("--resume", metavar="TRUTH_CSV", default=None,
+                        help="a restarted plant: start at once (no start handshake) from the "
+                             "last state and controls of this truth record")
+
+
 def _plant_node(args, cfg, scenario, duration_s, stop):
     from plant_sim.node import PlantNode
 
-    return PlantNode(cfg, scenario, args.run_dir, duration_s, stop)
+    return PlantNode(cfg, scenario, args.run_dir, duration_s, stop, resume=args.resume)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv``, run the plant node, print its report."""
-    return node_main("plant_sim", __doc__, _plant_node, argv)
+    return node_main("plant_sim", __doc__, _plant_node, argv, _resume_argument)
 
 
 if __name__ == "__main__":

@@ -26,6 +26,8 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, Catalog
 from bus.clock import (
     GIL_SWITCH_INTERVAL_S,
@@ -79,12 +81,17 @@ class PlantNode:
         stop frame.
     stop : threading.Event, optional
         Set (e.g. by SIGTERM) to end the run cleanly.
+    resume : path, optional
+        A restarted plant (``rig soak --kill-plant``): the truth record of the plant before
+        it; the aircraft starts from its last state and controls, and the real-time loop
+        starts at once, without the flight computer's start (it is already sampling).
     """
 
     role = "plant"
 
     def __init__(self, cfg: RigConfig, scenario: Scenario, run_dir: str | Path,
-                 duration_s: float | None = None, stop: threading.Event | None = None) -> None:
+                 duration_s: float | None = None, stop: threading.Event | None = None,
+                 resume: str | Path | None = None) -> None:
         self.cfg = cfg
         self.scenario = scenario
         self.run_dir = Path(run_dir)
@@ -121,12 +128,30 @@ class PlantNode:
         self.event_log = CsvLog(self.run_dir / "plant_events.csv", EVENT_COLUMNS, self._csv_period)
         self.rx_log: CsvLog | None = None
         self.transport: Transport | None = None
+        self.resumed = self._resume(resume) if resume is not None else None
         self.writer = BackgroundWriter()
         self.recorder = (
             BusRecorder(self.run_dir / f"bus_plant.{cfg.bus.recording.format}",
                         flush_period=cfg.bus.recording.flush_period_s)
             if cfg.bus.recording.enabled else None
         )
+
+    def _resume(self, truth_csv: str | Path) -> str:
+        """Take the last complete row of a previous plant's truth record (state, controls)."""
+        import csv
+
+        with Path(truth_csv).open(newline="") as handle:
+            rows = [r for r in csv.DictReader(handle) if None not in r.values()]
+        if not rows:
+            raise HilrigError(f"--resume {truth_csv}: no complete truth row to resume from")
+        last = rows[-1]
+        self.plant.x = np.array([float(last[n]) for n in STATE_NAMES])
+        self._held = {"elevator_rad": float(last["elevator_dev"]),
+                      "flap_rad": float(last["flap_dev"]), "throttle": float(last["throttle"])}
+        self.plant.apply(self._held["elevator_rad"], self._held["flap_rad"],
+                         self._held["throttle"])
+        return (f"resumed from t={float(last['t']):.3f} s of {truth_csv}: V={float(last['V']):.2f} "
+                f"theta={float(last['theta']):+.4f}")
 
     # ------------------------------------------------------------------ helpers
     def _event(self, kind: str, detail: str) -> None:
@@ -264,6 +289,9 @@ class PlantNode:
         self.rx_log = CsvLog(self.run_dir / "controls_rx.csv", RX_COLUMNS, self._csv_period)
         rig = self.cfg.rig
         copy.deepcopy(self.plant).step()  # load the compiled step before the clock starts
+        if self.resumed is not None:  # restarted: the flight computer is already sampling
+            self._t0_ns = time.monotonic_ns()
+            self._event("rejoin", self.resumed)
         if not self._wait_for_start(transport):
             if not self.stop.is_set():
                 raise RunFinished("aborted", f"no start from the flight computer within "

@@ -2,11 +2,11 @@
 
 Runs the rig for ``--duration`` seconds (``--lockstep``: ``--steps`` samples) over Zenoh, the
 CAN hub or SocketCAN, with seeded transport faults (``--faults``) in the fault proxy or the
-sending transport and process faults (``--kill-fc``), then judges it: the loop's verdict,
-every frame accounted for, the timing budgets, each process's memory growth, complete and
-flushed records, each process fault recovered.  Prints the table (or ``--json``: the report),
-writes ``soak.json`` into the run directory; exit code 0 when the soak passes, 1 when it
-fails, 2 for bad options.
+sending transport and process faults (``--kill-fc``, ``--kill-plant``), then judges it: the
+loop's verdict, every frame accounted for, the timing budgets, each process's memory growth,
+complete and flushed records, each process fault recovered.  Prints the table (or
+``--json``: the report), writes ``soak.json`` into the run directory; exit code 0 when the
+soak passes, 1 when it fails, 2 for bad options.
 """
 
 from __future__ import annotations
@@ -63,8 +63,11 @@ def register(subparsers) -> None:
     parser.add_argument("--kill-fc", type=_positive, action="append", default=[], metavar="T",
                         help="kill the flight computer (SIGKILL) T seconds into the run and "
                              "start it again (repeatable)")
+    parser.add_argument("--kill-plant", type=_positive, action="append", default=[],
+                        metavar="T", help="kill the plant (SIGKILL) T seconds into the run "
+                                          "and start it again from its last state")
     parser.add_argument("--down", type=_positive, default=1.0, metavar="S",
-                        help="how long the killed flight computer stays down (default 1 s)")
+                        help="how long a killed node stays down (default 1 s)")
     parser.add_argument("--rss-bound-mb", type=_positive, default=10.0, metavar="MB",
                         help="largest RSS growth of any process from minute 1 (default 10)")
     parser.add_argument("--scenario", default="perturbation", help="scenario of the catalog")
@@ -88,7 +91,8 @@ def run(args) -> int:
     report = run_soak(SoakOptions(
         duration_s=duration, transport=args.transport, channel=args.channel,
         faults=parse_faults(args.faults), seed=args.seed, fault_site=args.fault_site,
-        kill_fc_at_s=list(args.kill_fc), down_s=args.down, lockstep=args.lockstep,
+        kill_fc_at_s=list(args.kill_fc), kill_plant_at_s=list(args.kill_plant),
+        down_s=args.down, lockstep=args.lockstep,
         rss_bound_mb=args.rss_bound_mb, scenario=args.scenario, config_dir=args.config,
         overrides=list(args.overrides), run_dir=args.run_dir, status=not args.quiet))
     if args.json:

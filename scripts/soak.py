@@ -36,6 +36,7 @@ from scripts.rig_runner import DESIGN_FILE, ROOT, UpOptions, node_command, run_r
 
 TRANSPORTS = ("zenoh", "can", "socketcan")
 SAMPLE_PERIOD_S = 1.0
+KILL_NAMES = {"plant": "plant", "flight_computer": "fc"}
 PROXY_READY_S = 20.0
 
 
@@ -54,11 +55,12 @@ class SoakOptions:
     seed : int
     fault_site : {"proxy", "sender"} or None
         Default: the proxy, except on ``socketcan`` (the sending transport).
-    kill_fc_at_s : list of float
-        Times (seconds of the closed loop: the plant's time) at which the flight computer is
-        killed with SIGKILL.
+    kill_fc_at_s, kill_plant_at_s : list of float
+        Times (seconds of the closed loop: the plant's time) at which the flight computer or
+        the plant is killed with SIGKILL.
     down_s : float
-        How long it stays down before it is started again (with ``--rejoin``).
+        How long it stays down before it is started again (the flight computer with
+        ``--rejoin``, the plant with ``--resume`` from its predecessor's last truth row).
     rss_bound_mb : float
         Largest growth of any process's RSS from the reference sample to the end.
     rss_from_s : float
@@ -72,6 +74,7 @@ class SoakOptions:
     seed: int = 0
     fault_site: str | None = None
     kill_fc_at_s: list[float] = field(default_factory=list)
+    kill_plant_at_s: list[float] = field(default_factory=list)
     down_s: float = 1.0
     lockstep: bool = False
     rss_bound_mb: float = 10.0
@@ -106,16 +109,18 @@ def check_options(opts: SoakOptions) -> None:
                               "--fault-site sender")
     if opts.site() not in ("proxy", "sender"):
         raise ConfigError(f"--fault-site {opts.site()!r}: choose proxy or sender")
-    if opts.lockstep and opts.kill_fc_at_s:
-        raise ConfigError("--kill-fc: process faults need the real-time rig (not --lockstep)")
-    for at in opts.kill_fc_at_s:
+    kills = [("--kill-fc", t) for t in opts.kill_fc_at_s] + [
+        ("--kill-plant", t) for t in opts.kill_plant_at_s]
+    if opts.lockstep and kills:
+        raise ConfigError(f"{kills[0][0]}: process faults need the real-time rig "
+                          f"(not --lockstep)")
+    for flag, at in kills:
         if not 0.0 < at < opts.duration_s:
-            raise ConfigError(f"--kill-fc {at:g}: must be within the run (0 .. "
+            raise ConfigError(f"{flag} {at:g}: must be within the run (0 .. "
                               f"{opts.duration_s:g} s)")
         if at + opts.down_s >= opts.duration_s - 2.0:
-            raise ConfigError(f"--kill-fc {at:g} with --down {opts.down_s:g}: the restarted "
-                              f"flight computer needs at least 2 s before the end "
-                              f"({opts.duration_s:g} s)")
+            raise ConfigError(f"{flag} {at:g} with --down {opts.down_s:g}: the restarted "
+                              f"node needs at least 2 s before the end ({opts.duration_s:g} s)")
 
 
 def transport_overrides(opts: SoakOptions) -> list[str]:
@@ -154,10 +159,12 @@ class SoakSupervisor:
         self.fc_hub: CanHub | None = None
         self.run_dir: Path | None = None
         self.started: float | None = None
-        self.fc_dirs: list[Path] = []
+        self.dirs: dict[str, list[Path]] = {"plant": [], "flight_computer": []}
         self.retired: list = []
-        self._kills = sorted(opts.kill_fc_at_s)
-        self._restart_due: float | None = None
+        self._kills = sorted([(t, "flight_computer") for t in opts.kill_fc_at_s]
+                             + [(t, "plant") for t in opts.kill_plant_at_s])
+        self._restart_due: tuple[float, str] | None = None
+        self._loop_offset = 0.0  # loop time of the plant processes before the current one
         self._next_sample = self._next_look = 0.0
         self._rss = self._records = None
         self._files: list = []
@@ -165,7 +172,7 @@ class SoakSupervisor:
     # ------------------------------------------------------------ runner hooks
     def start(self, run_dir: Path, cfg) -> None:
         self.run_dir = run_dir
-        self.fc_dirs = [run_dir]
+        self.dirs = {"plant": [run_dir], "flight_computer": [run_dir]}
         self._files = [(run_dir / "rss.csv").open("w", newline=""),
                        (run_dir / "records.csv").open("w", newline="")]
         self._rss, self._records = (csv.writer(f) for f in self._files)
@@ -208,12 +215,21 @@ class SoakSupervisor:
                 raise ConfigError(f"fault proxy did not start: {err.strip() or 'timeout'}")
             time.sleep(0.05)
 
-    def _loop_time(self) -> float:
-        """Seconds of the closed loop so far (the plant's simulated time, = wall time)."""
+    @property
+    def fc_dirs(self) -> list[Path]:
+        """Run directories of the flight-computer processes, in order."""
+        return self.dirs["flight_computer"]
+
+    def _plant_time(self) -> float:
         try:
-            return float(json.loads((self.run_dir / "plant_status.json").read_text())["t"])
+            return float(json.loads((self.dirs["plant"][-1] / "plant_status.json")
+                                    .read_text())["t"])
         except (OSError, ValueError, KeyError, TypeError):
             return 0.0
+
+    def _loop_time(self) -> float:
+        """Seconds of the closed loop so far (the plants' simulated time, = wall time)."""
+        return self._loop_offset + self._plant_time()
 
     def tick(self, children: dict, spawn) -> set:
         now = time.monotonic()
@@ -221,37 +237,46 @@ class SoakSupervisor:
         if now >= self._next_sample:
             self._next_sample = now + SAMPLE_PERIOD_S
             self._sample(elapsed, children)
-        fc = children.get("flight_computer")
-        if self._kills and fc is not None and fc.process.poll() is None \
-                and self._restart_due is None and now >= self._next_look:
+        role = self._kills[0][1] if self._kills else None
+        child = children.get(role) if role else None
+        loop_t = -1.0
+        if child is not None and child.process.poll() is None and self._restart_due is None \
+                and now >= self._next_look:
             self._next_look = now + 0.1
             loop_t = self._loop_time()
-        else:
-            loop_t = -1.0
-        if self._kills and loop_t >= self._kills[0]:
+        if self._kills and loop_t >= self._kills[0][0]:
             self._kills.pop(0)
-            fc.terminated_by_us = True
-            os.kill(fc.process.pid, signal.SIGKILL)
-            fc.process.wait(timeout=10)
-            self.retired.append(fc)
-            self._event("fc_kill", f"flight computer (pid {fc.process.pid}) killed with "
-                                   f"SIGKILL at t={loop_t:.2f} s of the loop")
-            self._restart_due = now + self.opts.down_s
-        if self._restart_due is not None and now >= self._restart_due:
+            if role == "plant":
+                self._loop_offset = loop_t
+            child.terminated_by_us = True
+            os.kill(child.process.pid, signal.SIGKILL)
+            child.process.wait(timeout=10)
+            self.retired.append(child)
+            self._event(f"{KILL_NAMES[role]}_kill",
+                        f"{role.replace('_', ' ')} (pid {child.process.pid}) killed with "
+                        f"SIGKILL at t={loop_t:.2f} s of the loop")
+            self._restart_due = (now + self.opts.down_s, role)
+        if self._restart_due is not None and now >= self._restart_due[0]:
+            role = self._restart_due[1]
             self._restart_due = None
-            n = len(self.fc_dirs)
-            run_dir = self.run_dir / f"fc-restart-{n}"
+            previous = self.dirs[role][-1]
+            run_dir = self.run_dir / f"{KILL_NAMES[role]}-restart-{len(self.dirs[role])}"
             run_dir.mkdir(exist_ok=True)
-            self.fc_dirs.append(run_dir)
+            self.dirs[role].append(run_dir)
             remaining = max(1.0, self.duration_s - self._loop_time())
-            command = node_command("flight_computer", self.up, self.overrides, run_dir,
-                                   remaining, self.run_dir / DESIGN_FILE) + ["--rejoin"]
-            children["flight_computer"] = spawn("flight_computer", command, run_dir,
-                                                self.up.node_env)
-            self._event("fc_restart", f"flight computer started again (pid "
-                                      f"{children['flight_computer'].process.pid}, --rejoin, "
-                                      f"{remaining:.1f} s left) into {run_dir.name}/")
-        return {"flight_computer"} if self._restart_due is not None else set()
+            if role == "plant":
+                extra = ["--resume", str(previous / "truth.csv")]
+                command = node_command("plant", self.up, self.overrides, run_dir, remaining)
+            else:
+                extra = ["--rejoin"]
+                command = node_command("flight_computer", self.up, self.overrides, run_dir,
+                                       remaining, self.run_dir / DESIGN_FILE)
+            children[role] = spawn(role, command + extra, run_dir, self.up.node_env)
+            self._event(f"{KILL_NAMES[role]}_restart",
+                        f"{role.replace('_', ' ')} started again (pid "
+                        f"{children[role].process.pid}, {extra[0]}, {remaining:.1f} s left) "
+                        f"into {run_dir.name}/")
+        return {self._restart_due[1]} if self._restart_due is not None else set()
 
     def _sample(self, elapsed: float, children: dict) -> None:
         processes = {role: c.process.pid for role, c in children.items()}
@@ -271,7 +296,8 @@ class SoakSupervisor:
             handle.flush()
 
     def _record_files(self) -> list[Path]:
-        files = [self.run_dir / n for n in ("truth.csv", "bus_plant.log", "controls_rx.csv")]
+        files = [d / n for d in self.dirs["plant"]
+                 for n in ("truth.csv", "bus_plant.log", "controls_rx.csv")]
         for d in self.fc_dirs:
             files += [d / "fc.csv", d / "bus_fc.log"]
         if self.proxy is not None:

@@ -52,8 +52,9 @@ FLUSH_LIMIT_S = 5.0
 """A record that went longer without growing while its node ran was not flushed as it went."""
 BOUNDED_FACTOR = 10.0
 """The soak's loop criterion: within this many settle bands of the set point at the end."""
-FC_TRAFFIC = ("controls_rx.csv", "proxy_from_fc.log")
-"""Records of the flight computer's traffic: they do not grow while it is down."""
+PEER_TRAFFIC = ("controls_rx.csv", "proxy_from_fc.log", "proxy_from_plant.log")
+"""Records of one node's traffic kept by another process: they do not grow while that node is
+down, so the flushing check leaves them out."""
 REJECTED = ("corrupt", "wrong_length", "unknown", "foreign", "duplicated", "replayed",
             "out_of_order")
 """Rejection kinds of :class:`bus.codec.FrameDecoder` (``foreign`` and ``replayed`` once the
@@ -296,7 +297,7 @@ def _flushing(run_dir: Path) -> dict:
                 sizes[row["file"]].append((float(row["t"]), int(row["bytes"])))
     out = {}
     for name, samples in sizes.items():
-        if name in FC_TRAFFIC:
+        if name.endswith(PEER_TRAFFIC):
             continue
         grew = [t for (t, b), (_, b0) in zip(samples[1:], samples[:-1], strict=True) if b > b0]
         gaps = np.diff(grew) if len(grew) > 1 else np.array([])
@@ -307,7 +308,7 @@ def _flushing(run_dir: Path) -> dict:
     return {"files": out, "limit_s": FLUSH_LIMIT_S, "ok": ok}
 
 
-def _records(run_dir: Path, fc_dirs: list[Path]) -> dict:
+def _records(plant_dirs: list[Path], fc_dirs: list[Path]) -> dict:
     checks = []
 
     def check(what: str, status: dict, recorded: int, expected: int | None) -> None:
@@ -315,68 +316,88 @@ def _records(run_dir: Path, fc_dirs: list[Path]) -> dict:
         checks.append({"what": what, "recorded": recorded, "expected": expected,
                        "final": final, "ok": (recorded == expected) if final else None})
 
-    plant = _json(run_dir / "plant_status.json")
-    truth = read_csv(run_dir / "truth.csv")
-    check("truth rows = plant steps", plant, len(truth.get("t", [])), plant.get("k", -1) + 1)
-    for role, status, log in [("plant", plant, run_dir / "bus_plant.log")] + [
-            ("flight computer" + (f" {d.name}" if d != run_dir else ""),
-             _json(d / "fc_status.json"), d / "bus_fc.log") for d in fc_dirs]:
-        check(f"{role}: bus log frames = frames sent", status,
-              len(read_candump(log, rx=False)), sum((status.get("sent") or {}).values()))
+    def label(d: Path, first: Path) -> str:
+        return "" if d == first else f" ({d.name})"
+
+    for d in plant_dirs:
+        status = _json(d / "plant_status.json")
+        truth = read_csv(d / "truth.csv")
+        check(f"truth rows = plant steps{label(d, plant_dirs[0])}", status,
+              len(truth.get("t", [])), status.get("k", -1) + 1)
+        check(f"plant{label(d, plant_dirs[0])}: bus log frames = frames sent", status,
+              len(read_candump(d / "bus_plant.log", rx=False)),
+              sum((status.get("sent") or {}).values()))
     for d in fc_dirs:
         status = _json(d / "fc_status.json")
         rows = read_csv(d / "fc.csv")
-        check(f"FC rows = samples{'' if d == run_dir else ' (' + d.name + ')'}", status,
-              len(rows.get("t", [])), status.get("k", -1) + 1)
+        check(f"FC rows = samples{label(d, fc_dirs[0])}", status, len(rows.get("t", [])),
+              status.get("k", -1) + 1)
+        check(f"flight computer{label(d, fc_dirs[0])}: bus log frames = frames sent", status,
+              len(read_candump(d / "bus_fc.log", rx=False)),
+              sum((status.get("sent") or {}).values()))
     return {"checks": checks, "ok": all(c["ok"] is not False for c in checks)}
 
 
-def _process_faults(run_dir: Path, supervisor, fc_dirs: list[Path], T: float) -> list[dict]:
-    events = supervisor.events
-    plant_events = read_csv(run_dir / "plant_events.csv")
-    kinds = list(plant_events.get("kind", []))
-    monos = list(plant_events.get("mono_s", []))
+def _events(dirs: list[Path], name: str) -> list[tuple[float, str, str]]:
+    """``(mono_s, kind, detail)`` of the event records of some node processes, in time order."""
     out = []
-    kills = [e for e in events if e["kind"] == "fc_kill"]
-    restarts = [e for e in events if e["kind"] == "fc_restart"]
-    for n, kill in enumerate(kills):
-        m = kill["mono_s"]
-        detected = next((t for k, t in zip(kinds, monos, strict=True)
-                         if k == "watchdog" and t >= m), None)
-        restart = restarts[n]["mono_s"] if n < len(restarts) else None
-        recovered = next((t for k, t in zip(kinds, monos, strict=True)
-                          if k == "watchdog_clear" and restart is not None and t >= restart),
-                         None)
-        fc = read_csv(fc_dirs[n + 1] / "fc.csv") if n + 1 < len(fc_dirs) else {}
-        first_sample = float(fc["sample_mono_s"][0]) if len(fc.get("sample_mono_s", [])) \
-            else None
-        rejoin = [e for e in (_json(fc_dirs[n + 1] / "fc_status.json").get("events") or [])
-                  if e.get("kind") == "rejoin"] if n + 1 < len(fc_dirs) else []
-        out.append({
-            "fault": "flight computer killed (SIGKILL) and restarted",
-            "injected_mono_s": m, "detail": kill["detail"],
-            "detected": None if detected is None else {
-                "by": "plant watchdog", "after_s": detected - m},
-            "restarted_after_s": None if restart is None else restart - m,
-            "observer_reinitialized": rejoin[0]["detail"] if rejoin else None,
-            "recovered": None if recovered is None else {
-                "by": "plant applies the new flight computer's controls",
-                "recovery_s": recovered - m},
-            "lost": {"samples_not_run": None if first_sample is None
-                     else max(0, round((first_sample - m) / T) - 1)},
-            "ok": recovered is not None,
-        })
+    for d in dirs:
+        rows = read_csv(d / name)
+        out += list(zip(rows.get("mono_s", []), rows.get("kind", []), rows.get("detail", []),
+                        strict=True))
+    return sorted((float(m), str(k), str(t)) for m, k, t in out)
+
+
+def _process_faults(supervisor, T: float, h: float) -> list[dict]:
+    """Each kill: injected, detected, restarted, recovered, lost (see the README)."""
+    plant_dirs, fc_dirs = supervisor.dirs["plant"], supervisor.dirs["flight_computer"]
+    plant_events = _events(plant_dirs, "plant_events.csv")
+    fc_events = _events(fc_dirs, "fc_events.csv")
+    out = []
+    for role, watcher, detect, clear, dirs, period in (
+            ("fc", plant_events, "watchdog", "watchdog_clear", fc_dirs, T),
+            ("plant", fc_events, "stale_sensors", "sensors_fresh", plant_dirs, h)):
+        kills = [e for e in supervisor.events if e["kind"] == f"{role}_kill"]
+        restarts = [e for e in supervisor.events if e["kind"] == f"{role}_restart"]
+        for n, kill in enumerate(kills):
+            m = kill["mono_s"]
+            restart = restarts[n]["mono_s"] if n < len(restarts) else None
+            detected = next((t for t, k, _ in watcher if k == detect and t >= m), None)
+            recovered = next((t for t, k, _ in watcher if k == clear and restart is not None
+                              and t >= restart), None)
+            new = dirs[n + 1] if n + 1 < len(dirs) else None
+            own = _events([new], f"{'fc' if role == 'fc' else 'plant'}_events.csv") if new \
+                else []
+            rejoin = next((d for _, k, d in own if k == "rejoin"), None)
+            first = next((t for t, k, _ in own if k == "start"), None)
+            out.append({
+                "fault": ("flight computer" if role == "fc" else "plant")
+                + " killed (SIGKILL) and restarted",
+                "injected_mono_s": m, "detail": kill["detail"],
+                "detected": None if detected is None else {
+                    "by": "plant watchdog" if role == "fc"
+                    else "flight computer: stale sensors", "after_s": detected - m},
+                "restarted_after_s": None if restart is None else restart - m,
+                "rejoined": rejoin, "observer_reinitialized": rejoin if role == "fc" else None,
+                "recovered": None if recovered is None else {
+                    "by": "plant applies the new flight computer's controls" if role == "fc"
+                    else "flight computer: fresh sensors from the new plant",
+                    "recovery_s": recovered - m},
+                "lost": {("samples_not_run" if role == "fc" else "plant_steps_not_run"):
+                         None if first is None else max(0, round((first - m) / period) - 1)},
+                "ok": recovered is not None,
+            })
     return out
 
 
-def _final_state(run_dir: Path, summary: dict, cfg, last_s: float = 5.0) -> dict:
+def _final_state(plant_dir: Path, summary: dict, cfg, last_s: float = 5.0) -> dict:
     """The loop at the end: bounded (the soak's criterion) and settled (the scenario's bands).
 
     Bounded: over the last ``last_s`` seconds V and theta stay within
     :data:`BOUNDED_FACTOR` times the settle bands of the set point (a loop that a stall of the
     host or the faults disturb, but that does not run away); settled: within the bands.
     """
-    truth = read_csv(run_dir / "truth.csv")
+    truth = read_csv(plant_dir / "truth.csv")
     setpoint = (summary.get("response") or {}).get("setpoint")
     if not setpoint or not len(truth.get("t", [])):
         return {"ok": False, "settled": False, "detail": "no truth rows or no set point"}
@@ -398,11 +419,15 @@ def build_report(opts, summary: dict, supervisor) -> dict:
     run_dir = Path(summary["run_dir"])
     cfg = load_config(opts.config_dir, supervisor.overrides)
     catalog = Catalog.from_config(cfg.bus)
-    fc_dirs = supervisor.fc_dirs or [run_dir]
+    fc_dirs = supervisor.dirs["flight_computer"] or [run_dir]
+    plant_dirs = supervisor.dirs["plant"] or [run_dir]
     site = opts.site()
-    restarts = [e["mono_s"] for e in supervisor.events if e["kind"] == "fc_restart"]
+
+    def starts(role: str) -> list[float]:
+        return [e["mono_s"] for e in supervisor.events if e["kind"] == f"{role}_restart"]
+
     fc_frames = [read_candump(d / "bus_fc.log", rx=True) for d in fc_dirs]
-    plant_rx = read_candump(run_dir / "bus_plant.log", rx=True)
+    plant_frames = [read_candump(d / "bus_plant.log", rx=True) for d in plant_dirs]
     if site == "proxy":
         fault_files = [run_dir / "faults_proxy.csv"]
         from_plant = read_candump(run_dir / "proxy_from_plant.log")
@@ -410,7 +435,9 @@ def build_report(opts, summary: dict, supervisor) -> dict:
         injector = _json(run_dir / "faults_proxy.json")
     else:
         fault_files = [Path(p) for p in sorted(glob.glob(str(run_dir / "faults_*.csv")))]
-        from_plant = read_candump(run_dir / "bus_plant.log", rx=False)
+        from_plant = sorted((f for d in plant_dirs
+                             for f in read_candump(d / "bus_plant.log", rx=False)),
+                            key=lambda f: f[0])
         from_fc = sorted((f for d in fc_dirs for f in read_candump(d / "bus_fc.log", rx=False)),
                          key=lambda f: f[0])
         injector = {"site": "sender", "counts": {}}
@@ -422,20 +449,21 @@ def build_report(opts, summary: dict, supervisor) -> dict:
         "plant->flight_computer": account_direction(
             catalog, from_plant, _fault_rows(fault_files, "plant->flight_computer"),
             [{"frames": f, "status": _json(d / "fc_status.json")}
-             for f, d in zip(fc_frames, fc_dirs, strict=True)], []),
+             for f, d in zip(fc_frames, fc_dirs, strict=True)], starts("plant")),
         "flight_computer->plant": account_direction(
             catalog, from_fc, _fault_rows(fault_files, "flight_computer->plant"),
-            [{"frames": plant_rx, "status": _json(run_dir / "plant_status.json")}], restarts),
+            [{"frames": f, "status": _json(d / "plant_status.json")}
+             for f, d in zip(plant_frames, plant_dirs, strict=True)], starts("fc")),
     }
     unaccounted = sum(r["unaccounted"] for d in accounting.values() for r in d.values())
     unmatched = sum(r["unmatched"] for d in accounting.values() for r in d.values())
     T = summary.get("sample_time_s") or 0.05
-    process_faults = _process_faults(run_dir, supervisor, fc_dirs, T)
+    process_faults = _process_faults(supervisor, T, summary.get("plant_step_s") or 0.001)
     rss = _rss(run_dir, opts)
-    records = _records(run_dir, fc_dirs)
+    records = _records(plant_dirs, fc_dirs)
     flushing = _flushing(run_dir)
     expected = summary.get("expected_verdict") or "stable"
-    final = _final_state(run_dir, summary, cfg)
+    final = _final_state(plant_dirs[-1], summary, cfg)
     nodes_ok = all((v or {}).get("verdict") not in ("diverged", "aborted", "error")
                    for v in summary.get("node_verdicts", {}).values())
     # with a killed flight computer the rig's verdict covers its first process only
@@ -532,5 +560,5 @@ def soak_table(report: dict) -> str:
         recovered = "NO" if rec is None else f"{rec['recovery_s']:.2f} s"
         lines.append(f"process   {p['fault']}: detected {detected} after, restarted "
                      f"{p['restarted_after_s'] or 0:.2f} s after, recovered {recovered} "
-                     f"after; samples not run {p['lost']['samples_not_run']}")
+                     f"after; lost {p['lost']}")
     return "\n".join(lines)
