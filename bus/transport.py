@@ -73,7 +73,7 @@ class Transport(ABC):
     def __init__(self, recorder: BusRecorder | None = None) -> None:
         self.recorder = recorder
         self.closed = False
-        self.sent: dict[int, int] = {}
+        self.sent_counts: dict[int, int] = {}
         """Frames sent so far, per arbitration id (the soak's accounting starts here)."""
 
     # -- public API -------------------------------------------------------------------------
@@ -97,7 +97,7 @@ class Transport(ABC):
             raise BusError(
                 f"{self.name}: send of 0x{frame.arbitration_id:X} failed: {exc}"
             ) from exc
-        self.sent[frame.arbitration_id] = self.sent.get(frame.arbitration_id, 0) + 1
+        self.sent_counts[frame.arbitration_id] = self.sent_counts.get(frame.arbitration_id, 0) + 1
         if self.recorder is not None:
             self.recorder.write(frame.arbitration_id, data, stamp, is_rx=False)
 
@@ -194,4 +194,4 @@ def sent_frames(transport: Transport | None) -> dict[str, int]:
     """``{"0x110": n, ...}``: the frames a transport sent, per identifier (status files)."""
     if transport is None:
         return {}
-    return {f"0x{i:03X}": n for i, n in sorted(transport.sent.items())}
+    return {f"0x{i:03X}": n for i, n in sorted(transport.sent_counts.items())}

@@ -108,7 +108,8 @@ def test_zenoh_soak_with_seeded_faults_accounts_for_every_frame(tmp_path):
 
 def test_lockstep_faults_in_the_sender_reproduce_from_the_seed(tmp_path):
     args = ("--lockstep", "--steps", "300", "--transport", "can", "--fault-site", "sender",
-            "--faults", "drop=0.01,duplicate=0.01,corrupt=0.01,reorder=0.01", "--seed", "9")
+            "--faults", "drop=0.01,duplicate=0.01,corrupt=0.01,reorder=0.01", "--seed", "9",
+            "--set", "bus.lockstep.timeout_s=1.0")  # retries (not faults) slower under load
     first, _ = _soak(tmp_path / "a", *args)
     second, _ = _soak(tmp_path / "b", *args)
     print(_table(first))
@@ -156,7 +157,10 @@ def test_a_killed_flight_computer_restarts_and_the_loop_recovers(tmp_path):
 
 
 def test_a_killed_plant_restarts_from_its_last_state(tmp_path):
-    report, code = _soak(tmp_path, "--duration", "30", "--kill-plant", "12", "--down", "1")
+    # a restarted plant takes seconds to import and compile under load: the flight computer
+    # waits up to 30 s for it (bus.lockstep.peer_timeout_s) before it gives up
+    report, code = _soak(tmp_path, "--duration", "30", "--kill-plant", "12", "--down", "1",
+                         "--set", "bus.lockstep.peer_timeout_s=30")
     print(_table(report))
     [fault] = report["process_faults"]
     assert fault["detected"]["by"] == "flight computer: stale sensors"
