@@ -52,9 +52,10 @@ FLUSH_LIMIT_S = 5.0
 """A record that went longer without growing while its node ran was not flushed as it went."""
 BOUNDED_FACTOR = 10.0
 """The soak's loop criterion: within this many settle bands of the set point at the end."""
-PEER_TRAFFIC = ("controls_rx.csv", "proxy_from_fc.log", "proxy_from_plant.log")
-"""Records of one node's traffic kept by another process: they do not grow while that node is
-down, so the flushing check leaves them out."""
+STEADY_RECORDS = ("truth.csv", "fc.csv", "bus_plant.log")
+"""Records that grow every step or sample whatever the peer does (the flushing check); the
+others (``controls_rx.csv``, the flight computer's bus log, the proxy's logs) stop growing
+while a peer is down or the flight computer holds."""
 REJECTED = ("corrupt", "wrong_length", "unknown", "foreign", "duplicated", "replayed",
             "out_of_order")
 """Rejection kinds of :class:`bus.codec.FrameDecoder` (``foreign`` and ``replayed`` once the
@@ -297,7 +298,7 @@ def _flushing(run_dir: Path) -> dict:
                 sizes[row["file"]].append((float(row["t"]), int(row["bytes"])))
     out = {}
     for name, samples in sizes.items():
-        if name.endswith(PEER_TRAFFIC):
+        if not name.endswith(STEADY_RECORDS):
             continue
         grew = [t for (t, b), (_, b0) in zip(samples[1:], samples[:-1], strict=True) if b > b0]
         gaps = np.diff(grew) if len(grew) > 1 else np.array([])

@@ -109,7 +109,9 @@ def test_zenoh_soak_with_seeded_faults_accounts_for_every_frame(tmp_path):
 def test_lockstep_faults_in_the_sender_reproduce_from_the_seed(tmp_path):
     args = ("--lockstep", "--steps", "300", "--transport", "can", "--fault-site", "sender",
             "--faults", "drop=0.01,duplicate=0.01,corrupt=0.01,reorder=0.01", "--seed", "9",
-            "--set", "bus.lockstep.timeout_s=1.0")  # retries (not faults) slower under load
+            # under load: slower retries, and the plant waits for a flight computer whose
+            # start-up (imports) may take longer than the default 10 s
+            "--set", "bus.lockstep.timeout_s=1.0", "--set", "bus.lockstep.peer_timeout_s=60")
     first, _ = _soak(tmp_path / "a", *args)
     second, _ = _soak(tmp_path / "b", *args)
     print(_table(first))
