@@ -249,13 +249,14 @@ class SoakSupervisor:
             if role == "plant":
                 self._loop_offset = loop_t
             child.terminated_by_us = True
+            killed_at = time.monotonic()
             os.kill(child.process.pid, signal.SIGKILL)
             child.process.wait(timeout=10)
             self.retired.append(child)
             self._event(f"{KILL_NAMES[role]}_kill",
                         f"{role.replace('_', ' ')} (pid {child.process.pid}) killed with "
-                        f"SIGKILL at t={loop_t:.2f} s of the loop")
-            self._restart_due = (now + self.opts.down_s, role)
+                        f"SIGKILL at t={loop_t:.2f} s of the loop", killed_at)
+            self._restart_due = (killed_at + self.opts.down_s, role)
         if self._restart_due is not None and now >= self._restart_due[0]:
             role = self._restart_due[1]
             self._restart_due = None
@@ -320,8 +321,9 @@ class SoakSupervisor:
         for handle in self._files:
             handle.close()
 
-    def _event(self, kind: str, detail: str) -> None:
-        self.events.append({"mono_s": time.monotonic(), "kind": kind, "detail": detail})
+    def _event(self, kind: str, detail: str, mono_s: float | None = None) -> None:
+        self.events.append({"mono_s": time.monotonic() if mono_s is None else mono_s,
+                            "kind": kind, "detail": detail})
         if self.run_dir is not None:
             with (self.run_dir / "soak_events.jsonl").open("a") as handle:
                 handle.write(json.dumps(self.events[-1]) + "\n")

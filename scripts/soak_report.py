@@ -45,6 +45,8 @@ from bus.codec import DecodedFrame, FrameDecoder
 from config import load_config
 from scripts.rig_runner import read_csv
 
+LOOKAHEAD = 400
+"""Frames of a new receiver used to place its first frame among the identical ones sent."""
 MATCH_SLACK_S = 0.001
 """Tolerance of "sent before it came" (both stamps are CLOCK_MONOTONIC; the sender stamps a
 frame before it goes on the wire, the proxy when it takes it)."""
@@ -136,9 +138,36 @@ class _Matcher:
         data = self.data[ident]
         return index + 1 < len(data) and data[index + 1] == data[index]
 
-    def receiver(self) -> dict[int, int]:
-        """A new receiver's expectations (index of the next frame per id)."""
-        return {}
+    def receiver(self, frames: list[tuple[float, int, bytes]]) -> dict[int, int]:
+        """A new receiver's expectations (index of the next frame per id).
+
+        Its first frame of each type may have waited in the subscriber (taken late, behind
+        identical frames sent since): of the candidates sent before it was taken, the one the
+        receiver's next frames follow in order is chosen (ties: the latest)."""
+        firsts: dict[int, list[tuple[float, bytes]]] = defaultdict(list)
+        for t, ident, data in frames:
+            if len(firsts[ident]) < LOOKAHEAD:
+                firsts[ident].append((t, data))
+        expected = {}
+        for ident, rx in firsts.items():
+            columns = self.columns.get((ident, rx[0][1]))
+            if columns is None:
+                continue
+            usable = bisect.bisect_right(columns[0], rx[0][0] + MATCH_SLACK_S)
+            sent, sent_t = self.data[ident], self.times[ident]
+            best, best_score = None, -1
+            for c in columns[1][max(0, usable - 100):usable]:
+                p, score = c + 1, 0
+                for t, data in rx[1:]:  # in order, and never received before it was sent
+                    for q in range(p, min(p + 8, len(sent))):
+                        if sent[q] == data and sent_t[q] <= t + MATCH_SLACK_S:
+                            p, score = q + 1, score + 1
+                            break
+                if score >= best_score:
+                    best, best_score = c, score
+            if best is not None:
+                expected[ident] = best
+        return expected
 
     def match(self, t: float, ident: int, data: bytes, expected: dict[int, int]) -> int | None:
         """Index of a received frame among the candidates sent before it came: the first one
@@ -206,7 +235,7 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
     for receiver in receivers:
         decoders: dict[int, FrameDecoder] = {}
         windows: dict[tuple[int, int], list[int]] = {}
-        expected = matcher.receiver()
+        expected = matcher.receiver(receiver["frames"])
         mine: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
         for t, ident, data in receiver["frames"]:
             index = matcher.match(t, ident, data, expected)
@@ -357,7 +386,7 @@ def _process_faults(supervisor, T: float, h: float) -> list[dict]:
     out = []
     for role, watcher, detect, clear, dirs, period in (
             ("fc", plant_events, "watchdog", "watchdog_clear", fc_dirs, T),
-            ("plant", fc_events, "stale_sensors", "sensors_fresh", plant_dirs, h)):
+            ("plant", fc_events, "hold", "resync", plant_dirs, h)):
         kills = [e for e in supervisor.events if e["kind"] == f"{role}_kill"]
         restarts = [e for e in supervisor.events if e["kind"] == f"{role}_restart"]
         for n, kill in enumerate(kills):
@@ -377,12 +406,12 @@ def _process_faults(supervisor, T: float, h: float) -> list[dict]:
                 "injected_mono_s": m, "detail": kill["detail"],
                 "detected": None if detected is None else {
                     "by": "plant watchdog" if role == "fc"
-                    else "flight computer: stale sensors", "after_s": detected - m},
+                    else "flight computer holds (sensors lost)", "after_s": detected - m},
                 "restarted_after_s": None if restart is None else restart - m,
                 "rejoined": rejoin, "observer_reinitialized": rejoin if role == "fc" else None,
                 "recovered": None if recovered is None else {
                     "by": "plant applies the new flight computer's controls" if role == "fc"
-                    else "flight computer: fresh sensors from the new plant",
+                    else "flight computer resyncs on the new plant's sensors",
                     "recovery_s": recovered - m},
                 "lost": {("samples_not_run" if role == "fc" else "plant_steps_not_run"):
                          None if first is None else max(0, round((first - m) / period) - 1)},

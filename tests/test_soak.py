@@ -165,7 +165,7 @@ def test_a_killed_plant_restarts_from_its_last_state(tmp_path):
                          "--set", "bus.lockstep.peer_timeout_s=30")
     print(_table(report))
     [fault] = report["process_faults"]
-    assert fault["detected"]["by"] == "flight computer: stale sensors"
+    assert fault["detected"]["by"] == "flight computer holds (sensors lost)"
     assert fault["rejoined"].startswith("resumed from t=")
     assert fault["recovered"]["recovery_s"] > fault["restarted_after_s"] > 0.9
     assert [e["kind"] for e in report["events"]] == ["soak_start", "plant_kill",
