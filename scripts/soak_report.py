@@ -361,7 +361,7 @@ def _records(plant_dirs: list[Path], fc_dirs: list[Path]) -> dict:
         status = _json(d / "fc_status.json")
         rows = read_csv(d / "fc.csv")
         check(f"FC rows = samples{label(d, fc_dirs[0])}", status, len(rows.get("t", [])),
-              status.get("k", -1) + 1)
+              status.get("k", -1) + 1 - (status.get("skipped_samples") or 0))
         check(f"flight computer{label(d, fc_dirs[0])}: bus log frames = frames sent", status,
               len(read_candump(d / "bus_fc.log", rx=False)),
               sum((status.get("sent") or {}).values()))
