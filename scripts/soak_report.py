@@ -52,6 +52,8 @@ MATCH_SLACK_S = 0.001
 frame before it goes on the wire, the proxy when it takes it)."""
 FLUSH_LIMIT_S = 5.0
 """A record that went longer without growing while its node ran was not flushed as it went."""
+BAD_VERDICTS = ("diverged", "aborted", "error", "failed", "interrupted")
+"""Node verdicts that fail the soak's loop check."""
 BOUNDED_FACTOR = 10.0
 """The soak's loop criterion: within this many settle bands of the set point at the end."""
 STEADY_RECORDS = ("truth.csv", "fc.csv", "bus_plant.log")
@@ -494,7 +496,7 @@ def build_report(opts, summary: dict, supervisor) -> dict:
     flushing = _flushing(run_dir)
     expected = summary.get("expected_verdict") or "stable"
     final = _final_state(plant_dirs[-1], summary, cfg)
-    nodes_ok = all((v or {}).get("verdict") not in ("diverged", "aborted", "error")
+    nodes_ok = all((v or {}).get("verdict") not in BAD_VERDICTS
                    for v in summary.get("node_verdicts", {}).values())
     # with a killed flight computer the rig's verdict covers its first process only
     verdict_ok = bool(process_faults) or summary.get("verdict") == expected
