@@ -62,7 +62,7 @@ from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.lockstep import LockstepClient
 from bus.recording import BusRecorder
 from bus.run_log import CsvLog
-from bus.transport import Transport, open_transport
+from bus.transport import Transport, open_transport, sent_frames
 from config.errors import ConfigError, HilrigError
 from config.rig_config import RigConfig
 from config.rig_schema import sensor_frames
@@ -82,6 +82,10 @@ FC_COLUMNS = (
 it; both 0 normally)."""
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
 START_RESEND_S = 0.2
+HOLD_AFTER_S = 1.0
+"""Real time: with sensors older than this (the plant is gone or its frames are), the law is
+not stepped (its integrators would wind up on a stale measurement) and no command is sent
+(the plant's watchdog takes over); once sensors are fresh again the law is reset from them."""
 
 
 DESIGN_FORMAT = "hilrig-controller-design"
@@ -225,6 +229,10 @@ class FlightComputerNode:
     design : path or mapping
         The stored design (``rig design --save``): a file or a :func:`design_document`.
         Required: the node does not design (it never imports the plant model).
+    rejoin : bool
+        The plant is already flying (a restarted flight computer): the law is reset with
+        the first sample's measurements (``ControlLaw.reset(measurement)``: integrators at
+        zero, the observer started at the measured state) and an event says so.
 
     Raises
     ------
@@ -236,8 +244,10 @@ class FlightComputerNode:
 
     def __init__(self, cfg: RigConfig, scenario: Scenario, run_dir: str | Path,
                  duration_s: float, stop: threading.Event | None = None,
-                 design: str | os.PathLike | Mapping | None = None) -> None:
+                 design: str | os.PathLike | Mapping | None = None,
+                 rejoin: bool = False) -> None:
         self.cfg = cfg
+        self.rejoin = rejoin
         ctrl = controller_config(cfg, scenario)
         if design is None:
             raise ConfigError(f"flight computer: no controller design given (--design FILE); "
@@ -281,6 +291,9 @@ class FlightComputerNode:
         self._running_at: float | None = None
         self._stale = False
         self._last_command: dict = {}
+        self._last_step: tuple | None = None  # (command, applied, saturated) of the last step
+        self._holding = False
+        self.transport: Transport | None = None
         period = cfg.bus.recording.flush_period_s
         self.writer = BackgroundWriter()
         self.log = CsvLog(self.run_dir / "fc.csv", FC_COLUMNS, period)
@@ -324,7 +337,8 @@ class FlightComputerNode:
             "stale_samples": self.stale_samples, "stale_limit_s": self.stale_limit_s,
             "skipped_samples": self.skipped_samples, "gaps": self.gaps,
             "wall_s": self.wall_s, "retries_used": self.retries_used,
-            "frames": self.decoder.stats, "frame_reasons": list(self.decoder.reasons)[-10:],
+            "frames": self.decoder.stats, "sent": sent_frames(self.transport),
+            "frame_reasons": list(self.decoder.reasons)[-10:],
             "scheduling": self.scheduling, "events": self.events[-50:],
         }
 
@@ -444,8 +458,32 @@ class FlightComputerNode:
             values, age = self._newest(sample_s)
             self.ages.append(age)
             self._check_age(age)
+            if (k == 0 and self.rejoin) or (self._holding and age <= HOLD_AFTER_S):
+                self.law.reset(measurement_of(values, self.full_state))
+                self._event("rejoin" if k == 0 else "resync",
+                            f"observer initialized from measurements "
+                            f"V={values['airspeed_ft_s']:.2f} theta={values['pitch_rad']:+.4f} "
+                            f"H={values['altitude_ft']:.1f}")
+                self._holding = False
+            if age > HOLD_AFTER_S and self._last_step is not None:
+                if not self._holding:
+                    self._holding = True
+                    self._event("hold", f"sensors {age:.2f} s old (> {HOLD_AFTER_S} s): law "
+                                        f"held, no commands sent")
+                self._row(values, *self._last_step, {
+                    "sample_mono_s": sample_s, "jitter_s": jitter, "sensor_age_s": age,
+                    "stale": 1, "overrun": missed, "skipped": skipped, "counter": "",
+                    "sent_mono_s": ""})
+                if self.k % status_every == 0 or skipped:
+                    self._write_status()
+                if self.stop.is_set():
+                    raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
+                                               f"t={self.k * self.T:.3f} s")
+                k += 1
+                continue
             command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
             applied, saturated = self._command_values(command)
+            self._last_step = (command, applied, saturated)
             if tau_ns:
                 clock.wait_until(deadline + tau_ns, idle)
             frame = self.encoder.encode("controls", applied)
@@ -518,6 +556,7 @@ class FlightComputerNode:
         try:
             with open_transport(self.cfg.bus, "flight_computer",
                                 recorder=self.recorder) as transport:
+                self.transport = transport
                 try:
                     if lockstep:
                         self.scheduling = lockstep_scheduling(sched.flight_computer_cpus)
