@@ -11,33 +11,13 @@ soak passes, 1 when it fails, 2 for bad options.
 
 from __future__ import annotations
 
-import argparse
-import math
-
 from bus.faults import parse_faults
+from config.arguments import count, number
 from scripts.common import add_config_arguments, print_json
 from scripts.soak import TRANSPORTS, SoakOptions, run_soak
 from scripts.soak_report import soak_table
 
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"{text} must be a finite number > 0")
-    return value
-
-
-def _steps(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text} must be at least 1")
-    return value
+_POSITIVE = number(float, gt=0)
 
 
 def register(subparsers) -> None:
@@ -45,10 +25,10 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser("soak", help="long rig run under scripted faults, judged",
                                    description=__doc__)
     add_config_arguments(parser)
-    parser.add_argument("--duration", type=_positive, default=60.0, metavar="S",
+    parser.add_argument("--duration", type=_POSITIVE, default=60.0, metavar="S",
                         help="seconds of the run (default 60)")
     parser.add_argument("--lockstep", action="store_true", help="lockstep instead of real time")
-    parser.add_argument("--steps", type=_steps, default=None, metavar="N",
+    parser.add_argument("--steps", type=count, default=None, metavar="N",
                         help="with --lockstep: N samples (instead of --duration)")
     parser.add_argument("--transport", choices=TRANSPORTS, default="zenoh")
     parser.add_argument("--channel", default=None,
@@ -56,19 +36,20 @@ def register(subparsers) -> None:
     parser.add_argument("--faults", default=None, metavar="SPEC",
                         help="drop=0.01,burst=5,delay=2ms,jitter=1ms,duplicate=0.005,"
                              "reorder=0.005,corrupt=0.005 or a YAML file with these keys")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the faults (default 0)")
+    parser.add_argument("--seed", type=number(int, ge=0), default=0,
+                        help="seed of the faults (default 0)")
     parser.add_argument("--fault-site", choices=("proxy", "sender"), default=None,
                         help="inject in the fault proxy (default; not on socketcan) or in "
                              "the sending transport")
-    parser.add_argument("--kill-fc", type=_positive, action="append", default=[], metavar="T",
+    parser.add_argument("--kill-fc", type=_POSITIVE, action="append", default=[], metavar="T",
                         help="kill the flight computer (SIGKILL) T seconds into the run and "
                              "start it again (repeatable)")
-    parser.add_argument("--kill-plant", type=_positive, action="append", default=[],
+    parser.add_argument("--kill-plant", type=_POSITIVE, action="append", default=[],
                         metavar="T", help="kill the plant (SIGKILL) T seconds into the run "
                                           "and start it again from its last state")
-    parser.add_argument("--down", type=_positive, default=1.0, metavar="S",
+    parser.add_argument("--down", type=_POSITIVE, default=1.0, metavar="S",
                         help="how long a killed node stays down (default 1 s)")
-    parser.add_argument("--rss-bound-mb", type=_positive, default=10.0, metavar="MB",
+    parser.add_argument("--rss-bound-mb", type=_POSITIVE, default=10.0, metavar="MB",
                         help="largest RSS growth of any process from minute 1 (default 10)")
     parser.add_argument("--scenario", default="perturbation", help="scenario of the catalog")
     parser.add_argument("--run-dir", default=None, metavar="DIR")

@@ -163,6 +163,9 @@ NUMERIC_OPTIONS = [
     (["campaign", "xcg_rho_noise"], "--duration", ["0", "nan"]),
     (["campaign", "xcg_rho_noise"], "--seed", ["-1"]),
     (["campaign", "xcg_rho_noise"], "--workers", ["0"]),
+    (["soak"], "--duration", ["0", "nan"]),
+    (["soak"], "--steps", ["0", "1.5"]),
+    (["soak"], "--seed", ["-1"]),
 ]
 
 
