@@ -106,7 +106,35 @@ _FRAMES: dict[str, tuple[int, tuple[_Field, ...], str]] = {
             _Field("airspeed_ft_s", "ft/s", comment="commanded airspeed Vref"),
             _Field("pitch_rad", "rad", comment="commanded pitch angle theta_ref"),
         ),
-        "Set points from the ground station.",
+        "Set points from the ground station (the telemetry bridge), checked by it and by the "
+        "flight computer against telemetry.envelope.",
+    ),
+    "truth": (
+        0x140,
+        (
+            _Field("alpha_rad", "rad", comment="true angle of attack alpha"),
+            _Field("pitch_rate_rad_s", "rad/s", comment="true pitch rate q"),
+        ),
+        "The plant's truth of the states the sensors frame lacks, at telemetry.bus_rate_hz "
+        "(real time), for the ground station.",
+    ),
+    "fc_state": (
+        0x150,
+        (
+            _Field("airspeed_ft_s", "ft/s", comment="V_ref in force"),
+            _Field("pitch_rad", "rad", comment="theta_ref in force"),
+            _Field("sensor_age_ms", "ms", bits=8, comment="age of the newest sensor frame "
+                                                         "at the sample (saturates)"),
+        ),
+        "The flight computer's set point in force and sensor age, at telemetry.bus_rate_hz.",
+    ),
+    "fc_estimate": (
+        0x151,
+        (
+            _Field("alpha_rad", "rad", comment="observer estimate alpha_hat"),
+            _Field("pitch_rate_rad_s", "rad/s", comment="observer estimate q_hat"),
+        ),
+        "The observer's estimates, at telemetry.bus_rate_hz.",
     ),
     "heartbeat": (
         0x700,
@@ -126,7 +154,7 @@ _FRAMES: dict[str, tuple[int, tuple[_Field, ...], str]] = {
             _Field("frames_corrupt", bits=12, comment="frames rejected so far (saturates)"),
             _Field("overruns", bits=16, comment="deadline overruns so far (saturates)"),
         ),
-        "Health counters of a node.",
+        "Health counters of a node (plant and flight computer, at telemetry.bus_rate_hz).",
     ),
 }
 

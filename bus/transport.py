@@ -19,8 +19,10 @@ if TYPE_CHECKING:
     from bus.recording import BusRecorder
     from config.bus_schema import BusConfig
 
-ROLES = ("plant", "flight_computer", "monitor")
-"""Who opens a transport: the plant listens, the others connect."""
+ROLES = ("plant", "flight_computer", "monitor", "telemetry")
+"""Who opens a transport: the plant listens, the others connect (on Zenoh the telemetry
+bridge connects as a client, so the plant's session routes the flight computer's frames to
+it and its set points to the flight computer)."""
 
 
 class FrameLike(Protocol):
@@ -160,7 +162,7 @@ def open_transport(
     Parameters
     ----------
     bus_config : BusConfig
-    role : {"plant", "flight_computer", "monitor"}
+    role : {"plant", "flight_computer", "monitor", "telemetry"}
         The plant listens on ``bus.zenoh.listen``; the others connect to ``bus.zenoh.connect``.
     recorder : BusRecorder or None
 

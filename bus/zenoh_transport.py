@@ -56,11 +56,13 @@ def session_config(settings: ZenohSettings, role: str):
     """The ``zenoh.Config`` of one role: peer mode, multicast scouting off, explicit endpoints.
 
     The plant listens on ``settings.listen``; every other role connects to
-    ``settings.connect`` (and listens nowhere).
+    ``settings.connect`` (and listens nowhere).  The ``telemetry`` role is a Zenoh *client*:
+    peers do not forward between other peers (gossip is off), but a peer routes for its
+    clients, so the bridge hears the flight computer through the plant and reaches it.
     """
     zenoh = _zenoh()
     conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("peer"))
+    conf.insert_json5("mode", json.dumps("client" if role == "telemetry" else "peer"))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
     if role == "plant":

@@ -8,6 +8,7 @@ from config.envelope_schema import EnvelopeConfig
 from config.rig_schema import RigSettings
 from config.schema import AircraftConfig, FlightCondition, SimulationConfig
 from config.schema_base import StrictModel
+from config.telemetry_schema import TelemetrySettings
 
 
 class RigConfig(StrictModel):
@@ -20,3 +21,4 @@ class RigConfig(StrictModel):
     controller: ControllerConfig = ControllerConfig()
     rig: RigSettings = RigSettings()
     envelope: EnvelopeConfig = EnvelopeConfig()
+    telemetry: TelemetrySettings = TelemetrySettings()

@@ -75,6 +75,8 @@ FC_COLUMNS = (
 )  # fmt: skip
 """Flight-computer record: the in-process harness's columns, then the real-time ones."""
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
+SETPOINT_COLUMNS = ("t", "k", "mono_s", "V_ref", "theta_ref", "accepted", "reason")
+"""``setpoints.csv``: each set point and the sample it took effect at (or its refusal)."""
 START_RESEND_S = 0.2
 
 
@@ -273,10 +275,14 @@ class FlightComputerNode:
         self._running_at: float | None = None
         self._stale = False
         self._last_command: dict = {}
+        self._requested: dict | None = None  # a setpoint frame not yet applied (real time)
+        self.envelope = cfg.telemetry.envelope
+        self.bus_every = max(1, round(1.0 / (cfg.telemetry.bus_rate_hz * self.T)))
         period = cfg.bus.recording.flush_period_s
         self.writer = BackgroundWriter()
         self.log = CsvLog(self.run_dir / "fc.csv", FC_COLUMNS, period)
         self.event_log = CsvLog(self.run_dir / "fc_events.csv", EVENT_COLUMNS, period)
+        self.setpoint_log = CsvLog(self.run_dir / "setpoints.csv", SETPOINT_COLUMNS, period)
         self.recorder = (
             BusRecorder(self.run_dir / f"bus_fc.{cfg.bus.recording.format}",
                         flush_period=period) if cfg.bus.recording.enabled else None
@@ -332,6 +338,8 @@ class FlightComputerNode:
             return
         if frame.name in self.frames:
             self._latest[frame.name] = (frame.values, received.timestamp)
+        elif frame.name == "setpoint":
+            self._requested = frame.values
         elif frame.name == "heartbeat" and frame.values["node"] == NODES["plant"]:
             self._plant_state = frame.values["state"]
             if frame.values["state"] == NODE_STATES["running"] and self._running_at is None:
@@ -391,6 +399,40 @@ class FlightComputerNode:
             self._stale = False
             self._event("sensors_fresh", f"sensor age back to {age * 1e3:.1f} ms")
 
+    def _take_setpoint(self, sample_s: float) -> None:
+        """Apply a received set point at this sample if inside the envelope, else refuse it
+        (the last good one stays); either way a ``setpoints.csv`` row."""
+        values, self._requested = self._requested, None
+        V, theta = values["airspeed_ft_s"], values["pitch_rad"]
+        if (V, theta) == (self.setpoint.V_ref, self.setpoint.theta_ref):
+            return  # a repetition of the set point in force
+        reason = self.envelope.refusal("airspeed_ft_s", V) or self.envelope.refusal(
+            "pitch_rad", theta)
+        if reason is None:
+            self.setpoint = Setpoint(V_ref=V, theta_ref=theta)
+        self._event("setpoint" if reason is None else "setpoint_refused",
+                    f"V_ref={V:.4f} theta_ref={theta:.5f}" + (f": {reason}" if reason else ""))
+        self.writer.submit(_write_flushed, self.setpoint_log, {
+            "t": self.k * self.T, "k": self.k, "mono_s": sample_s, "V_ref": V,
+            "theta_ref": theta, "accepted": int(reason is None), "reason": reason or ""})
+
+    def _publish_state(self, transport: Transport, command: Command, age: float,
+                       saturated: frozenset) -> None:
+        """The low-rate frames for the telemetry bridge: set point in force, estimates,
+        health."""
+        state, stats = command.state, self.decoder.stats.values()
+        transport.send(self.encoder.encode("fc_state", {
+            "airspeed_ft_s": self.setpoint.V_ref, "pitch_rad": self.setpoint.theta_ref,
+            "sensor_age_ms": min(255, round(age * 1e3))}))
+        transport.send(self.encoder.encode("fc_estimate", {
+            "alpha_rad": state.alpha_hat, "pitch_rate_rad_s": state.q_hat}))
+        transport.send(self.encoder.encode("status", {
+            "node": NODES["flight_computer"], "saturated": int(bool(saturated)),
+            "frames_lost": min(4095, sum(s["lost"] for s in stats)),
+            "frames_corrupt": min(4095, sum(s["corrupt"] + s["unknown"] + s["wrong_length"]
+                                            for s in stats)),
+            "overruns": min(65535, self.jitter.overruns)}))
+
     def run_realtime(self, transport: Transport) -> None:
         """Sample on absolute deadlines until the duration or a stop (see the module)."""
         t0 = self._start(transport)
@@ -401,6 +443,9 @@ class FlightComputerNode:
 
         idle = polling(lambda: self._receive(transport, 0.0), self.cfg.rig.scheduling.poll_s)
         started = time.monotonic()
+        self.writer.submit(self.setpoint_log.write, {
+            "t": 0.0, "k": 0, "mono_s": t0 / NS, "V_ref": self.setpoint.V_ref,
+            "theta_ref": self.setpoint.theta_ref, "accepted": 1, "reason": "initial"})
         for k in range(self.steps + 1):
             self.k = k
             deadline = clock.deadline_ns(k)
@@ -412,6 +457,8 @@ class FlightComputerNode:
             values, age = self._newest(sample_s)
             self.ages.append(age)
             self._check_age(age)
+            if self._requested is not None:
+                self._take_setpoint(sample_s)
             command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
             applied, saturated = self._command_values(command)
             if tau_ns:
@@ -423,6 +470,8 @@ class FlightComputerNode:
                 "stale": int(age > self.stale_limit_s), "overrun": int(missed),
                 "counter": frame.counter,
                 "sent_mono_s": time.monotonic()})
+            if self.k % self.bus_every == 0:
+                self._publish_state(transport, command, age, saturated)
             if self.k % status_every == 0:
                 self._write_status()
             if self.stop.is_set():
@@ -520,6 +569,7 @@ class FlightComputerNode:
         self.writer.close()
         self.log.close()
         self.event_log.close()
+        self.setpoint_log.close()
         if self.recorder is not None:
             self.recorder.close()
         write_json_atomic(self.run_dir / "fc_status.json", self.report(final=True))

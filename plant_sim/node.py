@@ -116,6 +116,7 @@ class PlantNode:
         self._watchdog_tripped = False
         self._peer_stopped = False
         self._next_status = 0.0
+        self.bus_every = max(1, round(1.0 / (cfg.telemetry.bus_rate_hz * self.h)))
         self._csv_period = cfg.bus.recording.flush_period_s
         self.truth = CsvLog(self.run_dir / "truth.csv", TRUTH_COLUMNS, self._csv_period)
         self.event_log = CsvLog(self.run_dir / "plant_events.csv", EVENT_COLUMNS, self._csv_period)
@@ -177,6 +178,18 @@ class PlantNode:
         sensors = self.plant.sensors()
         for frame in self.frames:
             transport.send(self.encoder.encode(frame, sensors))
+
+    def _publish_health(self, transport: Transport) -> None:
+        """The low-rate frames for the telemetry bridge: truth (alpha, q) and health."""
+        x, stats = self.plant.x, self.decoder.stats.values()
+        transport.send(self.encoder.encode("truth", {"alpha_rad": float(x[0]),
+                                                     "pitch_rate_rad_s": float(x[3])}))
+        transport.send(self.encoder.encode("status", {
+            "node": NODES["plant"], "saturated": 0,
+            "frames_lost": min(4095, sum(s["lost"] for s in stats)),
+            "frames_corrupt": min(4095, sum(s["corrupt"] + s["unknown"] + s["wrong_length"]
+                                            for s in stats)),
+            "overruns": min(65535, self.stats.overruns)}))
 
     # ------------------------------------------------------------------ receive
     def _handle(self, received) -> None:
@@ -287,6 +300,8 @@ class PlantNode:
             self._watchdog(time.monotonic())
             if self.k % every == 0:
                 self._publish(transport)
+            if self.k % self.bus_every == 0:
+                self._publish_health(transport)
             self._truth_row(self.k * self.h, self.k, self.plant.x, lateness, int(missed),
                             deadline / NS + lateness)
             reason = divergence(self.plant.x, self.limits)

@@ -29,6 +29,8 @@ def register(subparsers) -> None:
     parser.add_argument("--run-dir", default=None, metavar="DIR",
                         help="run directory (default <rig.runs_dir>/<stamp>-<scenario>-...)")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
+    parser.add_argument("--telemetry", action="store_true",
+                        help="also run the MAVLink 2 telemetry bridge (telemetry.gcs)")
     parser.set_defaults(func=run)
 
 
@@ -37,7 +39,7 @@ def run(args) -> int:
     summary = run_rig(UpOptions(
         config_dir=args.config, overrides=list(args.overrides), scenario=args.scenario,
         duration_s=args.duration, transport=args.transport, lockstep=args.lockstep,
-        run_dir=args.run_dir, status=not args.quiet,
+        run_dir=args.run_dir, status=not args.quiet, telemetry=args.telemetry,
     ))
     if args.json:
         print_json(summary)

@@ -39,7 +39,8 @@ from scripts.cmd_design import save_design
 from scripts.records import new_run_dir, write_config, write_json
 
 ROOT = Path(__file__).resolve().parents[1]
-NODES = {"plant": "plant_sim", "flight_computer": "flight_computer"}
+NODES = {"plant": "plant_sim", "flight_computer": "flight_computer",
+         "telemetry": "bus.telemetry"}
 DESIGN_FILE = "design.json"
 """The stored controller design of a run (the flight computer's ``--design``)."""
 STATUS_FILES = {"plant": "plant_status.json", "flight_computer": "fc_status.json"}
@@ -65,6 +66,9 @@ class UpOptions:
         Explicit run directory (default ``<rig.runs_dir>/<stamp>-<scenario>-<transport>``).
     status : bool
         Print the live status line on stderr.
+    telemetry : bool
+        Also run the MAVLink telemetry bridge (``python -m bus.telemetry``) as a third
+        process; it is stopped once the two nodes ended.
     """
 
     config_dir: str | None = None
@@ -75,6 +79,7 @@ class UpOptions:
     lockstep: bool = False
     run_dir: str | None = None
     status: bool = True
+    telemetry: bool = False
 
 
 @dataclass
@@ -194,6 +199,7 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     hub = None
+    bridge: _Child | None = None
     children: dict[str, _Child] = {}
     started = time.monotonic()
     try:
@@ -208,9 +214,14 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
             "flight_computer",
             node_command("flight_computer", opts, overrides, run_dir, duration, design_path),
             run_dir)
+        if opts.telemetry:
+            # it outlives the nodes' start and end; the runner stops it after them
+            longest = duration + 2 * cfg.rig.start_timeout_s + cfg.rig.stop_grace_s
+            bridge = _spawn("telemetry", node_command("telemetry", opts, overrides, run_dir,
+                                                      longest), run_dir)
         _watch(children, cfg, duration, opts, run_dir, stream, interrupted)
     finally:
-        for child in children.values():
+        for child in [*children.values(), *([bridge] if bridge else [])]:
             _terminate(child)
             child.stderr_file.close()
         if hub is not None:
@@ -220,8 +231,18 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     exits = {role: child.exit_info() for role, child in children.items()}
     summary = summarize_run(run_dir, cfg, scenario, mode, exits, interrupted,
                             wall_s=time.monotonic() - started, duration_s=duration)
+    if bridge is not None:
+        summary["telemetry"] = {"process": bridge.exit_info(),
+                                **telemetry_summary(_read_json(run_dir / "telemetry_status.json"))}
     write_json(run_dir / "summary.json", summary)
     return summary
+
+
+def telemetry_summary(status: dict | None) -> dict:
+    """The bridge's verdict, commands and signing counters (rejections) from its status."""
+    status = status or {}
+    return {key: status.get(key) for key in ("verdict", "reason", "commands", "signing",
+                                             "alerts", "rates_hz")}
 
 
 def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: UpOptions,

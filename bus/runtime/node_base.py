@@ -1,0 +1,209 @@
+"""One base for the rig's node processes: records, status, signals, pacing and the run end.
+
+A node is :class:`NodeBase` plus its own behaviour: :meth:`NodeBase.on_frame` for each
+accepted frame, :meth:`NodeBase.on_tick` for each period of a paced loop
+(:meth:`NodeBase.run_paced`) or its own :meth:`NodeBase.main`, and :meth:`NodeBase.status`
+for its figures.  The base owns the event log (``<prefix>_events.csv``), the status file
+(``<prefix>_status.json``, rewritten every ``rig.status_period_s``), the bus recording
+(``bus_<prefix>.log``), the background record writer, the decoder, and the run's end: a
+:class:`bus.clock.RunFinished` (or a bus or config error, or a stop signal) becomes the final
+verdict and reason, every record is closed and the final status written.  Its clock and
+statistics are :mod:`bus.clock`'s.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from pathlib import Path
+
+from bus.clock import (
+    NS,
+    BackgroundWriter,
+    DeadlineClock,
+    LatenessStats,
+    RunFinished,
+    polling,
+    write_json_atomic,
+)
+from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
+from bus.recording import BusRecorder
+from bus.run_log import CsvLog
+from bus.transport import Transport, open_transport
+from config.errors import HilrigError, PeerSilentError
+from config.rig_config import RigConfig
+
+EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
+
+
+class NodeBase:
+    """Common state and loop of a node process.
+
+    Parameters
+    ----------
+    cfg : RigConfig
+    run_dir : path
+    prefix : str
+        Names the node's files (``<prefix>_status.json``, ``<prefix>_events.csv``,
+        ``bus_<prefix>.log``).
+    stop : threading.Event, optional
+        Set (by SIGTERM/SIGINT, :func:`bus.clock.stop_on_signals`) to end the run.
+    """
+
+    role = "node"
+    """Transport role (:data:`bus.transport.ROLES`) and the report's ``role``."""
+
+    def __init__(self, cfg: RigConfig, run_dir: str | Path, prefix: str,
+                 stop: threading.Event | None = None) -> None:
+        from bus.catalog import Catalog
+
+        self.cfg = cfg
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.prefix = prefix
+        self.stop = stop or threading.Event()
+        self.catalog = Catalog.from_config(cfg.bus)
+        self.encoder = FrameEncoder(self.catalog)
+        self.decoder = FrameDecoder(self.catalog)
+        self.events: list[dict] = []
+        self.verdict, self.reason = "completed", ""
+        self.mode, self.k, self.period_s = "realtime", 0, 0.0
+        self.lateness: LatenessStats | None = None
+        self.scheduling: dict | None = None
+        self.writer = BackgroundWriter()
+        period = cfg.bus.recording.flush_period_s
+        self._logs: list[CsvLog] = []
+        self.event_log = self.add_log(f"{prefix}_events.csv", EVENT_COLUMNS)
+        self.recorder = (BusRecorder(self.run_dir / f"bus_{prefix}.{cfg.bus.recording.format}",
+                                     flush_period=period) if cfg.bus.recording.enabled else None)
+
+    # ------------------------------------------------------------------ records
+    def add_log(self, name: str, columns) -> CsvLog:
+        """A CSV record in the run directory, flushed with the status and closed at the end."""
+        log = CsvLog(self.run_dir / name, columns, self.cfg.bus.recording.flush_period_s)
+        self._logs.append(log)
+        return log
+
+    def record(self, log: CsvLog, row) -> None:
+        """Write a row off the loop, flushed at once (events, set points: rare and precious)."""
+        self.writer.submit(_write_flushed, log, row)
+
+    def event(self, kind: str, detail: str) -> None:
+        """Log an event (kept in the status's last 50)."""
+        row = {"t": self.time_s(), "mono_s": time.monotonic(), "kind": kind, "detail": detail}
+        self.events.append(row)
+        self.record(self.event_log, row)
+
+    def time_s(self) -> float:
+        """The node's time for records [s]: ``k`` periods."""
+        return self.k * self.period_s
+
+    # ------------------------------------------------------------------ status
+    def status(self) -> dict:
+        """The node's own figures (merged into :meth:`report`)."""
+        return {}
+
+    def report(self, final: bool = False) -> dict:
+        """The status file's content: base fields plus :meth:`status`."""
+        timing = self.lateness
+        return {
+            "role": self.role, "final": final, "mode": self.mode, "pid": os.getpid(),
+            "t": self.time_s(), "k": self.k,
+            "verdict": self.verdict if final else "running", "reason": self.reason,
+            "overruns": timing.overruns if timing else 0,
+            "timing": timing.summary() if final and timing and timing.count else None,
+            "frames": self.decoder.stats, "frame_reasons": list(self.decoder.reasons)[-10:],
+            "scheduling": self.scheduling, "events": self.events[-50:], **self.status(),
+        }
+
+    def write_status(self, final: bool = False) -> None:
+        """Queue the status file and a flush of every record."""
+        self.writer.submit(write_json_atomic, self.run_dir / f"{self.prefix}_status.json",
+                           self.report(final))
+        for log in self._logs:
+            self.writer.submit(log.flush)
+
+    # ------------------------------------------------------------------ loop
+    def on_frame(self, frame: DecodedFrame, timestamp: float) -> None:
+        """Handle one accepted frame (default: ignore it)."""
+
+    def on_tick(self, transport: Transport, now_s: float) -> None:
+        """One period of :meth:`run_paced` (default: nothing)."""
+
+    def drain(self, transport: Transport, timeout: float = 0.0) -> None:
+        """Decode every frame waiting (the first within ``timeout``) into :meth:`on_frame`."""
+        received = transport.recv(timeout)
+        while received is not None:
+            frame = self.decoder.decode(received.arbitration_id, received.data,
+                                        received.timestamp)
+            if isinstance(frame, DecodedFrame):
+                self.on_frame(frame, received.timestamp)
+            received = transport.recv(0.0)
+
+    def run_paced(self, transport: Transport, period_s: float,
+                  duration_s: float | None = None) -> None:
+        """Call :meth:`on_tick` every ``period_s`` on absolute deadlines until stopped.
+
+        Frames are taken while waiting (every ``rig.scheduling.poll_s``); lateness goes to
+        :attr:`lateness`; the status is written every ``rig.status_period_s``.
+        """
+        self.period_s = period_s
+        self.lateness = LatenessStats(period_s)
+        clock = DeadlineClock(period_s, self.cfg.rig.scheduling.spin_s)
+        idle = polling(lambda: self.drain(transport), max(self.cfg.rig.scheduling.poll_s, 1e-3))
+        status_every = max(1, round(self.cfg.rig.status_period_s / period_s))
+        end_k = None if duration_s is None else round(duration_s / period_s)
+        while True:
+            late = clock.wait_until(clock.deadline_ns(self.k), idle)
+            self.lateness.add(late / NS, clock.missed and self.k > 0)
+            self.drain(transport)
+            self.on_tick(transport, time.monotonic())
+            if self.k % status_every == 0:
+                self.write_status()
+            if self.stop.is_set():
+                raise RunFinished("stopped", f"stopped by {signal_name(self.stop)} at "
+                                           f"t={self.time_s():.3f} s")
+            if end_k is not None and self.k >= end_k:
+                raise RunFinished("completed", f"duration {duration_s} s reached")
+            self.k += 1
+
+    def main(self, transport: Transport, lockstep: bool) -> None:
+        """The node's run; must end by raising :class:`RunFinished`."""
+        raise NotImplementedError
+
+    def run(self, lockstep: bool = False) -> dict:
+        """Open the transport, :meth:`main`, close every record; return the final report."""
+        try:
+            with open_transport(self.cfg.bus, self.role, recorder=self.recorder) as transport:
+                self.write_status()
+                self.main(transport, lockstep)
+        except RunFinished as done:
+            self.verdict, self.reason = done.verdict, done.reason
+        except PeerSilentError as exc:
+            self.verdict, self.reason = "aborted", str(exc)
+        except HilrigError as exc:
+            self.verdict, self.reason = "error", str(exc)
+        finally:
+            self.event("end", f"{self.verdict}: {self.reason}")
+            self.close()
+        return self.report(final=True)
+
+    def close(self) -> None:
+        """Finish queued writes, close every record, write the final status."""
+        self.writer.close()
+        for log in self._logs:
+            log.close()
+        if self.recorder is not None:
+            self.recorder.close()
+        write_json_atomic(self.run_dir / f"{self.prefix}_status.json", self.report(final=True))
+
+
+def _write_flushed(log: CsvLog, row) -> None:
+    log.write(row)
+    log.flush()
+
+
+def signal_name(stop: threading.Event) -> str:
+    """The signal that set ``stop`` (:func:`bus.clock.stop_on_signals`), or ``request``."""
+    return getattr(stop, "signal_name", None) or "request"

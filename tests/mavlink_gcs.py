@@ -1,0 +1,97 @@
+"""A scripted pymavlink ground station, run by the tests as a separate process.
+
+``python tests/mavlink_gcs.py ADDRESS PLAN_JSON [--key HEX]`` listens on ``ADDRESS`` (e.g.
+``udpin:127.0.0.1:14550``), runs the plan's steps in order and prints one JSON document:
+per step its result, plus every STATUSTEXT and every VFR_HUD airspeed with its time.
+
+Steps: ``{"wait": TYPE, "timeout": S}``, ``{"count": S}`` (messages per type in a window),
+``{"speed": M_S}`` (COMMAND_LONG MAV_CMD_DO_CHANGE_SPEED, waits for COMMAND_ACK),
+``{"param_set": [NAME, VALUE]}`` (waits for its PARAM_VALUE), ``{"param_list": true}``,
+``{"sleep": S}``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+
+
+def main(argv: list[str]) -> int:
+    """Run the plan against the bridge at ``argv[0]``; print the results as JSON."""
+    address, plan = argv[0], json.loads(argv[1])
+    link = mavutil.mavlink_connection(address, source_system=255, source_component=190)
+    if "--key" in argv:
+        link.setup_signing(bytes.fromhex(argv[argv.index("--key") + 1]), sign_outgoing=True)
+    out = {"steps": [], "statustext": [], "vfr_hud": [], "heartbeat_system": None}
+    start = time.monotonic()
+
+    def pump(until: float, want=None):
+        while time.monotonic() < until:
+            message = link.recv_match(blocking=True, timeout=0.05)
+            if message is None:
+                continue
+            kind = message.get_type()
+            if kind == "STATUSTEXT":
+                out["statustext"].append(message.text)
+            elif kind == "VFR_HUD":
+                out["vfr_hud"].append([time.monotonic() - start, message.airspeed])
+            elif kind == "HEARTBEAT" and out["heartbeat_system"] is None:
+                out["heartbeat_system"] = message.get_srcSystem()
+            if want is not None and want(message):
+                return message
+            yield_counts.setdefault(kind, 0)
+            yield_counts[kind] += 1
+        return None
+
+    for step in plan:
+        yield_counts: dict[str, int] = {}
+        result: dict = {"step": step}
+        if "wait" in step:
+            found = pump(time.monotonic() + step.get("timeout", 20),
+                         lambda m, k=step["wait"]: m.get_type() == k)
+            result["found"] = found is not None
+        elif "count" in step:
+            t0 = time.monotonic()
+            pump(t0 + step["count"])
+            result["window_s"] = time.monotonic() - t0
+            result["counts"] = dict(yield_counts)
+        elif "speed" in step:
+            link.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED, 0,
+                                       0, step["speed"], -1, 0, 0, 0, 0)
+            ack = pump(time.monotonic() + 10, lambda m: m.get_type() == "COMMAND_ACK")
+            result["ack"] = None if ack is None else {"command": ack.command,
+                                                     "result": ack.result,
+                                                     "result_param2": ack.result_param2}
+        elif "param_set" in step:
+            name, value = step["param_set"]
+            link.mav.param_set_send(1, 1, name.encode(), value,
+                                    mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+            reply = pump(time.monotonic() + 10, lambda m, n=name: m.get_type() == "PARAM_VALUE"
+                         and m.param_id == n)
+            result["value"] = None if reply is None else reply.param_value
+        elif "param_list" in step:
+            link.mav.param_request_list_send(1, 1)
+            params: dict = {}
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline:
+                reply = pump(deadline, lambda m: m.get_type() == "PARAM_VALUE")
+                if reply is None:
+                    break
+                params[reply.param_id] = reply.param_value
+                if len(params) == reply.param_count:
+                    break
+            result["params"] = params
+        elif "sleep" in step:
+            pump(time.monotonic() + step["sleep"])
+        out["steps"].append(result)
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
