@@ -354,7 +354,7 @@ def _frames(status: dict | None, late: dict[str, int]) -> dict:
 
 
 def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: float,
-              mode: str, diverged: str | None) -> dict | None:
+              mode: str, diverged: str | None, commanded: dict | None = None) -> dict | None:
     from plant_sim.setup import design_trim
     from scripts.metrics import summarize
 
@@ -370,6 +370,10 @@ def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: floa
     reference = design_trim(cfg, scenario)
     setpoint = (float(reference.x[1] + scenario.setpoint_offset.V),
                 float(reference.x[2] + scenario.setpoint_offset.theta))
+    accepted = commanded.get("accepted") if commanded else None
+    if accepted is not None and np.nansum(accepted) > 1:  # a ground station moved it
+        last = np.flatnonzero(accepted == 1)[-1]
+        setpoint = (float(commanded["V_ref"][last]), float(commanded["theta_ref"][last]))
     commands = np.column_stack([fc["elevator_rad"], fc["flap_rad"],
                                 fc["throttle"] - reference.u[2]])[: len(index)]
     flags = fc.get("saturated", np.array([""] * len(t), dtype=object))[: len(index)]
@@ -480,7 +484,8 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         reasons, timing_verdict = [], "not_applicable"
     diverged = statuses["plant"].get("reason") if statuses["plant"].get(
         "verdict") == "diverged" else None
-    response = _response(cfg, scenario, truth, fc, h, mode, diverged)
+    response = _response(cfg, scenario, truth, fc, h, mode, diverged,
+                         read_csv(run_dir / "setpoints.csv"))
     verdict, reason = (response["verdict"], response["reason"]) if response else (
         "aborted", "no closed-loop samples recorded")
     problem = _process_verdict(exits, statuses, last_t)

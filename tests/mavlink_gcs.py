@@ -1,11 +1,13 @@
 """A scripted pymavlink ground station, run by the tests as a separate process.
 
-``python tests/mavlink_gcs.py ADDRESS PLAN_JSON [--key HEX]`` listens on ``ADDRESS`` (e.g.
-``udpin:127.0.0.1:14550``), runs the plan's steps in order and prints one JSON document:
+``python tests/mavlink_gcs.py ADDRESS PLAN_JSON [--key HEX [--accept-any]]`` listens on
+``ADDRESS`` (e.g. ``udpin:127.0.0.1:14550``), runs the plan's steps in order and prints one
+JSON document:
 per step its result, plus every STATUSTEXT and every VFR_HUD airspeed with its time.
 
 Steps: ``{"wait": TYPE, "timeout": S}``, ``{"count": S}`` (messages per type in a window),
-``{"speed": M_S}`` (COMMAND_LONG MAV_CMD_DO_CHANGE_SPEED, waits for COMMAND_ACK),
+``{"speed": M_S, "timeout": S}`` (COMMAND_LONG MAV_CMD_DO_CHANGE_SPEED, waits for
+COMMAND_ACK), ``{"replay": M_S}`` (one signed DO_CHANGE_SPEED sent twice, byte for byte),
 ``{"param_set": [NAME, VALUE]}`` (waits for its PARAM_VALUE), ``{"param_list": true}``,
 ``{"sleep": S}``.
 """
@@ -21,12 +23,26 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
 
+def is_ack(message) -> bool:
+    """Whether ``message`` is a COMMAND_ACK."""
+    return message.get_type() == "COMMAND_ACK"
+
+
+def ack_of(ack) -> dict | None:
+    """The fields of a COMMAND_ACK (``None`` when none came)."""
+    return None if ack is None else {"command": ack.command, "result": ack.result,
+                                     "result_param2": ack.result_param2}
+
+
 def main(argv: list[str]) -> int:
     """Run the plan against the bridge at ``argv[0]``; print the results as JSON."""
     address, plan = argv[0], json.loads(argv[1])
     link = mavutil.mavlink_connection(address, source_system=255, source_component=190)
     if "--key" in argv:
-        link.setup_signing(bytes.fromhex(argv[argv.index("--key") + 1]), sign_outgoing=True)
+        # --accept-any: still read the bridge's messages when our key is the wrong one
+        accept = (lambda _mav, _msg_id: True) if "--accept-any" in argv else None
+        link.setup_signing(bytes.fromhex(argv[argv.index("--key") + 1]), sign_outgoing=True,
+                           allow_unsigned_callback=accept)
     out = {"steps": [], "statustext": [], "vfr_hud": [], "heartbeat_system": None}
     start = time.monotonic()
 
@@ -63,10 +79,15 @@ def main(argv: list[str]) -> int:
         elif "speed" in step:
             link.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED, 0,
                                        0, step["speed"], -1, 0, 0, 0, 0)
-            ack = pump(time.monotonic() + 10, lambda m: m.get_type() == "COMMAND_ACK")
-            result["ack"] = None if ack is None else {"command": ack.command,
-                                                     "result": ack.result,
-                                                     "result_param2": ack.result_param2}
+            result["ack"] = ack_of(pump(time.monotonic() + step.get("timeout", 10), is_ack))
+        elif "replay" in step:
+            message = link.mav.command_long_encode(1, 1, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED,
+                                                   0, 0, step["replay"], -1, 0, 0, 0, 0)
+            buffer = message.pack(link.mav)
+            result["acks"] = []
+            for _ in range(2):
+                link.write(buffer)
+                result["acks"].append(ack_of(pump(time.monotonic() + 3, is_ack)))
         elif "param_set" in step:
             name, value = step["param_set"]
             link.mav.param_set_send(1, 1, name.encode(), value,

@@ -106,11 +106,12 @@ class TelemetryNode(NodeBase):
 
     def _watch(self, now: float) -> None:
         cfg = self.cfg
-        if "sensors" in self._heard:
-            age = now - self._heard.get("controls", self._heard["sensors"])
+        if "controls" in self._heard:
+            age = now - self._heard["controls"]
             limit = cfg.rig.watchdog.periods * cfg.controller.law.sample_time_s
-            self.alert("watchdog", age > limit and now - self._heard["sensors"] < limit,
+            self.alert("watchdog", age > limit and now - self._heard.get("sensors", 0) < limit,
                        f"watchdog: no controls for {age:.2f} s (> {limit:.2f} s)")
+        if "sensors" in self._heard:
             silent = now - self._heard["sensors"]
             self.alert("silence", silent > 1.0, f"plant silent for {silent:.1f} s")
         running = self.aircraft.get(f"state_{NODES['plant']}", -1) == NODE_STATES["running"]
