@@ -276,6 +276,7 @@ class FlightComputerNode:
         self._stale = False
         self._last_command: dict = {}
         self._requested: dict | None = None  # a setpoint frame not yet applied (real time)
+        self._refused: tuple[float, float] | None = None
         self.envelope = cfg.telemetry.envelope
         self.bus_every = max(1, round(1.0 / (cfg.telemetry.bus_rate_hz * self.T)))
         period = cfg.bus.recording.flush_period_s
@@ -404,12 +405,13 @@ class FlightComputerNode:
         (the last good one stays); either way a ``setpoints.csv`` row."""
         values, self._requested = self._requested, None
         V, theta = values["airspeed_ft_s"], values["pitch_rad"]
-        if (V, theta) == (self.setpoint.V_ref, self.setpoint.theta_ref):
-            return  # a repetition of the set point in force
+        if (V, theta) in ((self.setpoint.V_ref, self.setpoint.theta_ref), self._refused):
+            return  # a repetition of the set point in force, or of the last refused one
         reason = self.envelope.refusal("airspeed_ft_s", V) or self.envelope.refusal(
             "pitch_rad", theta)
         if reason is None:
             self.setpoint = Setpoint(V_ref=V, theta_ref=theta)
+        self._refused = None if reason is None else (V, theta)
         self._event("setpoint" if reason is None else "setpoint_refused",
                     f"V_ref={V:.4f} theta_ref={theta:.5f}" + (f": {reason}" if reason else ""))
         self.writer.submit(_write_flushed, self.setpoint_log, {

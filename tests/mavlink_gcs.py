@@ -5,7 +5,8 @@
 JSON document:
 per step its result, plus every STATUSTEXT and every VFR_HUD airspeed with its time.
 
-Steps: ``{"wait": TYPE, "timeout": S}``, ``{"count": S}`` (messages per type in a window),
+Steps: ``{"wait": TYPE, "timeout": S}``, ``{"active": S}`` (a HEARTBEAT with
+MAV_STATE_ACTIVE: the rig runs), ``{"count": S}`` (messages per type in a window),
 ``{"speed": M_S, "timeout": S}`` (COMMAND_LONG MAV_CMD_DO_CHANGE_SPEED, waits for
 COMMAND_ACK), ``{"replay": M_S}`` (one signed DO_CHANGE_SPEED sent twice, byte for byte),
 ``{"param_set": [NAME, VALUE]}`` (waits for its PARAM_VALUE), ``{"param_list": true}``,
@@ -70,6 +71,11 @@ def main(argv: list[str]) -> int:
         if "wait" in step:
             found = pump(time.monotonic() + step.get("timeout", 20),
                          lambda m, k=step["wait"]: m.get_type() == k)
+            result["found"] = found is not None
+        elif "active" in step:
+            found = pump(time.monotonic() + step["active"],
+                         lambda m: m.get_type() == "HEARTBEAT"
+                         and m.system_status == mavutil.mavlink.MAV_STATE_ACTIVE)
             result["found"] = found is not None
         elif "count" in step:
             t0 = time.monotonic()

@@ -89,7 +89,7 @@ def unsigned_run(tmp_path_factory):
     process, sets = start_rig(run_dir, 26.0, port)
     try:
         gcs = ground_station(port, [
-            {"wait": "HEARTBEAT", "timeout": 60}, {"wait": "VFR_HUD", "timeout": 30},
+            {"wait": "HEARTBEAT", "timeout": 60}, {"active": 60}, {"sleep": 0.5},
             {"count": 5.0}, {"param_list": True},
             {"speed": (TRIM_V + 5.0) * FT}, {"param_set": ["THETA_REF", 0.01]},
             {"speed": 100.0}, {"sleep": 1.0}])
@@ -224,6 +224,7 @@ def test_signed_bridge_with_mavproxy_rejects_unsigned_wrong_and_replayed(tmp_pat
         finally:
             stop(proxy)
         unsigned = ground_station(port, [{"wait": "HEARTBEAT"}, {"speed": 60.0, "timeout": 3}])
+        assert unsigned["steps"][0]["found"]
         wrong = ground_station(port, [{"wait": "HEARTBEAT"}, {"speed": 60.0, "timeout": 3}],
                                key=sha256_hex("not the key"), accept_any=True)
         replay = ground_station(port, [{"wait": "HEARTBEAT"}, {"replay": 60.0}],

@@ -71,6 +71,7 @@ class TelemetryNode(NodeBase):
         self.alerts: dict[str, bool] = {}
         self._next = dict.fromkeys(STREAMS, 0.0)
         self._outbox: list[tuple[dict, int]] = []
+        self._commanded: dict[str, float] = {}  # the last set point sent (as the FC decodes it)
         self._heard: dict[str, float] = {}
         self._running_since: float | None = None
         self._load = 0.0
@@ -202,8 +203,9 @@ class TelemetryNode(NodeBase):
 
         Returns ``None`` when accepted, else the refusal code (STATUSTEXT says why).
         """
-        current = {"airspeed_ft_s": self.aircraft.values.get("V_ref_ft_s"),
-                   "pitch_rad": self.aircraft.values.get("theta_ref_rad")}
+        current = dict(self._commanded) or {
+            "airspeed_ft_s": self.aircraft.values.get("V_ref_ft_s"),
+            "pitch_rad": self.aircraft.values.get("theta_ref_rad")}
         refusal = self.settings.envelope.refusal(signal, value)
         if None in current.values():
             text, code = "set point refused: flight computer not heard yet", \
@@ -216,7 +218,8 @@ class TelemetryNode(NodeBase):
                           REFUSED_OUT_OF_ENVELOPE)
         else:
             current[signal] = value
-            self._outbox.append((current, self.settings.setpoint_repeats))
+            self._commanded, _ = self.catalog.quantize("setpoint", current)
+            self._outbox.append((self._commanded, self.settings.setpoint_repeats))
             self.commands["accepted"] += 1
             self.event("setpoint", f"{signal} = {value:.6g} sent")
             return None
@@ -230,13 +233,14 @@ class TelemetryNode(NodeBase):
         return [*SETPOINT_PARAMS, *RATE_PARAMS]
 
     def param_value(self, name: str) -> float:
-        """A parameter in SI units (set points: the flight computer's in force, or pending)."""
+        """A parameter in SI units (set points: the last one sent, else the flight
+        computer's in force)."""
         if name in RATE_PARAMS:
             return float(self.rates[RATE_PARAMS[name]])
         signal, si = SETPOINT_PARAMS[name]
-        pending = self._outbox[-1][0] if self._outbox else {}
         bus_name = FRAME_VALUES["fc_state"][signal]
-        return float(pending.get(signal, self.aircraft.values.get(bus_name, float("nan"))) * si)
+        return float(self._commanded.get(signal, self.aircraft.values.get(bus_name, float("nan")))
+                     * si)
 
     def send_param(self, name: str, index: int | None = None) -> None:
         """PARAM_VALUE of one parameter."""
