@@ -142,7 +142,7 @@ def test_change_speed_moves_the_aircraft(unsigned_run):
     assert ack["result"] == 0  # MAV_RESULT_ACCEPTED
     rows = read_csv(unsigned_run["run_dir"] / "setpoints.csv")
     taken = np.flatnonzero((rows["accepted"] == 1) & (np.abs(rows["V_ref"] - TRIM_V - 5) < 0.1))
-    assert taken.size == 1, rows
+    assert taken.size >= 1, rows  # the first: the speed change (then THETA_REF keeps it)
     t_effect = rows["t"][taken[0]]
     fc = read_csv(unsigned_run["run_dir"] / "fc.csv")
     before = fc["V_meas"][fc["t"] < t_effect][-20:].mean()
