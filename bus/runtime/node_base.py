@@ -31,7 +31,7 @@ from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.recording import BusRecorder
 from bus.run_log import CsvLog
 from bus.transport import Transport, open_transport
-from config.errors import HilrigError, PeerSilentError
+from config.errors import BusError, HilrigError, PeerSilentError
 from config.rig_config import RigConfig
 
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
@@ -172,10 +172,22 @@ class NodeBase:
         """The node's run; must end by raising :class:`RunFinished`."""
         raise NotImplementedError
 
+    def open(self) -> Transport:
+        """The node's transport, retried for ``rig.start_timeout_s`` (a Zenoh client cannot
+        open before the plant listens)."""
+        deadline = time.monotonic() + self.cfg.rig.start_timeout_s
+        while True:
+            try:
+                return open_transport(self.cfg.bus, self.role, recorder=self.recorder)
+            except BusError:
+                if time.monotonic() > deadline or self.stop.is_set():
+                    raise
+                time.sleep(0.5)
+
     def run(self, lockstep: bool = False) -> dict:
         """Open the transport, :meth:`main`, close every record; return the final report."""
         try:
-            with open_transport(self.cfg.bus, self.role, recorder=self.recorder) as transport:
+            with self.open() as transport:
                 self.write_status()
                 self.main(transport, lockstep)
         except RunFinished as done:
