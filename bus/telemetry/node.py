@@ -32,7 +32,10 @@ STREAMS = {
     "named_value_float": lambda n: msg.send_named_values(n.link.mav, n.aircraft),
 }
 """Stream name (a ``telemetry.rates`` key) -> sender."""
-RATE_PARAMS = {f"SR_{name.upper()}"[:16]: name for name in STREAMS}
+RATE_PARAMS = {"SR_HEARTBEAT": "heartbeat", "SR_SYS_STATUS": "sys_status",
+               "SR_SYSTEM_TIME": "system_time", "SR_ATTITUDE": "attitude",
+               "SR_VFR_HUD": "vfr_hud", "SR_GLOBAL_POS": "global_position_int",
+               "SR_HIL_STATE": "hil_state_quaternion", "SR_NAMED_VALUE": "named_value_float"}
 """Stream-rate parameters [Hz]: the bridge's own, safe to change while running."""
 SETPOINT_PARAMS = {"V_REF": ("airspeed_ft_s", msg.FT), "THETA_REF": ("pitch_rad", 1.0)}
 """Set-point parameters: signal of the ``setpoint`` frame, SI units per model unit."""
