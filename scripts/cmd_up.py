@@ -7,12 +7,16 @@ verdict), 1 when it failed or was aborted (a part broke: the verdict line names 
 cause), 3 when it was interrupted (a signal, or a node stopped early: named, with the
 simulated time reached), 2 for refused arguments; CI gates on ``verdict`` and
 ``timing_verdict``.
+
+With the nodes in their own containers (``docker compose up rig``): ``--external-nodes``
+prepares and announces the run, waits for the nodes and judges it; ``--node ROLE`` runs one
+node of the announced run (:mod:`scripts.supervise`).
 """
 
 from __future__ import annotations
 
 from scripts.common import add_config_arguments, print_json
-from scripts.rig_runner import UpOptions, closing_table, run_rig
+from scripts.rig_runner import NODES, UpOptions, closing_table, run_rig
 from scripts.run_ending import exit_code
 
 
@@ -35,16 +39,31 @@ def register(subparsers) -> None:
     parser.add_argument("--quiet", action="store_true", help="no live status line")
     parser.add_argument("--telemetry", action="store_true",
                         help="also run the MAVLink 2 telemetry bridge (telemetry.gcs)")
+    external = parser.add_mutually_exclusive_group()
+    external.add_argument("--external-nodes", action="store_true",
+                          help="start no node: announce the run in rig.runs_dir, wait for the "
+                               "nodes started elsewhere (`rig up --node`), judge the run")
+    external.add_argument("--node", choices=sorted(NODES), default=None, metavar="ROLE",
+                          help="run one node (plant | flight_computer) of the run a "
+                               "`rig up --external-nodes` announces; --set adds to its settings")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
     """Run the rig; print the closing table or the JSON summary."""
-    summary = run_rig(UpOptions(
+    opts = UpOptions(
         config_dir=args.config, overrides=list(args.overrides), scenario=args.scenario,
         duration_s=args.duration, transport=args.transport, lockstep=args.lockstep,
         run_dir=args.run_dir, status=not args.quiet, telemetry=args.telemetry,
-    ))
+    )
+    if args.node or args.external_nodes:
+        from scripts.supervise import run_node, supervise
+
+        if args.node:
+            return run_node(args.node, opts)
+        summary = supervise(opts)
+    else:
+        summary = run_rig(opts)
     if args.json:
         print_json(summary)
     else:
