@@ -75,6 +75,8 @@ class Transport(ABC):
     def __init__(self, recorder: BusRecorder | None = None) -> None:
         self.recorder = recorder
         self.closed = False
+        self.sent_counts: dict[int, int] = {}
+        """Frames sent so far, per arbitration id (the soak's accounting starts here)."""
 
     # -- public API -------------------------------------------------------------------------
     def send(self, frame: FrameLike) -> None:
@@ -88,6 +90,7 @@ class Transport(ABC):
         if self.closed:
             raise BusError(f"{self.name}: send on a closed transport")
         data = bytes(frame.data)
+        stamp = now()  # when the frame was handed over: never after a receiver has it
         try:
             self._send(frame.arbitration_id, data)
         except BusError:
@@ -96,8 +99,9 @@ class Transport(ABC):
             raise BusError(
                 f"{self.name}: send of 0x{frame.arbitration_id:X} failed: {exc}"
             ) from exc
+        self.sent_counts[frame.arbitration_id] = self.sent_counts.get(frame.arbitration_id, 0) + 1
         if self.recorder is not None:
-            self.recorder.write(frame.arbitration_id, data, now(), is_rx=False)
+            self.recorder.write(frame.arbitration_id, data, stamp, is_rx=False)
 
     def recv(self, timeout: float | None = None) -> ReceivedFrame | None:
         """Wait up to ``timeout`` seconds (``None``: forever) for the next frame.
@@ -176,9 +180,20 @@ def open_transport(
     if bus_config.transport == "zenoh":
         from bus.zenoh_transport import ZenohTransport
 
-        return ZenohTransport.from_config(bus_config, role, recorder=recorder)
-    if bus_config.transport == "can":
+        transport = ZenohTransport.from_config(bus_config, role, recorder=recorder)
+    elif bus_config.transport == "can":
         from bus.can_transport import CanTransport
 
-        return CanTransport.from_config(bus_config, role, recorder=recorder)
-    raise BusError(f"bus.transport: unknown transport {bus_config.transport!r}")
+        transport = CanTransport.from_config(bus_config, role, recorder=recorder)
+    else:
+        raise BusError(f"bus.transport: unknown transport {bus_config.transport!r}")
+    from bus.faults import injection_from_env
+
+    return injection_from_env(transport, role)  # `rig soak --fault-site sender` only
+
+
+def sent_frames(transport: Transport | None) -> dict[str, int]:
+    """``{"0x110": n, ...}``: the frames a transport sent, per identifier (status files)."""
+    if transport is None:
+        return {}
+    return {f"0x{i:03X}": n for i, n in sorted(transport.sent_counts.items())}

@@ -26,6 +26,8 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, Catalog
 from bus.clock import (
     GIL_SWITCH_INTERVAL_S,
@@ -44,8 +46,8 @@ from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.lockstep import LockstepServer
 from bus.recording import BusRecorder
 from bus.run_log import CsvLog
-from bus.transport import Transport, open_transport
-from config.errors import ModelDomainError
+from bus.transport import Transport, open_transport, sent_frames
+from config.errors import HilrigError, ModelDomainError
 from config.rig_config import RigConfig
 from config.rig_schema import sensor_frames
 from config.scenarios import Scenario, controller_config, plant_config
@@ -80,12 +82,17 @@ class PlantNode:
         stop frame.
     stop : threading.Event, optional
         Set (e.g. by SIGTERM) to end the run cleanly.
+    resume : path, optional
+        A restarted plant (``rig soak --kill-plant``): the truth record of the plant before
+        it; the aircraft starts from its last state and controls, and the real-time loop
+        starts at once, without the flight computer's start (it is already sampling).
     """
 
     role = "plant"
 
     def __init__(self, cfg: RigConfig, scenario: Scenario, run_dir: str | Path,
-                 duration_s: float | None = None, stop: threading.Event | None = None) -> None:
+                 duration_s: float | None = None, stop: threading.Event | None = None,
+                 resume: str | Path | None = None) -> None:
         self.cfg = cfg
         self.scenario = scenario
         self.run_dir = Path(run_dir)
@@ -122,12 +129,31 @@ class PlantNode:
         self.truth = CsvLog(self.run_dir / "truth.csv", TRUTH_COLUMNS, self._csv_period)
         self.event_log = CsvLog(self.run_dir / "plant_events.csv", EVENT_COLUMNS, self._csv_period)
         self.rx_log: CsvLog | None = None
+        self.transport: Transport | None = None
+        self.resumed = self._resume(resume) if resume is not None else None
         self.writer = BackgroundWriter()
         self.recorder = (
             BusRecorder(self.run_dir / f"bus_plant.{cfg.bus.recording.format}",
                         flush_period=cfg.bus.recording.flush_period_s)
             if cfg.bus.recording.enabled else None
         )
+
+    def _resume(self, truth_csv: str | Path) -> str:
+        """Take the last complete row of a previous plant's truth record (state, controls)."""
+        import csv
+
+        with Path(truth_csv).open(newline="") as handle:
+            rows = [r for r in csv.DictReader(handle) if None not in r.values()]
+        if not rows:
+            raise HilrigError(f"--resume {truth_csv}: no complete truth row to resume from")
+        last = rows[-1]
+        self.plant.x = np.array([float(last[n]) for n in STATE_NAMES])
+        self._held = {"elevator_rad": float(last["elevator_dev"]),
+                      "flap_rad": float(last["flap_dev"]), "throttle": float(last["throttle"])}
+        self.plant.apply(self._held["elevator_rad"], self._held["flap_rad"],
+                         self._held["throttle"])
+        return (f"resumed from t={float(last['t']):.3f} s of {truth_csv}: V={float(last['V']):.2f} "
+                f"theta={float(last['theta']):+.4f}")
 
     # ------------------------------------------------------------------ helpers
     def _event(self, kind: str, detail: str) -> None:
@@ -154,7 +180,8 @@ class PlantNode:
             "steps": self.stats.count, "overruns": self.stats.overruns,
             "max_lateness_s": self.stats.max_s,
             "timing": self.stats.summary() if final and self.mode == "realtime" else None,
-            "frames": self.decoder.stats, "frame_reasons": list(self.decoder.reasons)[-10:],
+            "frames": self.decoder.stats, "sent": sent_frames(self.transport),
+            "frame_reasons": list(self.decoder.reasons)[-10:],
             "scheduling": self.scheduling, "events": self.events[-50:],
             "watchdog": {"periods": self.cfg.rig.watchdog.periods,
                          "action": self.cfg.rig.watchdog.action,
@@ -276,6 +303,9 @@ class PlantNode:
         self.rx_log = CsvLog(self.run_dir / "controls_rx.csv", RX_COLUMNS, self._csv_period)
         rig = self.cfg.rig
         copy.deepcopy(self.plant).step()  # load the compiled step before the clock starts
+        if self.resumed is not None:  # restarted: the flight computer is already sampling
+            self._t0_ns = time.monotonic_ns()
+            self._event("rejoin", self.resumed)
         if not self._wait_for_start(transport):
             if not self.stop.is_set():
                 raise RunFinished("aborted", f"no start from the flight computer within "
@@ -398,6 +428,7 @@ class PlantNode:
         sched = self.cfg.rig.scheduling
         try:
             with open_transport(self.cfg.bus, "plant", recorder=self.recorder) as transport:
+                self.transport = transport
                 self._write_status()  # "ready": the transport is open
                 if lockstep:
                     self.scheduling = lockstep_scheduling(sched.plant_cpus)
