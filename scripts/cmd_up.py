@@ -37,6 +37,8 @@ def register(subparsers) -> None:
     parser.add_argument("--run-dir", default=None, metavar="DIR",
                         help="run directory (default <rig.runs_dir>/<stamp>-<scenario>-...)")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
+    parser.add_argument("--telemetry", action="store_true",
+                        help="also run the MAVLink 2 telemetry bridge (telemetry.gcs)")
     external = parser.add_mutually_exclusive_group()
     external.add_argument("--external-nodes", action="store_true",
                           help="start no node: announce the run in rig.runs_dir, wait for the "
@@ -52,7 +54,7 @@ def run(args) -> int:
     opts = UpOptions(
         config_dir=args.config, overrides=list(args.overrides), scenario=args.scenario,
         duration_s=args.duration, transport=args.transport, lockstep=args.lockstep,
-        run_dir=args.run_dir, status=not args.quiet,
+        run_dir=args.run_dir, status=not args.quiet, telemetry=args.telemetry,
     )
     if args.node or args.external_nodes:
         from scripts.supervise import run_node, supervise

@@ -46,6 +46,8 @@ from scripts.run_ending import exit_code, one_line, run_ending
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = {"plant": "plant_sim", "flight_computer": "flight_computer"}
+MODULES = {**NODES, "telemetry": "bus.telemetry"}
+"""``python -m`` module of each process ``rig up`` may start (the bridge with --telemetry)."""
 DESIGN_FILE = "design.json"
 """The stored controller design of a run (the flight computer's ``--design``)."""
 STATUS_FILES = {"plant": "plant_status.json", "flight_computer": "fc_status.json"}
@@ -74,6 +76,9 @@ class UpOptions:
         Explicit run directory (default ``<rig.runs_dir>/<stamp>-<scenario>-<transport>``).
     status : bool
         Print the live status line on stderr.
+    telemetry : bool
+        Also run the MAVLink telemetry bridge (``python -m bus.telemetry``) as a third
+        process; it is stopped once the two nodes ended.
     role_overrides : dict of str to list of str
         Extra ``--set`` strings for one node only (``rig soak`` points the flight computer
         at the fault proxy).
@@ -94,6 +99,7 @@ class UpOptions:
     lockstep: bool = False
     run_dir: str | None = None
     status: bool = True
+    telemetry: bool = False
     role_overrides: dict[str, list[str]] = field(default_factory=dict)
     node_env: dict[str, str] = field(default_factory=dict)
     supervisor: object | None = None
@@ -120,7 +126,7 @@ class _Child:
 def node_command(role: str, opts: UpOptions, overrides: list[str], run_dir: Path,
                  duration_s: float, design: Path | None = None) -> list[str]:
     """The command line that starts one node (the flight computer's with ``--design``)."""
-    command = [sys.executable, "-m", NODES[role], "--run-dir", str(run_dir), "--scenario",
+    command = [sys.executable, "-m", MODULES[role], "--run-dir", str(run_dir), "--scenario",
                opts.scenario, "--duration", repr(duration_s)]
     if design is not None and role == "flight_computer":
         command += ["--design", str(Path(design).resolve())]
@@ -246,6 +252,7 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     hub = None
+    bridge: _Child | None = None
     children: dict[str, _Child] = {}
     log = RunnerLog(run_dir)
     started = time.monotonic()
@@ -260,9 +267,15 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
                 opts.supervisor.start(run_dir, cfg)
             _start_nodes(children, opts, overrides, run_dir, duration, design_path, cfg, log,
                          interrupted)
+            if opts.telemetry and "flight_computer" in children:
+                # it outlives the nodes' start and end; the runner stops it after them
+                longest = duration + 2 * cfg.rig.start_timeout_s + cfg.rig.stop_grace_s
+                bridge = _spawn("telemetry", node_command("telemetry", opts, overrides,
+                                                          run_dir, longest), run_dir)
+                log.event("telemetry_started", f"pid {bridge.process.pid}")
             _watch(children, cfg, duration, opts, run_dir, stream, interrupted, hub, log)
     finally:
-        for child in children.values():
+        for child in [*children.values(), *([bridge] if bridge else [])]:
             _terminate(child)
             child.stderr_file.close()
             log.event(f"{child.role}_ended", _exit_text(child.exit_info()))
@@ -279,8 +292,18 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     log.event("verdict", f"{summary['verdict']}: {summary['reason']}")
     log.close()
     summary["events"]["rig"] = log.events
+    if bridge is not None:
+        summary["telemetry"] = {"process": bridge.exit_info(),
+                                **telemetry_summary(_read_json(run_dir / "telemetry_status.json"))}
     write_json(run_dir / "summary.json", summary)
     return summary
+
+
+def telemetry_summary(status: dict | None) -> dict:
+    """The bridge's verdict, commands and signing counters (rejections) from its status."""
+    status = status or {}
+    return {key: status.get(key) for key in ("verdict", "reason", "commands", "signing",
+                                             "alerts", "rates_hz")}
 
 
 class RunnerLog:
@@ -498,7 +521,7 @@ def _frames(status: dict | None, late: dict[str, int]) -> dict:
 
 
 def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: float,
-              mode: str, diverged: str | None) -> dict | None:
+              mode: str, diverged: str | None, commanded: dict | None = None) -> dict | None:
     from plant_sim.setup import design_trim
     from scripts.metrics import summarize
 
@@ -514,6 +537,10 @@ def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: floa
     reference = design_trim(cfg, scenario)
     setpoint = (float(reference.x[1] + scenario.setpoint_offset.V),
                 float(reference.x[2] + scenario.setpoint_offset.theta))
+    accepted = commanded.get("accepted") if commanded else None
+    if accepted is not None and np.nansum(accepted) > 1:  # a ground station moved it
+        last = np.flatnonzero(accepted == 1)[-1]
+        setpoint = (float(commanded["V_ref"][last]), float(commanded["theta_ref"][last]))
     commands = np.column_stack([fc["elevator_rad"], fc["flap_rad"],
                                 fc["throttle"] - reference.u[2]])[: len(index)]
     flags = fc.get("saturated", np.array([""] * len(t), dtype=object))[: len(index)]
@@ -612,7 +639,8 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         reasons, timing_verdict = [], "not_applicable"
     diverged = statuses["plant"].get("reason") if statuses["plant"].get(
         "verdict") == "diverged" else None
-    response = _response(cfg, scenario, truth, fc, h, mode, diverged)
+    response = _response(cfg, scenario, truth, fc, h, mode, diverged,
+                         read_csv(run_dir / "setpoints.csv"))
     verdict, reason = (response["verdict"], response["reason"]) if response else (
         "aborted", "no closed-loop samples recorded")
     end_s = round(duration_s / T) * T if duration_s is not None else None
