@@ -4,7 +4,10 @@ against python-control's ``input_output_response`` running the same sampled loop
 Both runs use the same scenario, the same sampled law and the same A/D and D/A converters; only
 the plant integration differs (our compiled fixed-step RK4 vs python-control integrating the
 nonlinear plant as a ``NonlinearIOSystem`` over each sample interval with the command held).
-Prints one JSON object.  Goal: >= 100x faster than real time.
+Prints one JSON object.  Goals: >= 1000x faster than real time, and >= 10x faster than
+python-control.  The timed run reuses the process's design (made by the warm-up run, as every
+sweep, envelope and campaign point after the first does); ``cold_wall_s`` is a first run in a
+fresh process's state, design included, for reference.
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ from flight_computer.signals import Measurement, Setpoint
 from plant_sim.model import derivatives
 from plant_sim.setup import build_plant, design_trim
 from scripts.harness import simulate
+
+SPEED_GOAL = 1000.0
+SPEEDUP_GOAL = 10.0
 
 
 def python_control_loop(cfg, scenario, duration_s: float) -> np.ndarray:
@@ -77,7 +83,9 @@ def main(argv: list[str] | None = None) -> int:
         overrides=["controller.law.sample_time_s=0.05", "simulation.plant_step_s=0.001"]
     )
     scenario = load_scenario("perturbation")
-    simulate(cfg, scenario, duration_s=0.5)  # warm-up: numba compile/cache load, design
+    started = time.perf_counter()
+    simulate(cfg, scenario, duration_s=args.duration)  # cold: numba cache load, design, trim
+    cold_s = time.perf_counter() - started
     started = time.perf_counter()
     ours = simulate(cfg, scenario, duration_s=args.duration)
     ours_s = time.perf_counter() - started
@@ -91,11 +99,14 @@ def main(argv: list[str] | None = None) -> int:
         "sample_time_s": 0.05,
         "harness_wall_s": round(ours_s, 4),
         "harness_speed_vs_real_time": round(args.duration / ours_s, 1),
-        "goal_speed_vs_real_time": 100.0,
-        "meets_goal": args.duration / ours_s >= 100.0,
+        "goal_speed_vs_real_time": SPEED_GOAL,
+        "meets_goal": args.duration / ours_s >= SPEED_GOAL,
+        "cold_wall_s": round(cold_s, 4),
         "python_control_wall_s": round(theirs_s, 4),
         "python_control_speed_vs_real_time": round(args.duration / theirs_s, 2),
         "harness_speedup_over_python_control": round(theirs_s / ours_s, 1),
+        "goal_speedup_over_python_control": SPEEDUP_GOAL,
+        "meets_speedup_goal": theirs_s / ours_s >= SPEEDUP_GOAL,
         "final_state_difference": np.abs(ours.truth[-1] - theirs_x).round(6).tolist(),
     }
     print(json.dumps(figures))

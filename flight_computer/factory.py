@@ -14,6 +14,12 @@ from config.rig_config import RigConfig
 from flight_computer.design import design_controller
 from flight_computer.law import ControlLaw
 
+#: Laws already built in this process, by (config as JSON, T): sweeps, envelopes and
+#: campaigns run many points on one design, and the design (LQR, observer, the observer's
+#: discretization) costs far more than a run.  Each call gets a fresh, reset copy.
+_LAWS: dict[tuple[str, float | None], ControlLaw] = {}
+_MAX_LAWS = 64
+
 
 def law_settings(cfg: RigConfig, sample_time_s: float | None = None) -> LawSettings:
     """``cfg.controller.law``, with the sample time replaced if ``sample_time_s`` is given.
@@ -41,5 +47,11 @@ def build_law(cfg: RigConfig, sample_time_s: float | None = None) -> ControlLaw:
     sample_time_s : float, optional
         T [s]; default ``controller.law.sample_time_s``.
     """
-    settings = law_settings(cfg, sample_time_s)
-    return ControlLaw(design_controller(cfg, settings.sample_time_s), settings)
+    key = (cfg.model_dump_json(), sample_time_s)
+    law = _LAWS.get(key)
+    if law is None:
+        settings = law_settings(cfg, sample_time_s)
+        if len(_LAWS) >= _MAX_LAWS:
+            _LAWS.clear()
+        law = _LAWS[key] = ControlLaw(design_controller(cfg, settings.sample_time_s), settings)
+    return law.fresh_copy()

@@ -21,6 +21,7 @@ the command tau after the sample.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,7 @@ from config.controller_schema import LawSettings
 from config.errors import ConfigError, DesignError
 from flight_computer.controller_design import ControllerDesign
 from flight_computer.discretize import discretize
+from flight_computer.law_kernel import GAIN_ORDER, law_sample, pack_gains
 from flight_computer.observer import N_MEASURED
 from flight_computer.signals import (
     CHANNELS,
@@ -43,6 +45,14 @@ __all__ = [
     "CHANNELS", "Command", "ControlLaw", "LawSettings", "LawState", "LinearLaw", "Measurement",
     "Setpoint",
 ]  # fmt: skip
+
+#: Slices of the packed law state (see :mod:`flight_computer.law_kernel`).
+_S, _E, _U, _SAT, _W = slice(0, 2), slice(2, 4), slice(4, 7), 7, 8
+#: Saturated channels by the kernel's bit mask.
+_SATURATION_SETS = tuple(
+    frozenset(name for i, name in enumerate(CHANNELS) if mask >> i & 1) for mask in range(8)
+)
+_NO_START = np.zeros(0)
 
 #: (a_prev, a_cur, b_prev, b_cur) as multiples of T for each integrator discretization.
 _INTEGRATOR_COEFFICIENTS: dict[str, tuple[float, float, float, float]] = {
@@ -118,12 +128,21 @@ class ControlLaw:
             self._phi, self._gy, self._gu, self._gr = _observer_update(design, t, settings)
         else:
             self._fz, self._fw = f, np.zeros((3, 0))
+        io = self.io
+        self._consts = np.concatenate([
+            io.m_trim, io.m_scale, io.r_trim, io.r_scale, io.u_low, io.u_high, io.int_scale,
+            [io.trim_x[0], io.trim_x[3], io.trim_u[2]],
+            [self._a_prev, self._a_cur, self._b_prev, self._b_cur],
+        ])  # fmt: skip
+        self._one_sample = bool(settings.delay_one_sample)
+        self._packed = pack_gains(self.gains())
+        self._out = np.zeros(10)
         self.reset()
 
     # ------------------------------------------------------------------ gains
     #: The precomputed matrices ``step`` uses: ``fz``, ``fw`` (u = fz z + fw w), and in
     #: observer mode ``k`` (K), ``phi``, ``gy``, ``gu``, ``gr`` (the discretized observer).
-    GAIN_NAMES: tuple[str, ...] = ("fz", "fw", "k", "phi", "gy", "gu", "gr")
+    GAIN_NAMES: tuple[str, ...] = GAIN_ORDER
 
     def gains(self) -> dict[str, np.ndarray]:
         """Copies of the step's gain matrices, by name (see :attr:`GAIN_NAMES`)."""
@@ -146,8 +165,16 @@ class ControlLaw:
                     f"got {value.shape}"
                 )
             setattr(self, f"_{name}", value)
+        self._packed = pack_gains(self.gains())
 
     # ------------------------------------------------------------------ run time
+    def fresh_copy(self) -> ControlLaw:
+        """A new law with these gains and settings, reset; no design work is repeated."""
+        law = copy.copy(self)
+        law._out = np.zeros_like(self._out)
+        law.reset()
+        return law
+
     def reset(self, measurement: Measurement | None = None) -> None:
         """Zero the integrators and the held command; start the observer at a measurement.
 
@@ -156,22 +183,19 @@ class ControlLaw:
         measurement (w2 = -K y there; w2 = 0 would make z2_hat = K y, a large false
         estimate for any y away from trim).
         """
-        self._s = np.zeros(2)
-        self._e_prev = np.zeros(2)
-        self._u_prev = np.zeros(3)
-        self._sat_prev: frozenset[str] = frozenset()
-        self._w = np.zeros(2 if self._observer_mode else 0)
+        self._state = np.zeros(_W + (2 if self._observer_mode else 0))
         self._start_observer = self._observer_mode
         if measurement is not None and self._observer_mode:
             m = self.io.measurement_scaled(measurement)
-            self._init_observer(measurement, np.concatenate([m, self._s]))
+            z = np.concatenate([m, self._state[_S]])
+            self._state[_W:] = self._observer_start(measurement) - self._k @ z
+            self._start_observer = False
 
-    def _init_observer(self, measurement: Measurement, z: np.ndarray) -> None:
-        """w2 such that z2_hat = w2 + K z = measured alpha, q if given, else trim values."""
+    def _observer_start(self, measurement: Measurement) -> np.ndarray:
+        """z2_hat to start from: the measured alpha, q deviations if given, else trim (0)."""
         alpha = 0.0 if measurement.alpha is None else measurement.alpha - self.io.trim_x[0]
         q = 0.0 if measurement.q is None else measurement.q - self.io.trim_x[3]
-        self._w = np.array([alpha, q]) - self._k @ z
-        self._start_observer = False
+        return np.array([alpha, q])
 
     def step(self, measurement: Measurement, setpoint: Setpoint | None = None) -> Command:
         """One sample: measurement and set point in, command out (and the state advanced).
@@ -189,53 +213,65 @@ class ControlLaw:
             Elevator and flap deviations from trim [rad], throttle absolute, saturation flags
             and the internal state; to be applied ``computation_delay_s`` after the sample.
         """
-        m = self.io.measurement_scaled(measurement)
-        r = self.io.setpoint_scaled(setpoint)
-        e = m[self._tracked] - r
-        integ = self._s + self._a_prev * self._e_prev + self._a_cur * e
-        z = np.concatenate([m, integ])
-        if self._start_observer:
-            self._init_observer(measurement, z)
-        w = self._w
-        u_cmd, sat = self.io.saturate(self._fz @ z + self._fw @ w)
-        if self.settings.delay_one_sample:
-            u_out, sat_out = self._u_prev, self._sat_prev
-            self._u_prev, self._sat_prev = u_cmd, sat
-        else:
-            u_out, sat_out = u_cmd, sat
+        io = self.io
         if self._observer_mode:
-            alpha_q = w + self._k @ z
-            self._w = self._phi @ w + self._gy @ z + self._gu @ u_out + self._gr @ r
-            w_report = w
+            values = np.array((measurement.V, measurement.theta, measurement.H))
         else:
-            alpha_q = m[[0, 3]]
-            w_report = None
-        self._s = self._s + self._b_prev * self._e_prev + self._b_cur * e
-        self._e_prev = e
-        return self.io.command(u_out, sat_out, integ, w_report, alpha_q)
+            if measurement.alpha is None or measurement.q is None:
+                raise ConfigError(
+                    "controller.law.measurement = full_state needs Measurement.alpha and .q"
+                )
+            m = measurement
+            values = np.array((m.alpha, m.V, m.theta, m.q, m.H), dtype=float)
+        v_ref = th_ref = None
+        if setpoint is not None:
+            v_ref, th_ref = setpoint.V_ref, setpoint.theta_ref
+        r_abs = np.array(
+            (io.r_trim[0] if v_ref is None else v_ref, io.r_trim[1] if th_ref is None else th_ref),
+            dtype=float,
+        )
+        start = _NO_START
+        if self._start_observer:
+            start = self._observer_start(measurement)
+            self._start_observer = False
+        out = self._out
+        gains, shapes = self._packed
+        law_sample(
+            values, r_abs, gains, shapes, self._consts, self._state, self._observer_mode,
+            self._one_sample, start, out,
+        )  # fmt: skip
+        state = LawState(
+            x6=float(out[4]), x7=float(out[5]),
+            w2=out[8:10].copy() if self._observer_mode else None,
+            alpha_hat=float(out[6]), q_hat=float(out[7]),
+        )  # fmt: skip
+        return Command(
+            elevator_rad=float(out[0]), flap_rad=float(out[1]), throttle=float(out[2]),
+            saturated=_SATURATION_SETS[int(out[3])], state=state,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ analysis
     def state_vector(self) -> np.ndarray:
         """The law's state xi (layout of :meth:`linear_model`), scaled units."""
-        parts = [self._s, self._w]
+        parts = [self._state[_S], self._state[_W:]]
         if self.settings.integrator_discretization == "trapezoid":
-            parts.append(self._e_prev)
+            parts.append(self._state[_E])
         if self.settings.delay_one_sample:
-            parts.append(self._u_prev)
+            parts.append(self._state[_U])
         return np.concatenate(parts)
 
     def set_state_vector(self, xi: np.ndarray) -> None:
         """Load a state xi (layout of :meth:`linear_model`); saturation memory is cleared and
         the observer is not re-started at the next step."""
         xi = np.asarray(xi, dtype=float)
-        nw = self._w.size
-        self._s, self._w = xi[:2].copy(), xi[2 : 2 + nw].copy()
+        nw = self._state.size - _W
+        self._state[_S], self._state[_W:] = xi[:2], xi[2 : 2 + nw]
         rest = xi[2 + nw :]
         if self.settings.integrator_discretization == "trapezoid":
-            self._e_prev, rest = rest[:2].copy(), rest[2:]
+            self._state[_E], rest = rest[:2], rest[2:]
         if self.settings.delay_one_sample:
-            self._u_prev = rest[:3].copy()
-        self._sat_prev = frozenset()
+            self._state[_U] = rest[:3]
+        self._state[_SAT] = 0.0
         self._start_observer = False
 
     def linear_model(self) -> LinearLaw:
@@ -246,7 +282,7 @@ class ControlLaw:
         ce = np.zeros((2, nm))
         ce[[0, 1], self._tracked] = 1.0
         e_m = ce @ d_m  # e = e_m m
-        nw = self._w.size
+        nw = self._state.size - _W
         trapezoid = self.settings.integrator_discretization == "trapezoid"
         one_sample = self.settings.delay_one_sample
         names = ["x6/100", "x7"] + ["w_alpha", "w_q"][:nw]

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from config.schema import DivergenceLimits
-from plant_sim.integrator import advance
-from plant_sim.model import STATE_NAMES
+from plant_sim.integrator import advance, rk4_steps
+from plant_sim.model import STATE_NAMES, in_domain
 
 #: Names of the state entries as the bus's sensor frames name them.
 SENSOR_SIGNALS = {
@@ -57,6 +57,7 @@ class Plant:
     u: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
+        self.params = np.ascontiguousarray(self.params, dtype=float)
         self.x = np.array(self.x, dtype=float)
         self.trim_u = np.array(self.trim_u, dtype=float)
         self.u = self.trim_u.copy()
@@ -72,7 +73,7 @@ class Plant:
 
     def step(self) -> None:
         """One RK4 step of h (the real-time node's tick)."""
-        self.x = advance(self.x, self.u, self.params, self.disturbance, self.step_s, 1)
+        self._integrate(self.step_s, 1)
         self.time_s += self.step_s
 
     def advance(self, duration_s: float) -> None:
@@ -80,8 +81,17 @@ class Plant:
         if duration_s <= 0.0:
             return
         n = max(1, round(duration_s / self.step_s))
-        self.x = advance(self.x, self.u, self.params, self.disturbance, duration_s / n, n)
+        self._integrate(duration_s / n, n)
         self.time_s += duration_s
+
+    def _integrate(self, h: float, n: int) -> None:
+        """``n`` RK4 steps of ``h`` straight into the compiled integrator (the hot path); on
+        leaving the model's domain, :func:`~plant_sim.integrator.advance` names the state."""
+        x, u, p, d = self.x, self.u, self.params, self.disturbance
+        end, done = rk4_steps(x, u, p, d, h, n)
+        if done < n or not in_domain(x):
+            end = advance(x, u, p, d, h, n)
+        self.x = end
 
     def run_sample(self, command: dict[str, float], period_s: float, delay_s: float = 0.0) -> None:
         """One lockstep sample: the old controls for ``delay_s``, then ``command`` to the end.
@@ -106,10 +116,21 @@ class Plant:
         }
 
 
-def divergence(x: np.ndarray, limits: DivergenceLimits) -> str | None:
+def divergence(x: np.ndarray, limits: DivergenceLimits | DivergenceBounds) -> str | None:
     """Name the first state outside ``limits`` (with its value and range), or ``None``."""
-    for name, value in zip(STATE_NAMES, x, strict=True):
-        low, high = getattr(limits, _LIMIT_FIELDS[name])
+    bounds = limits if isinstance(limits, DivergenceBounds) else DivergenceBounds.of(limits)
+    for name, value, (low, high) in zip(STATE_NAMES, x.tolist(), bounds.ranges, strict=True):
         if not low <= value <= high:
             return f"{name} = {value:.4g} left [{low}, {high}]"
     return None
+
+
+@dataclass(frozen=True)
+class DivergenceBounds:
+    """``simulation.divergence`` as (low, high) per state, read once for a hot loop."""
+
+    ranges: tuple[tuple[float, float], ...]
+
+    @classmethod
+    def of(cls, limits: DivergenceLimits) -> DivergenceBounds:
+        return cls(tuple(tuple(getattr(limits, _LIMIT_FIELDS[n])) for n in STATE_NAMES))

@@ -13,6 +13,7 @@ clock add.  This is ``rig simulate`` and the engine of scenarios, envelope and s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +21,7 @@ import numpy as np
 
 from bus.catalog import Catalog
 from bus.run_log import CsvLog
+from config.bus_schema import BusConfig
 from config.errors import ModelDomainError
 from config.rig_config import RigConfig
 from config.scenarios import Scenario, controller_config, plant_config
@@ -27,7 +29,7 @@ from flight_computer.factory import build_law
 from flight_computer.signals import Measurement, Setpoint
 from plant_sim.linear_plant import LinearPlant
 from plant_sim.model import STATE_NAMES
-from plant_sim.plant import Plant, divergence
+from plant_sim.plant import DivergenceBounds, Plant, divergence
 from plant_sim.setup import build_plant, design_trim
 from scripts.metrics import ResponseSummary, summarize
 
@@ -156,7 +158,7 @@ def simulate(
     delay = settings.computation_delay_s
     full_state = settings.measurement == "full_state"
     plant = _plant(cfg, scenario, linear)
-    catalog = Catalog.from_config(ctrl_cfg.bus)
+    catalog = converters(ctrl_cfg.bus)
     reference = design_trim(cfg, scenario)
     setpoint = Setpoint(
         V_ref=float(reference.x[1] + scenario.setpoint_offset.V),
@@ -164,7 +166,7 @@ def simulate(
     )
     rng = np.random.default_rng(seed)
     noise = sensor_noise or {}
-    limits = plant_config(cfg, scenario).simulation.divergence
+    limits = DivergenceBounds.of(plant_config(cfg, scenario).simulation.divergence)
     steps = round((duration_s or scenario.duration_s) / period)
 
     rows = {name: [] for name in ("t", "truth", "measured", "commands", "saturated", "est", "int")}
@@ -180,7 +182,7 @@ def simulate(
             "flap_rad": command.flap_rad,
             "throttle": command.throttle,
         }
-        if not all(np.isfinite(v) for v in values.values()):
+        if not all(map(math.isfinite, values.values())):
             diverged = f"t = {k * period:.3f} s: the control law's output is not finite {values}"
             break
         applied, dac_saturated = (
@@ -213,6 +215,18 @@ def simulate(
         estimates=np.array(rows["est"]), integrators=np.array(rows["int"]), diverged=diverged,
         options={"linear": linear, "sensor_noise": noise, "seed": seed, "quantize": quantize},
     )  # fmt: skip
+
+
+_CATALOGS: dict[str, Catalog] = {}
+
+
+def converters(bus: BusConfig) -> Catalog:
+    """The catalog of ``bus`` (its A/D and D/A converters), built once per process."""
+    key = bus.model_dump_json()
+    if key not in _CATALOGS:
+        _CATALOGS.clear()
+        _CATALOGS[key] = Catalog.from_config(bus)
+    return _CATALOGS[key]
 
 
 def _plant(cfg: RigConfig, scenario: Scenario, linear: bool) -> Plant:
