@@ -138,6 +138,7 @@ class ControlLaw:
         self._packed = pack_gains(self.gains())
         self._out = np.zeros(10)
         self.reset()
+        self._warm_up()
 
     # ------------------------------------------------------------------ gains
     #: The precomputed matrices ``step`` uses: ``fz``, ``fw`` (u = fz z + fw w), and in
@@ -168,6 +169,16 @@ class ControlLaw:
         self._packed = pack_gains(self.gains())
 
     # ------------------------------------------------------------------ run time
+    def _warm_up(self) -> None:
+        """Compile (or load from numba's cache) the kernel now, on scratch state, so that the
+        first real sample of a real-time run does not pay for it."""
+        gains, shapes = self._packed
+        law_sample(
+            self.io.m_trim.copy(), self.io.r_trim.copy(), gains, shapes, self._consts,
+            self._state.copy(), self._observer_mode, self._one_sample, _NO_START,
+            np.zeros_like(self._out),
+        )  # fmt: skip
+
     def fresh_copy(self) -> ControlLaw:
         """A new law with these gains and settings, reset; no design work is repeated."""
         law = copy.copy(self)
