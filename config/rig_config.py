@@ -10,6 +10,7 @@ from config.envelope_schema import EnvelopeConfig
 from config.rig_schema import RigSettings
 from config.schema import AircraftConfig, FlightCondition, SimulationConfig
 from config.schema_base import StrictModel
+from config.telemetry_schema import TelemetrySettings
 
 
 class RigConfig(StrictModel):
@@ -22,6 +23,7 @@ class RigConfig(StrictModel):
     controller: ControllerConfig = ControllerConfig()
     rig: RigSettings = RigSettings()
     envelope: EnvelopeConfig = EnvelopeConfig()
+    telemetry: TelemetrySettings = TelemetrySettings()
 
     @model_validator(mode="after")
     def _sample_time_on_plant_steps(self) -> RigConfig:
