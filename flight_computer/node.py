@@ -302,9 +302,11 @@ class FlightComputerNode:
         self.transport: Transport | None = None
         period = cfg.bus.recording.flush_period_s
         self.writer = BackgroundWriter()
-        self.log = CsvLog(self.run_dir / "fc.csv", FC_COLUMNS, period)
-        self.event_log = CsvLog(self.run_dir / "fc_events.csv", EVENT_COLUMNS, period)
-        self.setpoint_log = CsvLog(self.run_dir / "setpoints.csv", SETPOINT_COLUMNS, period)
+        self.log = CsvLog(self.run_dir / "fc.csv", FC_COLUMNS, period, text=("saturated",))
+        self.event_log = CsvLog(self.run_dir / "fc_events.csv", EVENT_COLUMNS, period,
+                                text=("kind", "detail"))
+        self.setpoint_log = CsvLog(self.run_dir / "setpoints.csv", SETPOINT_COLUMNS, period,
+                                   text=("reason",))
         self.recorder = (
             BusRecorder(self.run_dir / f"bus_fc.{cfg.bus.recording.format}",
                         flush_period=period) if cfg.bus.recording.enabled else None

@@ -127,7 +127,8 @@ class PlantNode:
         self.bus_every = max(1, round(1.0 / (cfg.telemetry.bus_rate_hz * self.h)))
         self._csv_period = cfg.bus.recording.flush_period_s
         self.truth = CsvLog(self.run_dir / "truth.csv", TRUTH_COLUMNS, self._csv_period)
-        self.event_log = CsvLog(self.run_dir / "plant_events.csv", EVENT_COLUMNS, self._csv_period)
+        self.event_log = CsvLog(self.run_dir / "plant_events.csv", EVENT_COLUMNS,
+                                self._csv_period, text=("kind", "detail"))
         self.rx_log: CsvLog | None = None
         self.transport: Transport | None = None
         self.resumed = self._resume(resume) if resume is not None else None

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from config.arguments import seconds
 from scripts.common import add_config_arguments, load_from_args, print_json
 
 
@@ -20,7 +21,7 @@ def register(subparsers) -> None:
     add_config_arguments(parser)
     parser.add_argument("--gcs", default=None, metavar="ADDRESS",
                         help="pymavlink address of the ground station (telemetry.gcs)")
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
+    parser.add_argument("--duration", type=seconds, default=None, metavar="S",
                         help="wall-clock seconds (default: until Ctrl-C)")
     parser.add_argument("--run-dir", default=None, metavar="DIR",
                         help="where the bridge's records go (default <rig.runs_dir>/"

@@ -15,6 +15,7 @@ node of the announced run (:mod:`scripts.supervise`).
 
 from __future__ import annotations
 
+from config.arguments import seconds
 from scripts.common import add_config_arguments, print_json
 from scripts.rig_runner import NODES, UpOptions, closing_table, run_rig
 from scripts.run_ending import exit_code
@@ -27,7 +28,7 @@ def register(subparsers) -> None:
         description=__doc__,
     )
     add_config_arguments(parser)
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
+    parser.add_argument("--duration", type=seconds, default=None, metavar="S",
                         help="simulated seconds (default rig.duration_s)")
     parser.add_argument("--transport", choices=("zenoh", "can"), default=None,
                         help="override bus.transport")
