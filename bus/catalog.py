@@ -15,7 +15,13 @@ Frame layout (classic CAN, 11-bit identifiers, little-endian signals)::
 
     byte 0        CRC-8 (SAE J1850) over the identifier (2 bytes, big-endian) and bytes 1..n-1
     bits 8..11    alive counter (4 bits, wraps 15 -> 0)
-    bits 12..     the frame's payload signals, packed in catalog order
+    bits 12..15   run tag (4 bits of a hash of the run id, :func:`run_tag`)
+    bits 16..     the frame's payload signals, packed in catalog order
+
+The run tag is a frame field rather than a CAN hub channel because a CAN bus (and a
+python-can-remote hub) is one shared medium: only a field in every frame lets a receiver tell
+a frame of its own run from one of another run (or from an old recording) on the same bus, and
+the same bytes then carry it over Zenoh too (where the key expression also names the run).
 
 Conventions: sensors are absolute physical values; elevator and flap are deviations from
 trim (rad); throttle is absolute (0..1).
@@ -23,6 +29,7 @@ trim (rad); throttle is absolute (0..1).
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -37,8 +44,12 @@ COUNTER_BITS = 4
 """Width of every frame's alive counter."""
 CRC_BITS = 8
 """Width of every frame's CRC-8."""
-HEADER_BITS = CRC_BITS + COUNTER_BITS
-"""Bits used by the CRC and the counter at the start of every frame."""
+RUN_TAG_BITS = 4
+"""Width of every frame's run tag (:func:`run_tag`)."""
+RUN_TAG_START = CRC_BITS + COUNTER_BITS
+"""First bit of the run tag."""
+HEADER_BITS = CRC_BITS + COUNTER_BITS + RUN_TAG_BITS
+"""Bits used by the CRC, the counter and the run tag at the start of every frame."""
 MAX_DATA_BYTES = 8
 """Classic CAN payload limit."""
 
@@ -48,6 +59,17 @@ SYNC_KINDS = {"start": 0, "request": 1, "reply": 2, "stop": 3}
 """Meaning of the ``sync`` frame's ``kind`` signal."""
 NODE_STATES = {"init": 0, "running": 1, "stopped": 2, "fault": 3}
 """Meaning of the ``heartbeat`` frame's ``state`` signal."""
+
+
+def run_tag(run_id: str) -> int:
+    """The 4-bit run tag every frame of run ``run_id`` carries (BLAKE2b of the id, mod 16).
+
+    Four bits is what classic CAN leaves at 16-bit converters (the ``controls`` frame then
+    fills all 64 bits).  Two random run ids share a tag with probability 1/16, so ``rig up``
+    picks run ids whose tag differs from every other run active on the host
+    (:mod:`bus.ports`); over Zenoh the key expression carries the whole run id as well.
+    """
+    return hashlib.blake2b(run_id.encode(), digest_size=1).digest()[0] % (1 << RUN_TAG_BITS)
 
 
 @dataclass(frozen=True)
@@ -327,6 +349,8 @@ class Catalog:
     ----------
     frames : mapping of str to FrameSpec
         Frames by name.
+    run_tag : int
+        The run tag this catalog's encoders stamp and its decoders accept (:func:`run_tag`).
 
     Notes
     -----
@@ -335,7 +359,10 @@ class Catalog:
     encode/decode round trip through :mod:`bus.codec`.
     """
 
-    def __init__(self, frames: Mapping[str, FrameSpec]) -> None:
+    def __init__(self, frames: Mapping[str, FrameSpec], run_tag: int = 0) -> None:
+        if not 0 <= run_tag < 1 << RUN_TAG_BITS:
+            raise BusError(f"run tag {run_tag} outside 0 .. {(1 << RUN_TAG_BITS) - 1}")
+        self.run_tag = run_tag
         self.frames: dict[str, FrameSpec] = dict(frames)
         self.by_id: dict[int, FrameSpec] = {f.frame_id: f for f in self.frames.values()}
         self.database = self._build_database()
@@ -353,7 +380,8 @@ class Catalog:
 
     @classmethod
     def from_config(cls, bus_config: BusConfig | None = None) -> Catalog:
-        """Resolve the frame definition against the converter bits and ranges of a config.
+        """Resolve the frame definition against the converter bits and ranges of a config
+        (and its run id: :attr:`run_tag`).
 
         Raises
         ------
@@ -376,7 +404,7 @@ class Catalog:
                     " of classic CAN; lower bus.converter_bits or a range's bits"
                 )
             frames[name] = FrameSpec(name, frame_id, length, tuple(signals), comment)
-        return cls(frames)
+        return cls(frames, run_tag(config.run_id))
 
     # -- look-ups ---------------------------------------------------------------------------
     def frame(self, name: str) -> FrameSpec:
@@ -479,6 +507,8 @@ class Catalog:
             signals = [
                 Signal("crc", 0, CRC_BITS, comment="CRC-8 SAE J1850 over id and bytes 1..n-1"),
                 Signal("counter", CRC_BITS, COUNTER_BITS, comment="alive counter"),
+                Signal("run", RUN_TAG_START, RUN_TAG_BITS,
+                       comment="run tag: BLAKE2b(run id) mod 16"),
             ]
             for spec in frame.signals:
                 signals.append(

@@ -1,10 +1,18 @@
 """Codec: physical values <-> counts <-> frame bytes, on cantools, with counter and CRC-8.
 
 :class:`FrameEncoder` clips every signal to full scale (flagging saturation, never wrapping),
-lets cantools turn the physical values into counts and bytes, stamps the alive counter and
-the CRC-8.  :class:`FrameDecoder` checks identifier, length, CRC and counter sequence before
-cantools decodes the counts; every rejection is counted per frame type with a readable
-reason, and arbitrary bytes never raise.
+lets cantools turn the physical values into counts and bytes, stamps the alive counter, the
+run tag and the CRC-8.  :class:`FrameDecoder` checks identifier, length, CRC, run tag and the
+counter's freshness before cantools decodes the counts; every rejection is counted per frame
+type with a readable reason, and arbitrary bytes never raise.
+
+Freshness: with ``gap = (counter - last accepted counter) mod 16``, a gap of 0 is a
+``duplicated`` frame when its bytes equal the last accepted frame's (a lockstep re-send,
+legitimate and answered) and ``replayed`` otherwise; a counter up to :data:`REPLAY_WINDOW`
+behind the last accepted one (gap 12..15) is ``replayed``; any other gap is newer (gap - 1
+frames lost).  Neither is applied.  A 4-bit counter cannot tell a frame 16 counts old from a
+fresh one: the window stops replays of the last few frames, not of old recordings (Zenoh
+authentication keeps those off the bus; CAN cannot).
 """
 
 from __future__ import annotations
@@ -21,10 +29,22 @@ except ImportError:  # pragma: no cover - depends on the environment
 
     _crc8 = Crc8SaeJ1850.calc
 
-from bus.catalog import COUNTER_BITS, CRC_BITS, Catalog, FrameLayout, FrameSpec
+from bus.catalog import (
+    COUNTER_BITS,
+    CRC_BITS,
+    RUN_TAG_BITS,
+    RUN_TAG_START,
+    Catalog,
+    FrameLayout,
+    FrameSpec,
+)
 from config.errors import BusError
 
 COUNTER_MODULO = 1 << COUNTER_BITS
+REPLAY_WINDOW = 4
+"""How many counts behind the last accepted frame a frame is rejected as ``replayed``."""
+_NEWEST_GAP = COUNTER_MODULO - REPLAY_WINDOW - 1
+"""Largest counter gap still taken as a newer frame (gap - 1 frames lost)."""
 UNKNOWN = "unknown"
 """Key of :attr:`FrameDecoder.stats` under which frames with unknown identifiers are counted."""
 STAT_KEYS = (
@@ -36,6 +56,8 @@ STAT_KEYS = (
     "wrong_length",
     "unknown",
     "saturated",
+    "foreign",
+    "replayed",
 )
 """Counters kept per frame type by :class:`FrameDecoder`."""
 
@@ -103,8 +125,8 @@ class Rejection:
     name : str
         Frame name, or ``"unknown"``.
     kind : str
-        The counter it was charged to: ``unknown``, ``wrong_length``, ``corrupt`` or
-        ``duplicated``.
+        The counter it was charged to: ``unknown``, ``wrong_length``, ``corrupt``,
+        ``foreign`` (another run's tag), ``duplicated`` or ``replayed``.
     reason : str
         Human-readable explanation.
     timestamp : float
@@ -122,6 +144,8 @@ _COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 class CompiledFrame:
     """Straight-line encode and decode of one frame, generated from the catalog and cantools.
+
+    The catalog's run tag is a constant of the generated encode.
 
     The code is generated once per frame (as :func:`collections.namedtuple` does; the text is
     in :attr:`source`) from the frame's :class:`~bus.catalog.FrameSpec` (full-scale clip
@@ -146,12 +170,13 @@ class CompiledFrame:
 
     __slots__ = ("decode", "encode", "source")
 
-    def __init__(self, spec: FrameSpec, layout: FrameLayout) -> None:
+    def __init__(self, spec: FrameSpec, layout: FrameLayout, run_tag: int = 0) -> None:
         fields = {name: (shift, mask) for name, shift, mask in layout.fields}
         header_ok = (
             fields.get("crc") == (0, (1 << CRC_BITS) - 1)
             and fields.get("counter") == (CRC_BITS, COUNTER_MODULO - 1)
-            and len(fields) == len(spec.signals) + 2
+            and fields.get("run") == (RUN_TAG_START, (1 << RUN_TAG_BITS) - 1)
+            and len(fields) == len(spec.signals) + 3
             and all(s.name in fields for s in spec.signals)
         )
         if not header_ok:
@@ -166,7 +191,7 @@ class CompiledFrame:
             f"    raw = {layout.raw_code['counter']}",
             f"    if raw.__class__ is not _int or raw < 0 or raw > {mask}:",
             "        return None",
-            f"    word = raw << {shift}",
+            f"    word = (raw << {shift}) | {run_tag << RUN_TAG_START}",
         ]
         dec = ["def decode(data):", "    word = _from_bytes(data, 'little')", "    saturated = []"]
         names = []
@@ -229,7 +254,8 @@ def compiled_frame(catalog: Catalog, frame_name: str) -> CompiledFrame | None:
     spec = catalog.frame(frame_name)
     layout = catalog.layout(frame_name)
     try:
-        compiled = CompiledFrame(spec, layout) if layout is not None else None
+        compiled = (CompiledFrame(spec, layout, catalog.run_tag) if layout is not None
+                    else None)
     except BusError:
         compiled = None
     cache[frame_name] = compiled
@@ -278,6 +304,7 @@ def _encode_generic(
     counter %= COUNTER_MODULO
     clipped["crc"] = 0
     clipped["counter"] = counter
+    clipped["run"] = catalog.run_tag
     layout = catalog.layout(frame_name)
     word = layout.pack(clipped) if layout is not None else None
     if word is not None:
@@ -337,6 +364,7 @@ class FrameEncoder:
 @dataclass
 class _Sequence:
     last: int | None = None
+    data: bytes = b""  # the last accepted frame's bytes (a re-send repeats them exactly)
 
 
 @dataclass
@@ -356,8 +384,9 @@ class FrameDecoder:
         ``lost`` counts frames missing from the counter sequence (a gap of n counts n-1
         lost, less the frames of that type already rejected as corrupt or of wrong length
         since the last accepted one, so each fault is counted once; the frame after the gap
-        is accepted).  A repeated counter is rejected as
-        ``duplicated``; a CRC mismatch as ``corrupt``.
+        is accepted).  An exact repeat of the last accepted frame is rejected as
+        ``duplicated``, a frame that is not fresh (module docstring) as ``replayed``, a CRC
+        mismatch as ``corrupt``, a frame with another run's tag as ``foreign``.
     reasons : collections.deque of str
         The most recent rejection and loss reasons.
     """
@@ -373,6 +402,7 @@ class FrameDecoder:
         self.reasons = collections.deque(maxlen=self.history)
         self._sequences: dict[tuple[str, int], _Sequence] = collections.defaultdict(_Sequence)
         self._rejected_since: dict[str, int] = dict.fromkeys(names, 0)
+        self.run_tag = self.catalog.run_tag
         # per arbitration id, everything decode() needs, looked up once: the frame, its
         # counters, its fast layout (None: cantools decodes), the frame id's CRC prefix,
         # (name, analog, scale, offset, top count) of every payload signal, and its
@@ -439,6 +469,15 @@ class FrameDecoder:
                 f"computed 0x{crc:02X}",
                 timestamp,
             )
+        tag = data[1] >> 4  # bits 12..15
+        if tag != self.run_tag:
+            return self._reject(
+                name,
+                "foreign",
+                f"frame {name!r} (0x{arbitration_id:X}): run tag {tag}, this run's is "
+                f"{self.run_tag} (a frame of another run)",
+                timestamp,
+            )
         counter = data[1] & (COUNTER_MODULO - 1)
         if compiled is not None:
             values, saturated, node = compiled.decode(data)
@@ -448,11 +487,19 @@ class FrameDecoder:
         last = sequence.last
         if last is not None:
             gap = (counter - last) % COUNTER_MODULO
-            if gap == 0:
+            if gap == 0 and data == sequence.data:
                 return self._reject(
                     name,
                     "duplicated",
                     f"frame {name!r}: counter {counter} repeated (duplicate frame)",
+                    timestamp,
+                )
+            if gap == 0 or gap > _NEWEST_GAP:
+                return self._reject(
+                    name,
+                    "replayed",
+                    f"frame {name!r}: counter {counter} not newer than the last accepted "
+                    f"{last} (replayed frame)",
                     timestamp,
                 )
             if gap != 1:
@@ -465,6 +512,7 @@ class FrameDecoder:
                         f"{missing} frame(s) lost"
                     )
         sequence.last = counter
+        sequence.data = data
         self._rejected_since[name] = 0
         counters["accepted"] += 1
         if saturated:

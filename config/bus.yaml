@@ -3,6 +3,8 @@
 bus:
   transport: zenoh          # zenoh | can
   rig_id: rig0              # keeps two rigs on one network apart
+  run_id: run0              # rig up sets a fresh one per run (keys and every frame carry it)
+  free_ports: false         # rig up: true = listen on free ports (Zenoh, CAN hub) instead
   converter_bits: 12        # bits of every analog channel (a range may set its own `bits`)
   ranges:                   # full scale of each channel; elevator/flap are deviations from trim
     airspeed_ft_s:    {minimum: 100.0, maximum: 300.0}
@@ -20,6 +22,12 @@ bus:
     lowlatency: true
     qos_enabled: false
     express: true
+    auth:                             # Zenoh user/password authentication (README "Faults and security")
+      enabled: false                  # off by default on loopback
+      credentials_file: null          # file with "user:password" (mode 0600, never in the repo)
+      credentials_env: HILRIG_ZENOH_CREDENTIALS  # used when credentials_file is null
+      dictionary_file: null           # plant: allowed users "user:password" (null: own credentials)
+      access_control: true            # plant: deny every key outside hilrig/<rig_id>/<run_id>/**
   can:
     interface: remote       # remote (python-can-remote hub) | socketcan | virtual
     channel: vcan0

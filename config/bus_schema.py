@@ -57,6 +57,38 @@ class SignalRanges(StrictModel):
     throttle: SignalRange = SignalRange(minimum=0.0, maximum=1.0)
 
 
+class ZenohAuth(StrictModel):
+    """Zenoh's own user/password authentication and access control (off by default).
+
+    Attributes
+    ----------
+    enabled : bool
+        Every session authenticates with ``transport/auth/usrpwd``: the plant (listener)
+        accepts only the users of its dictionary, the other nodes present the credentials.
+    credentials_file : str or None
+        File holding one line ``user:password`` (kept out of the repository, mode 0600: a
+        file readable by group or others is refused).  ``None``: the environment variable
+        ``credentials_env`` holds ``user:password``.
+    credentials_env : str
+        Name of the environment variable read when ``credentials_file`` is not set.
+    dictionary_file : str or None
+        The plant's dictionary of allowed users (lines ``user:password``, Zenoh's
+        ``transport/auth/usrpwd/dictionary_file``); ``None``: the node's own credentials
+        only.
+    access_control : bool
+        The plant's session also applies Zenoh access control: every message of an
+        authenticated peer is denied unless its key expression lies in this run's key space
+        ``<key_prefix>/<rig_id>/<run_id>/**``.
+    """
+
+    enabled: bool = False
+    credentials_file: str | None = None
+    credentials_env: str = Field(default="HILRIG_ZENOH_CREDENTIALS",
+                                 pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")
+    dictionary_file: str | None = None
+    access_control: bool = True
+
+
 class ZenohSettings(StrictModel):
     """Zenoh peer-to-peer settings (multicast scouting is always off).
 
@@ -71,6 +103,8 @@ class ZenohSettings(StrictModel):
     lowlatency, qos_enabled, express
         ``transport/unicast/lowlatency``, ``transport/unicast/qos/enabled`` and the
         publishers' ``express`` flag.
+    auth : ZenohAuth
+        User/password authentication and access control.
     """
 
     listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"], min_length=1)
@@ -79,6 +113,7 @@ class ZenohSettings(StrictModel):
     lowlatency: bool = True
     qos_enabled: bool = False
     express: bool = True
+    auth: ZenohAuth = ZenohAuth()
 
 
 class CanSettings(StrictModel):
@@ -165,6 +200,14 @@ class BusConfig(StrictModel):
         Which transport the nodes use.
     rig_id : str
         Rig identifier; keeps two rigs on one network apart (Zenoh key expressions).
+    run_id : str
+        Run identifier (``rig up`` generates one per run): the Zenoh key expressions are
+        ``<key_prefix>/<rig_id>/<run_id>/<frame>`` and every frame carries its run tag
+        (:func:`bus.catalog.run_tag`); a node accepts only its own run's frames.
+    free_ports : bool
+        ``rig up`` listens on free ports (Zenoh endpoint, CAN hub) instead of the configured
+        ones, so a second rig on the same host runs isolated; otherwise a second run on a
+        taken port is refused, naming the port and the run that holds it.
     converter_bits : int
         Resolution of every A/D and D/A channel unless a range sets its own ``bits``.
     ranges : SignalRanges
@@ -173,6 +216,8 @@ class BusConfig(StrictModel):
 
     transport: Literal["zenoh", "can"] = "zenoh"
     rig_id: str = Field(default="rig0", pattern=_ID_PATTERN)
+    run_id: str = Field(default="run0", pattern=_ID_PATTERN)
+    free_ports: bool = False
     converter_bits: int = Field(default=12, ge=2, le=16)
     ranges: SignalRanges = SignalRanges()
     zenoh: ZenohSettings = ZenohSettings()

@@ -79,7 +79,8 @@ def test_a_value_encodes_to_its_exact_counts():
     values = {"airspeed_ft_s": 100.0, "pitch_rad": -0.6, "altitude_ft": 7 * signal.lsb}
     frame = encode(CATALOG, "sensors", values, counter=5)
     raw = CATALOG.message("sensors").decode(frame.data, scaling=False)
-    assert raw == {"crc": frame.data[0], "counter": 5, "airspeed_ft_s": 0, "pitch_rad": 0,
+    assert raw == {"crc": frame.data[0], "counter": 5, "run": CATALOG.run_tag,
+                   "airspeed_ft_s": 0, "pitch_rad": 0,
                    "altitude_ft": 7}
     zero = CATALOG.quantize("controls", {"elevator_rad": 0.0, "flap_rad": 0.0, "throttle": 0.5})
     assert zero == ({"elevator_rad": 0.0, "flap_rad": 0.0, "throttle": 0.5}, frozenset())

@@ -37,6 +37,7 @@ def reference_encode(catalog: Catalog, frame: str, values, counter: int):
     clipped, saturated = catalog.clip(frame, values)
     clipped["crc"] = 0
     clipped["counter"] = counter % 16
+    clipped["run"] = catalog.run_tag
     raw = catalog.message(frame).encode(clipped, scaling=True, padding=False, strict=False)
     data = bytearray(raw)
     data[0] = frame_crc(catalog.frame(frame).frame_id, data)
@@ -95,7 +96,7 @@ def test_encode_is_bit_identical_to_cantools(case):
         encoded.data, encoded.saturated, encoded.counter)
     # the layout alone against cantools on the clipped values
     clipped, _ = catalog.clip(frame, values)
-    clipped.update(crc=0, counter=counter % 16)
+    clipped.update(crc=0, counter=counter % 16, run=catalog.run_tag)
     raw = catalog.message(frame).encode(clipped, scaling=True, padding=False, strict=False)
     assert catalog.layout(frame).pack(clipped) == int.from_bytes(raw, "little")
 
@@ -122,6 +123,7 @@ def test_decode_of_arbitrary_bytes_matches_cantools(bits, frame, data):
     catalog = CATALOGS[bits]
     spec = catalog.frame(frame)
     body = data.draw(st.binary(min_size=spec.length - 1, max_size=spec.length - 1))
+    body = bytes([(body[0] & 0x0F) | (catalog.run_tag << 4)]) + body[1:]  # this run's tag
     payload = bytes([frame_crc(spec.frame_id, b"\0" + body)]) + body
     expected_values, expected_saturated, raw = reference_decode(catalog, frame, payload)
     assert catalog.layout(frame).unpack(payload) == raw
