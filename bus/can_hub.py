@@ -24,6 +24,17 @@ def free_port(host: str = "127.0.0.1") -> int:
         return sock.getsockname()[1]
 
 
+def port_free(host: str, port: int) -> bool:
+    """Whether nothing listens on TCP ``host:port`` (a bind, as a server would, succeeds)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, port))
+        except OSError:
+            return False
+        return True
+
+
 def wait_for_port(host: str, port: int, timeout: float) -> bool:
     """Poll until a TCP connection to ``host:port`` succeeds or ``timeout`` seconds pass."""
     deadline = time.monotonic() + timeout
@@ -88,8 +99,12 @@ class CanHub:
         Raises
         ------
         BusError
-            The hub exited or did not listen within ``start_timeout``.
+            The port is taken already (another hub or another program: it is never taken for
+            this hub), the hub exited, or it did not listen within ``start_timeout``.
         """
+        if not port_free(self.host, self.port):
+            raise BusError(f"CAN hub: port {self.host}:{self.port} (bus.can.hub_port) is already "
+                           f"in use by another process; not starting a second hub there")
         command = [sys.executable, "-m", "can_remote", "-i", "virtual", "-c", self.channel,
                    "-H", self.host, "-p", str(self.port)]
         self._process = subprocess.Popen(
@@ -102,7 +117,7 @@ class CanHub:
                 err = self._process.stderr.read().decode(errors="replace")[-500:]
                 self._process = None
                 raise BusError(f"CAN hub on {self.host}:{self.port} exited: {err.strip()}")
-            if wait_for_port(self.host, self.port, 0.2):
+            if wait_for_port(self.host, self.port, 0.2) and self._process.poll() is None:
                 return self
         self.stop()
         raise BusError(

@@ -1,8 +1,16 @@
 """Zenoh transport: the catalog's frames as Zenoh samples, peer to peer, no scouting.
 
-Each frame is published under ``<key_prefix>/<rig_id>/<frame>`` with a payload of the
-2-byte big-endian arbitration id followed by exactly the CAN data bytes, so a Zenoh
-recording and a CAN recording are bit-identical.
+Each frame is published under ``<key_prefix>/<rig_id>/<run_id>/<frame>`` with a payload of
+the 2-byte big-endian arbitration id followed by exactly the CAN data bytes, so a Zenoh
+recording and a CAN recording are bit-identical.  The subscriber takes the whole rig's key
+space (``<key_prefix>/<rig_id>/**``), so frames of another run that reach this session are
+counted as ``foreign`` by the decoder (their run tag) instead of passing unseen.
+
+Authentication (``bus.zenoh.auth``, :func:`auth_settings`): Zenoh's own user/password
+authentication (``transport/auth/usrpwd``): the plant listens with a dictionary of allowed
+users, the other roles present ``user:password`` read from a file or an environment
+variable; a peer without them is never linked.  With ``access_control`` the plant's session
+also denies every message of a peer outside this run's key space (Zenoh ACL rules).
 
 Receive path: the subscriber feeds a zenoh FIFO channel (``zenoh.handlers.FifoChannel``),
 which the zenoh network thread fills without the GIL, and :meth:`ZenohTransport.recv`
@@ -19,9 +27,14 @@ origin, so a session never receives its own frames but does receive its wake sam
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import stat
+import tempfile
 import threading
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from bus.transport import ReceivedFrame, Transport, now
@@ -29,7 +42,7 @@ from config.errors import BusError
 
 if TYPE_CHECKING:
     from bus.recording import BusRecorder
-    from config.bus_schema import BusConfig, ZenohSettings
+    from config.bus_schema import BusConfig, ZenohAuth, ZenohSettings
 
 ID_BYTES = 2
 _monotonic = time.monotonic  # the transports' clock (bus.transport.now), bound for the hot path
@@ -52,11 +65,125 @@ def _zenoh():
     return zenoh
 
 
+def read_credentials(auth: ZenohAuth) -> tuple[str, str]:
+    """``(user, password)`` from ``auth.credentials_file`` or the ``credentials_env`` variable.
+
+    Raises
+    ------
+    BusError
+        Neither is set, the file cannot be read or is readable by group or others, or the
+        text is not one line ``user:password``.
+    """
+    if auth.credentials_file:
+        path = Path(auth.credentials_file).expanduser()
+        source = f"bus.zenoh.auth.credentials_file {path}"
+        try:
+            mode = path.stat().st_mode
+            text = path.read_text()
+        except OSError as exc:
+            raise BusError(f"{source}: cannot read it ({exc.strerror})") from None
+        if mode & (stat.S_IRWXG | stat.S_IRWXO):
+            raise BusError(f"{source}: readable by group or others (mode {stat.filemode(mode)}"
+                           f"); allow only its owner: chmod 600 {path}")
+    else:
+        source = f"environment variable {auth.credentials_env}"
+        text = os.environ.get(auth.credentials_env)
+        if text is None:
+            raise BusError(f"bus.zenoh.auth.enabled: no credentials: set "
+                           f"bus.zenoh.auth.credentials_file or the {source} to user:password")
+    lines = text.strip().splitlines()
+    user, colon, password = (lines[0] if lines else "").partition(":")
+    if len(lines) != 1 or not colon or not user or not password:
+        raise BusError(f"{source}: expected one line user:password")
+    return user, password
+
+
+def _dictionary_users(path: Path) -> list[str]:
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise BusError(f"bus.zenoh.auth.dictionary_file {path}: cannot read it "
+                       f"({exc.strerror})") from None
+    users = [line.partition(":")[0] for line in lines if ":" in line]
+    if not users:
+        raise BusError(f"bus.zenoh.auth.dictionary_file {path}: no line user:password")
+    return users
+
+
+def access_control(key_space: str, subscribe_space: str, users: list[str]) -> dict:
+    """Zenoh ACL of the plant's session: deny all but this run's key space, for ``users``.
+
+    Peers may declare subscribers on ``subscribe_space`` (the rig) and put, delete and
+    subscribe within ``key_space`` (the run); every other message is denied.
+    """
+    flows = ["ingress", "egress"]
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": [
+            {"id": "run", "permission": "allow", "flows": flows,
+             "messages": ["put", "delete", "declare_subscriber"], "key_exprs": [key_space]},
+            {"id": "rig-subscribe", "permission": "allow", "flows": flows,
+             "messages": ["declare_subscriber"], "key_exprs": [subscribe_space]},
+        ],
+        "subjects": [{"id": "rig-users", "usernames": users}],
+        "policies": [{"rules": ["run", "rig-subscribe"], "subjects": ["rig-users"]}],
+    }
+
+
+@contextlib.contextmanager
+def _dictionary(auth: ZenohAuth, user: str, password: str):
+    """Path of the plant's user dictionary (a private temporary file if none is configured),
+    and the users in it."""
+    if auth.dictionary_file:
+        path = Path(auth.dictionary_file).expanduser()
+        yield path, _dictionary_users(path)
+        return
+    with tempfile.TemporaryDirectory(prefix="hilrig-zenoh-") as folder:  # mode 0700
+        path = Path(folder) / "users"
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as handle:
+            handle.write(f"{user}:{password}\n")
+        yield path, [user]
+
+
+def open_session(settings: ZenohSettings, role: str, key_space: str, subscribe_space: str):
+    """Open the zenoh session of one role (:func:`session_config`, plus ``bus.zenoh.auth``).
+
+    Raises
+    ------
+    BusError
+        Credentials missing or unreadable, or zenoh refused to open the session.
+    """
+    zenoh = _zenoh()
+    conf = session_config(settings, role)
+    auth = settings.auth
+    try:
+        if not auth.enabled:
+            return zenoh.open(conf)
+        user, password = read_credentials(auth)
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
+        if role != "plant":
+            return zenoh.open(conf)
+        with _dictionary(auth, user, password) as (path, users):
+            conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(path)))
+            if auth.access_control:
+                conf.insert_json5("access_control", json.dumps(
+                    access_control(key_space, subscribe_space, users)))
+            return zenoh.open(conf)
+    except BusError:
+        raise
+    except Exception as exc:
+        raise BusError(f"zenoh: cannot open a {role} session ({settings}): {exc}") from exc
+
+
 def session_config(settings: ZenohSettings, role: str):
     """The ``zenoh.Config`` of one role: peer mode, multicast scouting off, explicit endpoints.
 
     The plant listens on ``settings.listen``; every other role connects to
-    ``settings.connect`` (and listens nowhere).
+    ``settings.connect`` (and listens nowhere).  Authentication is added by
+    :func:`open_session`.
     """
     zenoh = _zenoh()
     conf = zenoh.Config()
@@ -74,9 +201,9 @@ def session_config(settings: ZenohSettings, role: str):
     return conf
 
 
-def key_expression(key_prefix: str, rig_id: str, frame: str) -> str:
-    """Key expression of one frame: ``<key_prefix>/<rig_id>/<frame>``."""
-    return f"{key_prefix}/{rig_id}/{frame}"
+def key_expression(key_prefix: str, rig_id: str, run_id: str, frame: str) -> str:
+    """Key expression of one frame: ``<key_prefix>/<rig_id>/<run_id>/<frame>``."""
+    return f"{key_prefix}/{rig_id}/{run_id}/{frame}"
 
 
 class ZenohTransport(Transport):
@@ -88,6 +215,8 @@ class ZenohTransport(Transport):
     rig_id : str
     role : str
         ``plant`` listens, any other role connects.
+    run_id : str
+        The run's id (second chunk after the prefix of every published key).
     frame_names : dict of int to str
         Arbitration id -> frame name (key expression of each id); unknown ids are published
         under ``id_<hex>`` so fault injection still reaches the peer.
@@ -103,21 +232,20 @@ class ZenohTransport(Transport):
         role: str,
         frame_names: dict[int, str],
         recorder: BusRecorder | None = None,
+        run_id: str = "run0",
     ) -> None:
         super().__init__(recorder)
         zenoh = _zenoh()
         self._settings = settings
-        self._prefix = f"{settings.key_prefix}/{rig_id}"
+        rig = f"{settings.key_prefix}/{rig_id}"
+        self._prefix = f"{rig}/{run_id}"
         self._frame_names = dict(frame_names)
         self._locality = zenoh.Locality
-        try:
-            self._session = zenoh.open(session_config(settings, role))
-        except Exception as exc:
-            raise BusError(f"zenoh: cannot open a {role} session ({settings}): {exc}") from exc
+        self._session = open_session(settings, role, f"{self._prefix}/**", f"{rig}/**")
         self._publishers: dict[int, object] = {}
         self._senders: dict[int, tuple[object, bytes]] = {}  # id -> (publisher, id bytes)
         self._subscriber = self._session.declare_subscriber(
-            f"{self._prefix}/**",
+            f"{rig}/**",
             zenoh.handlers.FifoChannel(CHANNEL_CAPACITY),
             allowed_origin=zenoh.Locality.ANY,
         )
@@ -133,7 +261,8 @@ class ZenohTransport(Transport):
         from bus.catalog import Catalog
 
         names = {f.frame_id: f.name for f in Catalog.from_config(bus_config).frames.values()}
-        return cls(bus_config.zenoh, bus_config.rig_id, role, names, recorder=recorder)
+        return cls(bus_config.zenoh, bus_config.rig_id, role, names, recorder=recorder,
+                   run_id=bus_config.run_id)
 
     def _publisher(self, arbitration_id: int):
         publisher = self._publishers.get(arbitration_id)

@@ -29,13 +29,18 @@ def register(subparsers) -> None:
     parser.add_argument("--run-dir", default=None, metavar="DIR",
                         help="run directory (default <rig.runs_dir>/<stamp>-<scenario>-...)")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
+    parser.add_argument("--free-ports", action="store_true",
+                        help="listen on free ports (Zenoh, CAN hub) instead of the configured "
+                             "ones, so a second rig on this host runs isolated "
+                             "(= --set bus.free_ports=true)")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
     """Run the rig; print the closing table or the JSON summary."""
+    overrides = list(args.overrides) + (["bus.free_ports=true"] if args.free_ports else [])
     summary = run_rig(UpOptions(
-        config_dir=args.config, overrides=list(args.overrides), scenario=args.scenario,
+        config_dir=args.config, overrides=overrides, scenario=args.scenario,
         duration_s=args.duration, transport=args.transport, lockstep=args.lockstep,
         run_dir=args.run_dir, status=not args.quiet,
     ))

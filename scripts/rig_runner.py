@@ -31,6 +31,7 @@ import numpy as np
 
 from bus.can_hub import CanHub
 from bus.clock import distribution, lateness_summary
+from bus.ports import PortClaim, claim_ports, free_port_overrides, new_run_id
 from config import load_config
 from config.rig_config import RigConfig
 from config.rig_schema import DEFAULT_SCENARIO
@@ -43,7 +44,10 @@ NODES = {"plant": "plant_sim", "flight_computer": "flight_computer"}
 DESIGN_FILE = "design.json"
 """The stored controller design of a run (the flight computer's ``--design``)."""
 STATUS_FILES = {"plant": "plant_status.json", "flight_computer": "fc_status.json"}
-FRAME_KEYS = ("received", "accepted", "lost", "duplicated", "corrupt", "wrong_length")
+FRAME_KEYS = ("received", "accepted", "lost", "duplicated", "corrupt", "wrong_length",
+              "foreign", "replayed")
+ALERT_KEYS = ("foreign", "replayed")
+"""Frame rejections that mean another run or an intruder is on the bus (the verdict says so)."""
 
 
 @dataclass
@@ -177,16 +181,21 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     overrides = list(opts.overrides)
     if opts.transport:
         overrides.append(f"bus.transport={opts.transport}")
-    cfg = load_config(opts.config_dir, overrides)
-    scenario = load_scenario(opts.scenario, opts.config_dir)
-    duration = opts.duration_s if opts.duration_s is not None else cfg.rig.duration_s
-    mode = "lockstep" if opts.lockstep else "realtime"
-    name = f"{scenario.name}-{cfg.bus.transport}{'-lockstep' if opts.lockstep else ''}"
-    run_dir = new_run_dir(name, cfg.rig.runs_dir, opts.run_dir).resolve()  # nodes run in ROOT
-    write_config(run_dir, cfg, {"run": {"scenario": scenario.name, "overrides": overrides,
-                                        "mode": mode, "duration_s": duration}})
-    design_path = run_dir / DESIGN_FILE
-    save_design(design_path, controller_config(cfg, scenario), scenario.name)
+    cfg, overrides, claim = isolate_run(opts.config_dir, overrides)
+    try:
+        scenario = load_scenario(opts.scenario, opts.config_dir)
+        duration = opts.duration_s if opts.duration_s is not None else cfg.rig.duration_s
+        mode = "lockstep" if opts.lockstep else "realtime"
+        name = f"{scenario.name}-{cfg.bus.transport}{'-lockstep' if opts.lockstep else ''}"
+        run_dir = new_run_dir(name, cfg.rig.runs_dir, opts.run_dir).resolve()  # nodes: ROOT
+        claim.update(run_dir=str(run_dir))
+        write_config(run_dir, cfg, {"run": {"scenario": scenario.name, "overrides": overrides,
+                                            "mode": mode, "duration_s": duration}})
+        design_path = run_dir / DESIGN_FILE
+        save_design(design_path, controller_config(cfg, scenario), scenario.name)
+    except BaseException:
+        claim.release()
+        raise
     interrupted: list[str] = []
 
     def on_signal(signum, _frame):
@@ -215,6 +224,7 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
             child.stderr_file.close()
         if hub is not None:
             hub.stop()
+        claim.release()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     exits = {role: child.exit_info() for role, child in children.items()}
@@ -222,6 +232,29 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
                             wall_s=time.monotonic() - started, duration_s=duration)
     write_json(run_dir / "summary.json", summary)
     return summary
+
+
+def isolate_run(config_dir: str | None, overrides: list[str]
+                ) -> tuple[RigConfig, list[str], PortClaim]:
+    """The run's config with its run id (and free ports with ``bus.free_ports``), and the
+    claim of its ports (:mod:`bus.ports`).
+
+    Returns the config, the overrides the nodes get (``bus.run_id=...`` and any port moves
+    appended) and the claim, to release when the run is over.
+
+    Raises
+    ------
+    bus.ports.PortInUse
+        A port is held by another run (named with its run id) or another program.
+    """
+    cfg = load_config(config_dir, overrides)
+    overrides = list(overrides)
+    if cfg.bus.free_ports:
+        overrides += free_port_overrides(cfg.bus)
+    if not any(text.startswith("bus.run_id=") for text in overrides):
+        overrides.append(f"bus.run_id={new_run_id()}")
+    cfg = load_config(config_dir, overrides)
+    return cfg, overrides, claim_ports(cfg.bus, cfg.bus.run_id)
 
 
 def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: UpOptions,
@@ -327,9 +360,37 @@ def _frames(status: dict | None, late: dict[str, int]) -> dict:
         if stats.get("received", 0) or name in late:
             row = {k: stats.get(k, 0) for k in FRAME_KEYS}
             row["corrupt"] += row.pop("wrong_length") + stats.get("unknown", 0)
+            row["rejected"] = row["received"] - row["accepted"]  # every check, summed
             row["late"] = late.get(name, 0)
             table[name] = row
     return table
+
+
+def frame_alerts(frames: dict) -> dict:
+    """Foreign and replayed frames over both receivers, and the verdict's note about them.
+
+    Returns
+    -------
+    dict
+        ``foreign``, ``replayed`` (totals), ``by_frame`` (``"<side> <frame>"`` -> counts, only
+        frames that had any) and ``note`` (empty when there were none).
+    """
+    totals = dict.fromkeys(ALERT_KEYS, 0)
+    by_frame = {}
+    for side, table in frames.items():
+        for name, row in table.items():
+            counts = {k: row.get(k, 0) for k in ALERT_KEYS}
+            if any(counts.values()):
+                by_frame[f"{side} {name}"] = counts
+                for key, value in counts.items():
+                    totals[key] += value
+    note = ""
+    if any(totals.values()):
+        where = ", ".join(f"{k}: {', '.join(f'{n} {c}' for n, c in v.items() if c)}"
+                          for k, v in by_frame.items())
+        note = (f"bus: {totals['foreign']} foreign and {totals['replayed']} replayed frame(s) "
+                f"rejected ({where}): another run or an intruder is on the bus")
+    return {**totals, "by_frame": by_frame, "note": note}
 
 
 def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: float,
@@ -467,8 +528,16 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
                                     and "without a final" in problem[1]):
         verdict, reason = problem
     expected = scenario.expected_verdict.get(law.measurement)
+    frames = {"plant_rx": _frames(statuses["plant"], {"controls": late.get("controls", 0)}
+                                  if late else {}),
+              "fc_rx": _frames(statuses["flight_computer"],
+                               {"sensors": late.get("sensors", 0)} if late else {})}
+    alerts = frame_alerts(frames)
+    if alerts["note"]:
+        reason = f"{reason}; {alerts['note']}" if reason else alerts["note"]
     return {
-        "run_dir": str(run_dir), "scenario": scenario.name, "mode": mode,
+        "run_dir": str(run_dir), "run_id": cfg.bus.run_id, "scenario": scenario.name,
+        "mode": mode,
         "transport": cfg.bus.transport, "duration_s": duration_s,
         "sim_time_s": last_t, "recorded_until_s": recorded_t, "wall_s": wall_s, "sample_time_s": T,
         "computation_delay_s": tau, "plant_step_s": h,
@@ -478,10 +547,7 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         "node_verdicts": {r: {"verdict": s.get("verdict"), "reason": s.get("reason")}
                           for r, s in statuses.items()},
         "timing": timing,
-        "frames": {"plant_rx": _frames(statuses["plant"], {"controls": late.get("controls", 0)}
-                                       if late else {}),
-                   "fc_rx": _frames(statuses["flight_computer"],
-                                    {"sensors": late.get("sensors", 0)} if late else {})},
+        "frames": frames, "frame_alerts": alerts,
         "scheduling": {r: s.get("scheduling") for r, s in statuses.items()},
         "budgets": cfg.rig.budgets.model_dump(),
         "events": {r: s.get("events", []) for r, s in statuses.items()},
@@ -526,11 +592,14 @@ def closing_table(summary: dict) -> str:
         speed = timing.get("speed_factor")
         lines.append(f"lockstep  speed factor {speed:.1f}x real time" if speed else
                      "lockstep  speed factor -")
-    lines.append("frames            received  lost  dup  corrupt  late")
+    lines.append("frames            received  lost  dup  corrupt  late  foreign  replayed"
+                 "  rejected")
     for side, table in summary["frames"].items():
         for name, row in table.items():
             lines.append(f"  {side + ' ' + name:<16}{row['received']:>8}{row['lost']:>6}"
-                         f"{row['duplicated']:>5}{row['corrupt']:>9}{row['late']:>6}")
+                         f"{row['duplicated']:>5}{row['corrupt']:>9}{row['late']:>6}"
+                         f"{row.get('foreign', 0):>9}{row.get('replayed', 0):>10}"
+                         f"{row.get('rejected', 0):>10}")
     for role, sched in summary["scheduling"].items():
         if sched:
             notes = "; ".join(sched.get("notes") or [])

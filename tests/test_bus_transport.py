@@ -137,7 +137,7 @@ def test_zenoh_settings_are_peer_with_multicast_scouting_off():
     for role in ("plant", "flight_computer"):
         text = str(session_config(config.zenoh, role))
         assert '"mode":"peer"' in text.replace(" ", "")
-    assert key_expression("hilrig", "rig0", "sensors") == "hilrig/rig0/sensors"
+    assert key_expression("hilrig", "rig0", "run0", "sensors") == "hilrig/rig0/run0/sensors"
 
 
 def test_two_rigs_do_not_cross():
