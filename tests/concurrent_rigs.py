@@ -1,0 +1,91 @@
+"""Helpers for tests that run ``rig up`` processes side by side (and attack them).
+
+Every rig is the installed ``rig`` console script in its own process, started in the
+background; the tests wait for the plant to listen (its status file) before they start a
+second rig or an attacker.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from config.bus_schema import BusConfig
+from scripts.rig_runner import read_csv
+from tests.attacker import FORGED
+from tests.conftest import REPO
+
+RIG = Path(sys.executable).with_name("rig")
+
+
+def start_rig(run_dir: Path, *args: str, env: dict | None = None,
+              duration: float = 4.0) -> subprocess.Popen:
+    """``rig up --quiet --json --run-dir RUN_DIR --duration D ARGS`` in the background."""
+    command = [str(RIG), "up", "--quiet", "--json", "--run-dir", str(run_dir),
+               "--duration", str(duration), *args]
+    return subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env={**os.environ, "MPLBACKEND": "Agg", **(env or {})})
+
+
+def wait_listening(run_dir: Path, process: subprocess.Popen, timeout: float = 120.0) -> None:
+    """Wait until the rig's plant has its transport open (``plant_status.json`` exists)."""
+    deadline = time.monotonic() + timeout
+    while not (run_dir / "plant_status.json").exists():
+        if process.poll() is not None:
+            raise AssertionError(f"rig up ended before its plant listened:\n"
+                                 f"{process.stderr.read()}")
+        if time.monotonic() > deadline:
+            raise AssertionError(f"no plant status in {run_dir} within {timeout} s")
+        time.sleep(0.05)
+
+
+def finish(process: subprocess.Popen, timeout: float = 300.0) -> tuple[int, dict | None, str]:
+    """Wait for a rig; return its exit code, its ``--json`` summary (if any) and stderr."""
+    out, err = process.communicate(timeout=timeout)
+    try:
+        summary = json.loads(out) if out.strip() else None
+    except ValueError:
+        summary = None
+    return process.returncode, summary, err
+
+
+def start_attacker(config: BusConfig, mode: str, *args: str) -> subprocess.Popen:
+    """``python -m tests.attacker`` against the bus of ``config``."""
+    command = [sys.executable, "-m", "tests.attacker", "--config-json",
+               config.model_dump_json(), "--mode", mode, *args]
+    return subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def stop_attacker(process: subprocess.Popen) -> dict:
+    """SIGTERM the attacker (its own PID) and return its report."""
+    process.terminate()
+    out, err = process.communicate(timeout=30)
+    assert process.returncode == 0, err
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def config_of(run_dir: Path) -> dict:
+    """The resolved config a run recorded."""
+    return json.loads((run_dir / "config.json").read_text())
+
+
+def assert_ran_undisturbed(summary: dict, run_dir: Path, duration: float) -> None:
+    """The plant ran to the flight computer's own stop and applied only its frames, in order."""
+    plant = summary["node_verdicts"]["plant"]
+    assert plant == {"verdict": "completed", "reason": "flight computer's stop received"}
+    assert summary["sim_time_s"]["plant"] >= duration - 1e-9
+    rx, fc = read_csv(run_dir / "controls_rx.csv"), read_csv(run_dir / "fc.csv")
+    assert len(rx["counter"]) > 10
+    steps = np.diff(rx["counter"]) % 16
+    assert ((steps >= 1) & (steps <= 11)).all(), f"a control frame out of order: {steps}"
+    forged = np.isclose(rx["flap_rad"], FORGED["flap_rad"], atol=1e-3) & np.isclose(
+        rx["throttle"], FORGED["throttle"], atol=1e-3)
+    assert not forged.any(), "a forged control frame was applied"
+    assert len(rx["counter"]) <= len(fc["counter"])

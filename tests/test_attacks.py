@@ -1,0 +1,84 @@
+"""Real attacker processes against a real rig: forged controls, forged sync stop, replays.
+
+Each test starts ``rig up`` (real time, 4 s, free ports), waits for its plant to listen,
+starts ``python -m tests.attacker`` on the same bus and asserts that the attack was rejected,
+counted per frame type in ``summary.json`` and named in the verdict's reason, and that the
+run was undisturbed: the plant ran to the flight computer's own stop and applied only the
+flight computer's frames, in order (:func:`tests.concurrent_rigs.assert_ran_undisturbed`).
+On the code before run ids and freshness checks, the forged stop ended the plant early and
+the forged and replayed controls were applied.
+"""
+
+from __future__ import annotations
+
+from bus.can_hub import free_port
+from bus.catalog import run_tag
+from bus.testing import can_config, zenoh_config
+from tests.concurrent_rigs import (
+    assert_ran_undisturbed,
+    finish,
+    start_attacker,
+    start_rig,
+    stop_attacker,
+    wait_listening,
+)
+
+DURATION = 4.0
+VICTIM = "victim-run"
+INTRUDER = next(f"intruder{i}" for i in range(100) if run_tag(f"intruder{i}") != run_tag(VICTIM))
+
+
+def _attacked_run(tmp_path, rig_args, attacker_config, mode, *attacker_args):
+    run_dir = tmp_path / "run"
+    rig = start_rig(run_dir, *rig_args, f"--set=bus.run_id={VICTIM}", duration=DURATION)
+    try:
+        wait_listening(run_dir, rig)
+        attacker = start_attacker(attacker_config, mode, *attacker_args)
+        code, summary, err = finish(rig)
+    finally:
+        if rig.poll() is None:
+            rig.kill()
+    report = stop_attacker(attacker)
+    print("attacker", report, "reason", summary and summary["reason"])
+    assert code == 0, err
+    return run_dir, summary, report
+
+
+def test_forged_controls_and_stop_over_zenoh_are_foreign_and_not_applied(tmp_path):
+    port = free_port()
+    endpoint = f'["tcp/127.0.0.1:{port}"]'
+    rig_args = [f"--set=bus.zenoh.listen={endpoint}", f"--set=bus.zenoh.connect={endpoint}"]
+    run_dir, summary, report = _attacked_run(
+        tmp_path, rig_args, zenoh_config(port, run_id=INTRUDER), "forge")
+    assert report["linked"] and report["sent"] > 0
+    plant = summary["frames"]["plant_rx"]
+    assert plant["controls"]["foreign"] > 0 and plant["sync"]["foreign"] > 0
+    assert summary["frame_alerts"]["foreign"] >= plant["controls"]["foreign"]
+    assert "foreign" in summary["reason"] and "intruder" in summary["reason"]
+    assert plant["controls"]["rejected"] >= plant["controls"]["foreign"]
+    assert_ran_undisturbed(summary, run_dir, DURATION)
+
+
+def test_replayed_and_forged_frames_on_the_can_hub_are_counted_not_applied(tmp_path):
+    hub = free_port()
+    rig_args = ["--transport=can", f"--set=bus.can.hub_port={hub}"]
+    run_dir, summary, report = _attacked_run(
+        tmp_path, rig_args, can_config(hub, run_id=VICTIM), "replay", "--lag=2")
+    assert report["seen"] > 10 and report["sent"] > 0
+    plant = summary["frames"]["plant_rx"]
+    # every replayed frame is two counts behind the newest: none may be accepted
+    assert plant["controls"]["replayed"] > 0
+    assert plant["controls"]["accepted"] <= report["seen"]
+    assert summary["frame_alerts"]["replayed"] > 0 and "replayed" in summary["reason"]
+    assert_ran_undisturbed(summary, run_dir, DURATION)
+
+
+def test_forged_frames_on_the_can_hub_are_foreign(tmp_path):
+    hub = free_port()
+    rig_args = ["--transport=can", f"--set=bus.can.hub_port={hub}"]
+    run_dir, summary, report = _attacked_run(
+        tmp_path, rig_args, can_config(hub, run_id=INTRUDER), "forge", "--period=0.01")
+    plant = summary["frames"]["plant_rx"]
+    assert plant["controls"]["foreign"] > 0 and plant["sync"]["foreign"] > 0
+    assert "foreign" in summary["reason"]
+    assert_ran_undisturbed(summary, run_dir, DURATION)
