@@ -55,12 +55,13 @@ def finish(process: subprocess.Popen, timeout: float = 300.0) -> tuple[int, dict
     return process.returncode, summary, err
 
 
-def start_attacker(config: BusConfig, mode: str, *args: str) -> subprocess.Popen:
+def start_attacker(config: BusConfig, mode: str, *args: str,
+                   env: dict | None = None) -> subprocess.Popen:
     """``python -m tests.attacker`` against the bus of ``config``."""
     command = [sys.executable, "-m", "tests.attacker", "--config-json",
                config.model_dump_json(), "--mode", mode, *args]
     return subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
 
 
 def stop_attacker(process: subprocess.Popen) -> dict:

@@ -1,0 +1,67 @@
+"""Freshness and run checks of the decoder: replayed, duplicated and foreign frames.
+
+A frame whose alive counter is not newer than the last accepted one (up to
+``REPLAY_WINDOW`` counts behind, across the 15 -> 0 wrap) is ``replayed``; an exact repeat of
+the last accepted frame (a lockstep re-send) stays ``duplicated``; a frame with another run's
+tag is ``foreign``.  None of them is accepted.  On the code before, every one of these was
+accepted (counted as lost frames at most).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from bus.catalog import Catalog, run_tag
+from bus.codec import REPLAY_WINDOW, STAT_KEYS, DecodedFrame, FrameDecoder, FrameEncoder, encode
+from config.bus_schema import BusConfig
+
+CATALOG = Catalog.from_config(BusConfig(run_id="alpha"))
+VALUES = {"elevator_rad": 0.1, "flap_rad": 0.0, "throttle": 0.3}
+
+
+def kinds(decoder: FrameDecoder, frames) -> list[str]:
+    out = []
+    for frame in frames:
+        result = decoder.decode(frame.arbitration_id, frame.data)
+        out.append("ok" if isinstance(result, DecodedFrame) else result.kind)
+    return out
+
+
+@pytest.mark.parametrize("start", [0, 9, 13, 15])  # 13, 15: the window spans the wrap
+def test_frames_behind_the_last_accepted_are_replayed_across_the_wrap(start):
+    decoder = FrameDecoder(CATALOG)
+    sent = [encode(CATALOG, "controls", VALUES, start + i) for i in range(6)]
+    assert kinds(decoder, sent) == ["ok"] * 6
+    last = start + 5
+    replays = [encode(CATALOG, "controls", {**VALUES, "elevator_rad": -0.4}, last - back)
+               for back in range(0, REPLAY_WINDOW + 1)]
+    assert kinds(decoder, replays) == ["replayed"] * (REPLAY_WINDOW + 1)
+    # the sender goes on: its next frames are fresh again
+    assert kinds(decoder, [encode(CATALOG, "controls", VALUES, last + 1)]) == ["ok"]
+    stats = decoder.stats["controls"]
+    assert stats == {**dict.fromkeys(STAT_KEYS, 0), "received": 12, "accepted": 7,
+                     "replayed": REPLAY_WINDOW + 1}
+    assert "replayed frame" in decoder.reasons[-1]
+
+
+def test_an_exact_resend_is_a_duplicate_and_a_gap_beyond_the_window_is_loss():
+    decoder = FrameDecoder(CATALOG)
+    first = encode(CATALOG, "controls", VALUES, 3)
+    jump = encode(CATALOG, "controls", VALUES, 3 + 15 - REPLAY_WINDOW)  # newest still fresh
+    assert kinds(decoder, [first, first, jump]) == ["ok", "duplicated", "ok"]
+    assert decoder.stats["controls"]["lost"] == 14 - REPLAY_WINDOW
+    assert decoder.stats["controls"]["duplicated"] == 1
+
+
+def test_frames_of_another_run_are_foreign_whatever_their_counter():
+    other = Catalog.from_config(BusConfig(run_id="beta"))
+    assert run_tag("alpha") != run_tag("beta")
+    decoder = FrameDecoder(CATALOG)
+    foreign = [FrameEncoder(other).encode(name, values) for name, values in (
+        ("controls", VALUES), ("sync", {"step": 0, "kind": 3, "node": 1}))]
+    assert kinds(decoder, foreign) == ["foreign", "foreign"]
+    assert decoder.stats["controls"]["foreign"] == decoder.stats["sync"]["foreign"] == 1
+    assert decoder.stats["controls"]["accepted"] == 0
+    assert "another run" in decoder.reasons[-1]
+    # and they leave the sequence alone: this run's first frame is accepted
+    assert kinds(decoder, [encode(CATALOG, "controls", VALUES, 0)]) == ["ok"]
