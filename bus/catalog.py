@@ -67,7 +67,8 @@ def run_tag(run_id: str) -> int:
     Four bits is what classic CAN leaves at 16-bit converters (the ``controls`` frame then
     fills all 64 bits).  Two random run ids share a tag with probability 1/16, so ``rig up``
     picks run ids whose tag differs from every other run active on the host
-    (:mod:`bus.ports`); over Zenoh the key expression carries the whole run id as well.
+    (:func:`bus.ports.new_run_id`); over Zenoh the key expression carries the whole run id
+    as well.
     """
     return hashlib.blake2b(run_id.encode(), digest_size=1).digest()[0] % (1 << RUN_TAG_BITS)
 

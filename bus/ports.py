@@ -109,16 +109,22 @@ def active_runs() -> list[dict]:
 
 
 def new_run_id(taken_tags: set[int] | None = None) -> str:
-    """A fresh run id ``<UTC time>-<6 hex>`` whose run tag differs from every active run's
-    (as long as fewer than 16 are active)."""
+    """A fresh run id ``<UTC time>-<6 hex>`` whose run tag is the smallest one that no active
+    run on this host holds (and not the tag of the default id ``run0``, which nodes started
+    by hand use).
+
+    The tag is chosen rather than random so that, with no other run active, every run gets
+    the same one and a rerun of the same config records the same bytes (DESIGN.md: lockstep
+    recordings are bit for bit reproducible); the run id itself stays unique.
+    """
     if taken_tags is None:
         taken_tags = {run_tag(c["run_id"]) for c in active_runs() if "run_id" in c}
+    free = sorted(set(range(1 << RUN_TAG_BITS)) - set(taken_tags) - {run_tag("run0")})
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-    for _ in range(200):
+    while True:  # about 16 draws on average
         run_id = f"{stamp}-{secrets.token_hex(3)}"
-        if run_tag(run_id) not in taken_tags or len(taken_tags) >= 1 << RUN_TAG_BITS:
+        if not free or run_tag(run_id) == free[0]:
             return run_id
-    return run_id
 
 
 @dataclass
