@@ -32,6 +32,7 @@ import numpy as np
 from bus.can_hub import CanHub
 from bus.clock import distribution, lateness_summary
 from bus.ports import PortClaim, claim_ports, free_port_overrides, new_run_id
+from bus.zenoh_transport import read_credentials
 from config import load_config
 from config.rig_config import RigConfig
 from config.rig_schema import DEFAULT_SCENARIO
@@ -246,6 +247,8 @@ def isolate_run(config_dir: str | None, overrides: list[str]
     ------
     bus.ports.PortInUse
         A port is held by another run (named with its run id) or another program.
+    BusError
+        Zenoh authentication is enabled without readable credentials.
     """
     cfg = load_config(config_dir, overrides)
     overrides = list(overrides)
@@ -254,6 +257,8 @@ def isolate_run(config_dir: str | None, overrides: list[str]
     if not any(text.startswith("bus.run_id=") for text in overrides):
         overrides.append(f"bus.run_id={new_run_id()}")
     cfg = load_config(config_dir, overrides)
+    if cfg.bus.transport == "zenoh" and cfg.bus.zenoh.auth.enabled:
+        read_credentials(cfg.bus.zenoh.auth)  # refuse now, not in both node processes
     return cfg, overrides, claim_ports(cfg.bus, cfg.bus.run_id)
 
 

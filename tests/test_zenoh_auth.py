@@ -28,6 +28,7 @@ from tests.concurrent_rigs import (
     stop_attacker,
     wait_listening,
 )
+from tests.conftest import run_rig
 
 DURATION = 4.0
 VICTIM = "victim-run"
@@ -93,3 +94,12 @@ def test_intruders_never_reach_an_authenticated_rig(tmp_path):
             assert row["foreign"] == row["replayed"] == row["rejected"] == 0
     assert summary["frame_alerts"]["note"] == ""
     assert_ran_undisturbed(summary, run_dir, DURATION)
+
+
+def test_rig_up_without_credentials_is_refused_before_any_node_starts(tmp_path):
+    result = run_rig("up", "--quiet", "--duration", "1", "--run-dir", str(tmp_path / "run"),
+                     "--free-ports", "--set", "bus.zenoh.auth.enabled=true", "--set",
+                     f"bus.zenoh.auth.credentials_env={ENV}", check=False)
+    assert result.returncode == 2
+    assert "no credentials" in result.stderr and ENV in result.stderr
+    assert not (tmp_path / "run").exists()
