@@ -14,6 +14,7 @@ from __future__ import annotations
 from bus.can_hub import free_port
 from bus.catalog import run_tag
 from bus.testing import can_config, zenoh_config
+from scripts.rig_runner import read_csv
 from tests.concurrent_rigs import (
     assert_ran_undisturbed,
     finish,
@@ -68,7 +69,8 @@ def test_replayed_and_forged_frames_on_the_can_hub_are_counted_not_applied(tmp_p
     plant = summary["frames"]["plant_rx"]
     # every replayed frame is two counts behind the newest: none may be accepted
     assert plant["controls"]["replayed"] > 0
-    assert plant["controls"]["accepted"] <= report["seen"]
+    # accepted: the flight computer's frames, not one more
+    assert plant["controls"]["accepted"] <= len(read_csv(run_dir / "fc.csv")["counter"])
     assert summary["frame_alerts"]["replayed"] > 0 and "replayed" in summary["reason"]
     assert_ran_undisturbed(summary, run_dir, DURATION)
 
