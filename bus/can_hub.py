@@ -9,6 +9,7 @@ and clients open ``can.Bus(interface="remote", channel="ws://127.0.0.1:<port>/")
 
 from __future__ import annotations
 
+import signal
 import socket
 import subprocess
 import sys
@@ -22,17 +23,6 @@ def free_port(host: str = "127.0.0.1") -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind((host, 0))
         return sock.getsockname()[1]
-
-
-def port_free(host: str, port: int) -> bool:
-    """Whether nothing listens on TCP ``host:port`` (a bind, as a server would, succeeds)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            sock.bind((host, port))
-        except OSError:
-            return False
-        return True
 
 
 def wait_for_port(host: str, port: int, timeout: float) -> bool:
@@ -99,12 +89,9 @@ class CanHub:
         Raises
         ------
         BusError
-            The port is taken already (another hub or another program: it is never taken for
-            this hub), the hub exited, or it did not listen within ``start_timeout``.
+            The hub exited or did not listen within ``start_timeout``.
         """
-        if not port_free(self.host, self.port):
-            raise BusError(f"CAN hub: port {self.host}:{self.port} (bus.can.hub_port) is already "
-                           f"in use by another process; not starting a second hub there")
+        self._check_port_free()
         command = [sys.executable, "-m", "can_remote", "-i", "virtual", "-c", self.channel,
                    "-H", self.host, "-p", str(self.port)]
         self._process = subprocess.Popen(
@@ -123,6 +110,33 @@ class CanHub:
         raise BusError(
             f"CAN hub on {self.host}:{self.port} did not listen within {self.start_timeout} s"
         )
+
+    def _check_port_free(self) -> None:
+        """Refuse a port another program listens on: it would pass for the hub."""
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                probe.bind((self.host, self.port))
+            except OSError as exc:
+                raise BusError(
+                    f"CAN hub port {self.host}:{self.port} is taken by another program "
+                    f"({exc.strerror or exc}); stop it or choose another bus.can.hub_port"
+                ) from None
+
+    def poll(self) -> int | None:
+        """The hub's exit code once it ended (negative: killed by that signal), else ``None``.
+
+        A hub that was never started, or was stopped by :meth:`stop`, gives ``None``.
+        """
+        return None if self._process is None else self._process.poll()
+
+    def exit_info(self) -> dict:
+        """``returncode`` and ``signal`` (name or ``None``) of an ended hub (else ``{}``)."""
+        code = self.poll()
+        if code is None:
+            return {"running": self._process is not None}
+        name = signal.Signals(-code).name if code < 0 else None
+        return {"returncode": code, "signal": name}
 
     def stop(self) -> None:
         """Stop the hub process (by its own PID; idempotent)."""

@@ -5,10 +5,11 @@ Two rigs on one host must never share a bus by accident.  ``rig up`` gives every
 plant's Zenoh endpoints, the CAN hub's port) with :func:`claim_ports`: one small JSON file
 per port in a per-user folder of the temporary directory (:data:`REGISTRY`), created
 atomically, naming the run id, its process and run directory.  A second run on a claimed
-port is refused with :class:`PortInUse` naming the port and the run holding it; a port taken
-by a program that is not a hilrig run is refused as well (it is never mistaken for the
-rig's own hub or plant).  With ``bus.free_ports`` (``rig up --free-ports``) the run listens
-on free ports instead (:func:`free_port_overrides`), so both rigs run isolated.
+port is refused with :class:`PortInUse` naming the port and the run holding it, before any
+process starts (a port taken by a program that is not a hilrig run makes the hub or the
+plant fail to start, and the run's verdict names that cause).  With ``bus.free_ports``
+(``rig up --free-ports``) the run listens on free ports instead (:func:`free_port_overrides`),
+so both rigs run isolated.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bus.can_hub import free_port, port_free
+from bus.can_hub import free_port
 from bus.catalog import RUN_TAG_BITS, run_tag
 from config.bus_schema import BusConfig
 from config.errors import BusError
@@ -178,7 +179,7 @@ def claim_ports(bus: BusConfig, run_id: str, **info: object) -> PortClaim:
     ------
     PortInUse
         A port is claimed by a live run (the message names the port and that run's id, pid
-        and run directory) or is taken by another program.
+        and run directory).
     """
     claim = PortClaim(run_id, bus_ports(bus))
     REGISTRY.mkdir(mode=0o700, exist_ok=True)
@@ -208,9 +209,6 @@ def claim_ports(bus: BusConfig, run_id: str, **info: object) -> PortClaim:
             else:
                 raise PortInUse(f"{port.setting}: cannot claim port {port.host}:{port.port} "
                                 f"({path} keeps reappearing)")
-            if not port_free(port.host, port.port):
-                raise PortInUse(f"{port.setting}: port {port.host}:{port.port} is in use by "
-                                f"another program (no hilrig run holds it)" + hint)
     except BaseException:
         claim.release()
         raise

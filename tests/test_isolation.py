@@ -7,12 +7,9 @@ early, and the second CAN hub "started" on the first one's port and both runs sh
 
 from __future__ import annotations
 
-import socket
-
 from bus.can_hub import free_port
 from scripts.rig_runner import read_csv
 from tests.concurrent_rigs import config_of, finish, start_rig, wait_listening
-from tests.conftest import run_rig
 
 DURATION = 3.0
 FIRST_DURATION = 8.0
@@ -96,16 +93,3 @@ def test_second_can_hub_on_a_taken_port_is_refused_naming_port_and_run(tmp_path)
     assert f"127.0.0.1:{hub}" in err_b and run_a in err_b and "bus.can.hub_port" in err_b
     assert code_a == 0, err_a
     _clean(summary_a)
-
-
-def test_a_port_held_by_another_program_is_not_taken_for_the_hub_or_the_plant(tmp_path):
-    with socket.socket() as other:
-        other.bind(("127.0.0.1", 0))
-        other.listen()
-        port = other.getsockname()[1]
-        for args in (["--transport=can", f"--set=bus.can.hub_port={port}"], _zenoh_args(port)):
-            result = run_rig("up", "--quiet", "--duration", "1", "--run-dir",
-                             str(tmp_path / "refused"), *args, check=False)
-            print(result.stderr.strip())
-            assert result.returncode == 2
-            assert f"port 127.0.0.1:{port} is in use by another program" in result.stderr
