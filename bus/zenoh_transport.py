@@ -175,7 +175,8 @@ def open_session(settings: ZenohSettings, role: str, key_space: str, subscribe_s
     except BusError:
         raise
     except Exception as exc:
-        raise BusError(f"zenoh: cannot open a {role} session ({settings}): {exc}") from exc
+        raise BusError(f"zenoh: cannot open a {role} session (listen={list(settings.listen)}, "
+                       f"connect={list(settings.connect)}): {exc}") from exc
 
 
 def session_config(settings: ZenohSettings, role: str):

@@ -4,8 +4,9 @@ Modes
     ``forge``: every ``--period`` s, a forged ``controls`` frame (:data:`FORGED`) and a
     forged ``sync`` stop "from the flight computer", CRC-valid and with fresh counters, encoded
     with the run id of ``--config-json`` (the attacker's guess).
-    ``replay``: listens to the bus and re-sends every ``controls`` frame it saw, unchanged,
-    once ``--lag`` newer ones have passed (a replay of the flight computer's own frames).
+    ``replay``: listens to the bus and, whenever new ``controls`` frames arrived, re-sends
+    the one ``--lag`` frames behind the newest, unchanged (a replay of the flight computer's
+    own frames, inside the decoder's freshness window).
 
 It runs until SIGTERM or ``--duration`` and prints one JSON line: frames sent, frames seen,
 whether a peer was linked.
@@ -59,11 +60,17 @@ def main(argv: list[str] | None = None) -> int:
                 sent += 2
                 time.sleep(args.period)
                 continue
-            frame = transport.recv(0.05)
-            if frame is None or frame.arbitration_id != CONTROLS_ID:
+            # take everything queued, so the replay is `lag` frames behind the newest one
+            # (a 4-bit counter makes a much older frame look fresh again)
+            batch, frame = [], transport.recv(0.05)
+            while frame is not None:
+                if frame.arbitration_id == CONTROLS_ID:
+                    batch.append(frame)
+                frame = transport.recv(0.0)
+            if not batch:
                 continue
-            seen += 1
-            recent.append(frame)
+            seen += len(batch)
+            recent.extend(batch)
             if len(recent) == recent.maxlen:
                 transport.send(recent[0])  # the frame from `lag` frames ago, bytes unchanged
                 sent += 1
