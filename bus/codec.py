@@ -9,9 +9,10 @@ type with a readable reason, and arbitrary bytes never raise.
 Freshness: with ``gap = (counter - last accepted counter) mod 16``, a gap of 0 is a
 ``duplicated`` frame when its bytes equal the last accepted frame's (a lockstep re-send,
 legitimate and answered) and ``replayed`` otherwise; a counter up to :data:`REPLAY_WINDOW`
-behind the last accepted one (gap 12..15) is ``replayed``; any other gap is newer (gap - 1
-frames lost).  Neither is applied.  A 4-bit counter cannot tell a frame 16 counts old from a
-fresh one: the window stops replays of the last few frames, not of old recordings (Zenoh
+(3) behind the last accepted one (gap 13..15) is ``out_of_order`` if it was counted as lost
+(a late frame) and ``replayed`` otherwise; any other gap is newer (gap - 1 frames lost).
+Neither is applied.  A 4-bit counter cannot tell a frame 16 counts old from a fresh one:
+the window stops replays of the last few frames, not of old recordings (Zenoh
 authentication keeps those off the bus; CAN cannot).
 """
 
@@ -41,10 +42,6 @@ from bus.catalog import (
 from config.errors import BusError
 
 COUNTER_MODULO = 1 << COUNTER_BITS
-REPLAY_WINDOW = 4
-"""How many counts behind the last accepted frame a frame is rejected as ``replayed``."""
-_NEWEST_GAP = COUNTER_MODULO - REPLAY_WINDOW - 1
-"""Largest counter gap still taken as a newer frame (gap - 1 frames lost)."""
 UNKNOWN = "unknown"
 """Key of :attr:`FrameDecoder.stats` under which frames with unknown identifiers are counted."""
 STAT_KEYS = (
@@ -58,8 +55,16 @@ STAT_KEYS = (
     "saturated",
     "foreign",
     "replayed",
+    "out_of_order",
 )
 """Counters kept per frame type by :class:`FrameDecoder`."""
+BEHIND_WINDOW = 3
+"""A frame whose counter is 1 .. 3 behind the last accepted one arrived after a newer frame:
+it is rejected as ``out_of_order`` (never applied); if the gap it fills was counted as lost,
+that loss is taken back (the frame was late, not lost); one that was not counted as lost is
+``replayed``.  Gaps up to 12 still count as losses."""
+REPLAY_WINDOW = BEHIND_WINDOW
+"""How many counts behind the last accepted frame a frame is rejected (``replayed``)."""
 
 
 def frame_crc(arbitration_id: int, data: bytes) -> int:
@@ -365,6 +370,7 @@ class FrameEncoder:
 class _Sequence:
     last: int | None = None
     data: bytes = b""  # the last accepted frame's bytes (a re-send repeats them exactly)
+    missing: tuple = ()  # counters of the frames last counted as lost
 
 
 @dataclass
@@ -385,8 +391,11 @@ class FrameDecoder:
         lost, less the frames of that type already rejected as corrupt or of wrong length
         since the last accepted one, so each fault is counted once; the frame after the gap
         is accepted).  An exact repeat of the last accepted frame is rejected as
-        ``duplicated``, a frame that is not fresh (module docstring) as ``replayed``, a CRC
-        mismatch as ``corrupt``, a frame with another run's tag as ``foreign``.
+        ``duplicated``; a counter up to :data:`BEHIND_WINDOW` behind the last accepted one
+        as ``out_of_order`` if it is one counted as lost (a late frame: the loss is taken
+        back), else as ``replayed``, like a repeated counter with other bytes (module
+        docstring); a CRC mismatch as ``corrupt``; a frame with another run's tag as
+        ``foreign``.
     reasons : collections.deque of str
         The most recent rejection and loss reasons.
     """
@@ -494,7 +503,16 @@ class FrameDecoder:
                     f"frame {name!r}: counter {counter} repeated (duplicate frame)",
                     timestamp,
                 )
-            if gap == 0 or gap > _NEWEST_GAP:
+            if gap == 0 or gap >= COUNTER_MODULO - BEHIND_WINDOW:
+                if gap and counter in sequence.missing:  # late, not lost: take the loss back
+                    sequence.missing = tuple(c for c in sequence.missing if c != counter)
+                    counters["lost"] -= 1
+                    return self._reject(
+                        name,
+                        "out_of_order",
+                        f"frame {name!r}: counter {counter} behind {last} (arrived late)",
+                        timestamp,
+                    )
                 return self._reject(
                     name,
                     "replayed",
@@ -507,10 +525,14 @@ class FrameDecoder:
                 missing = gap - 1 - min(gap - 1, self._rejected_since[name])
                 if missing:
                     counters["lost"] += missing
+                    sequence.missing = tuple((counter - 1 - i) % COUNTER_MODULO
+                                             for i in range(missing))
                     self.reasons.append(
                         f"frame {name!r}: counter jumped {last} -> {counter}, "
                         f"{missing} frame(s) lost"
                     )
+            else:
+                sequence.missing = ()
         sequence.last = counter
         sequence.data = data
         self._rejected_since[name] = 0

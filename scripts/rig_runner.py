@@ -79,6 +79,16 @@ class UpOptions:
         Explicit run directory (default ``<rig.runs_dir>/<stamp>-<scenario>-<transport>``).
     status : bool
         Print the live status line on stderr.
+    role_overrides : dict of str to list of str
+        Extra ``--set`` strings for one node only (``rig soak`` points the flight computer
+        at the fault proxy).
+    node_env : dict of str to str
+        Extra environment of the node processes.
+    supervisor : object, optional
+        ``rig soak``'s hooks: ``start(run_dir, cfg)`` before the nodes, ``tick(children,
+        spawn)`` every poll (it may kill and replace a child; it returns the roles it keeps
+        down on purpose, which the runner then does not treat as ended) and ``stop()`` after
+        the nodes (see :mod:`scripts.soak`).
     """
 
     config_dir: str | None = None
@@ -89,6 +99,9 @@ class UpOptions:
     lockstep: bool = False
     run_dir: str | None = None
     status: bool = True
+    role_overrides: dict[str, list[str]] = field(default_factory=dict)
+    node_env: dict[str, str] = field(default_factory=dict)
+    supervisor: object | None = None
 
 
 @dataclass
@@ -118,17 +131,20 @@ def node_command(role: str, opts: UpOptions, overrides: list[str], run_dir: Path
         command += ["--design", str(Path(design).resolve())]
     if opts.config_dir:
         command += ["--config", str(Path(opts.config_dir).resolve())]  # nodes run in ROOT
-    for text in overrides:
+    for text in [*overrides, *opts.role_overrides.get(role, [])]:
         command += ["--set", text]
     if opts.lockstep:
         command.append("--lockstep")
     return command
 
 
-def _spawn(role: str, command: list[str], run_dir: Path) -> _Child:
+def _spawn(role: str, command: list[str], run_dir: Path, env: dict | None = None) -> _Child:
+    import os
+
     stderr = (run_dir / f"{role}.stderr.log").open("w")
     process = subprocess.Popen(command, cwd=ROOT, stdin=subprocess.DEVNULL,
-                               stdout=(run_dir / f"{role}.stdout.log").open("w"), stderr=stderr)
+                               stdout=(run_dir / f"{role}.stdout.log").open("w"), stderr=stderr,
+                               env={**os.environ, **env} if env else None)
     return _Child(role, process, stderr_file=stderr)
 
 
@@ -173,21 +189,26 @@ def _wait_for_file(path: Path, child: _Child, timeout: float) -> None:
         time.sleep(0.02)
 
 
-def run_rig(opts: UpOptions, stream=None) -> dict:
-    """Run both nodes (and the CAN hub if needed) and return the summary.
+@dataclass
+class PreparedRun:
+    """A run directory ready for the nodes (:func:`prepare_run`)."""
 
-    Parameters
-    ----------
-    opts : UpOptions
-    stream : file, optional
-        Where the status line goes (default ``sys.stderr``).
+    cfg: RigConfig
+    scenario: Scenario
+    overrides: list[str]
+    """The ``--set`` strings the nodes get (``--transport`` included)."""
+    run_dir: Path
+    duration_s: float
+    mode: str
+    design_path: Path
+    claim: PortClaim | None = None
+    """The run's port claim (:mod:`bus.ports`), to release when the run is over."""
 
-    Returns
-    -------
-    dict
-        The content of ``summary.json`` (also written to the run directory).
-    """
-    stream = stream or sys.stderr
+
+def prepare_run(opts: UpOptions) -> PreparedRun:
+    """Load the config (with the run's id and ports, :func:`isolate_run`), make the run
+    directory, write ``config.json`` and ``design.json``; the run's ports are claimed until
+    ``claim.release()``."""
     overrides = list(opts.overrides)
     if opts.transport:
         overrides.append(f"bus.transport={opts.transport}")
@@ -206,6 +227,33 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     except BaseException:
         claim.release()
         raise
+    return PreparedRun(cfg, scenario, overrides, run_dir, duration, mode, design_path, claim)
+
+
+def run_time_limit(cfg: RigConfig, duration: float, lockstep: bool) -> float:
+    """Wall seconds after which a run that has not ended is stopped (``timeout``)."""
+    return cfg.rig.start_timeout_s * 2 + duration * (3.0 if lockstep else 1.0) + 60.0
+
+
+def run_rig(opts: UpOptions, stream=None) -> dict:
+    """Run both nodes (and the CAN hub if needed) and return the summary.
+
+    Parameters
+    ----------
+    opts : UpOptions
+    stream : file, optional
+        Where the status line goes (default ``sys.stderr``).
+
+    Returns
+    -------
+    dict
+        The content of ``summary.json`` (also written to the run directory).
+    """
+    stream = stream or sys.stderr
+    run = prepare_run(opts)
+    cfg, scenario, overrides, run_dir = run.cfg, run.scenario, run.overrides, run.run_dir
+    duration, mode, design_path = run.duration_s, run.mode, run.design_path
+    claim = run.claim
     interrupted: list[str] = []
 
     def on_signal(signum, _frame):
@@ -223,6 +271,8 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
         if needs_hub:
             hub = _start_hub(CanHub.from_config(bus.can), log)
         if hub is not None or not needs_hub:
+            if opts.supervisor is not None:
+                opts.supervisor.start(run_dir, cfg)
             _start_nodes(children, opts, overrides, run_dir, duration, design_path, cfg, log,
                          interrupted)
             _watch(children, cfg, duration, opts, run_dir, stream, interrupted, hub, log)
@@ -231,6 +281,8 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
             _terminate(child)
             child.stderr_file.close()
             log.event(f"{child.role}_ended", _exit_text(child.exit_info()))
+        if opts.supervisor is not None:
+            opts.supervisor.stop()
         if hub is not None:
             hub.stop()
         claim.release()
@@ -341,7 +393,8 @@ def _start_nodes(children: dict, opts: UpOptions, overrides: list[str], run_dir:
     """The plant, then (once its transport is open, and unless ``rig up`` was interrupted
     meanwhile) the flight computer."""
     plant = children["plant"] = _spawn(
-        "plant", node_command("plant", opts, overrides, run_dir, duration), run_dir)
+        "plant", node_command("plant", opts, overrides, run_dir, duration), run_dir,
+        opts.node_env)
     log.event("plant_started", f"pid {plant.process.pid}")
     _wait_for_file(run_dir / STATUS_FILES["plant"], plant, cfg.rig.start_timeout_s)
     if (_read_json(run_dir / STATUS_FILES["plant"]) or {}).get("final"):
@@ -354,7 +407,7 @@ def _start_nodes(children: dict, opts: UpOptions, overrides: list[str], run_dir:
     fc = children["flight_computer"] = _spawn(
         "flight_computer",
         node_command("flight_computer", opts, overrides, run_dir, duration, design_path),
-        run_dir)
+        run_dir, opts.node_env)
     log.event("flight_computer_started", f"pid {fc.process.pid}")
 
 
@@ -367,13 +420,16 @@ def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: U
     talk only through it), so the nodes are stopped and the hub is named as the failure.
     """
     rig = cfg.rig
-    limit = rig.start_timeout_s * 2 + duration * (3.0 if opts.lockstep else 1.0) + 60.0
+    limit = run_time_limit(cfg, duration, opts.lockstep)
     deadline = time.monotonic() + limit
     next_status = 0.0
     tty = hasattr(stream, "isatty") and stream.isatty()
     forwarded = False
+    held: set = set()
     hub_lost = False
     while True:
+        if opts.supervisor is not None:
+            held = opts.supervisor.tick(children, _spawn)
         alive = [c for c in children.values() if c.process.poll() is None]
         if hub is not None and not hub_lost and hub.poll() is not None:
             # checked before the nodes' end: they may notice the loss and exit first
@@ -387,7 +443,7 @@ def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: U
             forwarded = True
             log.event("signal", f"rig up got {interrupted[0]}; stopping the nodes")
             _stop_all(alive)
-        if len(alive) < len(children):
+        if len(alive) + len(held - {c.role for c in alive}) < len(children):
             # one node ended: give the other its grace, then stop it
             for child in alive:
                 try:
