@@ -39,7 +39,7 @@ def test_frames_behind_the_last_accepted_are_replayed_across_the_wrap(start):
     # the sender goes on: its next frames are fresh again
     assert kinds(decoder, [encode(CATALOG, "controls", VALUES, last + 1)]) == ["ok"]
     stats = decoder.stats["controls"]
-    assert stats == {**dict.fromkeys(STAT_KEYS, 0), "received": 12, "accepted": 7,
+    assert stats == {**dict.fromkeys(STAT_KEYS, 0), "received": 8 + REPLAY_WINDOW, "accepted": 7,
                      "replayed": REPLAY_WINDOW + 1}
     assert "replayed frame" in decoder.reasons[-1]
 
