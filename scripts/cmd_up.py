@@ -41,6 +41,8 @@ def register(subparsers) -> None:
                         help="listen on free ports (Zenoh, CAN hub) instead of the configured "
                              "ones, so a second rig on this host runs isolated "
                              "(= --set bus.free_ports=true)")
+    parser.add_argument("--telemetry", action="store_true",
+                        help="also run the MAVLink 2 telemetry bridge (telemetry.gcs)")
     external = parser.add_mutually_exclusive_group()
     external.add_argument("--external-nodes", action="store_true",
                           help="start no node: announce the run in rig.runs_dir, wait for the "
@@ -57,7 +59,7 @@ def run(args) -> int:
     opts = UpOptions(
         config_dir=args.config, overrides=overrides, scenario=args.scenario,
         duration_s=args.duration, transport=args.transport, lockstep=args.lockstep,
-        run_dir=args.run_dir, status=not args.quiet,
+        run_dir=args.run_dir, status=not args.quiet, telemetry=args.telemetry,
     )
     if args.node or args.external_nodes:
         from scripts.supervise import run_node, supervise
