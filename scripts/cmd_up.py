@@ -38,6 +38,10 @@ def register(subparsers) -> None:
     parser.add_argument("--run-dir", default=None, metavar="DIR",
                         help="run directory (default <rig.runs_dir>/<stamp>-<scenario>-...)")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
+    parser.add_argument("--free-ports", action="store_true",
+                        help="listen on free ports (Zenoh, CAN hub) instead of the configured "
+                             "ones, so a second rig on this host runs isolated "
+                             "(= --set bus.free_ports=true)")
     parser.add_argument("--telemetry", action="store_true",
                         help="also run the MAVLink 2 telemetry bridge (telemetry.gcs)")
     external = parser.add_mutually_exclusive_group()
@@ -52,8 +56,9 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Run the rig; print the closing table or the JSON summary."""
+    overrides = list(args.overrides) + (["bus.free_ports=true"] if args.free_ports else [])
     opts = UpOptions(
-        config_dir=args.config, overrides=list(args.overrides), scenario=args.scenario,
+        config_dir=args.config, overrides=overrides, scenario=args.scenario,
         duration_s=args.duration, transport=args.transport, lockstep=args.lockstep,
         run_dir=args.run_dir, status=not args.quiet, telemetry=args.telemetry,
     )
