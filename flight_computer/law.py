@@ -17,11 +17,16 @@ The integrator coefficients come from ``integrator_discretization``; Phi, Gy, Gu
 linear state space, which the sampled-data analysis closes around the plant.  A fractional
 computation delay tau is not applied here: the law reports it and the harness or node applies
 the command tau after the sample.
+
+A step fed a non-finite measurement or set point (NaN, inf, or values so large that the
+arithmetic overflows) returns the last good command with ``held=True`` (trim before the first
+good one), leaves the law's state as it was, and is counted in ``ControlLaw.held_steps``; every
+other step is computed exactly as above.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -162,6 +167,9 @@ class ControlLaw:
         self._sat_prev: frozenset[str] = frozenset()
         self._w = np.zeros(2 if self._observer_mode else 0)
         self._start_observer = self._observer_mode
+        self._last_good: Command | None = None
+        #: steps that returned the held command (non-finite input or overflow) since reset
+        self.held_steps = 0
         if measurement is not None and self._observer_mode:
             m = self.io.measurement_scaled(measurement)
             self._init_observer(measurement, np.concatenate([m, self._s]))
@@ -170,8 +178,10 @@ class ControlLaw:
         """w2 such that z2_hat = w2 + K z = measured alpha, q if given, else trim values."""
         alpha = 0.0 if measurement.alpha is None else measurement.alpha - self.io.trim_x[0]
         q = 0.0 if measurement.q is None else measurement.q - self.io.trim_x[3]
-        self._w = np.array([alpha, q]) - self._k @ z
-        self._start_observer = False
+        w = np.array([alpha, q]) - self._k @ z
+        if np.isfinite(w).all():  # else start at the next good measurement
+            self._w = w
+            self._start_observer = False
 
     def step(self, measurement: Measurement, setpoint: Setpoint | None = None) -> Command:
         """One sample: measurement and set point in, command out (and the state advanced).
@@ -188,7 +198,10 @@ class ControlLaw:
         Command
             Elevator and flap deviations from trim [rad], throttle absolute, saturation flags
             and the internal state; to be applied ``computation_delay_s`` after the sample.
+            For a non-finite input, the last good command with ``held=True`` (module doc).
         """
+        saved = (self._s, self._w, self._e_prev, self._u_prev, self._sat_prev,
+                 self._start_observer)
         m = self.io.measurement_scaled(measurement)
         r = self.io.setpoint_scaled(setpoint)
         e = m[self._tracked] - r
@@ -197,7 +210,8 @@ class ControlLaw:
         if self._start_observer:
             self._init_observer(measurement, z)
         w = self._w
-        u_cmd, sat = self.io.saturate(self._fz @ z + self._fw @ w)
+        u_raw = self._fz @ z + self._fw @ w
+        u_cmd, sat = self.io.saturate(u_raw)
         if self.settings.delay_one_sample:
             u_out, sat_out = self._u_prev, self._sat_prev
             self._u_prev, self._sat_prev = u_cmd, sat
@@ -212,7 +226,22 @@ class ControlLaw:
             w_report = None
         self._s = self._s + self._b_prev * self._e_prev + self._b_cur * e
         self._e_prev = e
-        return self.io.command(u_out, sat_out, integ, w_report, alpha_q)
+        if not np.isfinite(np.concatenate((u_raw, integ, alpha_q, self._w, self._s))).all():
+            return self._hold(saved)
+        command = self.io.command(u_out, sat_out, integ, w_report, alpha_q)
+        self._last_good = command
+        return command
+
+    def _hold(self, saved: tuple) -> Command:
+        """Undo a step that met a non-finite value; the last good (or trim) command, held."""
+        (self._s, self._w, self._e_prev, self._u_prev, self._sat_prev,
+         self._start_observer) = saved
+        self.held_steps += 1
+        last = self._last_good
+        if last is None:
+            w2 = self._w if self._observer_mode else None
+            last = self.io.command(np.zeros(3), frozenset(), self._s, w2, np.zeros(2))
+        return replace(last, held=True)
 
     # ------------------------------------------------------------------ analysis
     def state_vector(self) -> np.ndarray:

@@ -107,6 +107,9 @@ class Command:
         Channels (names of :data:`CHANNELS`) clipped at a limit in this command.
     state : LawState
         The law's internal state behind this command.
+    held : bool
+        The law was fed a non-finite input (or overflowed) at this sample: this is its last
+        good command, repeated, and its state did not advance.
     """
 
     elevator_rad: float
@@ -114,6 +117,7 @@ class Command:
     throttle: float
     saturated: frozenset[str]
     state: LawState
+    held: bool = False
 
 
 class SignalScaling:
