@@ -75,8 +75,10 @@ mount -t tmpfs tmpfs /newroot/dev/shm
 mount -t devpts devpts /newroot/dev/pts
 mount -t tmpfs tmpfs /newroot/tmp
 mount -t 9p -o $opts,cache=none ctl /newroot/run/vcan-guest
-rw=$(cat /newroot/run/vcan-guest/rw_path)
-if [ -n "$rw" ]; then mkdir -p "/newroot$rw" && mount -t 9p -o $opts,cache=none rw "/newroot$rw"; fi
+i=0
+while read -r rw; do
+  mkdir -p "/newroot$rw" && mount -t 9p -o $opts,cache=none rw$i "/newroot$rw"; i=$((i+1))
+done < /newroot/run/vcan-guest/rw_paths
 cut -d' ' -f1 /proc/uptime > /newroot/run/vcan-guest/boot_s
 chroot /newroot /bin/sh /run/vcan-guest/run.sh > /newroot/run/vcan-guest/output 2>&1
 echo $? > /newroot/run/vcan-guest/rc.tmp
@@ -170,7 +172,7 @@ def ensure_host_tools(install: bool = True) -> None:
 
 
 def kernel_package() -> str:
-    """The Debian kernel package ``linux-image-amd64`` depends on (``linux-image-6.1.0-N-amd64``)."""
+    """The kernel package ``linux-image-amd64`` depends on (``linux-image-6.1.0-N-amd64``)."""
     done = _run(["apt-cache", "depends", KERNEL_META])
     for line in done.stdout.splitlines():
         name = line.split(":", 1)[-1].strip()
@@ -271,7 +273,7 @@ def _init_digest() -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
-def qemu_command(image: GuestImage, ctl: Path, rw: Path | None, serial: Path,
+def qemu_command(image: GuestImage, ctl: Path, rw: list[Path], serial: Path,
                  cpus: int = 2, memory: str = "2G") -> list[str]:
     """The qemu command line (TCG, no devices but the 9p shares; the console to ``serial``)."""
     share = "local,security_model=none,multidevs=remap"
@@ -284,8 +286,8 @@ def qemu_command(image: GuestImage, ctl: Path, rw: Path | None, serial: Path,
         "-virtfs", f"{share},path=/,mount_tag=hostroot,readonly=on",
         "-virtfs", f"{share},path={ctl},mount_tag=ctl",
     ]  # fmt: skip
-    if rw is not None:
-        cmd += ["-virtfs", f"{share},path={rw},mount_tag=rw"]
+    for index, path in enumerate(rw):
+        cmd += ["-virtfs", f"{share},path={path},mount_tag=rw{index}"]
     return cmd
 
 
@@ -299,7 +301,7 @@ def run_in_guest(
     command: list[str],
     *,
     cwd: Path | None = None,
-    rw: Path | None = None,
+    rw: list[Path] | Path | None = None,
     timeout: float = 600.0,
     env: dict[str, str] | None = None,
     cpus: int = 2,
@@ -316,8 +318,10 @@ def run_in_guest(
     cwd : path, optional
         Working directory inside the guest (same path as on the host; read-only plus overlay
         unless inside ``rw``).
-    rw : path, optional
-        Host directory shared read-write at the same path (results go there).
+    rw : path or list of paths, optional
+        Host directories shared read-write at their own paths (results go there).  The
+        cache's ``guest`` folder is always shared too, as ``NUMBA_CACHE_DIR``, so numba
+        compiles the plant for the guest's CPU once.
     timeout : float
         Seconds before qemu is killed (the result then has ``timed_out`` and code 124).
     env : dict, optional
@@ -335,17 +339,20 @@ def run_in_guest(
     """
     image = image or provision(cache_dir)
     cwd = Path(cwd or os.getcwd()).resolve()
-    rw = None if rw is None else Path(rw).resolve()
-    if rw is not None:
-        rw.mkdir(parents=True, exist_ok=True)
+    numba = Path(cache_dir).resolve() / "guest" / "numba"
+    shares = [Path(p).resolve() for p in ([] if rw is None else [rw] if isinstance(rw, str | Path)
+                                          else rw)]
+    shares.append(numba)
+    for path in shares:
+        path.mkdir(parents=True, exist_ok=True)
     full_env = {"PATH": GUEST_PATH, "HOME": "/root", "LANG": "C.UTF-8", "TERM": "dumb",
-                "VCAN_GUEST": "1", **(env or {})}
+                "VCAN_GUEST": "1", "NUMBA_CACHE_DIR": str(numba), **(env or {})}
     with tempfile.TemporaryDirectory(prefix="vcan-guest-") as tmp:
         ctl = Path(tmp)
-        (ctl / "rw_path").write_text(str(rw) if rw is not None else "")
+        (ctl / "rw_paths").write_text("".join(f"{p}\n" for p in shares))
         (ctl / "run.sh").write_text(_run_script(command, cwd, full_env))
         serial = ctl / "serial.log"
-        qemu = qemu_command(image, ctl, rw, serial, cpus, memory)
+        qemu = qemu_command(image, ctl, shares, serial, cpus, memory)
         start = time.monotonic()
         try:
             proc = subprocess.Popen(qemu, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
@@ -390,8 +397,9 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m scripts.vcan_guest [options] -- CMD...``; returns the command's exit code."""
     parser = argparse.ArgumentParser(prog="python -m scripts.vcan_guest", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--rw", metavar="DIR", type=Path, default=None,
-                        help="host directory shared read-write at its own path (results)")
+    parser.add_argument("--rw", metavar="DIR", type=Path, action="append", default=[],
+                        help="host directory shared read-write at its own path (results; "
+                             "repeatable)")
     parser.add_argument("--cwd", metavar="DIR", type=Path, default=None,
                         help="working directory of the command (default: the current one)")
     parser.add_argument("--timeout", type=float, default=600.0,
@@ -415,7 +423,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         image = provision(args.cache, install=not args.no_install)
         result = run_in_guest(command, cwd=args.cwd, rw=args.rw, timeout=args.timeout, env=env,
-                              cpus=args.cpus, memory=args.memory, image=image)
+                              cpus=args.cpus, memory=args.memory, image=image,
+                              cache_dir=args.cache)
     except GuestUnavailable as exc:
         if args.json:
             print(json.dumps({"available": False, "reason": str(exc)}))

@@ -118,6 +118,7 @@ def test_virtual_can_in_process():
         assert b.recv(0.05) is None
 
 
+@pytest.mark.socketcan
 def test_socketcan_needs_the_kernel():
     ok, reason = socketcan_available()
     if not ok:
