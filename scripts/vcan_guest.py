@@ -308,6 +308,7 @@ def run_in_guest(
     memory: str = "2G",
     image: GuestImage | None = None,
     cache_dir: Path = DEFAULT_CACHE,
+    stream=None,
 ) -> GuestResult:
     """Boot the guest, run ``command`` in ``cwd`` (default: the current directory) with
     ``vcan0`` up, and return its exit code and output.
@@ -331,6 +332,8 @@ def run_in_guest(
     image : GuestImage, optional
         From :func:`provision` (called if not given).
     cache_dir : path
+    stream : file, optional
+        Where to copy the command's output while it runs (e.g. ``sys.stderr``).
 
     Raises
     ------
@@ -359,13 +362,8 @@ def run_in_guest(
                                     stderr=subprocess.STDOUT)
         except OSError as exc:
             raise GuestUnavailable(f"qemu cannot start: {exc}") from exc
-        timed_out = False
-        try:
-            qemu_out, _ = proc.communicate(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            timed_out = True
-            proc.kill()
-            qemu_out, _ = proc.communicate()
+        timed_out = _wait(proc, start + timeout, ctl / "output", stream)
+        qemu_out, _ = proc.communicate()
         wall = time.monotonic() - start
         console = serial.read_text(errors="replace") if serial.exists() else ""
         rc_file = ctl / "rc"
@@ -384,6 +382,30 @@ def run_in_guest(
         code = EXIT_TIMEOUT if timed_out else int(rc_file.read_text().strip())
         return GuestResult(code, output, boot, None if end is None or boot is None else end - boot,
                            wall, timed_out, console[-3000:])
+
+
+def _wait(proc: subprocess.Popen, deadline: float, output: Path, stream) -> bool:
+    """Wait for qemu (killing it at ``deadline``), copying new output to ``stream``;
+    whether it timed out."""
+    offset = 0
+    while True:
+        try:
+            proc.wait(timeout=1.0)
+            done = True
+        except subprocess.TimeoutExpired:
+            done = False
+        if stream is not None and output.exists():
+            with output.open("rb") as handle:
+                handle.seek(offset)
+                chunk = handle.read()
+            offset += len(chunk)
+            stream.write(chunk.decode(errors="replace"))
+            stream.flush()
+        if done:
+            return False
+        if time.monotonic() >= deadline:
+            proc.kill()
+            return True
 
 
 def _float(path: Path) -> float | None:
@@ -424,7 +446,7 @@ def main(argv: list[str] | None = None) -> int:
         image = provision(args.cache, install=not args.no_install)
         result = run_in_guest(command, cwd=args.cwd, rw=args.rw, timeout=args.timeout, env=env,
                               cpus=args.cpus, memory=args.memory, image=image,
-                              cache_dir=args.cache)
+                              cache_dir=args.cache, stream=None if args.json else sys.stdout)
     except GuestUnavailable as exc:
         if args.json:
             print(json.dumps({"available": False, "reason": str(exc)}))
@@ -434,7 +456,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps({"available": True, **asdict(result)}, indent=2))
     else:
-        sys.stdout.write(result.output)
         _log(f"exit {result.returncode}; boot {result.boot_s} s, command {result.command_s} s, "
              f"wall {result.wall_s:.1f} s" + ("; TIMED OUT" if result.timed_out else ""))
     return result.returncode

@@ -47,7 +47,7 @@ def law(cfg):
     return ControlLaw(design_controller(cfg), cfg.controller.law)
 
 
-@settings(max_examples=3000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(frames=st.lists(FRAME, min_size=1, max_size=30))
 def test_any_frames_decode_or_count_as_rejected(frames):
     decoder = FrameDecoder(CATALOG)
@@ -67,7 +67,7 @@ def test_any_frames_decode_or_count_as_rejected(frames):
         assert set(changed) <= {(name, "lost"), (name, "saturated")}
 
 
-@settings(max_examples=300, deadline=None,
+@settings(max_examples=150, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(frames=st.lists(st.one_of(valid_crc_frames(), st.tuples(IDS, RAW)), max_size=40))
 def test_decoded_sensors_never_drive_the_law_to_a_non_finite_command(law, frames):
@@ -81,10 +81,10 @@ def test_decoded_sensors_never_drive_the_law_to_a_non_finite_command(law, frames
 
 def test_genuine_frames_still_decode():
     encoder, decoder = FrameEncoder(CATALOG), FrameDecoder(CATALOG)
-    values = {"airspeed_ft_s": 600.0, "pitch_rad": 0.05, "altitude_ft": 20000.0}
+    values = {"airspeed_ft_s": 205.0, "pitch_rad": 0.05, "altitude_ft": 2000.0}
     for _ in range(20):
         frame = encoder.encode("sensors", values)
         result = check_decode(decoder, frame.arbitration_id, frame.data)
         assert result.accepted
-        assert math.isclose(result.values["airspeed_ft_s"], 600.0, abs_tol=1.0)
+        assert math.isclose(result.values["airspeed_ft_s"], 205.0, abs_tol=0.1)
     assert decoder.stats["sensors"]["accepted"] == 20

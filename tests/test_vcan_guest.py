@@ -55,15 +55,14 @@ def image():
 
 
 def _in_guest(image, label: str, command: list[str], rw: Path) -> vcan_guest.GuestResult:
-    """Run ``command`` in the guest from the checkout; print its timings and output tail."""
+    """Run ``command`` in the guest from the checkout, its output streamed; print timings."""
     try:
         result = vcan_guest.run_in_guest(command, cwd=REPO, rw=[rw], timeout=GUEST_TIMEOUT_S,
-                                         image=image)
+                                         image=image, stream=sys.stdout)
     except GuestUnavailable as exc:
         pytest.skip(f"vcan guest unavailable: {exc}")
     print(f"[vcan guest] {label}: exit {result.returncode}, boot {result.boot_s} s, "
           f"command {result.command_s} s, wall {result.wall_s:.1f} s")
-    print(result.output[-3000:])
     assert not result.timed_out, f"{label}: guest timed out after {GUEST_TIMEOUT_S} s"
     return result
 
