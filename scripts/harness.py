@@ -180,8 +180,9 @@ def simulate(
             "flap_rad": command.flap_rad,
             "throttle": command.throttle,
         }
-        if not all(np.isfinite(v) for v in values.values()):
-            diverged = f"t = {k * period:.3f} s: the control law's output is not finite {values}"
+        if command.held or not all(np.isfinite(v) for v in values.values()):
+            diverged = (f"t = {k * period:.3f} s: the control law's input or output is not "
+                        f"finite (measured {measured})")
             break
         applied, dac_saturated = (
             catalog.quantize("controls", values) if quantize else (values, frozenset())
