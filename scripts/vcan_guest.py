@@ -256,7 +256,10 @@ def provision(cache_dir: Path = DEFAULT_CACHE, install: bool = True) -> GuestIma
             staging = Path(tmp) / "kernel"
             staging.mkdir()
             vmlinuz = next((root / "boot").glob("vmlinuz-*"))
-            shutil.copytree(root / "lib" / "modules", staging / "modules")
+            (staging / "modules").mkdir()
+            for path in [*_find_modules(root / "lib" / "modules"),
+                         *(root / "lib" / "modules").rglob("modules.builtin")]:
+                shutil.copy2(path, staging / "modules" / path.name)
             extract_vmlinux(vmlinuz, staging / "vmlinux")
             staging.rename(kdir)
     initramfs = kdir / f"initramfs-{_init_digest()}.cpio.gz"

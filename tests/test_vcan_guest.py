@@ -36,6 +36,7 @@ SOCKETCAN = [
 SLOW_GUEST = [  # the guest starts Python processes in tens of seconds: wait for them
     "--set", "rig.start_timeout_s=900", "--set", "bus.lockstep.timeout_s=2.0",
     "--set", "bus.lockstep.retries=30", "--set", "bus.lockstep.peer_timeout_s=600",
+    "--set", "bus.recording.enabled=false",  # every frame logged costs ~0.1 ms in the guest
 ]  # fmt: skip
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(GUEST_TIMEOUT_S + 300)]
