@@ -132,5 +132,8 @@ def test_realtime_over_vcan0_reports_its_timing(image, tmp_path):
     print(json.dumps(figures, indent=1))
     assert summary["mode"] != "lockstep"
     assert result.returncode in (0, 1), result.output[-2000:]
-    accepted = summary["frames"]["fc_rx"]["sensors"]["accepted"]
-    assert accepted > 0, "no sensor frame crossed vcan0 in real time"
+    frames = summary.get("frames", {})
+    accepted = {direction: frames.get(direction, {}).get(name, {}).get("accepted", 0)
+                for direction, name in (("plant_rx", "controls"), ("fc_rx", "sensors"))}
+    print(f"[vcan guest] real-time frames accepted: {accepted}")
+    assert min(accepted.values()) > 0, f"frames did not cross vcan0 both ways: {frames}"
