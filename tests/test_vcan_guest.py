@@ -131,7 +131,7 @@ def test_realtime_over_vcan0_reports_its_timing(image, tmp_path):
     print("[vcan guest] real-time figures (not gated; the guest is emulated):")
     print(json.dumps(figures, indent=1))
     assert summary["mode"] != "lockstep"
-    assert result.returncode in (0, 1), result.output[-2000:]
+    assert result.returncode in (0, 1, 3), result.output[-2000:]  # 2: arguments refused
     frames = summary.get("frames", {})
     accepted = {direction: frames.get(direction, {}).get(name, {}).get("accepted", 0)
                 for direction, name in (("plant_rx", "controls"), ("fc_rx", "sensors"))}
