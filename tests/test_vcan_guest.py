@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import sys
 import time
 import xml.etree.ElementTree as ET
@@ -137,3 +138,14 @@ def test_realtime_over_vcan0_reports_its_timing(image, tmp_path):
                 for direction, name in (("plant_rx", "controls"), ("fc_rx", "sensors"))}
     print(f"[vcan guest] real-time frames accepted: {accepted}")
     assert min(accepted.values()) > 0, f"frames did not cross vcan0 both ways: {frames}"
+
+
+def test_a_guest_that_cannot_boot_is_reported_unavailable(tmp_path):
+    """qemu refusing to start (here: no kernel file) is a GuestUnavailable with qemu's words,
+    which the tests above turn into a skip with that reason."""
+    if shutil.which("qemu-system-x86_64") is None:
+        pytest.skip("qemu-system-x86_64 is not installed")
+    image = vcan_guest.GuestImage(tmp_path / "no-vmlinux", tmp_path / "no-initramfs", "none")
+    with pytest.raises(GuestUnavailable, match="before the guest booted") as caught:
+        vcan_guest.run_in_guest(["true"], image=image, timeout=120, cache_dir=tmp_path)
+    assert "no-vmlinux" in str(caught.value)
