@@ -20,8 +20,8 @@ import os
 import sys
 import time
 
-REJECT_KEYS = ("unknown", "wrong_length", "corrupt", "duplicated")
-"""The decoder counters that are rejections."""
+NOT_REJECTS = ("received", "accepted", "lost", "saturated")
+"""The decoder counters that are not rejections (every other one is)."""
 
 
 class Harness:
@@ -93,11 +93,12 @@ class Harness:
         from bus.codec import STAT_KEYS
 
         totals = {key: self.decoder.total(key) for key in STAT_KEYS}
+        reject_keys = [key for key in STAT_KEYS if key not in NOT_REJECTS]
         return {
             "inputs": self.inputs,
             "accepted": totals["accepted"],
-            "rejects": sum(totals[k] for k in REJECT_KEYS),
-            "rejects_by_kind": {k: totals[k] for k in REJECT_KEYS},
+            "rejects": sum(totals[k] for k in reject_keys),
+            "rejects_by_kind": {k: totals[k] for k in reject_keys},
             "lost_counted": totals["lost"],
             "unaccounted": self.inputs - totals["received"],
             "law_steps": self.law_steps,

@@ -74,6 +74,16 @@ class UpOptions:
         Explicit run directory (default ``<rig.runs_dir>/<stamp>-<scenario>-<transport>``).
     status : bool
         Print the live status line on stderr.
+    role_overrides : dict of str to list of str
+        Extra ``--set`` strings for one node only (``rig soak`` points the flight computer
+        at the fault proxy).
+    node_env : dict of str to str
+        Extra environment of the node processes.
+    supervisor : object, optional
+        ``rig soak``'s hooks: ``start(run_dir, cfg)`` before the nodes, ``tick(children,
+        spawn)`` every poll (it may kill and replace a child; it returns the roles it keeps
+        down on purpose, which the runner then does not treat as ended) and ``stop()`` after
+        the nodes (see :mod:`scripts.soak`).
     """
 
     config_dir: str | None = None
@@ -84,6 +94,9 @@ class UpOptions:
     lockstep: bool = False
     run_dir: str | None = None
     status: bool = True
+    role_overrides: dict[str, list[str]] = field(default_factory=dict)
+    node_env: dict[str, str] = field(default_factory=dict)
+    supervisor: object | None = None
 
 
 @dataclass
@@ -113,17 +126,20 @@ def node_command(role: str, opts: UpOptions, overrides: list[str], run_dir: Path
         command += ["--design", str(Path(design).resolve())]
     if opts.config_dir:
         command += ["--config", str(Path(opts.config_dir).resolve())]  # nodes run in ROOT
-    for text in overrides:
+    for text in [*overrides, *opts.role_overrides.get(role, [])]:
         command += ["--set", text]
     if opts.lockstep:
         command.append("--lockstep")
     return command
 
 
-def _spawn(role: str, command: list[str], run_dir: Path) -> _Child:
+def _spawn(role: str, command: list[str], run_dir: Path, env: dict | None = None) -> _Child:
+    import os
+
     stderr = (run_dir / f"{role}.stderr.log").open("w")
     process = subprocess.Popen(command, cwd=ROOT, stdin=subprocess.DEVNULL,
-                               stdout=(run_dir / f"{role}.stdout.log").open("w"), stderr=stderr)
+                               stdout=(run_dir / f"{role}.stdout.log").open("w"), stderr=stderr,
+                               env={**os.environ, **env} if env else None)
     return _Child(role, process, stderr_file=stderr)
 
 
@@ -240,6 +256,8 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
         if needs_hub:
             hub = _start_hub(CanHub.from_config(bus.can), log)
         if hub is not None or not needs_hub:
+            if opts.supervisor is not None:
+                opts.supervisor.start(run_dir, cfg)
             _start_nodes(children, opts, overrides, run_dir, duration, design_path, cfg, log,
                          interrupted)
             _watch(children, cfg, duration, opts, run_dir, stream, interrupted, hub, log)
@@ -248,6 +266,8 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
             _terminate(child)
             child.stderr_file.close()
             log.event(f"{child.role}_ended", _exit_text(child.exit_info()))
+        if opts.supervisor is not None:
+            opts.supervisor.stop()
         if hub is not None:
             hub.stop()
         for signum, handler in previous.items():
@@ -330,7 +350,8 @@ def _start_nodes(children: dict, opts: UpOptions, overrides: list[str], run_dir:
     """The plant, then (once its transport is open, and unless ``rig up`` was interrupted
     meanwhile) the flight computer."""
     plant = children["plant"] = _spawn(
-        "plant", node_command("plant", opts, overrides, run_dir, duration), run_dir)
+        "plant", node_command("plant", opts, overrides, run_dir, duration), run_dir,
+        opts.node_env)
     log.event("plant_started", f"pid {plant.process.pid}")
     _wait_for_file(run_dir / STATUS_FILES["plant"], plant, cfg.rig.start_timeout_s)
     if (_read_json(run_dir / STATUS_FILES["plant"]) or {}).get("final"):
@@ -343,7 +364,7 @@ def _start_nodes(children: dict, opts: UpOptions, overrides: list[str], run_dir:
     fc = children["flight_computer"] = _spawn(
         "flight_computer",
         node_command("flight_computer", opts, overrides, run_dir, duration, design_path),
-        run_dir)
+        run_dir, opts.node_env)
     log.event("flight_computer_started", f"pid {fc.process.pid}")
 
 
@@ -361,8 +382,11 @@ def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: U
     next_status = 0.0
     tty = hasattr(stream, "isatty") and stream.isatty()
     forwarded = False
+    held: set = set()
     hub_lost = False
     while True:
+        if opts.supervisor is not None:
+            held = opts.supervisor.tick(children, _spawn)
         alive = [c for c in children.values() if c.process.poll() is None]
         if hub is not None and not hub_lost and hub.poll() is not None:
             # checked before the nodes' end: they may notice the loss and exit first
@@ -376,7 +400,7 @@ def _watch(children: dict[str, _Child], cfg: RigConfig, duration: float, opts: U
             forwarded = True
             log.event("signal", f"rig up got {interrupted[0]}; stopping the nodes")
             _stop_all(alive)
-        if len(alive) < len(children):
+        if len(alive) + len(held - {c.role for c in alive}) < len(children):
             # one node ended: give the other its grace, then stop it
             for child in alive:
                 try:

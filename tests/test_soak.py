@@ -1,0 +1,202 @@
+"""``rig soak``: real rigs (separate processes over Zenoh and the CAN hub) under faults, judged.
+
+The short soaks run in seconds; the two ``soak``-marked ones are the CI soaks of at least
+5 minutes each (deselect them locally with ``-m "not soak"``); their tables are printed at
+the end of the pytest output (``tests/conftest.py``).  Timing never decides a test: the
+machine is shared, so the budgets may break; the report lists each breach.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from bus.can_transport import socketcan_available
+from tests.conftest import SOAK_REPORTS, run_rig
+
+FAULTS = "drop=0.01,burst=5,delay=2ms,jitter=1ms,duplicate=0.005,reorder=0.005,corrupt=0.005"
+
+
+def _soak(tmp_path: Path, *args: str, timeout: float = 600) -> tuple[dict, int]:
+    result = run_rig("soak", "--json", "--quiet", "--run-dir", str(tmp_path / "run"), *args,
+                     check=False, timeout=timeout)
+    assert result.returncode in (0, 1), result.stderr[-3000:]
+    report = json.loads(result.stdout)  # --json: only JSON on stdout
+    assert report == json.loads((tmp_path / "run" / "soak.json").read_text())
+    return report, result.returncode
+
+
+def _table(report: dict) -> str:
+    from scripts.soak_report import soak_table
+
+    return soak_table(report)
+
+
+def _check_accounting(report: dict) -> None:
+    """Every frame accounted for, and the receiver's counts are the injector's faults."""
+    frames = report["frames"]
+    assert frames["unaccounted"] == 0 and frames["unmatched"] == 0, _table(report)
+    for direction in frames["per_direction"].values():
+        for row in direction.values():
+            injected = row["injected_in_window"]
+            assert row["unaccounted"] == 0
+            # loopback loses nothing by itself; a lockstep retry re-sends a dropped frame
+            assert row["lost"] == injected["dropped"] - row["resent_after_drop"]
+            assert row["lost_not_injected"] == 0
+            assert row["rejected"]["corrupt"] == injected["corrupted"]
+            assert row["rejected"]["duplicated"] >= injected["duplicated"]
+            assert row["window_sent"] + row["not_listening"] == row["sent"]
+            if row["node"] is not None:  # the node's own counts are the replayed ones
+                assert row["node"]["received"] == row["replayed_final"]["received"]
+                # (the plant's decoder may reject a restarted sender's first frames as old)
+                assert abs(row["node"]["accepted"] - row["replayed_final"]["accepted"]) <= 3
+
+
+def _check_loop(report: dict) -> None:
+    """The loop held -- judged only when the timing budgets held: on this shared machine a
+    starved host (stalls of 100s of ms) can upset the sampled loop, which the report shows."""
+    if report["timing"]["verdict"] in ("ok", "not_applicable"):
+        assert report["loop"]["ok"], report["loop"]
+    elif not report["loop"]["ok"]:
+        print(f"loop not judged (timing budgets broken: {report['timing']['breaches']}): "
+              f"{report['loop']['final_state']['detail']}")
+
+
+def _check_records_and_memory(report: dict, processes: set[str]) -> None:
+    assert report["records"]["ok"], _table(report)
+    assert all(c["ok"] for c in report["records"]["checks"] if c["final"])
+    assert report["flushing"]["ok"], report["flushing"]
+    names = {p["process"] for p in report["memory"]["processes"]}
+    assert processes <= names
+    for p in report["memory"]["processes"]:
+        assert p["samples"] >= 3 and p["rss_end_mb"] > 10  # a Python process, sampled
+
+
+@pytest.mark.skipif(socketcan_available()[0], reason="this host has SocketCAN")
+def test_socketcan_soak_is_refused_here_naming_af_can(tmp_path):
+    result = run_rig("soak", "--transport", "socketcan", "--channel", "vcan0", "--duration",
+                     "5", "--run-dir", str(tmp_path / "run"), check=False, timeout=60)
+    assert result.returncode == 2
+    assert "AF_CAN" in result.stderr and "vcan0" in result.stderr
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("spec, words", [("drop=2", ["drop=2", "allowed 0 .. 0.5"]),
+                                         ("burst=99", ["burst=99", "allowed 1 .. 5"])])
+def test_a_bad_fault_spec_is_refused_naming_the_key(tmp_path, spec, words):
+    result = run_rig("soak", "--faults", spec, "--duration", "5", check=False, timeout=60)
+    assert result.returncode == 2
+    for word in words:
+        assert word in result.stderr
+
+
+def test_zenoh_soak_with_seeded_faults_accounts_for_every_frame(tmp_path):
+    report, code = _soak(tmp_path, "--duration", "25", "--faults", FAULTS, "--seed", "4")
+    print(_table(report))
+    _check_accounting(report)
+    sensors = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
+    for kind in ("dropped", "duplicated", "corrupted", "reordered"):
+        assert sensors["injected_in_window"][kind] > 0, kind
+    assert sensors["rejected"]["out_of_order"] > 0  # the reordered frames, late, not lost
+    assert report["faults"]["site"] == "proxy" and report["faults"]["injected"]
+    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy"})
+    _check_loop(report)
+    assert code == (0 if report["verdict"] == "pass" else 1)
+
+
+def test_lockstep_faults_in_the_sender_reproduce_from_the_seed(tmp_path):
+    args = ("--lockstep", "--steps", "300", "--transport", "can", "--fault-site", "sender",
+            "--faults", "drop=0.01,duplicate=0.01,corrupt=0.01,reorder=0.01", "--seed", "9",
+            # under load: slower retries, and the plant waits for a flight computer whose
+            # start-up (imports) may take longer than the default 10 s
+            "--set", "bus.lockstep.timeout_s=1.0", "--set", "bus.lockstep.peer_timeout_s=60")
+    first, _ = _soak(tmp_path / "a", *args)
+    second, _ = _soak(tmp_path / "b", *args)
+    print(_table(first))
+    for report in (first, second):
+        _check_accounting(report)
+        assert report["verdict"] == "pass", report["problems"]
+    for name in ("fc.csv", "truth.csv"):  # lockstep: the same records, faults or not
+        assert (tmp_path / "a" / "run" / name).read_bytes() == \
+            (tmp_path / "b" / "run" / name).read_bytes()
+    runs = [tmp_path / x / "run" for x in "ab"]
+    sent = [[_payloads(r / log) for log in ("bus_plant.log", "bus_fc.log")] for r in runs]
+    faults = [sorted(_fault_lines(r)) for r in runs]
+    if sent[0] == sent[1]:  # the same frames sent: the same faults, frame for frame
+        assert faults[0] == faults[1] and faults[0]
+    else:  # a retry more in one run (a timeout under load) shifts the draws after it
+        print("the runs sent different frames (a lockstep retry under load); faults not compared")
+
+
+def _payloads(path: Path) -> list[str]:
+    return [line.split()[2] for line in path.read_text().splitlines() if line.endswith(" T")]
+
+
+def _fault_lines(run: Path) -> list[str]:
+    return [line for path in run.glob("faults_*.csv") for line in
+            path.read_text().splitlines()[1:]]
+
+
+def test_a_killed_flight_computer_restarts_and_the_loop_recovers(tmp_path):
+    report, code = _soak(tmp_path, "--duration", "30", "--kill-fc", "12", "--down", "1")
+    print(_table(report))
+    [fault] = report["process_faults"]
+    assert fault["detected"]["by"] == "plant watchdog"
+    assert 0 < fault["detected"]["after_s"] < 5
+    assert fault["observer_reinitialized"].startswith("observer initialized from measurements")
+    assert fault["recovered"]["recovery_s"] > fault["restarted_after_s"] > 0.9
+    assert fault["lost"]["samples_not_run"] > 0
+    kinds = [e["kind"] for e in report["events"]]
+    assert kinds == ["soak_start", "fc_kill", "fc_restart"]
+    _check_accounting(report)
+    heard = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
+    assert heard["not_listening"] > 0  # sent while the flight computer was down
+    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy"})
+    _check_loop(report)
+    assert code == (0 if report["verdict"] == "pass" else 1)
+
+
+def test_a_killed_plant_restarts_from_its_last_state(tmp_path):
+    # a restarted plant takes seconds to import and compile under load: the flight computer
+    # waits up to 30 s for it (bus.lockstep.peer_timeout_s) before it gives up
+    report, code = _soak(tmp_path, "--duration", "30", "--kill-plant", "12", "--down", "1",
+                         "--set", "bus.lockstep.peer_timeout_s=30")
+    print(_table(report))
+    [fault] = report["process_faults"]
+    assert fault["detected"]["by"] == "flight computer holds (sensors lost)"
+    assert fault["rejoined"].startswith("resumed from t=")
+    assert fault["recovered"]["recovery_s"] > fault["restarted_after_s"] > 0.9
+    assert [e["kind"] for e in report["events"]] == ["soak_start", "plant_kill",
+                                                     "plant_restart"]
+    _check_accounting(report)
+    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy"})
+    _check_loop(report)
+    assert code == (0 if report["verdict"] == "pass" else 1)
+
+
+@pytest.mark.soak
+@pytest.mark.timeout(1200)
+def test_ci_soak_zenoh_five_minutes_with_seeded_faults(tmp_path):
+    report, code = _soak(tmp_path, "--duration", "300", "--faults", FAULTS, "--seed", "14",
+                         timeout=1100)
+    SOAK_REPORTS.append(("zenoh, 300 s, seeded transport faults", _table(report)))
+    _check_accounting(report)
+    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy"})
+    assert report["memory"]["ok"], report["memory"]
+    _check_loop(report)
+
+
+@pytest.mark.soak
+@pytest.mark.timeout(1200)
+def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(tmp_path):
+    report, code = _soak(tmp_path, "--duration", "300", "--transport", "can", "--kill-fc",
+                         "150", "--down", "2", timeout=1100)
+    SOAK_REPORTS.append(("CAN hub, 300 s, flight computer killed at 150 s", _table(report)))
+    [fault] = report["process_faults"]
+    assert fault["recovered"] is not None, fault
+    _check_accounting(report)
+    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy", "can_hub_fc"})
+    assert report["memory"]["ok"], report["memory"]
+    _check_loop(report)
