@@ -17,12 +17,17 @@ The integrator coefficients come from ``integrator_discretization``; Phi, Gy, Gu
 linear state space, which the sampled-data analysis closes around the plant.  A fractional
 computation delay tau is not applied here: the law reports it and the harness or node applies
 the command tau after the sample.
+
+A step fed a non-finite measurement or set point (NaN, inf, or values so large that the
+arithmetic overflows) returns the last good command with ``held=True`` (trim before the first
+good one), leaves the law's state as it was, and is counted in ``ControlLaw.held_steps``; every
+other step is computed exactly as above.
 """
 
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -196,11 +201,16 @@ class ControlLaw:
         """
         self._state = np.zeros(_W + (2 if self._observer_mode else 0))
         self._start_observer = self._observer_mode
+        self._last_good: Command | None = None
+        #: steps that returned the held command (non-finite input or overflow) since reset
+        self.held_steps = 0
         if measurement is not None and self._observer_mode:
             m = self.io.measurement_scaled(measurement)
             z = np.concatenate([m, self._state[_S]])
-            self._state[_W:] = self._observer_start(measurement) - self._k @ z
-            self._start_observer = False
+            w = self._observer_start(measurement) - self._k @ z
+            if np.isfinite(w).all():  # else start at the next good measurement
+                self._state[_W:] = w
+                self._start_observer = False
 
     def _observer_start(self, measurement: Measurement) -> np.ndarray:
         """z2_hat to start from: the measured alpha, q deviations if given, else trim (0)."""
@@ -223,6 +233,7 @@ class ControlLaw:
         Command
             Elevator and flap deviations from trim [rad], throttle absolute, saturation flags
             and the internal state; to be applied ``computation_delay_s`` after the sample.
+            For a non-finite input, the last good command with ``held=True`` (module doc).
         """
         io = self.io
         if self._observer_mode:
@@ -241,25 +252,35 @@ class ControlLaw:
             (io.r_trim[0] if v_ref is None else v_ref, io.r_trim[1] if th_ref is None else th_ref),
             dtype=float,
         )
-        start = _NO_START
-        if self._start_observer:
-            start = self._observer_start(measurement)
-            self._start_observer = False
+        start = self._observer_start(measurement) if self._start_observer else _NO_START
         out = self._out
         gains, shapes = self._packed
-        law_sample(
+        if not law_sample(
             values, r_abs, gains, shapes, self._consts, self._state, self._observer_mode,
             self._one_sample, start, out,
-        )  # fmt: skip
+        ):  # fmt: skip
+            return self._hold()
+        self._start_observer = False
         state = LawState(
             x6=float(out[4]), x7=float(out[5]),
             w2=out[8:10].copy() if self._observer_mode else None,
             alpha_hat=float(out[6]), q_hat=float(out[7]),
         )  # fmt: skip
-        return Command(
+        self._last_good = command = Command(
             elevator_rad=float(out[0]), flap_rad=float(out[1]), throttle=float(out[2]),
             saturated=_SATURATION_SETS[int(out[3])], state=state,
         )  # fmt: skip
+        return command
+
+    def _hold(self) -> Command:
+        """The last good (or trim) command, held: the kernel met a non-finite value and left
+        the state as it was."""
+        self.held_steps += 1
+        last = self._last_good
+        if last is None:
+            w2 = self._state[_W:].copy() if self._observer_mode else None
+            last = self.io.command(np.zeros(3), frozenset(), self._state[_S], w2, np.zeros(2))
+        return replace(last, held=True)
 
     # ------------------------------------------------------------------ analysis
     def state_vector(self) -> np.ndarray:

@@ -60,6 +60,12 @@ def law_sample(values, r_abs, gains, shapes, consts, state, observer, one_sample
     start : ndarray (2,) or empty
         Observer start values [alpha, q] deviations (used when ``state``'s observer is to be
         started at this sample: ``start.size == 2``).
+
+    Returns
+    -------
+    bool
+        ``False`` when a value of the step was not finite (NaN, inf, overflow): then neither
+        ``state`` nor ``out`` was touched.
     """
     nm = values.size
     m = (values - consts[0:nm]) / consts[nm : 2 * nm]
@@ -91,24 +97,34 @@ def law_sample(values, r_abs, gains, shapes, consts, state, observer, one_sample
     if one_sample:
         u_out = state[4:7].copy()
         sat_out = state[7]
-        state[4:7] = clipped
-        state[7] = sat
     else:
         u_out, sat_out = clipped, sat
-    out[0:3] = u_out
-    out[3] = sat_out
-    out[4:6] = integ * int_scale
     if observer:
         alpha_q = w + np.dot(k, z)
         phi, gy = _matrix(gains, shapes, 3), _matrix(gains, shapes, 4)
         gu, gr = _matrix(gains, shapes, 5), _matrix(gains, shapes, 6)
-        state[8 : 8 + nw] = np.dot(phi, w) + np.dot(gy, z) + np.dot(gu, u_out) + np.dot(gr, r)
-        out[8 : 8 + nw] = w
+        w_next = np.dot(phi, w) + np.dot(gy, z) + np.dot(gu, u_out) + np.dot(gr, r)
     else:
         alpha_q = np.empty(2)
         alpha_q[0], alpha_q[1] = m[0], m[3]
+        w_next = w
+    s_next = s + b_prev * e_prev + b_cur * e
+    if not (
+        np.isfinite(u).all() and np.isfinite(integ).all() and np.isfinite(alpha_q).all()
+        and np.isfinite(w_next).all() and np.isfinite(s_next).all()
+    ):
+        return False
+    out[0:3] = u_out
+    out[2] = u_out[2] + trim_throttle
+    out[3] = sat_out
+    out[4:6] = integ * int_scale
     out[6] = alpha_q[0] + trim_alpha
     out[7] = alpha_q[1] + trim_q
-    out[2] = u_out[2] + trim_throttle
-    state[0:2] = s + b_prev * e_prev + b_cur * e
+    out[8 : 8 + nw] = w
+    if one_sample:
+        state[4:7] = clipped
+        state[7] = sat
+    state[8 : 8 + nw] = w_next
+    state[0:2] = s_next
     state[2:4] = e
+    return True
