@@ -370,7 +370,8 @@ class FrameEncoder:
 class _Sequence:
     last: int | None = None
     data: bytes = b""  # the last accepted frame's bytes (a re-send repeats them exactly)
-    missing: tuple = ()  # counters of the frames last counted as lost
+    missing: tuple = ()  # counters of the last gap (any of them may be the lost ones)
+    unclaimed: int = 0  # frames of that gap counted as lost and not yet arrived late
 
 
 @dataclass
@@ -504,8 +505,10 @@ class FrameDecoder:
                     timestamp,
                 )
             if gap == 0 or gap >= COUNTER_MODULO - BEHIND_WINDOW:
-                if gap and counter in sequence.missing:  # late, not lost: take the loss back
+                if gap and sequence.unclaimed and counter in sequence.missing:
+                    # late, not lost: take the loss back
                     sequence.missing = tuple(c for c in sequence.missing if c != counter)
+                    sequence.unclaimed -= 1
                     counters["lost"] -= 1
                     return self._reject(
                         name,
@@ -523,16 +526,19 @@ class FrameDecoder:
             if gap != 1:
                 # frames already rejected as corrupt fill the gap: each fault is counted once
                 missing = gap - 1 - min(gap - 1, self._rejected_since[name])
+                # which of the gap's counters were the corrupt ones is unknown (their CRC
+                # failed): a late frame with any of them may claim one of the losses
+                sequence.missing = tuple((counter - 1 - i) % COUNTER_MODULO
+                                         for i in range(gap - 1))
+                sequence.unclaimed = missing
                 if missing:
                     counters["lost"] += missing
-                    sequence.missing = tuple((counter - 1 - i) % COUNTER_MODULO
-                                             for i in range(missing))
                     self.reasons.append(
                         f"frame {name!r}: counter jumped {last} -> {counter}, "
                         f"{missing} frame(s) lost"
                     )
             else:
-                sequence.missing = ()
+                sequence.missing, sequence.unclaimed = (), 0
         sequence.last = counter
         sequence.data = data
         self._rejected_since[name] = 0

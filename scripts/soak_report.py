@@ -449,7 +449,9 @@ def _final_state(plant_dir: Path, summary: dict, cfg, last_s: float = 5.0) -> di
 def build_report(opts, summary: dict, supervisor) -> dict:
     """The soak's report from the rig's summary and the run's records (see the module)."""
     run_dir = Path(summary["run_dir"])
-    cfg = load_config(opts.config_dir, supervisor.overrides)
+    # the run's own id: the replayed decoders accept only its run tag, as the nodes did
+    run_id = [f"bus.run_id={summary['run_id']}"] if summary.get("run_id") else []
+    cfg = load_config(opts.config_dir, [*supervisor.overrides, *run_id])
     catalog = Catalog.from_config(cfg.bus)
     fc_dirs = supervisor.dirs["flight_computer"] or [run_dir]
     plant_dirs = supervisor.dirs["plant"] or [run_dir]

@@ -92,6 +92,7 @@ def test_a_bad_fault_spec_is_refused_naming_the_key(tmp_path, spec, words):
         assert word in result.stderr
 
 
+@pytest.mark.soak
 def test_zenoh_soak_with_seeded_faults_accounts_for_every_frame(tmp_path):
     report, code = _soak(tmp_path, "--duration", "25", "--faults", FAULTS, "--seed", "4")
     print(_table(report))
@@ -139,6 +140,7 @@ def _fault_lines(run: Path) -> list[str]:
             path.read_text().splitlines()[1:]]
 
 
+@pytest.mark.soak
 def test_a_killed_flight_computer_restarts_and_the_loop_recovers(tmp_path):
     report, code = _soak(tmp_path, "--duration", "30", "--kill-fc", "12", "--down", "1")
     print(_table(report))
@@ -158,6 +160,7 @@ def test_a_killed_flight_computer_restarts_and_the_loop_recovers(tmp_path):
     assert code == (0 if report["verdict"] == "pass" else 1)
 
 
+@pytest.mark.soak
 def test_a_killed_plant_restarts_from_its_last_state(tmp_path):
     # a restarted plant takes seconds to import and compile under load: the flight computer
     # waits up to 30 s for it (bus.lockstep.peer_timeout_s) before it gives up
