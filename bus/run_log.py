@@ -97,8 +97,13 @@ def _format(value: object, numeric: bool) -> object:
     if value is None or value == "":
         return "nan" if numeric else ""
     if isinstance(value, str):
-        return value.translate(_PLAIN_TEXT)
+        return plain_text(value)
     return value
 
 
 _PLAIN_TEXT = str.maketrans({",": ";", "\n": " ", "\r": " ", "#": "no."})
+
+
+def plain_text(text: str) -> str:
+    """``text`` as a text cell stores it (no commas, line breaks or ``#``: see the module)."""
+    return text.translate(_PLAIN_TEXT)

@@ -112,6 +112,7 @@ def test_an_exception_of_the_can_library_ends_the_node_with_failed(tmp_path):
     import time
 
     from bus.can_hub import CanHub
+    from bus.run_log import plain_text
     from config import load_config
     from config.scenarios import load_scenario
     from plant_sim.node import PlantNode
@@ -134,4 +135,4 @@ def test_an_exception_of_the_can_library_ends_the_node_with_failed(tmp_path):
     assert report["verdict"] == "failed"
     assert re.match(r"\w+(Error|Exception|Closed)\w*: ", report["reason"]), report["reason"]
     end = events(tmp_path / "plant_events.csv")[-1]
-    assert end["kind"] == "end" and end["detail"] == f"failed: {report['reason']}"
+    assert end["kind"] == "end" and end["detail"] == plain_text(f"failed: {report['reason']}")

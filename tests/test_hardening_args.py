@@ -294,10 +294,13 @@ def _wait_for(pattern: str, buffer: list[bytes], process, timeout: float) -> re.
 
 
 def test_ctrl_c_on_envelope_writes_what_finished(tmp_path):
-    """SIGINT to the whole process group (what a terminal's Ctrl-C does) once a point ended."""
+    """SIGINT to the whole process group (what a terminal's Ctrl-C does) once a point ended.
+
+    400 points (a point takes tens of ms once the design is made), so that the run is still
+    going when the signal lands."""
     run_dir = tmp_path / "env"
     process = subprocess.Popen(
-        [*rig_command(), "envelope", "--axes", "V,rho", "--points", "20", "--duration", "4",
+        [*rig_command(), "envelope", "--axes", "V,rho", "--points", "200", "--duration", "4",
          "--workers", "2", "--run-dir", str(run_dir)], cwd=tmp_path, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, start_new_session=True, env={**os.environ, "MPLBACKEND": "Agg"})
     err: list[bytes] = []
@@ -305,7 +308,7 @@ def test_ctrl_c_on_envelope_writes_what_finished(tmp_path):
         process.stderr.fileno(), 4096), b"")), daemon=True)
     reader.start()
     try:
-        progress = _wait_for(r"\| *([1-9]\d*)/40 ", err, process, timeout=300)
+        progress = _wait_for(r"\| *([1-9]\d*)/400 ", err, process, timeout=300)
         assert progress, b"".join(err).decode(errors="replace")
         os.killpg(process.pid, signal.SIGINT)
         process.wait(timeout=300)
@@ -323,6 +326,6 @@ def test_ctrl_c_on_envelope_writes_what_finished(tmp_path):
     assert report["interrupted"] is True
     rows = [r for axis in report["sweep"]["single"].values() for r in axis["rows"]]
     finished = [r for r in rows if r["class"] != "not_run"]
-    assert len(rows) == 40 and len(finished) >= int(progress.group(1)) and len(finished) < 40
-    assert assert_loads_as_numbers(run_dir / "envelope.csv") == 40
+    assert len(rows) == 400 and len(finished) >= int(progress.group(1)) and len(finished) < 400
+    assert assert_loads_as_numbers(run_dir / "envelope.csv") == 400
     assert (run_dir / "envelope.png").stat().st_size > 0 and b"wrote" in out

@@ -93,19 +93,21 @@ def unsigned_run(tmp_path_factory):
             {"count": 5.0}, {"param_list": True},
             {"speed": (TRIM_V + 5.0) * FT}, {"param_set": ["THETA_REF", 0.01]},
             {"speed": 100.0}, {"sleep": 1.0}])
-        bus_refused = inject_setpoint(sets, 260.0, 0.0)
+        bus_refused = inject_setpoint(sets, run_dir, 260.0, 0.0)
     finally:
         summary = finish(process, run_dir)
     return {"gcs": gcs, "summary": summary, "run_dir": run_dir, "bus_refused": bus_refused}
 
 
-def inject_setpoint(sets: list[str], V: float, theta: float) -> dict:
-    """Put a ``setpoint`` frame straight on the bus (as a rogue bridge would)."""
+def inject_setpoint(sets: list[str], run_dir: Path, V: float, theta: float) -> dict:
+    """Put a ``setpoint`` frame straight on the bus (as a rogue bridge would), with the
+    run's own id (from its ``config.json``), so that only the envelope check can stop it."""
     from bus.catalog import Catalog
     from bus.codec import FrameEncoder
     from bus.transport import open_transport
 
-    cfg = load_config(None, sets)
+    run_id = json.loads((run_dir / "config.json").read_text())["bus"]["run_id"]
+    cfg = load_config(None, [*sets, f"bus.run_id={run_id}"])
     encoder = FrameEncoder(Catalog.from_config(cfg.bus))
     values = {"airspeed_ft_s": V, "pitch_rad": theta}
     with open_transport(cfg.bus, "telemetry") as transport:
