@@ -302,7 +302,10 @@ def test_ctrl_c_on_envelope_writes_what_finished(tmp_path):
     process = subprocess.Popen(
         [*rig_command(), "envelope", "--axes", "V,rho", "--points", "200", "--duration", "4",
          "--workers", "2", "--run-dir", str(run_dir)], cwd=tmp_path, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, start_new_session=True, env={**os.environ, "MPLBACKEND": "Agg"})
+        stderr=subprocess.PIPE, start_new_session=True, env={**os.environ, "MPLBACKEND": "Agg"},
+        # a terminal's foreground job takes SIGINT; a test run started in the background
+        # (nohup, CI) hands its children SIGINT ignored, and Python would keep it so
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     err: list[bytes] = []
     reader = threading.Thread(target=lambda: err.extend(iter(lambda: os.read(
         process.stderr.fileno(), 4096), b"")), daemon=True)
