@@ -321,7 +321,8 @@ def run_in_guest(
     command : list of str
     cwd : path, optional
         Working directory inside the guest (same path as on the host; read-only plus overlay
-        unless inside ``rw``).
+        unless inside ``rw``; under ``/tmp``, which is the guest's own tmpfs, it is shared
+        read-write).
     rw : path or list of paths, optional
         Host directories shared read-write at their own paths (results go there).  The
         cache's ``guest`` folder is always shared too, as ``NUMBA_CACHE_DIR``, so numba
@@ -349,6 +350,8 @@ def run_in_guest(
     shares = [Path(p).resolve() for p in ([] if rw is None else [rw] if isinstance(rw, str | Path)
                                           else rw)]
     shares.append(numba)
+    if cwd.is_relative_to("/tmp") and not any(cwd.is_relative_to(p) for p in shares):
+        shares.append(cwd)  # the guest's /tmp is its own tmpfs: share a checkout there
     for path in shares:
         path.mkdir(parents=True, exist_ok=True)
     full_env = {"PATH": GUEST_PATH, "HOME": "/root", "LANG": "C.UTF-8", "TERM": "dumb",
