@@ -523,11 +523,7 @@ class FlightComputerNode:
                     "sample_mono_s": sample_s, "jitter_s": jitter, "sensor_age_s": age,
                     "stale": 1, "overrun": missed, "skipped": skipped, "counter": "",
                     "sent_mono_s": ""})
-                if self.k % status_every == 0 or skipped:
-                    self._write_status()
-                if self.stop.is_set():
-                    raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
-                                               f"t={self.k * self.T:.3f} s")
+                self._end_sample(status_every, skipped)
                 k += 1
                 continue
             if self._requested is not None:
@@ -546,14 +542,18 @@ class FlightComputerNode:
                 "sent_mono_s": time.monotonic()})
             if self.k % self.bus_every == 0:
                 self._publish_state(transport, command, age, saturated)
-            if self.k % status_every == 0 or skipped:
-                self._write_status()
-            if self.stop.is_set():
-                raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
-                                           f"t={self.k * self.T:.3f} s")
+            self._end_sample(status_every, skipped)
             k += 1
         self.wall_s = time.monotonic() - started
         raise RunFinished("completed", f"{self.steps + 1} samples")
+
+    def _end_sample(self, status_every: int, skipped: int) -> None:
+        """After a sample (run or held): the status file when due, the stop signal."""
+        if self.k % status_every == 0 or skipped:
+            self._write_status()
+        if self.stop.is_set():
+            raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
+                                       f"t={self.k * self.T:.3f} s")
 
     # ------------------------------------------------------------------ lockstep
     def run_lockstep(self, transport: Transport) -> None:
