@@ -25,6 +25,7 @@ Nothing here imports ``plant_sim`` or ``flight_computer``.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -152,6 +153,18 @@ class DeadlineClock:
             lateness = self.wait_until(self.deadline_ns(k), idle)
             if lateness < self.period_ns or (last_k is not None and k >= last_k):
                 return k, lateness, k - first
+
+
+def freeze_heap() -> None:
+    """Collect garbage once and move every object alive to the permanent generation.
+
+    Call it when a node's start-up objects exist (modules, config, model, transport) and
+    before its clock starts: a full collection then walks only what the loop allocated since,
+    instead of the ~140 000 start-up objects (a 50 ms pause measured at a plant step, 2026-12-15),
+    and the ordinary young collections stay as they are.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 def polling(drain: Callable[[], object], poll_s: float) -> Callable[[float], None]:
@@ -301,20 +314,20 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
                              "running SCHED_OTHER")
     affinity: list[int] | None = None
     if hasattr(os, "sched_getaffinity"):
-        available = sorted(os.sched_getaffinity(0))
-        affinity = available
-        wanted = [c for c in cpus if c in available]
-        if cpus and len(wanted) < len(cpus):
-            notes.append(f"CPUs {sorted(set(cpus) - set(available))} not available "
-                         f"(have {available})")
-        if wanted:
+        affinity = sorted(os.sched_getaffinity(0))
+        if cpus:
             try:
-                os.sched_setaffinity(0, wanted)
+                # the kernel keeps the wanted CPUs the process may use (its cpuset); the
+                # caller's own mask is no limit (leave_realtime_cpus narrowed it on purpose)
+                os.sched_setaffinity(0, cpus)
                 affinity = sorted(os.sched_getaffinity(0))
             except OSError as exc:
-                notes.append(f"CPU affinity {wanted} refused ({exc})")
-            if all_threads and affinity == sorted(wanted):
-                notes += _pin_other_threads(wanted)
+                notes.append(f"CPU affinity {list(cpus)} refused ({exc})")
+            missing = sorted(set(cpus) - set(affinity))
+            if missing:
+                notes.append(f"CPUs {missing} not available (have {affinity})")
+            if all_threads and set(affinity) <= set(cpus):
+                notes += _pin_other_threads(affinity)
     elif cpus:
         notes.append("CPU affinity unavailable on this platform")
     return {"policy": policy, "priority": granted_priority, "affinity": affinity,
@@ -335,6 +348,39 @@ def _pin_other_threads(cpus: Sequence[int]) -> list[str]:
         except OSError:  # a thread that ended meanwhile, or a refusal
             refused.append(tid)
     return [f"threads {refused} not pinned"] if refused else []
+
+
+def housekeeping_cpus(realtime_cpus: Sequence[int]) -> list[int] | None:
+    """The CPUs for everything of a real-time run but the plant's timing thread.
+
+    Every available CPU except ``realtime_cpus`` (the plant's, ``rig.scheduling.plant_cpus``);
+    ``None`` when there is nothing to keep apart (no affinity support, no real-time CPU
+    among the available ones, or no CPU left over).
+    """
+    if not hasattr(os, "sched_getaffinity") or not realtime_cpus:
+        return None
+    available = sorted(os.sched_getaffinity(0))
+    rest = [c for c in available if c not in set(realtime_cpus)]
+    return rest if rest and len(rest) < len(available) else None
+
+
+def leave_realtime_cpus(realtime_cpus: Sequence[int]) -> list[int] | None:
+    """Move the calling thread to :func:`housekeeping_cpus` (``None``: left as it was).
+
+    Call it before a process of a real-time run starts threads or children: they inherit
+    the affinity, so the Zenoh runtime's threads, the record writer, the bus recorder and
+    the supervisor never run on the plant's CPU, where a thread in a system call (on a
+    kernel without forced preemption) or holding the GIL delays the plant's wake-up.  The
+    timing thread then takes its own CPUs (:func:`apply_scheduling`).
+    """
+    cpus = housekeeping_cpus(realtime_cpus)
+    if cpus is None:
+        return None
+    try:
+        os.sched_setaffinity(0, cpus)
+    except OSError:
+        return None
+    return cpus
 
 
 def stop_on_signals(
@@ -502,6 +548,8 @@ def node_main(prog: str, description: str, make_node: Callable, argv: list[str] 
     stop = stop_on_signals()
     try:
         cfg, scenario, duration = load_node_arguments(args)
+        if not args.lockstep:  # before the node starts any thread
+            leave_realtime_cpus(cfg.rig.scheduling.plant_cpus)
         node = make_node(args, cfg, scenario, duration, stop)
     except HilrigError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -33,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from bus.can_hub import CanHub
-from bus.clock import distribution, lateness_summary
+from bus.clock import distribution, lateness_summary, leave_realtime_cpus
 from bus.ports import PortClaim, claim_ports, free_port_overrides, new_run_id
 from bus.run_log import CsvLog
 from bus.zenoh_transport import read_credentials
@@ -145,8 +146,6 @@ def node_command(role: str, opts: UpOptions, overrides: list[str], run_dir: Path
 
 
 def _spawn(role: str, command: list[str], run_dir: Path, env: dict | None = None) -> _Child:
-    import os
-
     stderr = (run_dir / f"{role}.stderr.log").open("w")
     process = subprocess.Popen(command, cwd=ROOT, stdin=subprocess.DEVNULL,
                                stdout=(run_dir / f"{role}.stdout.log").open("w"), stderr=stderr,
@@ -271,6 +270,7 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     children: dict[str, _Child] = {}
     log = RunnerLog(run_dir)
     started = time.monotonic()
+    affinity = _leave_plant_cpus(cfg, opts.lockstep)
     try:
         bus = cfg.bus
         needs_hub = bus.transport == "can" and bus.can.interface == "remote" \
@@ -301,6 +301,8 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
         claim.release()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+        if affinity is not None:
+            os.sched_setaffinity(0, affinity)
     exits = {role: child.exit_info() for role, child in children.items()}
     summary = summarize_run(run_dir, cfg, scenario, mode, exits, interrupted,
                             wall_s=time.monotonic() - started, duration_s=duration,
@@ -313,6 +315,16 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
                                 **telemetry_summary(_read_json(run_dir / "telemetry_status.json"))}
     write_json(run_dir / "summary.json", summary)
     return summary
+
+
+def _leave_plant_cpus(cfg: RigConfig, lockstep: bool) -> set[int] | None:
+    """Real time: the runner's thread (and so the hub and the nodes it starts) off the
+    plant's CPUs (:func:`bus.clock.leave_realtime_cpus`); the affinity to restore after the
+    run, or ``None`` if unchanged."""
+    if lockstep or not hasattr(os, "sched_getaffinity"):
+        return None
+    before = os.sched_getaffinity(0)
+    return before if leave_realtime_cpus(cfg.rig.scheduling.plant_cpus) else None
 
 
 def isolate_run(config_dir: str | None, overrides: list[str]

@@ -1,0 +1,88 @@
+"""The plant's CPU belongs to the plant's timing thread alone, and a node's start-up heap is
+frozen before its clock starts (issue 15, goal 5).
+
+The placement test runs a real ``rig up`` and reads every thread's ``Cpus_allowed_list`` from
+``/proc`` while it runs: both nodes' threads (their Zenoh runtime's included) and the
+supervisor's.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from bus.clock import apply_scheduling, housekeeping_cpus, leave_realtime_cpus
+from tests.rig_process import finish, start_rig, wait_status, zenoh_sets
+
+PLANT_CPU = 1
+
+
+def _cpus(text: str) -> set[int]:
+    cpus: set[int] = set()
+    for part in text.split(","):
+        low, _, high = part.partition("-")
+        cpus.update(range(int(low), int(high or low) + 1))
+    return cpus
+
+
+def thread_cpus(pid: int) -> dict[int, tuple[str, set[int]]]:
+    """``tid -> (name, allowed CPUs)`` of every thread of process ``pid``."""
+    threads = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            status = Path(f"/proc/{pid}/task/{tid}/status").read_text()
+        except OSError:  # ended meanwhile
+            continue
+        fields = dict(line.split(":\t", 1) for line in status.splitlines() if ":\t" in line)
+        threads[int(tid)] = (fields["Name"].strip(), _cpus(fields["Cpus_allowed_list"].strip()))
+    return threads
+
+
+needs_two_cpus = pytest.mark.skipif(
+    not hasattr(os, "sched_getaffinity") or not {0, PLANT_CPU} <= os.sched_getaffinity(0),
+    reason="needs CPU affinity and CPUs 0 and 1")
+
+
+@needs_two_cpus
+def test_housekeeping_cpus_are_the_others():
+    available = sorted(os.sched_getaffinity(0))
+    assert housekeeping_cpus([PLANT_CPU]) == [c for c in available if c != PLANT_CPU]
+    assert housekeeping_cpus([]) is None
+    assert housekeeping_cpus(available) is None  # nothing would be left over
+    assert housekeeping_cpus([999]) is None  # no real-time CPU among the available ones
+
+
+@needs_two_cpus
+def test_a_thread_that_left_the_plant_cpu_can_still_take_it():
+    """After :func:`leave_realtime_cpus` the caller's mask lacks the plant's CPU, yet the
+    timing thread's own request for it is granted (the process's CPUs are the limit)."""
+    assert leave_realtime_cpus([PLANT_CPU]) is not None
+    assert PLANT_CPU not in os.sched_getaffinity(0)
+    report = apply_scheduling(False, 1, [PLANT_CPU])
+    assert report["affinity"] == [PLANT_CPU] and not report["notes"], report
+
+
+@needs_two_cpus
+def test_only_the_plant_timing_thread_runs_on_the_plant_cpu(tmp_path):
+    run_dir = tmp_path / "run"
+    rig = start_rig(run_dir, 4.0, [*zenoh_sets(), "--set",
+                                   f"rig.scheduling.plant_cpus=[{PLANT_CPU}]"])
+    try:
+        plant = wait_status(run_dir, "plant_status.json", 1.0)
+        fc = wait_status(run_dir, "fc_status.json", 1.0)
+        placement = {"plant": thread_cpus(plant["pid"]), "flight_computer": thread_cpus(fc["pid"]),
+                     "supervisor": {rig.pid: thread_cpus(rig.pid)[rig.pid]}}
+    finally:
+        out, err = finish(rig)
+    print({role: {tid: (name, sorted(cpus)) for tid, (name, cpus) in threads.items()}
+           for role, threads in placement.items()})
+    assert rig.returncode is not None, err
+    timing = placement["plant"].pop(plant["pid"])
+    assert timing[1] == {PLANT_CPU}, timing
+    assert len(placement["plant"]) >= 3  # the record writer, the recorder, Zenoh's runtime
+    assert any(name.startswith(("rx-", "tx-")) for name, _ in placement["plant"].values())
+    for role, threads in placement.items():
+        on_plant_cpu = {tid: name for tid, (name, cpus) in threads.items() if PLANT_CPU in cpus}
+        assert not on_plant_cpu, f"{role} threads allowed on the plant's CPU: {on_plant_cpu}"
