@@ -53,6 +53,7 @@ from bus.clock import (
     LatenessStats,
     RunFinished,
     apply_scheduling,
+    freeze_heap,
     lockstep_scheduling,
     node_outcome,
     polling,
@@ -479,6 +480,7 @@ class FlightComputerNode:
         the gap, and the gap is recorded (``skipped`` column, a ``samples_skipped`` event,
         ``skipped_samples`` in the status).
         """
+        self.scheduling = {**(self.scheduling or {}), "frozen_objects": freeze_heap()}
         t0 = self._start(transport)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         clock = DeadlineClock(self.T, self.cfg.rig.scheduling.spin_s, start_ns=t0)

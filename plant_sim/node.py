@@ -37,6 +37,7 @@ from bus.clock import (
     LatenessStats,
     RunFinished,
     apply_scheduling,
+    freeze_heap,
     lockstep_scheduling,
     node_outcome,
     polling,
@@ -304,6 +305,7 @@ class PlantNode:
         self.rx_log = CsvLog(self.run_dir / "controls_rx.csv", RX_COLUMNS, self._csv_period)
         rig = self.cfg.rig
         copy.deepcopy(self.plant).step()  # load the compiled step before the clock starts
+        self.scheduling = {**(self.scheduling or {}), "frozen_objects": freeze_heap()}
         if self.resumed is not None:  # restarted: the flight computer is already sampling
             self._t0_ns = time.monotonic_ns()
             self._event("rejoin", self.resumed)

@@ -8,6 +8,7 @@ supervisor's.
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -65,7 +66,7 @@ def test_a_thread_that_left_the_plant_cpu_can_still_take_it():
 
 
 @needs_two_cpus
-def test_only_the_plant_timing_thread_runs_on_the_plant_cpu(tmp_path):
+def test_only_the_plant_timing_thread_runs_on_the_plant_cpu_and_the_heap_is_frozen(tmp_path):
     run_dir = tmp_path / "run"
     rig = start_rig(run_dir, 4.0, [*zenoh_sets(), "--set",
                                    f"rig.scheduling.plant_cpus=[{PLANT_CPU}]"])
@@ -79,6 +80,9 @@ def test_only_the_plant_timing_thread_runs_on_the_plant_cpu(tmp_path):
     print({role: {tid: (name, sorted(cpus)) for tid, (name, cpus) in threads.items()}
            for role, threads in placement.items()})
     assert rig.returncode is not None, err
+    summary = json.loads((run_dir / "summary.json").read_text())
+    for role in ("plant", "flight_computer"):  # the start-up heap, frozen before the clock
+        assert summary["scheduling"][role]["frozen_objects"] > 10_000, summary["scheduling"]
     timing = placement["plant"].pop(plant["pid"])
     assert timing[1] == {PLANT_CPU}, timing
     assert len(placement["plant"]) >= 3  # the record writer, the recorder, Zenoh's runtime
