@@ -408,19 +408,25 @@ class BackgroundWriter:
 
     Blocking calls (``fsync``, file replacement) then never delay a deadline.  Work items
     run in submission order; :meth:`close` runs what is queued and stops the thread.
+    Submit from one thread (the node's loop).
 
     Parameters
     ----------
     threaded : bool
         ``False`` runs each item at once in the caller (lockstep: no deadline to protect,
         and no GIL hand-over between two busy threads on every frame).
+    batch_s : float
+        Longest time an item of :meth:`submit_batched` waits before it is handed over.
     """
 
-    def __init__(self, threaded: bool = True) -> None:
+    def __init__(self, threaded: bool = True, batch_s: float = 0.02) -> None:
         import queue
 
         self.threaded = threaded
+        self.batch_s = batch_s
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._batch: list[tuple[Callable, tuple]] = []
+        self._batch_due = 0.0
         self._thread = threading.Thread(target=self._loop, name="record-writer", daemon=True)
         if threaded:
             self._thread.start()
@@ -428,26 +434,52 @@ class BackgroundWriter:
     def submit(self, fn: Callable, *args) -> None:
         """Queue ``fn(*args)`` (or run it now when not threaded)."""
         if self.threaded:
+            if self._batch:
+                self._hand_over(time.monotonic())
             self._queue.put((fn, args))
         else:
             fn(*args)
+
+    def submit_batched(self, fn: Callable, *args) -> None:
+        """Queue ``fn(*args)`` with the next hand-over, at most ``batch_s`` later.
+
+        For the writes of every step (a truth row per millisecond): the thread then wakes,
+        and takes the GIL from the loop, once per batch instead of once per row.
+        """
+        if not self.threaded:
+            fn(*args)
+            return
+        self._batch.append((fn, args))
+        now = time.monotonic()
+        if now >= self._batch_due:
+            self._hand_over(now)
+
+    @property
+    def pending(self) -> int:
+        """Batched items not handed over yet."""
+        return len(self._batch)
+
+    def _hand_over(self, now: float) -> None:
+        batch, self._batch = self._batch, []
+        self._queue.put(batch)
+        self._batch_due = now + self.batch_s
 
     def _loop(self) -> None:
         while True:
             item = self._queue.get()
             if item is None:
                 return
-            fn, args = item
-            try:
-                fn(*args)
-            except Exception as exc:  # a record write must not kill the node silently
-                import sys
-
-                print(f"record writer: {fn!r} failed: {exc}", file=sys.stderr)
+            for fn, args in item if isinstance(item, list) else (item,):
+                try:
+                    fn(*args)
+                except Exception as exc:  # a record write must not kill the node silently
+                    print(f"record writer: {fn!r} failed: {exc}", file=sys.stderr)
 
     def close(self) -> None:
         """Finish the queued work and stop (idempotent)."""
         if self._thread.is_alive():
+            if self._batch:
+                self._hand_over(time.monotonic())
             self._queue.put(None)
             self._thread.join(timeout=10.0)
 

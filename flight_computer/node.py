@@ -327,7 +327,7 @@ class FlightComputerNode:
     def _row(self, values: dict, command: Command, applied: dict, saturated: frozenset,
              realtime: dict | None = None) -> None:
         state = command.state
-        self.writer.submit(self.log.write, [
+        self.writer.submit_batched(self.log.write, [
             self.k * self.T, self.k, values["airspeed_ft_s"], values["pitch_rad"],
             values["altitude_ft"], values.get("alpha_rad", ""),
             values.get("pitch_rate_rad_s", ""), state.alpha_hat, state.q_hat, state.x6,

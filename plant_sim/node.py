@@ -167,7 +167,7 @@ class PlantNode:
     def _truth_row(self, t: float, k: int, x, lateness_s: float | str = "",
                    overrun: int | str = "", mono_s: float | str = "") -> None:
         u = self.plant.u
-        self.writer.submit(self.truth.write, [
+        self.writer.submit_batched(self.truth.write, [
             t, *x.tolist(), float(u[0] - self.plant.trim_u[0]),
             float(u[1] - self.plant.trim_u[1]), float(u[2]), k, lateness_s, overrun, mono_s])
 
@@ -276,7 +276,7 @@ class PlantNode:
         if self._watchdog_tripped:
             self._watchdog_tripped = False
             self._event("watchdog_clear", f"controls resumed (counter {counter})")
-        self.writer.submit(self.rx_log.write, [
+        self.writer.submit_batched(self.rx_log.write, [
             self.k * self.h, self.k, counter, rx_mono, applied_s, values["elevator_rad"],
             values["flap_rad"], values["throttle"]])
 

@@ -1,5 +1,6 @@
-"""The plant's CPU belongs to the plant's timing thread alone, and a node's start-up heap is
-frozen before its clock starts (issue 15, goal 5).
+"""The plant's CPU belongs to the plant's timing thread alone, a node's start-up heap is
+frozen before its clock starts, and the rows of every step reach the record writer in
+batches (issue 15, goal 5).
 
 The placement test runs a real ``rig up`` and reads every thread's ``Cpus_allowed_list`` from
 ``/proc`` while it runs: both nodes' threads (their Zenoh runtime's included) and the
@@ -14,7 +15,12 @@ from pathlib import Path
 
 import pytest
 
-from bus.clock import apply_scheduling, housekeeping_cpus, leave_realtime_cpus
+from bus.clock import (
+    BackgroundWriter,
+    apply_scheduling,
+    housekeeping_cpus,
+    leave_realtime_cpus,
+)
 from tests.rig_process import finish, start_rig, wait_status, zenoh_sets
 
 PLANT_CPU = 1
@@ -90,3 +96,19 @@ def test_only_the_plant_timing_thread_runs_on_the_plant_cpu_and_the_heap_is_froz
     for role, threads in placement.items():
         on_plant_cpu = {tid: name for tid, (name, cpus) in threads.items() if PLANT_CPU in cpus}
         assert not on_plant_cpu, f"{role} threads allowed on the plant's CPU: {on_plant_cpu}"
+
+
+def test_batched_writes_wait_for_the_hand_over_and_keep_their_order():
+    done: list = []
+    writer = BackgroundWriter(batch_s=3600.0)
+    for i in range(5):
+        writer.submit_batched(done.append, i)
+    assert writer.pending == 4  # the first went at once; the rest wait for the batch
+    writer.submit(done.append, "status")  # an immediate item takes the batch with it
+    assert writer.pending == 0
+    writer.submit_batched(done.append, 5)
+    writer.close()  # hands over what still waits
+    assert done == [0, 1, 2, 3, 4, "status", 5]
+    unthreaded = BackgroundWriter(threaded=False, batch_s=3600.0)
+    unthreaded.submit_batched(done.append, 6)
+    assert done[-1] == 6 and unthreaded.pending == 0
