@@ -488,11 +488,13 @@ def write_json_atomic(path: str | os.PathLike, obj: object) -> None:
     """Write ``obj`` as JSON to ``path`` through a temporary file and a rename.
 
     A reader (the runner's status line) never sees half a file, and a crash leaves the
-    previous complete version.
+    previous complete version.  Compact, so the C encoder writes it: a node's status with
+    ``indent`` took the pure-Python encoder about three times as long, holding the GIL
+    the timing thread needs.
     """
     target = Path(path)
     tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1, default=_jsonable) + "\n")
+    tmp.write_text(json.dumps(obj, default=_jsonable) + "\n")
     os.replace(tmp, target)
 
 

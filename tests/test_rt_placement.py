@@ -20,6 +20,7 @@ from bus.clock import (
     apply_scheduling,
     housekeeping_cpus,
     leave_realtime_cpus,
+    write_json_atomic,
 )
 from tests.rig_process import finish, start_rig, wait_status, zenoh_sets
 
@@ -112,3 +113,14 @@ def test_batched_writes_wait_for_the_hand_over_and_keep_their_order():
     unthreaded = BackgroundWriter(threaded=False, batch_s=3600.0)
     unthreaded.submit_batched(done.append, 6)
     assert done[-1] == 6 and unthreaded.pending == 0
+
+
+def test_status_files_are_compact_json(tmp_path):
+    """One line: ``json.dumps`` without ``indent`` runs the C encoder (a third of the time
+    the pure-Python one held the GIL for a node's status)."""
+    path = tmp_path / "status.json"
+    report = {"role": "plant", "events": [{"kind": "start", "t": 0.0}] * 3, "cpus": {1, 0}}
+    write_json_atomic(path, report)
+    text = path.read_text()
+    assert text.count("\n") == 1 and text.endswith("\n")
+    assert json.loads(text) == {**report, "cpus": [0, 1]}
