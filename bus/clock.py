@@ -331,9 +331,39 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
                 notes += _pin_other_threads(affinity)
     elif cpus:
         notes.append("CPU affinity unavailable on this platform")
+    helpers = _raise_python_helpers() if policy == "SCHED_FIFO" and not all_threads else None
     return {"policy": policy, "priority": granted_priority, "affinity": affinity,
             "requested": {"fifo": fifo, "priority": priority, "cpus": list(cpus)},
-            "scope": "process" if all_threads else "thread", "notes": notes}
+            "scope": "process" if all_threads else "thread", "notes": notes,
+            "helpers": helpers}
+
+
+HELPER_PRIORITY = 1
+"""``SCHED_FIFO`` priority of a real-time node's other Python threads (the lowest)."""
+
+
+def _raise_python_helpers() -> dict:
+    """Give the process's other Python threads ``SCHED_FIFO`` at :data:`HELPER_PRIORITY`.
+
+    They hold the GIL the timing thread waits for (the record writer, the bus recorder,
+    the receive watchdog).  As ordinary threads on a busy CPU, one preempted while holding
+    it kept the timing thread waiting for milliseconds (traced 2026-12-15); at the lowest
+    real-time priority only a real-time thread (the flight computer's) can preempt them.
+    Zenoh's own threads never take the GIL and stay as they are.
+    """
+    me = threading.get_native_id()
+    raised, refused = [], []
+    for thread in threading.enumerate():
+        tid = thread.native_id
+        if tid is None or tid == me or not thread.is_alive():
+            continue
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(HELPER_PRIORITY))
+            raised.append(thread.name)
+        except OSError:  # ended meanwhile, or refused
+            refused.append(thread.name)
+    return {"policy": "SCHED_FIFO", "priority": HELPER_PRIORITY, "threads": raised,
+            "refused": refused}
 
 
 def _pin_other_threads(cpus: Sequence[int]) -> list[str]:

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from bus.clock import (
+    HELPER_PRIORITY,
     BackgroundWriter,
     apply_scheduling,
     housekeeping_cpus,
@@ -124,3 +125,20 @@ def test_status_files_are_compact_json(tmp_path):
     text = path.read_text()
     assert text.count("\n") == 1 and text.endswith("\n")
     assert json.loads(text) == {**report, "cpus": [0, 1]}
+
+
+def test_python_helpers_of_a_fifo_thread_get_the_lowest_fifo_priority():
+    """A record writer holding the GIL must not wait behind ordinary threads while the
+    timing thread waits for it: with SCHED_FIFO granted, the process's other Python threads
+    get SCHED_FIFO at HELPER_PRIORITY (the fixture restores this process afterwards)."""
+    writer = BackgroundWriter()
+    try:
+        report = apply_scheduling(True, 10, [])
+        if report["policy"] != "SCHED_FIFO":
+            pytest.skip(f"SCHED_FIFO not granted here: {report['notes']}")
+        tid = writer._thread.native_id
+        assert os.sched_getscheduler(tid) == os.SCHED_FIFO
+        assert os.sched_getparam(tid).sched_priority == HELPER_PRIORITY
+        assert "record-writer" in report["helpers"]["threads"]
+    finally:
+        writer.close()
