@@ -79,7 +79,7 @@ def _rig_window(root: Path, index: int, duration_s: float) -> dict:
         summary = run_rig(UpOptions(overrides=["bus.free_ports=true"], duration_s=duration_s,
                                     run_dir=str(run_dir), status=True), stream=stream)
     step = summary["timing"]["plant_step"]
-    return {**_figures(step), "verdict": summary["verdict"],
+    return {**_figures(step), "verdict": summary["verdict"], "reason": summary["reason"],
             "timing_verdict": summary["timing_verdict"],
             "scheduling": {role: (s or {}).get("policy") for role, s in
                            summary["scheduling"].items()}}

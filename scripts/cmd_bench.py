@@ -13,6 +13,10 @@ from config.errors import HilrigError
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH_DIR = ROOT / "bench"
+DEFAULT_TIMEOUT_S = 300.0
+TIMEOUTS_S = {"bench_rt_windows": 1200.0}
+"""Default timeouts of the benchmarks that need longer (10 windows of 30 s, and the runs'
+start-ups)."""
 
 
 def discover(only: list[str] | None = None) -> list[Path]:
@@ -52,7 +56,8 @@ def _bench(args) -> int:
     results = {}
     for script in scripts:
         print(f"rig bench: {script.stem} ...", file=sys.stderr, flush=True)
-        results[script.stem] = run_one(script, args.timeout)
+        timeout = args.timeout or TIMEOUTS_S.get(script.stem, DEFAULT_TIMEOUT_S)
+        results[script.stem] = run_one(script, timeout)
     output = Path(args.output or ROOT / "runs" / f"bench-{time.strftime('%Y%m%d-%H%M%S')}.json")
     output.parent.mkdir(parents=True, exist_ok=True)
     report = {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "python": sys.version.split()[0],
@@ -74,6 +79,8 @@ def register(subparsers) -> None:
     parser.add_argument("--output", "-o", help="JSON file to write (default runs/bench-*.json)")
     parser.add_argument("--only", action="append", metavar="NAME",
                         help="run only this benchmark (e.g. bus); repeatable")
-    parser.add_argument("--timeout", type=seconds, default=300.0, help="per benchmark, seconds")
+    parser.add_argument("--timeout", type=seconds, default=None,
+                        help=f"per benchmark, seconds (default {DEFAULT_TIMEOUT_S:.0f}; "
+                             f"{', '.join(f'{k} {v:.0f}' for k, v in TIMEOUTS_S.items())})")
     parser.add_argument("--json", action="store_true", help="print the report on stdout")
     parser.set_defaults(func=_bench)
