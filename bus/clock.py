@@ -278,7 +278,7 @@ class LatenessStats:
 
 
 def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
-                     all_threads: bool = False) -> dict:
+                     all_threads: bool = False, keep_off: Sequence[int] = ()) -> dict:
     """Ask for ``SCHED_FIFO`` and CPU affinity for the calling thread; fall back cleanly.
 
     Parameters
@@ -292,15 +292,20 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
         Give the affinity to every thread of the process (Linux ``/proc/self/task``), not
         only the caller: lockstep pins the whole node, its transport's threads included, so
         a frame's hand-over between them never needs a wake-up on the other CPU.
+    keep_off : sequence of int
+        Real time: CPUs every *other* thread of the process leaves (the plant's,
+        :func:`housekeeping_cpus`); the threads they start later inherit that.
 
     Returns
     -------
     dict
         ``policy`` (``"SCHED_FIFO"`` or ``"SCHED_OTHER"``), ``priority``, ``affinity`` (the
-        CPUs in force), ``requested``, ``scope`` (``"thread"`` or ``"process"``) and
-        ``notes`` (why a request was not granted).
+        CPUs in force), ``requested``, ``scope`` (``"thread"`` or ``"process"``),
+        ``notes`` (why a request was not granted), ``others_cpus`` (the other threads' CPUs
+        with ``keep_off``, else ``None``) and ``helpers`` (:func:`_raise_python_helpers`).
     """
     notes: list[str] = []
+    others = None if all_threads else housekeeping_cpus(keep_off)
     policy = "SCHED_OTHER"
     granted_priority = 0
     if fifo:
@@ -318,8 +323,8 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
         affinity = sorted(os.sched_getaffinity(0))
         if cpus:
             try:
-                # the kernel keeps the wanted CPUs the process may use (its cpuset); the
-                # caller's own mask is no limit (leave_realtime_cpus narrowed it on purpose)
+                # the kernel keeps the wanted CPUs the process may use (its cpuset): the
+                # caller's own mask is no limit (the supervisor may have narrowed it)
                 os.sched_setaffinity(0, cpus)
                 affinity = sorted(os.sched_getaffinity(0))
             except OSError as exc:
@@ -328,14 +333,16 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
             if missing:
                 notes.append(f"CPUs {missing} not available (have {affinity})")
             if all_threads and set(affinity) <= set(cpus):
-                notes += _pin_other_threads(affinity)
+                notes += pin_threads(affinity)
     elif cpus:
         notes.append("CPU affinity unavailable on this platform")
+    if others is not None:
+        notes += pin_threads(others, skip=threading.get_native_id())
     helpers = _raise_python_helpers() if policy == "SCHED_FIFO" and not all_threads else None
     return {"policy": policy, "priority": granted_priority, "affinity": affinity,
             "requested": {"fifo": fifo, "priority": priority, "cpus": list(cpus)},
             "scope": "process" if all_threads else "thread", "notes": notes,
-            "helpers": helpers}
+            "others_cpus": others, "helpers": helpers}
 
 
 HELPER_PRIORITY = 1
@@ -366,19 +373,51 @@ def _raise_python_helpers() -> dict:
             "refused": refused}
 
 
-def _pin_other_threads(cpus: Sequence[int]) -> list[str]:
-    """Give ``cpus`` to every thread of this process; notes on what could not be done."""
+def pin_threads(cpus: Sequence[int], pid: int | None = None, skip: int | None = None
+                ) -> list[str]:
+    """Give ``cpus`` to every thread of process ``pid`` (default: this one) but ``skip``
+    (a thread id); notes on what could not be done."""
     try:
-        tids = [int(name) for name in os.listdir("/proc/self/task")]
+        tids = [int(name) for name in os.listdir(f"/proc/{pid or 'self'}/task")]
     except OSError as exc:
-        return [f"other threads not pinned ({exc})"]
+        return [f"threads not pinned ({exc})"]
     refused = []
     for tid in tids:
+        if tid == skip:
+            continue
         try:
             os.sched_setaffinity(tid, cpus)
         except OSError:  # a thread that ended meanwhile, or a refusal
             refused.append(tid)
     return [f"threads {refused} not pinned"] if refused else []
+
+
+HELPER_PRIORITY = 1
+"""``SCHED_FIFO`` priority of a real-time node's other Python threads (the lowest)."""
+
+
+def _raise_python_helpers() -> dict:
+    """Give the process's other Python threads ``SCHED_FIFO`` at :data:`HELPER_PRIORITY`.
+
+    They hold the GIL the timing thread waits for (the record writer, the bus recorder,
+    the receive watchdog).  As ordinary threads on a busy CPU, one preempted while holding
+    it kept the timing thread waiting for milliseconds (traced 2026-12-15); at the lowest
+    real-time priority only a real-time thread (the flight computer's) can preempt them.
+    Zenoh's own threads never take the GIL and stay as they are.
+    """
+    me = threading.get_native_id()
+    raised, refused = [], []
+    for thread in threading.enumerate():
+        tid = thread.native_id
+        if tid is None or tid == me or not thread.is_alive():
+            continue
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(HELPER_PRIORITY))
+            raised.append(thread.name)
+        except OSError:  # ended meanwhile, or refused
+            refused.append(thread.name)
+    return {"policy": "SCHED_FIFO", "priority": HELPER_PRIORITY, "threads": raised,
+            "refused": refused}
 
 
 def housekeeping_cpus(realtime_cpus: Sequence[int]) -> list[int] | None:
@@ -398,11 +437,10 @@ def housekeeping_cpus(realtime_cpus: Sequence[int]) -> list[int] | None:
 def leave_realtime_cpus(realtime_cpus: Sequence[int]) -> list[int] | None:
     """Move the calling thread to :func:`housekeeping_cpus` (``None``: left as it was).
 
-    Call it before a process of a real-time run starts threads or children: they inherit
-    the affinity, so the Zenoh runtime's threads, the record writer, the bus recorder and
-    the supervisor never run on the plant's CPU, where a thread in a system call (on a
-    kernel without forced preemption) or holding the GIL delays the plant's wake-up.  The
-    timing thread then takes its own CPUs (:func:`apply_scheduling`).
+    The supervisor's thread, while the nodes run: nothing of a real-time run but the
+    plant's timing thread runs on the plant's CPU, where a thread in a system call (this
+    kernel does not preempt one, ``PREEMPT_NONE``) or holding the GIL delays the plant's
+    wake-up.  The nodes move their own other threads (:func:`apply_scheduling`).
     """
     cpus = housekeeping_cpus(realtime_cpus)
     if cpus is None:
@@ -613,8 +651,6 @@ def node_main(prog: str, description: str, make_node: Callable, argv: list[str] 
     stop = stop_on_signals()
     try:
         cfg, scenario, duration = load_node_arguments(args)
-        if not args.lockstep:  # before the node starts any thread
-            leave_realtime_cpus(cfg.rig.scheduling.plant_cpus)
         node = make_node(args, cfg, scenario, duration, stop)
     except HilrigError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)

@@ -618,7 +618,8 @@ class FlightComputerNode:
                         self.run_lockstep(transport)
                     else:
                         self.scheduling = apply_scheduling(sched.fifo, sched.priority,
-                                                           sched.flight_computer_cpus)
+                                                           sched.flight_computer_cpus,
+                                                           keep_off=sched.plant_cpus)
                         self.run_realtime(transport)
                 finally:
                     if not lockstep:

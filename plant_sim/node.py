@@ -438,7 +438,8 @@ class PlantNode:
                     self.run_lockstep(transport)
                 else:
                     self.scheduling = apply_scheduling(sched.fifo, sched.priority,
-                                                       sched.plant_cpus)
+                                                       sched.plant_cpus,
+                                                       keep_off=sched.plant_cpus)
                     self.run_realtime(transport)
         except Exception as exc:  # noqa: BLE001 - every ending gets a verdict and an event
             self.verdict, self.reason = node_outcome(exc)

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from bus.can_hub import CanHub
-from bus.clock import distribution, lateness_summary, leave_realtime_cpus
+from bus.clock import distribution, lateness_summary, leave_realtime_cpus, pin_threads
 from bus.ports import PortClaim, claim_ports, free_port_overrides, new_run_id
 from bus.run_log import CsvLog
 from bus.zenoh_transport import read_credentials
@@ -270,7 +270,7 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     children: dict[str, _Child] = {}
     log = RunnerLog(run_dir)
     started = time.monotonic()
-    affinity = _leave_plant_cpus(cfg, opts.lockstep)
+    affinity: set[int] | None = None
     try:
         bus = cfg.bus
         needs_hub = bus.transport == "can" and bus.can.interface == "remote" \
@@ -288,6 +288,8 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
                 bridge = _spawn("telemetry", node_command("telemetry", opts, overrides,
                                                           run_dir, longest), run_dir)
                 log.event("telemetry_started", f"pid {bridge.process.pid}")
+            affinity = _leave_plant_cpus(cfg, opts.lockstep, [
+                part.pid for part in (hub, bridge and bridge.process) if part is not None])
             _watch(children, cfg, duration, opts, run_dir, stream, interrupted, hub, log)
     finally:
         for child in [*children.values(), *([bridge] if bridge else [])]:
@@ -317,14 +319,21 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     return summary
 
 
-def _leave_plant_cpus(cfg: RigConfig, lockstep: bool) -> set[int] | None:
-    """Real time: the runner's thread (and so the hub and the nodes it starts) off the
-    plant's CPUs (:func:`bus.clock.leave_realtime_cpus`); the affinity to restore after the
-    run, or ``None`` if unchanged."""
+def _leave_plant_cpus(cfg: RigConfig, lockstep: bool, pids: list) -> set[int] | None:
+    """Real time, once the parts started: the runner's thread and every thread of the
+    processes ``pids`` (the CAN hub, the telemetry bridge) off the plant's CPUs
+    (:func:`bus.clock.leave_realtime_cpus`; the nodes move their own threads); the runner's
+    affinity to restore after the run, or ``None`` if unchanged."""
     if lockstep or not hasattr(os, "sched_getaffinity"):
         return None
     before = os.sched_getaffinity(0)
-    return before if leave_realtime_cpus(cfg.rig.scheduling.plant_cpus) else None
+    cpus = leave_realtime_cpus(cfg.rig.scheduling.plant_cpus)
+    if cpus is None:
+        return None
+    for pid in pids:
+        if pid is not None:
+            pin_threads(cpus, pid)
+    return before
 
 
 def isolate_run(config_dir: str | None, overrides: list[str]

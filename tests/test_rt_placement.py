@@ -142,3 +142,16 @@ def test_python_helpers_of_a_fifo_thread_get_the_lowest_fifo_priority():
         assert "record-writer" in report["helpers"]["threads"]
     finally:
         writer.close()
+
+
+@needs_two_cpus
+def test_keep_off_moves_the_other_threads_and_not_the_caller():
+    writer = BackgroundWriter()
+    try:
+        report = apply_scheduling(False, 1, [PLANT_CPU], keep_off=[PLANT_CPU])
+        assert report["affinity"] == [PLANT_CPU]
+        others = set(report["others_cpus"])
+        assert PLANT_CPU not in others
+        assert os.sched_getaffinity(writer._thread.native_id) == others
+    finally:
+        writer.close()
