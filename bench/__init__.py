@@ -1,0 +1,1 @@
+"""Benchmarks (not installed): ``python -m bench.<name>`` or ``rig bench``; each prints JSON."""

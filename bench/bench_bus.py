@@ -26,9 +26,9 @@ import time
 from bus.can_hub import CanHub, free_port
 from bus.catalog import Catalog
 from bus.codec import FrameDecoder, FrameEncoder
-from bus.testing import REPO, EchoPeer, can_config, warm_up, zenoh_config
 from bus.transport import now, open_transport
 from bus.zenoh_transport import ID_BYTES, session_config
+from tests.bus_loopback import REPO, EchoPeer, can_config, warm_up, zenoh_config
 
 ROUND_TRIPS = 1000
 BURST = 1000

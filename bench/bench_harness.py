@@ -21,11 +21,11 @@ import numpy as np
 
 from bus.catalog import Catalog
 from config import load_config
-from config.scenarios import controller_config, load_scenario
+from config.scenario_catalog import controller_config, load_scenario
 from flight_computer.factory import build_law
 from flight_computer.signals import Measurement, Setpoint
 from plant_sim.model import derivatives
-from plant_sim.setup import build_plant, design_trim
+from plant_sim.plant_factory import build_plant, design_trim
 from scripts.harness import simulate
 
 SPEED_GOAL = 1000.0

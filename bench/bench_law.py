@@ -15,10 +15,10 @@ import time
 import numpy as np
 
 from config import load_config
-from config.scenarios import controller_config, load_scenario
+from config.scenario_catalog import controller_config, load_scenario
 from flight_computer.factory import build_law
 from flight_computer.signals import Measurement, Setpoint
-from plant_sim.setup import build_plant
+from plant_sim.plant_factory import build_plant
 from scripts.harness import simulate
 
 LAW_GOAL_S = 10e-6

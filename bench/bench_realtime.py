@@ -1,4 +1,4 @@
-"""Real-time quality of the rig (issue 6): one JSON object on stdout.
+"""Real-time quality of the rig: one JSON object on stdout.
 
 * real time over Zenoh: plant at 1 kHz, flight computer at T = 0.01 s, ``--duration`` s
   (default 60): plant-step lateness p99 / p99.9 and the overrun fraction against the goals

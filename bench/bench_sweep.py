@@ -7,9 +7,8 @@ import json
 import time
 
 from config import load_config
-from config.scenarios import load_scenario
-from scripts.cmd_sweep import grid
-from scripts.sweep import sweep
+from config.scenario_catalog import load_scenario
+from scripts.sweep import grid, sweep
 
 
 def main(argv: list[str] | None = None) -> int:

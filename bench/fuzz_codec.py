@@ -1,11 +1,11 @@
-"""Coverage-guided fuzzing of the frame decoder with atheris (issue 14, item 3).
+"""Coverage-guided fuzzing of the frame decoder with atheris.
 
 Every input becomes one frame (an arbitration id and bytes: any id, a catalog id with any
 length, or a catalog id of the right length with a valid CRC so the payload reaches the
 compiled unpack) handed to one long-lived :class:`bus.codec.FrameDecoder`; decoded ``sensors``
 frames drive a :class:`flight_computer.law.ControlLaw`.  The property is
-:func:`bus.fuzzing.check_decode`; a violation is counted as a crash (the first ones are kept
-with their input) and the run goes on.  Prints one JSON object on stdout::
+:func:`tests.decoder_property.check_decode`; a violation is counted as a crash (the first
+ones are kept with their input) and the run goes on.  Prints one JSON object on stdout::
 
     python -m bench.fuzz_codec [--runs 1000000] [--seed 1]
 
@@ -31,8 +31,8 @@ class Harness:
         from bus.catalog import Catalog
         from bus.codec import FrameDecoder, frame_crc
         from config import load_config
-        from flight_computer.design import design_controller
         from flight_computer.law import ControlLaw
+        from flight_computer.lqr_design import design_controller
 
         cfg = load_config()
         self.catalog = Catalog.from_config(cfg.bus)
@@ -64,7 +64,7 @@ class Harness:
         return spec.frame_id, bytes((self.frame_crc(spec.frame_id, b"\0" + body),)) + body
 
     def __call__(self, data: bytes) -> None:
-        from bus.fuzzing import PropertyViolation, check_decode
+        from tests.decoder_property import PropertyViolation, check_decode
 
         arbitration_id, frame = self.frame_of(data)
         self.inputs += 1
@@ -125,10 +125,11 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({"error": "atheris is not installed: pip install -e '.[fuzz]'"}))
         return 2
     if not args.no_instrument:
-        with atheris.instrument_imports(include=["bus.codec", "bus.catalog", "bus.fuzzing"]):
+        instrumented = ["bus.codec", "bus.catalog", "tests.decoder_property"]
+        with atheris.instrument_imports(include=instrumented):
             import bus.catalog  # noqa: F401
             import bus.codec  # noqa: F401
-            import bus.fuzzing  # noqa: F401
+            import tests.decoder_property  # noqa: F401
     harness = Harness(args.runs)
     atheris.Setup([sys.argv[0], f"-runs={args.runs + 10}", f"-seed={args.seed}",
                    "-max_len=96", "-print_final_stats=1"], harness)

@@ -15,7 +15,7 @@ import subprocess
 import sys
 import time
 
-from config.errors import BusError
+from bus.errors import BusError
 
 
 def free_port(host: str = "127.0.0.1") -> int:

@@ -6,8 +6,8 @@ from __future__ import annotations
 import socket
 from typing import TYPE_CHECKING
 
+from bus.errors import BusError
 from bus.transport import ReceivedFrame, Transport, now
-from config.errors import BusError
 
 if TYPE_CHECKING:
     import can

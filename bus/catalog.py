@@ -37,8 +37,8 @@ from dataclasses import dataclass
 import cantools
 from cantools.database.conversion import IdentityConversion, LinearConversion
 
+from bus.errors import BusError
 from config.bus_schema import BusConfig, SignalRange
-from config.errors import BusError
 
 COUNTER_BITS = 4
 """Width of every frame's alive counter."""

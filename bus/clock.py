@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from bus.rt_privileges import fifo_refusal_cause
+from bus.runtime.arguments import add_node_arguments, load_node_arguments
 from config.errors import HilrigError
-from config.rig_schema import add_node_arguments, load_node_arguments
 
 NS = 1_000_000_000
 """Nanoseconds per second."""
@@ -462,7 +462,7 @@ def node_outcome(exc: BaseException) -> tuple[str, str]:
     ``failed`` with :func:`failure_cause` (its traceback goes to stderr), never
     ``completed``.
     """
-    from config.errors import PeerSilentError
+    from bus.errors import PeerSilentError
 
     if isinstance(exc, RunFinished):
         return exc.verdict, exc.reason

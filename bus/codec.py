@@ -23,7 +23,7 @@ import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-try:  # Rust implementation, ~70x faster; crccheck (a cantools dependency) is the fallback
+try:  # the Rust implementation; crccheck (a cantools dependency) is the fallback
     from fastcrc.crc8 import sae_j1850 as _crc8
 except ImportError:  # pragma: no cover - depends on the environment
     from crccheck.crc import Crc8SaeJ1850
@@ -39,7 +39,7 @@ from bus.catalog import (
     FrameLayout,
     FrameSpec,
 )
-from config.errors import BusError
+from bus.errors import BusError
 
 COUNTER_MODULO = 1 << COUNTER_BITS
 UNKNOWN = "unknown"

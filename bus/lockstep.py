@@ -9,11 +9,11 @@ One frame each way per step (plus one per extra sensor frame)::
     stop     flight computer -> sync(kind=stop)
 
 The step index of a request and of its answer is carried by the frames' own alive counters
-(the catalog's 4-bit ``counter``; DESIGN.md: "frames carry an alive counter"), so the
-catalog, the DBC and recordings are unchanged and a step costs one frame each way instead of a
-``sync`` header plus a payload.  This is sound because lockstep keeps at most one request in
-flight and both transports deliver in order: any frame that is not the one awaited is a
-repetition of the last one, never a frame 16 steps old.
+(the catalog's 4-bit ``counter``), so the catalog, the DBC and recordings are unchanged and
+a step costs one frame each way instead of a ``sync`` header plus a payload.  This is sound
+because lockstep keeps at most one request in flight and both transports deliver in order:
+any frame that is not the one awaited is a repetition of the last one, never a frame 16
+steps old.
 
 Retries re-send the *identical* frame (same bytes, same counter), so the receiving
 :class:`FrameDecoder` flags a repetition as ``duplicated``.  The flight computer re-sends a
@@ -34,8 +34,8 @@ from collections.abc import Callable, Mapping, Sequence
 
 from bus.catalog import COUNTER_BITS, NODES, SYNC_KINDS, Catalog
 from bus.codec import DecodedFrame, EncodedFrame, FrameDecoder, FrameEncoder, Rejection
+from bus.errors import BusError, PeerSilentError
 from bus.transport import Transport, now
-from config.errors import BusError, PeerSilentError
 
 _POLL_S = 0.05
 _KIND_NAMES = {v: k for k, v in SYNC_KINDS.items()}
@@ -119,12 +119,6 @@ class LockstepClient(_Endpoint):
         self.retries_used = 0
         self._expected: dict[str, int] | None = None  # counters of the next answer's frames
         self._next_step = 0
-
-    @classmethod
-    def from_config(cls, transport: Transport, catalog: Catalog, bus_config) -> LockstepClient:
-        """A client with ``bus.lockstep``'s frames, timeout and retries."""
-        ls = bus_config.lockstep
-        return cls(transport, catalog, ls.sensor_frames, ls.timeout_s, ls.retries)
 
     def _silent(self, what: str, step: int, answer_step: int) -> PeerSilentError:
         frames = "+".join(self.sensor_frames)
@@ -284,12 +278,6 @@ class LockstepServer(_Endpoint):
         self.peer_timeout_s = peer_timeout_s
         self.steps = 0
         self.repeats = 0
-
-    @classmethod
-    def from_config(cls, transport: Transport, catalog: Catalog, bus_config) -> LockstepServer:
-        """A server with ``bus.lockstep``'s frames and peer timeout."""
-        ls = bus_config.lockstep
-        return cls(transport, catalog, ls.sensor_frames, ls.peer_timeout_s)
 
     def _answer(self, sensors: Mapping[str, float]) -> list[EncodedFrame]:
         encode = self.encoder.encode

@@ -24,8 +24,8 @@ from pathlib import Path
 
 from bus.can_hub import free_port
 from bus.catalog import RUN_TAG_BITS, run_tag
+from bus.errors import BusError
 from config.bus_schema import BusConfig
-from config.errors import BusError
 
 REGISTRY = Path(tempfile.gettempdir()) / f"hilrig-ports-{os.getuid()}"
 """Folder of the port claims of this user's runs."""
@@ -115,7 +115,7 @@ def new_run_id(taken_tags: set[int] | None = None) -> str:
     by hand use).
 
     The tag is chosen rather than random so that, with no other run active, every run gets
-    the same one and a rerun of the same config records the same bytes (DESIGN.md: lockstep
+    the same one and a rerun of the same config records the same bytes (lockstep
     recordings are bit for bit reproducible); the run id itself stays unique.
     """
     if taken_tags is None:

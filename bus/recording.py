@@ -20,7 +20,7 @@ from pathlib import Path
 
 import can
 
-from config.errors import BusError
+from bus.errors import BusError
 
 SUFFIXES = (".log", ".asc")
 """Formats the recorder writes."""

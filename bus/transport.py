@@ -13,7 +13,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
-from config.errors import BusError
+from bus.errors import BusError
 
 if TYPE_CHECKING:
     from bus.recording import BusRecorder

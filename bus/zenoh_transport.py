@@ -37,8 +37,8 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from bus.errors import BusError
 from bus.transport import ReceivedFrame, Transport, now
-from config.errors import BusError
 
 if TYPE_CHECKING:
     from bus.recording import BusRecorder

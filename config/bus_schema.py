@@ -10,7 +10,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from config.schema_base import StrictModel
+from config.strict_model import StrictModel
 
 _ID_PATTERN = r"^[A-Za-z0-9_\-]+$"
 

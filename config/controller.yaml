@@ -17,7 +17,7 @@ controller:
     riccati_R_diag: [1.9e-4, 1.02e-4, 10000.0, 1.0, 1.0]  # on [V/100, theta, H/100, x6/100, x7]
     poles: [-13.0, -100.0]        # [1/s] for gain: place (eig of G1 = A22 - K A12)
   law:
-    sample_time_s: 0.05           # T [s]; predicted critical T 0.077 s (0.049 s with delay_one_sample)
+    sample_time_s: 0.05           # T [s]; critical T per setting: `rig predict` (README)
     observer_discretization: zoh  # zoh (exact) | euler | tustin
     integrator_discretization: euler  # euler | backward_euler | trapezoid
     computation_delay_s: 0.0      # tau [s], 0 <= tau < T: command applied tau after the sample

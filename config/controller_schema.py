@@ -11,8 +11,8 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from config.schema import FlightCondition
-from config.schema_base import Pair, StrictModel, check_pair
+from config.aircraft_schema import FlightCondition
+from config.strict_model import Pair, StrictModel, check_pair
 
 PositiveList = Annotated[list[Annotated[float, Field(gt=0)]], Field(strict=False)]
 NonNegativeList = Annotated[list[Annotated[float, Field(ge=0)]], Field(strict=False)]
@@ -115,10 +115,9 @@ class LawSettings(StrictModel):
     ----------
     sample_time_s : float
         Sample time T [s].  Default 0.05 s: the thesis's loop went unstable at 0.08 s and its
-        program took about 0.01 s; ``rig predict`` puts the critical T of the default law at
-        0.077 s (0.068 s with a 0.01 s delay, 0.090 s with tustin), so 0.05 s leaves margin.
-        Not stable with ``delay_one_sample`` (critical 0.049 s) or the ``euler`` observer
-        (critical 0.019 s): choose T below those when selecting them.
+        program took about 0.01 s.  ``rig predict`` gives the critical T of each law setting
+        (README table); some (``delay_one_sample``, the ``euler`` observer) are unstable at
+        the default: choose T below their critical T when selecting them.
     observer_discretization : {"zoh", "euler", "tustin"}
         How the continuous observer dw/dt = G1 w + G2 y + G3 u is turned into a sampled
         update (inputs held over the sample).  Ignored by the ``discrete`` design, whose

@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from config.schema_base import StrictModel
+from config.strict_model import StrictModel
 
 AxisName = Literal["V", "theta_ref", "dist_V", "dist_theta", "Xcg", "rho"]
 

@@ -1,8 +1,10 @@
-"""The project's one exception hierarchy.
+"""The base of the project's exception hierarchy (the bottom layer: imports nothing of hilrig).
 
 Every error that hilrig raises on purpose derives from :class:`HilrigError`, so an
 operator tool can catch it once and print its message without a traceback.  Messages
-name the file/key, the frame/signal or the design step, and the allowed range.
+name the file/key, the frame/signal or the design step, and the allowed range.  Each
+package defines its own errors beside its code (``bus.errors``, ``plant_sim.errors``,
+``flight_computer.errors``) on this base.
 """
 
 
@@ -12,23 +14,3 @@ class HilrigError(Exception):
 
 class ConfigError(HilrigError, ValueError):
     """A configuration file, key or override is missing, unknown, mistyped or out of range."""
-
-
-class ModelDomainError(HilrigError, ArithmeticError):
-    """The aircraft model was evaluated outside its physical domain (non-finite, V <= 0, ...)."""
-
-
-class TrimError(HilrigError):
-    """No equilibrium exists within the controls' limits (the message says which control)."""
-
-
-class DesignError(HilrigError):
-    """A controller or observer design step failed (uncontrollable, unobservable, unstable)."""
-
-
-class BusError(HilrigError):
-    """A frame could not be encoded, decoded or delivered; or a transport failed."""
-
-
-class PeerSilentError(BusError):
-    """A lockstep peer stopped answering (the message names the side, the frame and the step)."""

@@ -11,14 +11,14 @@ key, the offending value and what is allowed.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, get_args, get_origin
 
 from pydantic import BaseModel, ValidationError
 
 from config.errors import ConfigError
-from config.rig_config import RigConfig
+from config.full_config import RigConfig
 from config.yaml_io import parse_yaml, read_yaml
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parent
@@ -43,12 +43,29 @@ def load_config(
     """
     directory = Path(config_dir) if config_dir is not None else DEFAULT_CONFIG_DIR
     tree, sources = _read_directory(directory)
-    override_keys: dict[str, str] = {}
-    for text in overrides:
-        key, value = _parse_override(text)
-        _apply(tree, key, value, text)
-        override_keys[key] = f"--set {text}"
+    override_keys = apply_overrides(tree, overrides)
     return validate_tree(tree, sources, override_keys)
+
+
+def apply_overrides(
+    tree: dict[str, Any], overrides: Sequence[str], origin: str = "--set"
+) -> dict[str, str]:
+    """Apply ``dotted.key=value`` texts (YAML values) to a raw config tree, in place.
+
+    The one parser of ``--set`` overrides (and of a scenario's ``overrides``).  ``origin``
+    prefixes every error message and every returned origin (``--set``, ``scenario probe:``).
+
+    Returns
+    -------
+    dict of str to str
+        Dotted key -> ``"<origin> <text>"``, for :func:`validate_tree`'s error messages.
+    """
+    keys: dict[str, str] = {}
+    for text in overrides:
+        key, value = _parse_override(text, origin)
+        _apply(tree, key, value, text, origin)
+        keys[key] = f"{origin} {text}"
+    return keys
 
 
 def with_setting(cfg: RigConfig, key: str, value: Any, origin: str) -> RigConfig:
@@ -101,23 +118,23 @@ def _read_directory(directory: Path) -> tuple[dict[str, Any], dict[str, str]]:
     return tree, sources
 
 
-def _parse_override(text: str) -> tuple[str, Any]:
+def _parse_override(text: str, origin: str) -> tuple[str, Any]:
     key, sep, raw = text.partition("=")
     key = key.strip()
     if not sep or not key or any(not part for part in key.split(".")):
-        raise ConfigError(f"--set {text!r}: expected dotted.key=value, e.g. aircraft.Xcg=0.15")
-    value = parse_yaml(raw, f"--set {text!r}") if raw.strip() else raw
+        raise ConfigError(f"{origin} {text!r}: expected dotted.key=value, e.g. aircraft.Xcg=0.15")
+    value = parse_yaml(raw, f"{origin} {text!r}") if raw.strip() else raw
     return key, value
 
 
-def _apply(tree: dict[str, Any], key: str, value: Any, text: str) -> None:
+def _apply(tree: dict[str, Any], key: str, value: Any, text: str, origin: str = "--set") -> None:
     parts = key.split(".")
     node = tree
     for depth, part in enumerate(parts[:-1]):
         child = node.setdefault(part, {})
         if not isinstance(child, dict):
             where = ".".join(parts[: depth + 1])
-            raise ConfigError(f"--set {text!r}: {where} is a value, not a section")
+            raise ConfigError(f"{origin} {text!r}: {where} is a value, not a section")
         node = child
     node[parts[-1]] = value
 

@@ -10,7 +10,7 @@ rig:
   budgets:                    # a run that breaks one says so in timing_verdict
     lateness_p99_s: 0.0003    # plant-step lateness, 99th percentile
     lateness_p999_s: 0.001    # 99.9th percentile
-    lateness_max_s: null      # worst step (null: not checked; this VM stalls 15-20 ms)
+    lateness_max_s: null      # worst step (null: not checked)
     overrun_fraction: 0.001   # missed plant deadlines per step
     fc_jitter_p99_s: 0.001    # flight-computer sample jitter, 99th percentile
     control_latency_p99_s: 0.005  # sample -> plant application, beyond tau

@@ -10,7 +10,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
-from config.schema_base import StrictModel
+from config.strict_model import StrictModel
 
 CpuList = Annotated[list[Annotated[int, Field(ge=0)]], Field(strict=False)]
 
@@ -38,7 +38,7 @@ class TimingBudgets(StrictModel):
     Attributes
     ----------
     lateness_p99_s, lateness_p999_s : float
-        Plant-step lateness percentiles [s] (issue 6 goals: 0.3 ms and 1 ms).
+        Plant-step lateness percentiles [s].
     lateness_max_s : float or None
         Worst plant-step lateness [s]; ``None`` does not check it.
     overrun_fraction : float
@@ -130,31 +130,3 @@ def sensor_frames(measurement: str) -> tuple[str, ...]:
 
 DEFAULT_SCENARIO = "perturbation"
 """Scenario of ``rig up`` and of the nodes when none is named."""
-
-
-def add_node_arguments(parser) -> None:
-    """Arguments shared by ``python -m plant_sim`` and ``python -m flight_computer``."""
-    from config.arguments import seconds
-
-    parser.add_argument("--config", metavar="DIR", default=None,
-                        help="config directory (default: the package's config/)")
-    parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
-                        dest="overrides", help="override a setting (dotted key; repeatable)")
-    parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
-                        help=f"scenario of the catalog (default {DEFAULT_SCENARIO})")
-    parser.add_argument("--run-dir", required=True, help="directory of the run's records")
-    parser.add_argument("--duration", type=seconds, default=None,
-                        help="simulated seconds (default rig.duration_s)")
-    parser.add_argument("--lockstep", action="store_true",
-                        help="lockstep over the bus instead of the wall clock")
-
-
-def load_node_arguments(args):
-    """``(cfg, scenario, duration_s)`` from the parsed node arguments."""
-    from config.loader import load_config
-    from config.scenarios import load_scenario
-
-    cfg = load_config(args.config, args.overrides)
-    scenario = load_scenario(args.scenario, args.config)
-    duration = args.duration if args.duration is not None else cfg.rig.duration_s
-    return cfg, scenario, duration

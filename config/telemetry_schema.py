@@ -10,7 +10,7 @@ from typing import Annotated
 
 from pydantic import Field, model_validator
 
-from config.schema_base import Pair, StrictModel, check_pair
+from config.strict_model import Pair, StrictModel, check_pair
 
 Rate = Annotated[float, Field(ge=0, le=50)]
 

@@ -17,12 +17,12 @@ from typing import Any
 
 import numpy as np
 
-from config.errors import DesignError
-from config.rig_config import RigConfig
-from flight_computer.design import design_controller
+from config.full_config import RigConfig
 from flight_computer.discretize import zoh_delayed
+from flight_computer.errors import DesignError
 from flight_computer.factory import law_settings
 from flight_computer.law import ControlLaw
+from flight_computer.lqr_design import design_controller
 
 
 def closed_loop_matrix(law: ControlLaw) -> np.ndarray:

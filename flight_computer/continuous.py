@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from config.controller_schema import LawSettings
-from config.errors import DesignError
-from flight_computer.controller_design import ControllerDesign
+from flight_computer.design_result import ControllerDesign
+from flight_computer.errors import DesignError
 from flight_computer.observer import N_MEASURED
 from flight_computer.signals import Command, Measurement, Setpoint, SignalScaling
 
@@ -35,7 +35,7 @@ class ContinuousController:
         if design.mode != "continuous":
             raise DesignError("continuous controller: needs a continuous design, got discrete")
         self.design = design
-        self.io = SignalScaling(
+        self.scaling = SignalScaling(
             design.trim_x, design.trim_u, design.scale, settings.measurement, settings.limits
         )
         self.observer_mode = settings.measurement == "observer"
@@ -52,14 +52,14 @@ class ContinuousController:
         """c at t = 0: zero integrators; observer started at trim (or measured) alpha, q."""
         c = np.zeros(self.n_states)
         if measurement is not None and self.observer_mode:
-            z = np.concatenate([self.io.measurement_scaled(measurement), np.zeros(2)])
-            alpha = 0.0 if measurement.alpha is None else measurement.alpha - self.io.trim_x[0]
-            q = 0.0 if measurement.q is None else measurement.q - self.io.trim_x[3]
+            z = np.concatenate([self.scaling.measurement_scaled(measurement), np.zeros(2)])
+            alpha = 0.0 if measurement.alpha is None else measurement.alpha - self.scaling.trim_x[0]
+            q = 0.0 if measurement.q is None else measurement.q - self.scaling.trim_x[3]
             c[2:] = np.array([alpha, q]) - self.design.observer.K @ z
         return c
 
     def _z(self, c: np.ndarray, measurement: Measurement) -> tuple[np.ndarray, np.ndarray]:
-        m = self.io.measurement_scaled(measurement)
+        m = self.scaling.measurement_scaled(measurement)
         return m, np.concatenate([m, c[:2]])
 
     def output(
@@ -68,9 +68,10 @@ class ContinuousController:
         """The command for state ``c`` and the current measurement (saturated, flagged)."""
         m, z = self._z(c, measurement)
         w = c[2:]
-        u, sat = self.io.saturate(self._fz @ z + self._fw @ w)
+        u, sat = self.scaling.saturate(self._fz @ z + self._fw @ w)
         alpha_q = w + self.design.observer.K @ z if self.observer_mode else m[[0, 3]]
-        return self.io.command(u, sat, c[:2], w.copy() if self.observer_mode else None, alpha_q)
+        estimate = w.copy() if self.observer_mode else None
+        return self.scaling.command(u, sat, c[:2], estimate, alpha_q)
 
     def derivatives(
         self,
@@ -81,12 +82,12 @@ class ContinuousController:
     ) -> np.ndarray:
         """dc/dt; the observer is driven by ``command`` (default: :meth:`output` now)."""
         m, z = self._z(c, measurement)
-        r = self.io.setpoint_scaled(setpoint)
+        r = self.scaling.setpoint_scaled(setpoint)
         dc = np.empty_like(c, dtype=float)
-        dc[:2] = m[self.io.tracked_rows] - r
+        dc[:2] = m[self.scaling.tracked_rows] - r
         if self.observer_mode:
             cmd = command if command is not None else self.output(c, measurement, setpoint)
-            u = np.array([cmd.elevator_rad, cmd.flap_rad, cmd.throttle - self.io.trim_u[2]])
+            u = np.array([cmd.elevator_rad, cmd.flap_rad, cmd.throttle - self.scaling.trim_u[2]])
             obs = self.design.observer
             dc[2:] = obs.G1 @ c[2:] + obs.G2 @ z + obs.G3 @ u + obs.K[:, 3:5] @ r
         return dc

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
-from config.errors import DesignError
+from flight_computer.errors import DesignError
 
 METHODS = ("zoh", "euler", "tustin")
 

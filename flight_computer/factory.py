@@ -10,9 +10,9 @@ from pydantic import ValidationError
 
 from config.controller_schema import LawSettings
 from config.errors import ConfigError
-from config.rig_config import RigConfig
-from flight_computer.design import design_controller
+from config.full_config import RigConfig
 from flight_computer.law import ControlLaw
+from flight_computer.lqr_design import design_controller
 
 #: Laws already built in this process, by (config as JSON, T): sweeps, envelopes and
 #: campaigns run many points on one design, and the design (LQR, observer, the observer's

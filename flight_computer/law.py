@@ -32,9 +32,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from config.controller_schema import LawSettings
-from config.errors import ConfigError, DesignError
-from flight_computer.controller_design import ControllerDesign
+from config.errors import ConfigError
+from flight_computer.design_result import ControllerDesign
 from flight_computer.discretize import discretize
+from flight_computer.errors import DesignError
 from flight_computer.law_kernel import GAIN_ORDER, law_sample, pack_gains
 from flight_computer.observer import N_MEASURED
 from flight_computer.signals import (
@@ -114,7 +115,7 @@ class ControlLaw:
         t = settings.sample_time_s
         self.sample_time_s = t
         self.computation_delay_s = settings.computation_delay_s
-        self.io = SignalScaling(
+        self.scaling = SignalScaling(
             design.trim_x, design.trim_u, design.scale, settings.measurement, settings.limits
         )
         self._observer_mode = settings.measurement == "observer"
@@ -122,7 +123,7 @@ class ControlLaw:
         self._a_prev, self._a_cur, self._b_prev, self._b_cur = (
             a_prev * t, a_cur * t, b_prev * t, b_cur * t,
         )  # fmt: skip
-        self._tracked = self.io.tracked_rows
+        self._tracked = self.scaling.tracked_rows
         f = np.asarray(design.F, dtype=float)
         if self._observer_mode:
             obs = design.observer
@@ -133,10 +134,10 @@ class ControlLaw:
             self._phi, self._gy, self._gu, self._gr = _observer_update(design, t, settings)
         else:
             self._fz, self._fw = f, np.zeros((3, 0))
-        io = self.io
+        sc = self.scaling
         self._consts = np.concatenate([
-            io.m_trim, io.m_scale, io.r_trim, io.r_scale, io.u_low, io.u_high, io.int_scale,
-            [io.trim_x[0], io.trim_x[3], io.trim_u[2]],
+            sc.m_trim, sc.m_scale, sc.r_trim, sc.r_scale, sc.u_low, sc.u_high, sc.int_scale,
+            [sc.trim_x[0], sc.trim_x[3], sc.trim_u[2]],
             [self._a_prev, self._a_cur, self._b_prev, self._b_cur],
         ])  # fmt: skip
         self._one_sample = bool(settings.delay_one_sample)
@@ -179,7 +180,7 @@ class ControlLaw:
         first real sample of a real-time run does not pay for it."""
         gains, shapes = self._packed
         law_sample(
-            self.io.m_trim.copy(), self.io.r_trim.copy(), gains, shapes, self._consts,
+            self.scaling.m_trim.copy(), self.scaling.r_trim.copy(), gains, shapes, self._consts,
             self._state.copy(), self._observer_mode, self._one_sample, _NO_START,
             np.zeros_like(self._out),
         )  # fmt: skip
@@ -205,7 +206,7 @@ class ControlLaw:
         #: steps that returned the held command (non-finite input or overflow) since reset
         self.held_steps = 0
         if measurement is not None and self._observer_mode:
-            m = self.io.measurement_scaled(measurement)
+            m = self.scaling.measurement_scaled(measurement)
             z = np.concatenate([m, self._state[_S]])
             w = self._observer_start(measurement) - self._k @ z
             if np.isfinite(w).all():  # else start at the next good measurement
@@ -214,8 +215,8 @@ class ControlLaw:
 
     def _observer_start(self, measurement: Measurement) -> np.ndarray:
         """z2_hat to start from: the measured alpha, q deviations if given, else trim (0)."""
-        alpha = 0.0 if measurement.alpha is None else measurement.alpha - self.io.trim_x[0]
-        q = 0.0 if measurement.q is None else measurement.q - self.io.trim_x[3]
+        alpha = 0.0 if measurement.alpha is None else measurement.alpha - self.scaling.trim_x[0]
+        q = 0.0 if measurement.q is None else measurement.q - self.scaling.trim_x[3]
         return np.array([alpha, q])
 
     def step(self, measurement: Measurement, setpoint: Setpoint | None = None) -> Command:
@@ -235,7 +236,7 @@ class ControlLaw:
             and the internal state; to be applied ``computation_delay_s`` after the sample.
             For a non-finite input, the last good command with ``held=True`` (module doc).
         """
-        io = self.io
+        sc = self.scaling
         if self._observer_mode:
             values = np.array((measurement.V, measurement.theta, measurement.H))
         else:
@@ -249,7 +250,7 @@ class ControlLaw:
         if setpoint is not None:
             v_ref, th_ref = setpoint.V_ref, setpoint.theta_ref
         r_abs = np.array(
-            (io.r_trim[0] if v_ref is None else v_ref, io.r_trim[1] if th_ref is None else th_ref),
+            (sc.r_trim[0] if v_ref is None else v_ref, sc.r_trim[1] if th_ref is None else th_ref),
             dtype=float,
         )
         start = self._observer_start(measurement) if self._start_observer else _NO_START
@@ -279,7 +280,7 @@ class ControlLaw:
         last = self._last_good
         if last is None:
             w2 = self._state[_W:].copy() if self._observer_mode else None
-            last = self.io.command(np.zeros(3), frozenset(), self._state[_S], w2, np.zeros(2))
+            last = self.scaling.command(np.zeros(3), frozenset(), self._state[_S], w2, np.zeros(2))
         return replace(last, held=True)
 
     # ------------------------------------------------------------------ analysis
@@ -308,9 +309,9 @@ class ControlLaw:
 
     def linear_model(self) -> LinearLaw:
         """The step's linear state space (physical deviations in and out; see module doc)."""
-        io = self.io
-        nm = io.m_scale.size
-        d_m = np.diag(1.0 / io.m_scale)
+        sc = self.scaling
+        nm = sc.m_scale.size
+        d_m = np.diag(1.0 / sc.m_scale)
         ce = np.zeros((2, nm))
         ce[[0, 1], self._tracked] = 1.0
         e_m = ce @ d_m  # e = e_m m
@@ -352,7 +353,7 @@ class ControlLaw:
         if one_sample:
             a[i_u], b[i_u] = ux, um
         return LinearLaw(
-            A=a, B=b, C=cx, D=cm, state_names=tuple(names), measured=tuple(io.measured)
+            A=a, B=b, C=cx, D=cm, state_names=tuple(names), measured=tuple(sc.measured)
         )
 
 

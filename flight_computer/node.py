@@ -64,10 +64,10 @@ from bus.recording import BusRecorder
 from bus.run_log import CsvLog
 from bus.transport import Transport, open_transport, sent_frames
 from config.errors import ConfigError, HilrigError
-from config.rig_config import RigConfig
+from config.full_config import RigConfig
 from config.rig_schema import sensor_frames
-from config.scenarios import Scenario, controller_config
-from flight_computer.controller_design import ControllerDesign, design_from_dict, design_to_dict
+from config.scenario_catalog import Scenario, controller_config
+from flight_computer.design_result import ControllerDesign, design_from_dict, design_to_dict
 from flight_computer.law import ControlLaw
 from flight_computer.signals import CHANNELS, Command, Measurement, Setpoint
 
@@ -120,7 +120,7 @@ def design_document(design: ControllerDesign, ctrl_cfg: RigConfig,
     design : ControllerDesign
         Made from ``ctrl_cfg`` (at ``ctrl_cfg.controller.law.sample_time_s``).
     ctrl_cfg : RigConfig
-        The flight computer's config (:func:`config.scenarios.controller_config`).
+        The flight computer's config (:func:`config.scenario_catalog.controller_config`).
     scenario : str, optional
         Scenario name, for the reader's information.
 
@@ -130,7 +130,7 @@ def design_document(design: ControllerDesign, ctrl_cfg: RigConfig,
         ``format``, ``version``, ``sample_time_s`` and ``computation_delay_s`` (the law's
         T and tau), ``law`` (the law settings it is for), ``inputs`` (the config sections it
         was made from, :data:`DESIGN_SECTIONS`), ``scenario`` and ``design``
-        (:func:`flight_computer.controller_design.design_to_dict`).
+        (:func:`flight_computer.design_result.design_to_dict`).
     """
     law = ctrl_cfg.controller.law
     return {

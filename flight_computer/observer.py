@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from config.errors import DesignError
+from flight_computer.errors import DesignError
 
 #: Section 3.2's T: z = T x, z = [V, theta, H, x6, x7, alpha, q] from x = [alpha, V, theta, q,
 #: H, x6, x7].  Row i of T picks state OBSERVER_ORDER[i].

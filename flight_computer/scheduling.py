@@ -22,8 +22,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
-from config.errors import DesignError
-from config.rig_config import RigConfig
+from config.full_config import RigConfig
+from flight_computer.errors import DesignError
 from flight_computer.factory import build_law
 from flight_computer.law import ControlLaw
 from flight_computer.signals import Command, Measurement, Setpoint
@@ -162,7 +162,7 @@ class ScheduledLaw:
 
     def reset(self, measurement: Measurement | None = None) -> None:
         """Reset the carrier's state (gains at the measured or trim airspeed)."""
-        airspeed = self.carrier.io.trim_x[1] if measurement is None else measurement.V
+        airspeed = self.carrier.scaling.trim_x[1] if measurement is None else measurement.V
         self.schedule_at(airspeed)
         self.carrier.reset(measurement)
 

@@ -33,10 +33,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from config.rig_config import RigConfig
-from config.scenarios import Scenario, controller_config
-from flight_computer.controller_design import ControllerDesign
-from flight_computer.design import design_controller
+from config.full_config import RigConfig
+from config.scenario_catalog import Scenario, controller_config
+from flight_computer.design_result import ControllerDesign
+from flight_computer.lqr_design import design_controller
 from flight_computer.observer import N_MEASURED, build_observer
 from plant_sim.linearize import DESIGN_SCALE, analytic_jacobians, augment, scale
 from plant_sim.model import derivatives

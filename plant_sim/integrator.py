@@ -4,7 +4,7 @@ The functions are compiled with numba (see :mod:`plant_sim._jit`): one plant ste
 under a microsecond, so the real-time node keeps its 1 ms deadline and offline runs go far
 faster than real time.  They report leaving the model's domain through a flag rather than an
 exception (compiled code cannot format messages); :func:`step` and :func:`advance` turn that
-flag into a :class:`~config.errors.ModelDomainError` naming the state.
+flag into a :class:`~plant_sim.errors.ModelDomainError` naming the state.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def rk4_steps(x, u, p, d, h, n):
 def advance(x, u, params, d, h: float, n: int = 1) -> np.ndarray:
     """Integrate ``n`` steps of size ``h`` [s] from ``x`` holding ``u``; return the new state.
 
-    Raises :class:`~config.errors.ModelDomainError` if the trajectory leaves the model's domain.
+    Raises :class:`~plant_sim.errors.ModelDomainError` if the trajectory leaves the model's domain.
     """
     x = np.ascontiguousarray(x, dtype=float)
     u = np.ascontiguousarray(u, dtype=float)

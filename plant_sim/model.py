@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from config.errors import ModelDomainError
 from plant_sim._jit import njit
+from plant_sim.errors import ModelDomainError
 from plant_sim.parameters import (
     CBH,
     CBN,

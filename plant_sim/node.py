@@ -47,13 +47,14 @@ from bus.lockstep import LockstepServer
 from bus.recording import BusRecorder
 from bus.run_log import CsvLog
 from bus.transport import Transport, open_transport, sent_frames
-from config.errors import HilrigError, ModelDomainError
-from config.rig_config import RigConfig
+from config.errors import HilrigError
+from config.full_config import RigConfig
 from config.rig_schema import sensor_frames
-from config.scenarios import Scenario, controller_config, plant_config
+from config.scenario_catalog import Scenario, controller_config, plant_config
+from plant_sim.errors import ModelDomainError
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant import Plant, divergence
-from plant_sim.setup import build_plant
+from plant_sim.plant_factory import build_plant
 
 TRUTH_COLUMNS = ("t", *STATE_NAMES, "elevator_dev", "flap_dev", "throttle", "k", "lateness_s",
                  "overrun", "mono_s")

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from config.aircraft_schema import AircraftConfig
 from config.errors import ConfigError
-from config.schema import AircraftConfig
 
 #: Names of the parameter vector's entries, in order (AircraftConfig field names).
 PARAMETER_NAMES: tuple[str, ...] = (

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from config.schema import DivergenceLimits
+from config.aircraft_schema import DivergenceLimits
 from plant_sim.integrator import advance, rk4_steps
 from plant_sim.model import STATE_NAMES, in_domain
 
@@ -106,14 +106,6 @@ class Plant:
     def sensors(self) -> dict[str, float]:
         """The true state as sensor signals (``airspeed_ft_s``, ``pitch_rad``, ...)."""
         return {SENSOR_SIGNALS[name]: float(v) for name, v in zip(STATE_NAMES, self.x, strict=True)}
-
-    def controls(self) -> dict[str, float]:
-        """The held controls as absolute positions."""
-        return {
-            "elevator": float(self.u[0]),
-            "flap": float(self.u[1]),
-            "throttle": float(self.u[2]),
-        }
 
 
 def divergence(x: np.ndarray, limits: DivergenceLimits | DivergenceBounds) -> str | None:

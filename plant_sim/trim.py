@@ -2,7 +2,7 @@
 
 Both solve level flight (q = 0, gamma = 0 so alpha = theta) at a given airspeed, altitude and
 pitch angle for the three controls.  A trim outside the configured absolute control limits is a
-:class:`~config.errors.TrimError` that names the control and where it would have to go.
+:class:`~plant_sim.errors.TrimError` that names the control and where it would have to go.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import root
 
-from config.errors import TrimError
-from config.schema import AircraftConfig, FlightCondition
+from config.aircraft_schema import AircraftConfig, FlightCondition
+from plant_sim.errors import TrimError
 from plant_sim.model import INPUT_NAMES, STATE_NAMES, derivatives
 from plant_sim.parameters import parameter_vector
 

@@ -28,8 +28,8 @@ import numpy as np
 from tqdm import tqdm
 
 from config.errors import ConfigError, HilrigError
-from config.rig_config import RigConfig
-from config.scenarios import Scenario
+from config.full_config import RigConfig
+from config.scenario_catalog import Scenario
 from scripts.campaign_plan import FIGURES, NOISE_PREFIX, CampaignSpec, Plan, theta_column
 
 RESULTS_FILE = "results.jsonl"
@@ -389,10 +389,10 @@ def run_campaign(
     """
 
     from config import load_config
-    from config.scenarios import load_scenario
+    from config.scenario_catalog import load_scenario
     from scripts.campaign_plan import build_plan, load_campaign, resolve_campaign_path
     from scripts.campaign_results import nominal_values, numeric_figures, summarize, write_plots
-    from scripts.records import new_run_dir, write_config, write_json
+    from scripts.run_directory import new_run_dir, write_config, write_json
 
     path = resolve_campaign_path(str(file), config_dir)
     spec = load_campaign(path)

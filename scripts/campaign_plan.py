@@ -31,7 +31,7 @@ from scipy.stats import qmc
 
 from config.errors import ConfigError
 from config.loader import DEFAULT_CONFIG_DIR
-from config.schema_base import StrictModel
+from config.strict_model import StrictModel
 from plant_sim.parameters import PARAMETER_NAMES
 from plant_sim.plant import SENSOR_SIGNALS
 

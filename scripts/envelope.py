@@ -16,16 +16,17 @@ from typing import Any
 
 import numpy as np
 
-from config.errors import HilrigError, TrimError
-from config.rig_config import RigConfig
-from config.scenarios import Scenario, load_scenario, plant_config
-from config.schema import FlightCondition
+from config.aircraft_schema import FlightCondition
+from config.errors import HilrigError
+from config.full_config import RigConfig
+from config.scenario_catalog import Scenario, load_scenario, plant_config
 from flight_computer.analysis import closed_loop_matrix
 from flight_computer.factory import build_law
 from flight_computer.scheduling import GainSchedule, ScheduledLaw, law_at, with_plant_model
+from plant_sim.errors import TrimError
 from plant_sim.linearize import analytic_jacobians
 from plant_sim.parameters import parameter_vector
-from plant_sim.setup import design_trim
+from plant_sim.plant_factory import design_trim
 from plant_sim.trim import trim
 from scripts.parallel import process_pool
 

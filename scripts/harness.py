@@ -22,15 +22,15 @@ import numpy as np
 from bus.catalog import Catalog
 from bus.run_log import CsvLog
 from config.bus_schema import BusConfig
-from config.errors import ModelDomainError
-from config.rig_config import RigConfig
-from config.scenarios import Scenario, controller_config, plant_config
+from config.full_config import RigConfig
+from config.scenario_catalog import Scenario, controller_config, plant_config
 from flight_computer.factory import build_law
 from flight_computer.signals import Measurement, Setpoint
+from plant_sim.errors import ModelDomainError
 from plant_sim.linear_plant import LinearPlant
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant import DivergenceBounds, Plant, divergence
-from plant_sim.setup import build_plant, design_trim
+from plant_sim.plant_factory import build_plant, design_trim
 from scripts.metrics import ResponseSummary, summarize
 
 TRUTH_COLUMNS = ("t", *STATE_NAMES, "elevator_dev", "flap_dev", "throttle")
@@ -273,7 +273,7 @@ def simulate_continuous(
     observer, :class:`~flight_computer.continuous.ContinuousController`) at once; no converters.
     """
     from flight_computer.continuous import ContinuousController
-    from flight_computer.design import design_controller
+    from flight_computer.lqr_design import design_controller
     from plant_sim.model import derivatives
 
     ctrl_cfg = controller_config(cfg, scenario)

@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from config.schema import ResponseCriteria
+from config.aircraft_schema import ResponseCriteria
 
 #: Typical magnitudes used to weigh the five states against each other in the growth fit.
 STATE_SCALES = np.array([0.01, 1.0, 0.01, 0.01, 10.0])

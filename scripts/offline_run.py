@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from config.rig_config import RigConfig
-from config.scenarios import Scenario, controller_config
+from config.full_config import RigConfig
+from config.scenario_catalog import Scenario, controller_config
 from scripts.harness import Trajectory, simulate, simulate_continuous
 from scripts.plots import plot_response
-from scripts.records import new_run_dir, write_config, write_json
+from scripts.run_directory import new_run_dir, write_config, write_json
 
 
 def run_offline(

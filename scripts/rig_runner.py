@@ -34,16 +34,16 @@ import numpy as np
 
 from bus.can_hub import CanHub
 from bus.clock import distribution, lateness_summary
+from bus.errors import BusError
 from bus.ports import PortClaim, claim_ports, free_port_overrides, new_run_id
 from bus.run_log import CsvLog
 from bus.zenoh_transport import read_credentials
 from config import load_config
-from config.errors import BusError
-from config.rig_config import RigConfig
+from config.full_config import RigConfig
 from config.rig_schema import DEFAULT_SCENARIO
-from config.scenarios import Scenario, controller_config, load_scenario
-from scripts.cmd_design import save_design
-from scripts.records import new_run_dir, write_config, write_json
+from config.scenario_catalog import Scenario, controller_config, load_scenario
+from scripts.cli.cmd_design import save_design
+from scripts.run_directory import new_run_dir, write_config, write_json
 from scripts.run_ending import exit_code, one_line, run_ending
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -593,7 +593,7 @@ def frame_alerts(frames: dict) -> dict:
 
 def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: float,
               mode: str, diverged: str | None, commanded: dict | None = None) -> dict | None:
-    from plant_sim.setup import design_trim
+    from plant_sim.plant_factory import design_trim
     from scripts.metrics import summarize
 
     if not truth or not fc or len(fc.get("t", [])) < 2:

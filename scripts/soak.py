@@ -1,4 +1,4 @@
-"""``rig soak``'s engine: the rig under scripted faults, watched, then judged (DESIGN.md).
+"""``rig soak``'s engine: the rig under scripted faults, watched, then judged.
 
 :func:`run_soak` runs the rig through :func:`scripts.rig_runner.run_rig` with a
 :class:`SoakSupervisor` hooked in.  The supervisor starts the fault proxy
@@ -339,7 +339,7 @@ def run_soak(opts: SoakOptions, stream=None) -> dict:
         start.
     """
     from config import load_config
-    from scripts.records import new_run_dir, write_json
+    from scripts.run_directory import new_run_dir, write_json
     from scripts.soak_report import build_report
 
     check_options(opts)

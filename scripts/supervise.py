@@ -32,7 +32,6 @@ from pathlib import Path
 from bus.can_hub import CanHub
 from bus.clock import write_json_atomic
 from config import load_config
-from scripts.records import write_json
 from scripts.rig_runner import (
     STATUS_FILES,
     UpOptions,
@@ -45,6 +44,7 @@ from scripts.rig_runner import (
     status_line,
     summarize_run,
 )
+from scripts.run_directory import write_json
 
 ANNOUNCE = ".run-{rig_id}.json"
 """In ``rig.runs_dir``: the run the supervisor prepared (run dir, scenario, duration, ...)."""

@@ -6,7 +6,7 @@ the dominant growth rate of the recorded response is estimated
 classified stable / marginal / unstable; the first stable-to-unstable bracket of the grid is
 then narrowed (k-section with one point per worker per round) to the requested tolerance.
 Every T, the refinement's included, is a whole multiple of ``simulation.plant_step_s``
-(:func:`config.rig_config.check_sample_time`), so the bracket's resolution is one plant step.
+(:func:`config.full_config.check_sample_time`), so the bracket's resolution is one plant step.
 A point whose run fails (a node process that died, records missing) is kept with the verdict
 ``failed`` and its cause in ``note``; the sweep goes on without it.
 """
@@ -20,9 +20,9 @@ import numpy as np
 from tqdm import tqdm
 
 from config.errors import ConfigError, HilrigError
+from config.full_config import RigConfig, check_sample_time
 from config.loader import with_setting
-from config.rig_config import RigConfig, check_sample_time
-from config.scenarios import Scenario
+from config.scenario_catalog import Scenario
 from flight_computer.analysis import closed_loop_matrix, configuration, predict_critical_T
 from flight_computer.factory import build_law
 from scripts.harness import simulate
@@ -250,3 +250,12 @@ def _first_bracket(points: Sequence[SweepPoint]) -> tuple[float, float] | None:
         if not _unstable(before) and _unstable(after):
             return (before.T, after.T)
     return None
+
+
+def grid(t_from: float, t_to: float, step: float) -> list[float]:
+    """The sweep's sample times, validated."""
+    if not 0 < t_from < t_to or step <= 0:
+        raise ConfigError(
+            f"rig sweep: need 0 < --from < --to and --step > 0, got {t_from}, {t_to}, {step}"
+        )
+    return [round(float(v), 6) for v in np.arange(t_from, t_to + 0.5 * step, step)]

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from config.rig_config import RigConfig
-from config.scenarios import Scenario
+from config.full_config import RigConfig
+from config.scenario_catalog import Scenario
 from plant_sim.model import STATE_NAMES
-from plant_sim.setup import design_trim
+from plant_sim.plant_factory import design_trim
 from scripts.rig_runner import UpOptions, read_csv, run_rig
 from scripts.sweep import PointFailed
 

@@ -1,0 +1,1 @@
+"""The test suite (not installed): tests, fixtures in ``conftest.py``, plain helper modules."""

@@ -19,7 +19,7 @@ import numpy as np
 from config.bus_schema import BusConfig
 from scripts.rig_runner import read_csv
 from tests.attacker import FORGED
-from tests.conftest import REPO
+from tests.rig_cli import REPO
 
 RIG = Path(sys.executable).with_name("rig")
 

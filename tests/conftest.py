@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
@@ -13,16 +10,15 @@ from config import load_config
 from plant_sim.parameters import parameter_vector
 from plant_sim.trim import trim
 
-REPO = Path(__file__).resolve().parents[1]
-SOAK_REPORTS: list[tuple[str, str]] = []
+_SOAK_REPORTS: list[tuple[str, str]] = []
 """(test, table) of every soak a test ran: printed at the end of the pytest output."""
 
 
 def pytest_terminal_summary(terminalreporter) -> None:
     """Print the soak reports last, so they close the CI log."""
-    if SOAK_REPORTS:
+    if _SOAK_REPORTS:
         terminalreporter.section("soak reports")
-        for name, table in SOAK_REPORTS:
+        for name, table in _SOAK_REPORTS:
             terminalreporter.write_line(f"--- {name}")
             terminalreporter.write_line(table)
 
@@ -71,19 +67,7 @@ def nominal_trim(cfg):
     return trim(cfg.aircraft, cfg.flight_condition)
 
 
-def rig_command() -> list[str]:
-    """The installed ``rig`` console script (or ``python -m scripts.cli`` without one)."""
-    rig = Path(sys.executable).with_name("rig")
-    return [str(rig)] if rig.exists() else [sys.executable, "-m", "scripts.cli"]
-
-
-def run_rig(*args: str, check: bool = True, timeout: float = 300,
-            cwd: str | Path = REPO) -> subprocess.CompletedProcess:
-    """Run the installed ``rig`` console script in a subprocess (as a user would), in ``cwd``."""
-    result = subprocess.run(
-        [*rig_command(), *args], capture_output=True, text=True, timeout=timeout, cwd=cwd,
-        env={**os.environ, "MPLBACKEND": "Agg"},
-    )
-    if check and result.returncode != 0:
-        raise AssertionError(f"rig {' '.join(args)} failed ({result.returncode}):\n{result.stderr}")
-    return result
+@pytest.fixture(scope="session")
+def soak_reports() -> list[tuple[str, str]]:
+    """Append ``(test, table)`` here: the tables are printed at the end of the pytest output."""
+    return _SOAK_REPORTS

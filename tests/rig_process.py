@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from bus.can_hub import free_port
-from tests.conftest import REPO
+from tests.rig_cli import REPO
 
 
 def zenoh_sets(port: int | None = None) -> list[str]:

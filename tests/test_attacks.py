@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from bus.can_hub import free_port
 from bus.catalog import run_tag
-from bus.testing import can_config, zenoh_config
 from scripts.rig_runner import read_csv
+from tests.bus_loopback import can_config, zenoh_config
 from tests.concurrent_rigs import (
     assert_ran_undisturbed,
     finish,

@@ -15,9 +15,9 @@ from pydantic import ValidationError
 
 from bus.catalog import Catalog
 from bus.codec import STAT_KEYS, DecodedFrame, FrameDecoder, FrameEncoder, Rejection, encode
+from bus.errors import BusError
 from bus.recording import BusRecorder, read_log
 from config.bus_schema import BusConfig
-from config.errors import BusError
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CATALOG = Catalog.from_config()

@@ -24,8 +24,8 @@ from bus.codec import (
     encode,
     frame_crc,
 )
+from bus.errors import BusError
 from config.bus_schema import BusConfig
-from config.errors import BusError
 
 BITS = (8, 10, 12, 16)
 CATALOGS = {bits: Catalog.from_config(BusConfig(converter_bits=bits)) for bits in BITS}

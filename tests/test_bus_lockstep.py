@@ -11,17 +11,29 @@ import pytest
 
 from bus.can_hub import CanHub
 from bus.catalog import Catalog
+from bus.errors import BusError, PeerSilentError
 from bus.lockstep import LockstepClient, LockstepServer
-from bus.testing import REPO, FaultyTransport, can_config, python_command, zenoh_config
 from bus.transport import open_transport
 from config.bus_schema import BusConfig
-from config.errors import BusError, PeerSilentError
+from tests.bus_loopback import REPO, FaultyTransport, can_config, python_command, zenoh_config
 
 pytestmark = pytest.mark.timeout(120)
 
 INITIAL = {"airspeed_ft_s": 190.66, "pitch_rad": 0.0, "altitude_ft": 2000.0,
            "alpha_rad": 0.0, "pitch_rate_rad_s": 0.0}
 STEPS = 30
+
+
+def _server(transport, catalog: Catalog, config: BusConfig) -> LockstepServer:
+    """A server with ``bus.lockstep``'s sensor frames and peer timeout."""
+    ls = config.lockstep
+    return LockstepServer(transport, catalog, ls.sensor_frames, ls.peer_timeout_s)
+
+
+def _client(transport, catalog: Catalog, config: BusConfig) -> LockstepClient:
+    """A client with ``bus.lockstep``'s sensor frames, timeout and retries."""
+    ls = config.lockstep
+    return LockstepClient(transport, catalog, ls.sensor_frames, ls.timeout_s, ls.retries)
 
 
 def toy_plant(k: int, controls: dict) -> dict:
@@ -45,7 +57,7 @@ def plant_main(config_json: str, drop_reply_of_step: str) -> int:
         drop = int(drop_reply_of_step)
         # one sensors frame per answer: the answer to step k is sensors #(k + 1) (#0: start)
         wire = FaultyTransport(transport, drop_ids={sensors_id: {drop + 1}} if drop >= 0 else {})
-        server = LockstepServer.from_config(wire, catalog, config)
+        server = _server(wire, catalog, config)
         steps = server.serve(toy_plant, INITIAL)
         print(json.dumps({"steps": steps, "repeats": server.repeats,
                           "dropped": wire.dropped}), flush=True)
@@ -68,7 +80,7 @@ def run_client(config: BusConfig, steps: int = STEPS,
         # one controls frame per request: the request of step k is controls #k
         drop = {controls_id: {drop_request_of_step}} if drop_request_of_step >= 0 else {}
         transport = FaultyTransport(inner, drop_ids=drop)
-        client = LockstepClient.from_config(transport, catalog, config)
+        client = _client(transport, catalog, config)
         sensors = client.start()
         trace = [sensors]
         for k in range(steps):
@@ -140,7 +152,7 @@ def test_dead_plant_is_reported_with_side_frame_and_step():
     plant = start_plant(config)
     try:
         with open_transport(config, "flight_computer") as transport:
-            client = LockstepClient.from_config(transport, catalog, config)
+            client = _client(transport, catalog, config)
             sensors = client.start()
             for k in range(3):
                 sensors = client.exchange(k, controls_of(k, sensors))
@@ -162,7 +174,7 @@ def test_silent_flight_computer_is_reported_by_the_plant():
     with open_transport(config, "plant") as plant_transport, open_transport(
         config, "flight_computer"
     ) as fc_transport:
-        server = LockstepServer.from_config(plant_transport, catalog, config)
+        server = _server(plant_transport, catalog, config)
 
         def serve() -> None:
             try:
@@ -172,7 +184,7 @@ def test_silent_flight_computer_is_reported_by_the_plant():
 
         thread = threading.Thread(target=serve, daemon=True)
         thread.start()
-        client = LockstepClient.from_config(fc_transport, catalog, config)
+        client = _client(fc_transport, catalog, config)
         sensors = client.start()
         client.exchange(0, controls_of(0, sensors))
         thread.join(timeout=30)  # the flight computer now says nothing
@@ -189,7 +201,7 @@ def test_a_skipped_step_is_refused_on_both_sides():
     with open_transport(config, "plant") as plant_transport, open_transport(
         config, "flight_computer"
     ) as fc_transport:
-        server = LockstepServer.from_config(plant_transport, catalog, config)
+        server = _server(plant_transport, catalog, config)
 
         def serve() -> None:
             try:
@@ -199,7 +211,7 @@ def test_a_skipped_step_is_refused_on_both_sides():
 
         thread = threading.Thread(target=serve, daemon=True)
         thread.start()
-        client = LockstepClient.from_config(fc_transport, catalog, config)
+        client = _client(fc_transport, catalog, config)
         sensors = client.start()
         sensors = client.exchange(0, controls_of(0, sensors))
         with pytest.raises(BusError, match="steps must follow one another"):
@@ -220,7 +232,7 @@ def test_server_stops_on_event():
     stop = threading.Event()
     stop.set()
     with open_transport(config, "plant") as transport:
-        assert LockstepServer.from_config(transport, catalog, config).serve(
+        assert _server(transport, catalog, config).serve(
             toy_plant, INITIAL, stop
         ) == 0
 

@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from config.errors import ConfigError
-from config.scenarios import load_scenario
+from config.scenario_catalog import load_scenario
 from flight_computer.sensitivity import trajectory_sensitivity
 from scripts.campaign import (
     TABLE_FILE,
@@ -28,7 +28,7 @@ from scripts.campaign import (
 from scripts.campaign_plan import build_plan, load_campaign, resolve_campaign_path
 from scripts.campaign_results import sobol_indices
 from scripts.dask_processes import dask_processes
-from tests.conftest import REPO
+from tests.rig_cli import REPO
 
 BIN = Path(sys.executable).parent
 #: Dispersions of the resume / cluster campaign: a plant parameter, sensor noise (seeded per

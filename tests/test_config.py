@@ -8,7 +8,7 @@ import pytest
 
 from config import ConfigError, load_config
 from config.loader import DEFAULT_CONFIG_DIR
-from tests.conftest import run_rig
+from tests.rig_cli import run_rig
 
 
 def test_defaults_hold_the_errata_resolutions(cfg):

@@ -1,4 +1,4 @@
-"""Controller design against Appendix D: LQR gain, closed-loop poles, observer (issue 3)."""
+"""Controller design against Appendix D: LQR gain, closed-loop poles, observer."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-import flight_computer.design as design_module
+import flight_computer.lqr_design as design_module
 from config import load_config
-from config.errors import DesignError
-from flight_computer.design import check_stabilizable, design_controller, lqr_gain
+from flight_computer.errors import DesignError
+from flight_computer.lqr_design import check_stabilizable, design_controller, lqr_gain
 from flight_computer.observer import build_observer, partition, transformation
-from scripts.cli import main as rig_main
+from scripts.cli.main import main as rig_main
 
 #: Appendix D's FR (u = F x, scaled units, deviations from trim; ERRATA 13).
 APPENDIX_D_FR = np.array([
@@ -204,7 +204,7 @@ def test_rig_design_table(capsys):
 
 
 def test_design_round_trips_through_json(design):
-    from flight_computer.controller_design import design_from_dict, design_to_dict
+    from flight_computer.design_result import design_from_dict, design_to_dict
 
     again = design_from_dict(json.loads(json.dumps(design_to_dict(design))))
     assert np.array_equal(again.F, design.F) and again.mode == design.mode
@@ -214,7 +214,7 @@ def test_design_round_trips_through_json(design):
 
 
 def test_rig_design_save_writes_the_stored_design(tmp_path, capsys):
-    from flight_computer.controller_design import design_from_dict
+    from flight_computer.design_result import design_from_dict
 
     path = tmp_path / "design.json"
     overrides = ["--set", "controller.design=discrete"]

@@ -10,7 +10,7 @@ import pytest
 from config import load_config
 from config.errors import ConfigError
 from scripts import envelope as env
-from scripts.cli import main
+from scripts.cli.main import main
 
 
 @pytest.fixture(scope="module")

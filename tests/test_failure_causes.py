@@ -114,7 +114,7 @@ def test_an_exception_of_the_can_library_ends_the_node_with_failed(tmp_path):
     from bus.can_hub import CanHub
     from bus.run_log import plain_text
     from config import load_config
-    from config.scenarios import load_scenario
+    from config.scenario_catalog import load_scenario
     from plant_sim.node import PlantNode
 
     with CanHub(port=free_port()) as hub:

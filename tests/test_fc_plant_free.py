@@ -1,4 +1,4 @@
-"""The flight computer at run time knows the aircraft only through the bus (DESIGN.md).
+"""The flight computer at run time knows the aircraft only through the bus.
 
 Its process (``python -m flight_computer``) never imports ``plant_sim`` (nor the design
 modules that linearize it): it runs a stored design (``rig design --save``), which must give
@@ -16,11 +16,11 @@ import pytest
 
 from config import load_config
 from config.errors import ConfigError
-from config.scenarios import controller_config, load_scenario
+from config.scenario_catalog import controller_config, load_scenario
 from flight_computer.signals import Measurement, Setpoint
-from tests.conftest import REPO
+from tests.rig_cli import REPO
 
-FORBIDDEN = ("plant_sim", "flight_computer.factory", "flight_computer.design")
+FORBIDDEN = ("plant_sim", "flight_computer.factory", "flight_computer.lqr_design")
 
 CHECK_IMPORTS = f"""
 import sys
@@ -44,7 +44,7 @@ def test_node_module_and_main_never_load_the_plant(tmp_path):
     """Import, build the node from a stored design and run it to its end (no plant there:
     it gives up after the start timeout) -- ``plant_sim`` is never loaded."""
     design = tmp_path / "design.json"
-    from scripts.cli import main as rig_main
+    from scripts.cli.main import main as rig_main
 
     assert rig_main(["design", "--save", str(design), "--json"]) == 0
     result = _run("--run-dir", str(tmp_path / "run"), "--design", str(design), "--duration",
@@ -66,7 +66,7 @@ def test_node_without_a_design_tells_the_operator_what_to_run(tmp_path):
 def test_stored_design_gives_the_same_law_bit_for_bit(tmp_path):
     from flight_computer.factory import build_law
     from flight_computer.node import law_from_document, read_design
-    from scripts.cmd_design import save_design
+    from scripts.cli.cmd_design import save_design
 
     cfg = load_config(overrides=["controller.design=discrete",
                                  "controller.law.sample_time_s=0.04"])
@@ -89,7 +89,7 @@ def test_stored_design_gives_the_same_law_bit_for_bit(tmp_path):
 
 def test_a_design_for_other_settings_is_refused_with_the_keys(tmp_path):
     from flight_computer.node import law_from_document, read_design
-    from scripts.cmd_design import save_design
+    from scripts.cli.cmd_design import save_design
 
     scenario = load_scenario("perturbation")
     save_design(tmp_path / "d.json", controller_config(load_config(), scenario))

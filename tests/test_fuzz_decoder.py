@@ -1,4 +1,4 @@
-"""Hostile frames: arbitrary ids, lengths and bytes into the node-facing decode path (issue 14).
+"""Hostile frames: arbitrary ids, lengths and bytes into the node-facing decode path.
 
 Every frame ends as a :class:`DecodedFrame` with finite values or a counted
 :class:`Rejection`; nothing raises, and the decoded sensors never drive the law to a
@@ -16,9 +16,9 @@ from hypothesis import strategies as st
 
 from bus.catalog import Catalog
 from bus.codec import STAT_KEYS, FrameDecoder, FrameEncoder, frame_crc
-from bus.fuzzing import check_decode
-from flight_computer.design import design_controller
 from flight_computer.law import ControlLaw
+from flight_computer.lqr_design import design_controller
+from tests.decoder_property import check_decode
 
 CATALOG = Catalog.from_config()
 FRAMES = list(CATALOG.frames.values())

@@ -24,9 +24,9 @@ import pytest
 from config import load_config
 from config.errors import ConfigError
 from config.loader import DEFAULT_CONFIG_DIR
-from config.scenarios import load_scenario
-from scripts.cli import build_parser, main
-from tests.conftest import rig_command, run_rig
+from config.scenario_catalog import load_scenario
+from scripts.cli.main import build_parser, main
+from tests.rig_cli import rig_command, run_rig
 from tests.test_hardening_records import assert_loads_as_numbers
 
 BAD_SAMPLE_TIME = "controller.law.sample_time_s=0.0155"

@@ -17,10 +17,10 @@ import pytest
 
 from bus.can_hub import free_port
 from config import load_config
-from config.scenarios import load_scenario
+from config.scenario_catalog import load_scenario
 from scripts.metrics import summarize
 from scripts.sweep import measure_point
-from tests.conftest import run_rig
+from tests.rig_cli import run_rig
 
 #: Columns that hold text (flags, names, reasons); every other column is numeric.
 TEXT_COLUMNS = {"saturated", "kind", "detail", "verdict", "note", "controller", "axis", "class",

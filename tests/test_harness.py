@@ -1,4 +1,4 @@
-"""The in-process harness and the scenario catalog (issue 4, parts 1-2)."""
+"""The in-process harness and the scenario catalog."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import pytest
 
 from bus.catalog import Catalog
 from config import load_config
-from config.scenarios import list_scenarios, load_scenario
+from config.scenario_catalog import list_scenarios, load_scenario
 from scripts.harness import simulate, simulate_continuous
 from scripts.metrics import growth_rate
 from scripts.offline_run import run_offline
-from tests.conftest import run_rig
+from tests.rig_cli import run_rig
 
 CATALOG = [s.name for s in list_scenarios()]
 
@@ -149,8 +149,8 @@ def test_unknown_scenario_lists_the_catalog():
 
 
 def test_equilibrium_shift_flies_the_nominal_gains_about_the_new_trim(cfg):
-    from config.scenarios import controller_config
-    from flight_computer.design import design_controller
+    from config.scenario_catalog import controller_config
+    from flight_computer.lqr_design import design_controller
 
     shifted = design_controller(controller_config(cfg, load_scenario("equilibrium_shift")))
     nominal = design_controller(cfg)

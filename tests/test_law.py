@@ -1,4 +1,4 @@
-"""The sampled control law: hand-computed steps, saturation, discretizations, delay (issue 3)."""
+"""The sampled control law: hand-computed steps, saturation, discretizations, delay."""
 
 from __future__ import annotations
 
@@ -11,12 +11,13 @@ from scipy.linalg import expm
 
 from config import load_config
 from config.controller_schema import LawSettings
-from config.errors import ConfigError, DesignError
+from config.errors import ConfigError
 from flight_computer.continuous import ContinuousController
-from flight_computer.design import design_controller
 from flight_computer.discretize import discretize, zoh, zoh_delayed
+from flight_computer.errors import DesignError
 from flight_computer.factory import build_law
 from flight_computer.law import ControlLaw, Measurement, Setpoint
+from flight_computer.lqr_design import design_controller
 
 T = 0.05
 

@@ -1,4 +1,4 @@
-"""The control law never emits a non-finite command, whatever it is fed (issue 14, item 3).
+"""The control law never emits a non-finite command, whatever it is fed.
 
 A step fed NaN, inf or overflowing values returns the last good command flagged ``held`` and
 leaves the law's state untouched, so the steps around it are exactly those of a law that never
@@ -15,8 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from config.controller_schema import LawSettings
-from flight_computer.design import design_controller
 from flight_computer.law import ControlLaw, Measurement, Setpoint
+from flight_computer.lqr_design import design_controller
 
 SETTINGS = {
     "observer": {},

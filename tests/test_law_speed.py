@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from config import load_config
-from config.scenarios import controller_config, load_scenario
+from config.scenario_catalog import controller_config, load_scenario
 from flight_computer.factory import build_law
 from flight_computer.signals import CHANNELS, Measurement, Setpoint
 

@@ -9,14 +9,14 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from config import load_config
-from config.errors import ModelDomainError, TrimError
-from config.schema import FlightCondition
+from config.aircraft_schema import FlightCondition
+from plant_sim.errors import ModelDomainError, TrimError
 from plant_sim.integrator import advance, step
 from plant_sim.linearize import analytic_jacobians, design_model, numerical_jacobians
 from plant_sim.model import derivatives
 from plant_sim.parameters import parameter_vector
 from plant_sim.trim import closed_form_trim, numerical_trim, trim
-from tests.conftest import run_rig
+from tests.rig_cli import run_rig
 
 APPENDIX_D_A = np.array([
     [-3.09, -0.18, 0.00, 1.00, 0.00, 0.00, 0.00],

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import json
 
+from bus.errors import BusError
 from bus.runtime.node_base import NodeBase
 from config import load_config
-from config.errors import BusError
 
 VIRTUAL = ["bus.transport=can", "bus.can.interface=virtual", "bus.can.channel=node_base_test"]
 

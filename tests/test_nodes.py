@@ -21,7 +21,7 @@ from bus.clock import (
 from config import load_config
 from config.errors import ConfigError
 from config.rig_schema import sensor_frames
-from config.scenarios import load_scenario
+from config.scenario_catalog import load_scenario
 from scripts.rig_runner import closing_table, match_controls, read_csv
 
 

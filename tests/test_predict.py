@@ -12,7 +12,7 @@ from flight_computer.analysis import closed_loop_matrix, predict_critical_T, spe
 from flight_computer.discretize import zoh
 from flight_computer.factory import build_law
 from flight_computer.law import Measurement
-from scripts.cli import main as rig_main
+from scripts.cli.main import main as rig_main
 
 #: The README table ("Predicted critical sample time"): ``rig predict --set ...`` overrides and the
 #: critical T [s] it printed (None = no crossing up to T_max).

@@ -30,11 +30,11 @@ import pytest
 from bus.can_hub import free_port
 from bus.recording import read_log
 from config import load_config
-from config.scenarios import load_scenario
+from config.scenario_catalog import load_scenario
 from scripts.harness import simulate
 from scripts.rig_runner import UpOptions, read_csv, run_rig
-from tests.conftest import REPO
-from tests.conftest import run_rig as run_rig_cli
+from tests.rig_cli import REPO
+from tests.rig_cli import run_rig as run_rig_cli
 
 DURATION = 3.0
 STATES = ("alpha", "V", "theta", "q", "H")
@@ -68,7 +68,7 @@ def truth_at_samples(run_dir: Path, t: np.ndarray, step_s: float) -> np.ndarray:
 
 
 def assert_realtime_figures(summary: dict) -> None:
-    """Every timing figure of issue 6 is present and physically sane."""
+    """Every timing figure of a real-time run is present and physically sane."""
     timing = summary["timing"]
     step = timing["plant_step"]
     assert step["count"] >= 0.9 * DURATION / summary["plant_step_s"]

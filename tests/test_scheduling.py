@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from config import load_config
-from config.errors import DesignError
+from flight_computer.errors import DesignError
 from flight_computer.factory import build_law
 from flight_computer.scheduling import GainSchedule, ScheduledLaw, law_at
 from flight_computer.signals import Measurement, Setpoint

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from config import load_config
-from config.scenarios import load_scenario
-from flight_computer.design import design_controller
+from config.scenario_catalog import load_scenario
+from flight_computer.lqr_design import design_controller
 from flight_computer.sensitivity import (
     closed_loop_system,
     parameter_derivatives,
@@ -17,7 +17,7 @@ from plant_sim.linearize import analytic_jacobians
 from plant_sim.model import derivatives
 from plant_sim.parameters import parameter_index, parameter_vector
 from plant_sim.trim import trim
-from scripts.cmd_sensitivity import agreement, finite_difference
+from scripts.cli.cmd_sensitivity import agreement, finite_difference
 
 #: Small perturbation (V +3 ft/s, theta -0.01 rad): no control saturates, so the nonlinear
 #: loop stays in the linear regime the sensitivity equations describe.

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from bus.can_transport import socketcan_available
-from tests.conftest import SOAK_REPORTS, run_rig
+from tests.rig_cli import run_rig
 
 FAULTS = "drop=0.01,burst=5,delay=2ms,jitter=1ms,duplicate=0.005,reorder=0.005,corrupt=0.005"
 
@@ -181,10 +181,10 @@ def test_a_killed_plant_restarts_from_its_last_state(tmp_path):
 
 @pytest.mark.soak
 @pytest.mark.timeout(1200)
-def test_ci_soak_zenoh_five_minutes_with_seeded_faults(tmp_path):
+def test_ci_soak_zenoh_five_minutes_with_seeded_faults(tmp_path, soak_reports):
     report, code = _soak(tmp_path, "--duration", "300", "--faults", FAULTS, "--seed", "14",
                          timeout=1100)
-    SOAK_REPORTS.append(("zenoh, 300 s, seeded transport faults", _table(report)))
+    soak_reports.append(("zenoh, 300 s, seeded transport faults", _table(report)))
     _check_accounting(report)
     _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy"})
     assert report["memory"]["ok"], report["memory"]
@@ -193,10 +193,10 @@ def test_ci_soak_zenoh_five_minutes_with_seeded_faults(tmp_path):
 
 @pytest.mark.soak
 @pytest.mark.timeout(1200)
-def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(tmp_path):
+def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(tmp_path, soak_reports):
     report, code = _soak(tmp_path, "--duration", "300", "--transport", "can", "--kill-fc",
                          "150", "--down", "2", timeout=1100)
-    SOAK_REPORTS.append(("CAN hub, 300 s, flight computer killed at 150 s", _table(report)))
+    soak_reports.append(("CAN hub, 300 s, flight computer killed at 150 s", _table(report)))
     [fault] = report["process_faults"]
     assert fault["recovered"] is not None, fault
     _check_accounting(report)

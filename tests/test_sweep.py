@@ -1,4 +1,4 @@
-"""The sample-time sweep (issue 7): measured critical T against ``rig predict``'s."""
+"""The sample-time sweep: measured critical T against ``rig predict``'s."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import json
 import pytest
 
 from config import load_config
-from config.scenarios import load_scenario
+from config.scenario_catalog import load_scenario
 from scripts.sweep import classify, measure_point, sweep
-from tests.conftest import run_rig
+from tests.rig_cli import run_rig
 
 
 def test_short_sweep_finds_the_predicted_boundary_within_5_ms():

@@ -1,4 +1,4 @@
-"""SocketCAN on a real ``vcan0``, in a throwaway qemu guest (issue 14, item 4).
+"""SocketCAN on a real ``vcan0``, in a throwaway qemu guest.
 
 This host's kernel has no AF_CAN, so :mod:`scripts.vcan_guest` boots Debian's kernel under qemu
 and runs, with the host's ``.venv`` over the read-only root share: the tests marked

@@ -15,11 +15,11 @@ import pytest
 
 from bus.can_hub import free_port
 from bus.catalog import run_tag
-from bus.testing import zenoh_config
+from bus.errors import BusError
 from bus.zenoh_transport import read_credentials
 from config.bus_schema import ZenohAuth
-from config.errors import BusError
 from scripts.rig_runner import read_csv
+from tests.bus_loopback import zenoh_config
 from tests.concurrent_rigs import (
     assert_ran_undisturbed,
     finish,
@@ -28,7 +28,7 @@ from tests.concurrent_rigs import (
     stop_attacker,
     wait_listening,
 )
-from tests.conftest import run_rig
+from tests.rig_cli import run_rig
 
 DURATION = 4.0
 VICTIM = "victim-run"

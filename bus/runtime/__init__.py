@@ -1,4 +1,5 @@
-"""The node runtime: what every node process shares (a node base on :mod:`bus.clock`).
+"""The node runtime: what every node process shares (clock, arguments, records, node base).
 
-May import ``bus`` and ``config``; never ``plant_sim``, ``flight_computer`` or ``scripts``.
+May import ``bus`` and ``config``; never ``plant_sim``, ``flight_computer``, ``bus.telemetry``
+or ``scripts``.
 """

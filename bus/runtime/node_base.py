@@ -28,11 +28,12 @@ from bus.clock import (
     write_json_atomic,
 )
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
+from bus.errors import BusError, PeerSilentError
 from bus.recording import BusRecorder
 from bus.run_log import CsvLog
 from bus.transport import Transport, open_transport
-from config.errors import BusError, HilrigError, PeerSilentError
-from config.rig_config import RigConfig
+from config.errors import HilrigError
+from config.full_config import RigConfig
 
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
 

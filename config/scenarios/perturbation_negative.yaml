@@ -1,5 +1,5 @@
 # Figures 5.2a-b, 8.2a-b, 8.8b: initial perturbation V -10 ft/s, theta +0.1 rad.
-# The larger pitch offset drives the elevator into its limit for 2.5-2.8 s: "saturated".
+# The larger pitch offset drives the elevator into its limit: "saturated".
 scenario:
   description: "initial perturbation V -10 ft/s, theta +0.1 rad"
   figures: "5.2a-b, 8.2a-b, 8.8b"

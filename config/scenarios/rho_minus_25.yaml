@@ -1,7 +1,7 @@
 # Figures 5.7a-b, 8.7: air density shifted -25 % (0.004842 -> 0.0036315 slug/ft^3) in the
 # plant only; the controller keeps its nominal design.  Perturbation V +15, theta -0.05.
-# With the observer the response is a slow, lightly damped oscillation still outside the
-# settling band after 10 s (the thesis, 3.3.5: "at the lower bound the system oscillates").
+# With the observer the thesis (3.3.5) finds "at the lower bound the system oscillates"
+# (the rig's verdicts: README scenario table).
 scenario:
   description: "plant rho shifted -25 % (0.0036315 slug/ft^3), perturbation V +15, theta -0.05"
   figures: "5.7a-b, 8.7"

@@ -15,8 +15,8 @@ node of the announced run (:mod:`scripts.supervise`).
 
 from __future__ import annotations
 
-from config.arguments import seconds
-from scripts.common import add_config_arguments, print_json
+from bus.runtime.arguments import add_config_arguments, seconds
+from scripts.cli.output import print_json
 from scripts.rig_runner import NODES, UpOptions, closing_table, run_rig
 from scripts.run_ending import exit_code
 

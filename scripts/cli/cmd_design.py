@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from config.arguments import number
-from flight_computer.controller_design import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
-from flight_computer.design import design_controller
-from scripts.common import add_config_arguments, format_matrix, load_from_args, print_json
+from bus.runtime.arguments import add_config_arguments, load_from_args, number
+from flight_computer.design_result import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
+from flight_computer.lqr_design import design_controller
+from scripts.cli.output import format_matrix, print_json
 
 
 def register(subparsers) -> None:
@@ -43,10 +43,10 @@ def register(subparsers) -> None:
 
 def design_config(cfg, scenario=None, sample_time_s: float | None = None):
     """The flight computer's config a design is made from: the scenario's controller view
-    (:func:`config.scenarios.controller_config`), with the law's T replaced if given (and
+    (:func:`config.scenario_catalog.controller_config`), with the law's T replaced if given (and
     validated like any config: tau < T, T a whole multiple of the plant step)."""
     from config.loader import with_setting
-    from config.scenarios import controller_config
+    from config.scenario_catalog import controller_config
 
     ctrl = controller_config(cfg, scenario) if scenario is not None else cfg
     if sample_time_s is None:
@@ -102,7 +102,7 @@ def run(args) -> int:
     cfg = load_from_args(args)
     scenario = None
     if args.scenario is not None:
-        from config.scenarios import load_scenario
+        from config.scenario_catalog import load_scenario
 
         scenario = load_scenario(args.scenario, args.config)
     cfg = design_config(cfg, scenario, args.sample_time)

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from pydantic import model_validator
 
+from config.aircraft_schema import AircraftConfig, FlightCondition, SimulationConfig
 from config.bus_schema import BusConfig
 from config.controller_schema import ControllerConfig
 from config.envelope_schema import EnvelopeConfig
 from config.rig_schema import RigSettings
-from config.schema import AircraftConfig, FlightCondition, SimulationConfig
-from config.schema_base import StrictModel
+from config.strict_model import StrictModel
 from config.telemetry_schema import TelemetrySettings
 
 

@@ -13,12 +13,12 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError
 
+from config.aircraft_schema import FlightCondition
 from config.errors import ConfigError
-from config.loader import DEFAULT_CONFIG_DIR, validate_tree
-from config.rig_config import RigConfig
-from config.schema import FlightCondition
-from config.schema_base import StrictModel
-from config.yaml_io import parse_yaml, read_yaml
+from config.full_config import RigConfig
+from config.loader import DEFAULT_CONFIG_DIR, apply_overrides, validate_tree
+from config.strict_model import StrictModel
+from config.yaml_io import read_yaml
 
 FULL_STATE_SUFFIX = "-full-state"
 Verdict = Literal["stable", "oscillatory", "diverged", "saturated"]
@@ -133,15 +133,7 @@ def _with(
         tree["controller"]["operating_point"] = condition.model_dump()
         if as_flight_condition:
             tree["flight_condition"] = condition.model_dump()
-    keys = {}
-    for text in overrides:
-        key, _, raw = text.partition("=")
-        node = tree
-        parts = key.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = parse_yaml(raw, f"{origin}: {text}")
-        keys[key] = f"{origin}: {text}"
+    keys = apply_overrides(tree, overrides, f"{origin}:")
     return validate_tree(tree, {}, keys)
 
 

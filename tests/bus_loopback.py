@@ -1,6 +1,6 @@
-"""Helpers for tests and benchmarks of the bus: loopback configs, echo peers, fault injection.
+"""Bus loopback helpers of the tests and benchmarks: loopback configs, echo peers, fault injection.
 
-Nothing here is used by the rig itself.
+A plain test-support module (not installed; the rig never imports it).
 """
 
 from __future__ import annotations
@@ -9,15 +9,13 @@ import json
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 from bus.can_hub import free_port
-from bus.echo import PING_ID, QUIT_ID
+from bus.errors import BusError
 from bus.transport import FrameLike, ReceivedFrame, Transport, now
 from config.bus_schema import BusConfig, CanSettings, ZenohSettings
-from config.errors import BusError
-
-REPO = Path(__file__).resolve().parents[1]
+from tests.echo_peer import PING_ID, QUIT_ID
+from tests.rig_cli import REPO
 
 
 def zenoh_config(port: int | None = None, **fields) -> BusConfig:
@@ -41,7 +39,7 @@ def python_command(code: str, *args: str) -> list[str]:
 
 
 class EchoPeer:
-    """``python -m bus.echo`` in a subprocess (context manager; stopped by its own PID).
+    """``python -m tests.echo_peer`` in a subprocess (context manager; stopped by its own PID).
 
     Parameters
     ----------
@@ -53,7 +51,7 @@ class EchoPeer:
 
     def __init__(self, config: BusConfig, role: str, mode: str = "raw",
                  idle_timeout: float = 30.0) -> None:
-        self.command = [sys.executable, "-m", "bus.echo", "--config-json",
+        self.command = [sys.executable, "-m", "tests.echo_peer", "--config-json",
                         config.model_dump_json(), "--role", role, "--mode", mode,
                         "--idle-timeout", str(idle_timeout)]
         self.process: subprocess.Popen | None = None

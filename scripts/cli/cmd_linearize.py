@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from bus.runtime.arguments import add_config_arguments, load_from_args
 from plant_sim.linearize import AUGMENTED_STATE_NAMES, design_model
 from plant_sim.model import INPUT_NAMES, STATE_NAMES
 from plant_sim.parameters import parameter_vector
 from plant_sim.trim import trim
-from scripts.common import add_config_arguments, format_matrix, load_from_args, print_json
+from scripts.cli.output import format_matrix, print_json
 
 
 def register(subparsers) -> None:

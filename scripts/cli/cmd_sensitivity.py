@@ -14,14 +14,14 @@ import sys
 import numpy as np
 
 from bus.run_log import CsvLog
-from config.arguments import number, seconds
-from config.scenarios import FULL_STATE_SUFFIX, Scenario, load_scenario
+from bus.runtime.arguments import add_config_arguments, load_from_args, number, seconds
+from config.scenario_catalog import FULL_STATE_SUFFIX, Scenario, load_scenario
 from flight_computer.sensitivity import SensitivityResult, trajectory_sensitivity
 from plant_sim.model import STATE_NAMES
 from plant_sim.parameters import parameter_index, parameter_vector
-from scripts.common import add_config_arguments, load_from_args, print_json
+from scripts.cli.output import print_json
 from scripts.plots import STATE_LABELS, plot_series
-from scripts.records import new_run_dir, write_config, write_json
+from scripts.run_directory import new_run_dir, write_config, write_json
 
 #: The thesis's check (section 4.2): pitch angle near 1.2 s under a -25 % Xcg shift.
 THESIS_CHECK_TIME_S = 1.2

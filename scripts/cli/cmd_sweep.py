@@ -4,16 +4,13 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
-
 from bus.run_log import CsvLog
-from config.arguments import number, seconds
-from config.errors import ConfigError
-from config.scenarios import load_scenario
-from scripts.common import add_config_arguments, load_from_args, print_json
+from bus.runtime.arguments import add_config_arguments, load_from_args, number, seconds
+from config.scenario_catalog import load_scenario
+from scripts.cli.output import print_json
 from scripts.plots import plot_sweep
-from scripts.records import new_run_dir, write_config, write_json
-from scripts.sweep import FAILED, in_process_run, sweep, usable_periods
+from scripts.run_directory import new_run_dir, write_config, write_json
+from scripts.sweep import FAILED, grid, in_process_run, sweep, usable_periods
 
 
 def register(subparsers) -> None:
@@ -58,15 +55,6 @@ def register(subparsers) -> None:
     parser.add_argument("--run-dir", default=None, help="write here (default runs/<time>-sweep)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
-
-
-def grid(t_from: float, t_to: float, step: float) -> list[float]:
-    """The sweep's sample times, validated."""
-    if not 0 < t_from < t_to or step <= 0:
-        raise ConfigError(
-            f"rig sweep: need 0 < --from < --to and --step > 0, got {t_from}, {t_to}, {step}"
-        )
-    return [round(float(v), 6) for v in np.arange(t_from, t_to + 0.5 * step, step)]
 
 
 def run(args) -> int:

@@ -8,10 +8,10 @@ import sys
 import time
 from pathlib import Path
 
-from config.arguments import seconds
+from bus.runtime.arguments import seconds
 from config.errors import HilrigError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BENCH_DIR = ROOT / "bench"
 
 

@@ -12,8 +12,8 @@ soak passes, 1 when it fails, 2 for bad options.
 from __future__ import annotations
 
 from bus.faults import parse_faults
-from config.arguments import count, number
-from scripts.common import add_config_arguments, print_json
+from bus.runtime.arguments import add_config_arguments, count, number
+from scripts.cli.output import print_json
 from scripts.soak import TRANSPORTS, SoakOptions, run_soak
 from scripts.soak_report import soak_table
 
@@ -64,7 +64,7 @@ def run(args) -> int:
         if not args.lockstep:
             raise SystemExit("rig soak: error: --steps needs --lockstep")
         from config import load_config
-        from config.scenarios import controller_config, load_scenario
+        from config.scenario_catalog import controller_config, load_scenario
 
         cfg = load_config(args.config, args.overrides)
         law = controller_config(cfg, load_scenario(args.scenario, args.config)).controller.law

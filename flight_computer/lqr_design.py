@@ -11,10 +11,10 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from config.errors import DesignError
-from config.rig_config import RigConfig
-from flight_computer.controller_design import ControllerDesign
+from config.full_config import RigConfig
+from flight_computer.design_result import ControllerDesign
 from flight_computer.discretize import zoh
+from flight_computer.errors import DesignError
 from flight_computer.observer import (
     build_observer,
     partition,

@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 import sys
 
-from config.arguments import number, seconds
+from bus.runtime.arguments import add_config_arguments, load_from_args, number, seconds
 from config.errors import ConfigError
-from config.scenarios import load_scenario
-from scripts.common import add_config_arguments, load_from_args, print_json
+from config.scenario_catalog import load_scenario
+from scripts.cli.output import print_json
 from scripts.offline_run import run_offline
 
 SUMMARY_KEYS = (

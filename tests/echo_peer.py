@@ -2,7 +2,7 @@
 
 Used by the cross-process tests and the benchmark, and handy to check a link by hand::
 
-    python -m bus.echo --config-json "$(python -c 'from config.bus_schema import BusConfig;
+    python -m tests.echo_peer --config-json "$(python -c 'from config.bus_schema import BusConfig;
         print(BusConfig().model_dump_json())')" --role flight_computer
 
 Modes: ``raw`` returns the bytes untouched; ``reencode`` decodes the frame (counted in the
@@ -20,8 +20,8 @@ import sys
 
 from bus.catalog import Catalog
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
+from bus.runtime.arguments import seconds
 from bus.transport import Transport, open_transport
-from config.arguments import seconds
 from config.bus_schema import BusConfig
 
 PING_ID = 0x7FF
@@ -60,7 +60,7 @@ def run_echo(transport: Transport, catalog: Catalog, mode: str, idle_timeout: fl
 
 def main(argv: list[str] | None = None) -> int:
     """Command line of the echo peer (see the module docstring)."""
-    parser = argparse.ArgumentParser(prog="python -m bus.echo", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m tests.echo_peer", description=__doc__)
     parser.add_argument("--config-json", default="{}", help="the BusConfig as JSON")
     parser.add_argument("--role", default="flight_computer", choices=["plant", "flight_computer",
                                                                      "monitor"])

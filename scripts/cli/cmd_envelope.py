@@ -15,11 +15,11 @@ import sys
 import numpy as np
 
 from bus.run_log import CsvLog
-from config.arguments import number, seconds
+from bus.runtime.arguments import add_config_arguments, load_from_args, number, seconds
 from config.envelope_schema import AxisName
 from scripts import envelope as env
-from scripts.common import add_config_arguments, load_from_args, print_json
-from scripts.records import new_run_dir, write_config, write_json
+from scripts.cli.output import print_json
+from scripts.run_directory import new_run_dir, write_config, write_json
 from scripts.run_ending import EXIT_CODES
 
 AXES: tuple[str, ...] = AxisName.__args__  # type: ignore[attr-defined]

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from bus.runtime.arguments import add_config_arguments, load_from_args
 from plant_sim.model import INPUT_NAMES, INPUT_UNITS, STATE_NAMES, STATE_UNITS
 from plant_sim.trim import trim
-from scripts.common import add_config_arguments, load_from_args, print_json
+from scripts.cli.output import print_json
 
 
 def register(subparsers) -> None:

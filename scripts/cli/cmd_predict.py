@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from bus.runtime.arguments import add_config_arguments, load_from_args
 from flight_computer.analysis import predict_critical_T
-from scripts.common import add_config_arguments, load_from_args, print_json
+from scripts.cli.output import print_json
 
 
 def register(subparsers) -> None:

@@ -1,4 +1,4 @@
-"""Run directories (DESIGN.md "Records"): one folder per run with config, CSVs, plots, summary."""
+"""Run directories: one folder per run with its config, CSVs, plots and summary."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from config.errors import ConfigError
-from config.rig_config import RigConfig
-from scripts.common import to_jsonable
+from config.full_config import RigConfig
+from scripts.jsonable import to_jsonable
 
 DEFAULT_RUNS_ROOT = Path("runs")
 

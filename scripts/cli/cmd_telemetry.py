@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from config.arguments import seconds
-from scripts.common import add_config_arguments, load_from_args, print_json
+from bus.runtime.arguments import add_config_arguments, load_from_args, seconds
+from scripts.cli.output import print_json
 
 
 def register(subparsers) -> None:
@@ -33,7 +33,7 @@ def run(args) -> int:
     """Run the bridge; print its final report."""
     from bus.clock import stop_on_signals
     from bus.telemetry.node import TelemetryNode
-    from scripts.records import new_run_dir
+    from scripts.run_directory import new_run_dir
 
     if args.gcs:
         args.overrides.append(f"telemetry.gcs={args.gcs}")

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from config.arguments import count, number, seconds
+from bus.runtime.arguments import add_config_arguments, count, number, seconds
 from config.errors import ConfigError
 from scripts.campaign import run_campaign
-from scripts.common import add_config_arguments, print_json
+from scripts.cli.output import print_json
 
 
 def register(subparsers) -> None:

@@ -6,8 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from bus.runtime.arguments import add_config_arguments, load_from_args
 from config.errors import ConfigError
-from scripts.common import add_config_arguments, load_from_args
 
 
 def _dbc(args: argparse.Namespace) -> int:

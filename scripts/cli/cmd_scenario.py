@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+from bus.runtime.arguments import add_config_arguments, load_from_args
 from config.errors import ConfigError
-from config.scenarios import list_scenarios, load_scenario
-from scripts.cmd_simulate import add_run_arguments, report
-from scripts.common import add_config_arguments, load_from_args, print_json
+from config.scenario_catalog import list_scenarios, load_scenario
+from scripts.cli.cmd_simulate import add_run_arguments, report
+from scripts.cli.output import print_json
 from scripts.offline_run import run_offline
 
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from config.rig_config import RigConfig
-from config.scenarios import Scenario, controller_config, plant_config
+from config.full_config import RigConfig
+from config.scenario_catalog import Scenario, controller_config, plant_config
 from plant_sim.parameters import parameter_vector
 from plant_sim.plant import Plant
 from plant_sim.trim import TrimPoint, trim

@@ -1,4 +1,4 @@
-"""The ``rig`` console script: one command, one subcommand per ``scripts/cmd_*.py`` module.
+"""The ``rig`` console script: one command, one subcommand per ``scripts/cli/cmd_*.py`` module.
 
 Each ``cmd_*`` module exposes ``register(subparsers)``, which adds its subparser(s) and sets
 ``func`` (a callable taking the parsed ``argparse.Namespace`` and returning an exit code).
@@ -11,19 +11,19 @@ import importlib
 import pkgutil
 import sys
 
-import scripts
+import scripts.cli
 from config.errors import HilrigError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Collect every ``scripts.cmd_*`` module's subcommands into one parser."""
+    """Collect every ``scripts.cli.cmd_*`` module's subcommands into one parser."""
     parser = argparse.ArgumentParser(
         prog="rig", description="hilrig: hardware-in-the-loop aircraft rig (Jackson 1977)."
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module_info in sorted(pkgutil.iter_modules(scripts.__path__), key=lambda m: m.name):
+    for module_info in sorted(pkgutil.iter_modules(scripts.cli.__path__), key=lambda m: m.name):
         if module_info.name.startswith("cmd_"):
-            importlib.import_module(f"scripts.{module_info.name}").register(subparsers)
+            importlib.import_module(f"scripts.cli.{module_info.name}").register(subparsers)
     return parser
 
 
