@@ -302,7 +302,7 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
         ``policy`` (``"SCHED_FIFO"`` or ``"SCHED_OTHER"``), ``priority``, ``affinity`` (the
         CPUs in force), ``requested``, ``scope`` (``"thread"`` or ``"process"``),
         ``notes`` (why a request was not granted), ``others_cpus`` (the other threads' CPUs
-        with ``keep_off``, else ``None``) and ``helpers`` (:func:`_raise_python_helpers`).
+        with ``keep_off``, else ``None``) and ``helpers`` (:func:`_raise_helpers`).
     """
     notes: list[str] = []
     others = None if all_threads else housekeeping_cpus(keep_off)
@@ -338,7 +338,7 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
         notes.append("CPU affinity unavailable on this platform")
     if others is not None:
         notes += pin_threads(others, skip=threading.get_native_id())
-    helpers = _raise_python_helpers() if policy == "SCHED_FIFO" and not all_threads else None
+    helpers = _raise_helpers() if policy == "SCHED_FIFO" and not all_threads else None
     return {"policy": policy, "priority": granted_priority, "affinity": affinity,
             "requested": {"fifo": fifo, "priority": priority, "cpus": list(cpus)},
             "scope": "process" if all_threads else "thread", "notes": notes,
@@ -346,29 +346,33 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
 
 
 HELPER_PRIORITY = 1
-"""``SCHED_FIFO`` priority of a real-time node's other Python threads (the lowest)."""
+"""``SCHED_FIFO`` priority of a real-time node's other threads (the lowest)."""
 
 
-def _raise_python_helpers() -> dict:
-    """Give the process's other Python threads ``SCHED_FIFO`` at :data:`HELPER_PRIORITY`.
+def _raise_helpers() -> dict:
+    """Give the process's other threads ``SCHED_FIFO`` at :data:`HELPER_PRIORITY`.
 
-    They hold the GIL the timing thread waits for (the record writer, the bus recorder,
-    the receive watchdog).  As ordinary threads on a busy CPU, one preempted while holding
-    it kept the timing thread waiting for milliseconds (traced 2026-12-15); at the lowest
-    real-time priority only a real-time thread (the flight computer's) can preempt them.
-    Zenoh's own threads never take the GIL and stay as they are.
+    The timing thread waits for what they hold: the GIL (the record writer, the bus
+    recorder, the receive watchdog) and the subscriber channel's lock (Zenoh's receive
+    thread, while it queues a frame).  As ordinary threads on a busy CPU, one preempted
+    while holding either kept the timing thread waiting for 0.5-8 ms (traced 2026-12-15);
+    at the lowest real-time priority only a real-time thread (the flight computer's) can
+    preempt them.
     """
+    try:
+        tids = [int(name) for name in os.listdir("/proc/self/task")]
+    except OSError as exc:
+        return {"policy": None, "notes": [f"other threads not raised ({exc})"]}
     me = threading.get_native_id()
-    raised, refused = [], []
-    for thread in threading.enumerate():
-        tid = thread.native_id
-        if tid is None or tid == me or not thread.is_alive():
+    raised, refused = 0, []
+    for tid in tids:
+        if tid == me:
             continue
         try:
             os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(HELPER_PRIORITY))
-            raised.append(thread.name)
+            raised += 1
         except OSError:  # ended meanwhile, or refused
-            refused.append(thread.name)
+            refused.append(tid)
     return {"policy": "SCHED_FIFO", "priority": HELPER_PRIORITY, "threads": raised,
             "refused": refused}
 
@@ -390,34 +394,6 @@ def pin_threads(cpus: Sequence[int], pid: int | None = None, skip: int | None = 
         except OSError:  # a thread that ended meanwhile, or a refusal
             refused.append(tid)
     return [f"threads {refused} not pinned"] if refused else []
-
-
-HELPER_PRIORITY = 1
-"""``SCHED_FIFO`` priority of a real-time node's other Python threads (the lowest)."""
-
-
-def _raise_python_helpers() -> dict:
-    """Give the process's other Python threads ``SCHED_FIFO`` at :data:`HELPER_PRIORITY`.
-
-    They hold the GIL the timing thread waits for (the record writer, the bus recorder,
-    the receive watchdog).  As ordinary threads on a busy CPU, one preempted while holding
-    it kept the timing thread waiting for milliseconds (traced 2026-12-15); at the lowest
-    real-time priority only a real-time thread (the flight computer's) can preempt them.
-    Zenoh's own threads never take the GIL and stay as they are.
-    """
-    me = threading.get_native_id()
-    raised, refused = [], []
-    for thread in threading.enumerate():
-        tid = thread.native_id
-        if tid is None or tid == me or not thread.is_alive():
-            continue
-        try:
-            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(HELPER_PRIORITY))
-            raised.append(thread.name)
-        except OSError:  # ended meanwhile, or refused
-            refused.append(thread.name)
-    return {"policy": "SCHED_FIFO", "priority": HELPER_PRIORITY, "threads": raised,
-            "refused": refused}
 
 
 def housekeeping_cpus(realtime_cpus: Sequence[int]) -> list[int] | None:

@@ -127,10 +127,10 @@ def test_status_files_are_compact_json(tmp_path):
     assert json.loads(text) == {**report, "cpus": [0, 1]}
 
 
-def test_python_helpers_of_a_fifo_thread_get_the_lowest_fifo_priority():
+def test_helpers_of_a_fifo_thread_get_the_lowest_fifo_priority():
     """A record writer holding the GIL must not wait behind ordinary threads while the
-    timing thread waits for it: with SCHED_FIFO granted, the process's other Python threads
-    get SCHED_FIFO at HELPER_PRIORITY (the fixture restores this process afterwards)."""
+    timing thread waits for it: with SCHED_FIFO granted, the process's other threads get
+    SCHED_FIFO at HELPER_PRIORITY (the fixture restores this process afterwards)."""
     writer = BackgroundWriter()
     try:
         report = apply_scheduling(True, 10, [])
@@ -139,7 +139,7 @@ def test_python_helpers_of_a_fifo_thread_get_the_lowest_fifo_priority():
         tid = writer._thread.native_id
         assert os.sched_getscheduler(tid) == os.SCHED_FIFO
         assert os.sched_getparam(tid).sched_priority == HELPER_PRIORITY
-        assert "record-writer" in report["helpers"]["threads"]
+        assert report["helpers"]["threads"] >= 1 and not report["helpers"]["refused"]
     finally:
         writer.close()
 
