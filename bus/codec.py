@@ -39,6 +39,7 @@ from bus.catalog import (
     FrameLayout,
     FrameSpec,
 )
+from bus.fastnew import EMPTY, fast_constructor
 from config.errors import BusError
 
 COUNTER_MODULO = 1 << COUNTER_BITS
@@ -142,6 +143,10 @@ class Rejection:
     reason: str
     timestamp: float
 
+
+_encoded = fast_constructor(EncodedFrame)
+_decoded = fast_constructor(DecodedFrame)
+_rejection = fast_constructor(Rejection)
 
 _COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 """Catalog -> frame name -> :class:`CompiledFrame` (or ``None``)."""
@@ -360,9 +365,9 @@ class FrameEncoder:
             except Exception:  # noqa: BLE001 - encode() below raises the proper error
                 result = None
             if result is not None:
-                return EncodedFrame(
-                    frame_id, result[0], frame_name, stamped, frozenset(result[1])
-                )
+                data, saturated = result
+                return _encoded(frame_id, data, frame_name, stamped,
+                                frozenset(saturated) if saturated else EMPTY)
         return encode(self.catalog, frame_name, values, counter)
 
 
@@ -434,7 +439,7 @@ class FrameDecoder:
         if kind in ("corrupt", "wrong_length"):
             self._rejected_since[name] += 1
         self.reasons.append(reason)
-        return Rejection(name, kind, reason, timestamp)
+        return _rejection(name, kind, reason, timestamp)
 
     def decode(
         self, arbitration_id: int, data: bytes, timestamp: float = 0.0
@@ -545,7 +550,8 @@ class FrameDecoder:
         counters["accepted"] += 1
         if saturated:
             counters["saturated"] += 1
-        return DecodedFrame(name, values, counter, frozenset(saturated), timestamp)
+        return _decoded(name, values, counter, frozenset(saturated) if saturated else EMPTY,
+                        timestamp)
 
     def _decode_generic(self, name: str, data: bytes, layout, payload) -> tuple:
         """Values, saturated signals and node of a checked frame, via layout or cantools."""

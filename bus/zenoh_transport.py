@@ -37,6 +37,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from bus.fastnew import fast_constructor
 from bus.transport import ReceivedFrame, Transport, now
 from config.errors import BusError
 
@@ -54,6 +55,7 @@ _WAKE_MARK = b"\xff\xff"
 _CLOSING = 0
 """Generation carried by the wake that :meth:`ZenohTransport.close` sends (waits count from 1)."""
 _WAKE_CHUNK = "_wake"
+_received = fast_constructor(ReceivedFrame)
 """Last key chunk of the wake samples (no catalog frame has that name)."""
 
 
@@ -314,7 +316,7 @@ class ZenohTransport(Transport):
                 continue  # a late wake of an earlier wait
             if len(payload) < ID_BYTES:
                 continue
-            return ReceivedFrame((payload[0] << 8) | payload[1], payload[ID_BYTES:], stamp)
+            return _received((payload[0] << 8) | payload[1], payload[ID_BYTES:], stamp)
 
     def _block(self):
         """The next sample, blocking (GIL released); ``None`` once the subscriber is gone."""
