@@ -11,6 +11,14 @@ payload and with the rig frame's own size on the wire (2-byte id + the 6 data by
 peers run at once and the measurement alternates between them in blocks
 (:data:`BLOCKS`, rotating the order), so load on the shared machine hits all three alike.
 ``rig_roundtrip_over_raw_zenoh`` divides the rig's p50 by the same-size raw p50.
+
+Where the difference goes: a third raw peer pair, ``raw_zenoh_fifo``, receives as the rig
+does (a zenoh FIFO channel drained by the main thread's blocking ``recv``, on both ends)
+instead of in zenoh's callback thread; it is measured in the same rotation.  ``split_p50_us``
+divides the rig's p50 into the bare zenoh round trip, the hand-over from zenoh's thread to
+the main thread (``raw_zenoh_fifo`` - ``raw_zenoh_frame_size``) and the rig's own Python
+work per round trip (rig - ``raw_zenoh_fifo``: encode, send, receive and decode on each
+end).
 """
 
 from __future__ import annotations
@@ -35,6 +43,8 @@ BURST = 1000
 RAW_PAYLOAD = 64
 BLOCKS = 20
 """Blocks the side-by-side Zenoh measurement is cut into (raw 64 B, raw frame size, rig)."""
+RATIO_GOAL = 1.3
+"""Rig round trip over the same-size raw zenoh round trip (issue 15, goal 4)."""
 SENSOR_VALUES = {"airspeed_ft_s": 190.66, "pitch_rad": 0.01, "altitude_ft": 2000.0}
 
 
@@ -115,51 +125,97 @@ def bench_rig(config, label: str) -> dict:
     return link.finish(label)
 
 
-def raw_echo(endpoint: str) -> int:
-    """Bare zenoh echo: subscribe ``bench/ping``, put each payload on ``bench/pong``."""
+HANDLERS = ("callback", "fifo")
+"""How a raw peer receives: in zenoh's callback thread, or from a FIFO channel (as the rig)."""
+
+
+def raw_echo(endpoint: str, handler: str = "callback") -> int:
+    """Bare zenoh echo: subscribe ``bench/<handler>/ping``, put each payload on ``.../pong``."""
     import zenoh
 
     config = zenoh_config().zenoh.model_copy(update={"connect": [endpoint]})
     session = zenoh.open(session_config(config, "flight_computer"))
-    publisher = session.declare_publisher("bench/pong", express=True)
-    done = queue.SimpleQueue()
-
-    def on_sample(sample):
-        payload = sample.payload.to_bytes()
-        if payload == b"quit":
-            done.put(True)
-        else:
+    publisher = session.declare_publisher(f"bench/{handler}/pong", express=True)
+    if handler == "fifo":
+        subscriber = session.declare_subscriber(f"bench/{handler}/ping",
+                                                zenoh.handlers.FifoChannel(1 << 16))
+        while (payload := subscriber.recv().payload.to_bytes()) != b"quit":
             publisher.put(payload)
+    else:
+        done = queue.SimpleQueue()
 
-    subscriber = session.declare_subscriber("bench/ping", on_sample)
-    try:
-        done.get(timeout=60)
-    except queue.Empty:
-        pass
+        def on_sample(sample):
+            payload = sample.payload.to_bytes()
+            if payload == b"quit":
+                done.put(True)
+            else:
+                publisher.put(payload)
+
+        subscriber = session.declare_subscriber(f"bench/{handler}/ping", on_sample)
+        try:
+            done.get(timeout=60)
+        except queue.Empty:
+            pass
     subscriber.undeclare()
     publisher.undeclare()
     session.close()
     return 0
 
 
+class _FifoPongs:
+    """The pongs of a FIFO-channel subscriber, stamped when the main thread takes them."""
+
+    def __init__(self, subscriber) -> None:
+        self.subscriber = subscriber
+
+    def get(self, timeout: float) -> float:
+        """Poll for a pong (the warm-up only: the echo may not be up yet)."""
+        deadline = now() + timeout
+        while self.subscriber.try_recv() is None:
+            if now() > deadline:
+                raise queue.Empty
+            time.sleep(1e-4)
+        return now()
+
+    def wait(self) -> float:
+        """Block (GIL released) for the next pong, as the rig's ``recv`` does."""
+        self.subscriber.recv()
+        return now()
+
+    def drain(self) -> None:
+        """Drop every pong waiting in the channel."""
+        while self.subscriber.try_recv() is not None:
+            pass
+
+
 class RawPingPong:
     """Bare zenoh ping-pong with the rig's session settings against :func:`raw_echo`.
 
-    The pong's arrival is stamped in the subscriber callback (the earliest moment Python
-    sees it), so this baseline carries no receive-side Python work at all.
+    With ``handler="callback"`` the pong's arrival is stamped in the subscriber callback
+    (the earliest moment Python sees it) and the echo answers in its callback, so this
+    baseline carries no receive-side Python work at all.  With ``"fifo"`` both ends take
+    the samples out of a FIFO channel in their main thread, as the rig's transport does.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, handler: str = "callback") -> None:
         import zenoh
 
         config = zenoh_config()
+        self.handler = handler
         self.session = zenoh.open(session_config(config.zenoh, "plant"))
-        pongs: queue.SimpleQueue = queue.SimpleQueue()
-        self.pongs = pongs
-        self.subscriber = self.session.declare_subscriber("bench/pong", lambda s: pongs.put(now()))
-        self.publisher = self.session.declare_publisher("bench/ping", express=True)
+        pong_key = f"bench/{handler}/pong"
+        if handler == "fifo":
+            self.pongs = _FifoPongs(self.session.declare_subscriber(
+                pong_key, zenoh.handlers.FifoChannel(1 << 16)))
+            self.subscriber = self.pongs.subscriber
+        else:
+            pongs: queue.SimpleQueue = queue.SimpleQueue()
+            self.pongs = pongs
+            self.subscriber = self.session.declare_subscriber(pong_key,
+                                                              lambda s: pongs.put(now()))
+        self.publisher = self.session.declare_publisher(f"bench/{handler}/ping", express=True)
         self.peer = subprocess.Popen([sys.executable, "-m", "bench.bench_bus", "--raw-echo",
-                                      config.zenoh.listen[0]], cwd=REPO)
+                                      config.zenoh.listen[0], "--handler", handler], cwd=REPO)
         self.round_trips: dict[int, list[float]] = {}
         self.lost: dict[int, int] = {}
         deadline = now() + 20
@@ -171,8 +227,11 @@ class RawPingPong:
             except queue.Empty:
                 continue
         time.sleep(0.2)
-        while not self.pongs.empty():
-            self.pongs.get()
+        if handler == "fifo":
+            self.pongs.drain()
+        else:
+            while not self.pongs.empty():
+                self.pongs.get()
 
     def round_trip(self, size: int) -> None:
         """One ping of ``size`` bytes; its round trip goes to ``round_trips[size]``."""
@@ -180,7 +239,9 @@ class RawPingPong:
         t0 = now()
         self.publisher.put(payload)
         try:
-            self.round_trips.setdefault(size, []).append(self.pongs.get(timeout=1.0) - t0)
+            arrived = (self.pongs.wait() if self.handler == "fifo"
+                       else self.pongs.get(timeout=1.0))
+            self.round_trips.setdefault(size, []).append(arrived - t0)
         except queue.Empty:
             self.lost[size] = self.lost.get(size, 0) + 1
 
@@ -196,26 +257,35 @@ class RawPingPong:
             self.subscriber.undeclare()
             self.publisher.undeclare()
             self.session.close()
-        return {size: {"transport": "raw_zenoh", "payload_bytes": size,
+        label = "raw_zenoh" if self.handler == "callback" else f"raw_zenoh_{self.handler}"
+        return {size: {"transport": label, "payload_bytes": size, "receive": self.handler,
                        "round_trip": summary(samples), "lost": self.lost.get(size, 0)}
                 for size, samples in self.round_trips.items()}
 
 
-def bench_zenoh_side_by_side() -> tuple[dict, dict, dict]:
-    """Raw zenoh (64 B and the rig frame's size) and the rig over Zenoh, interleaved.
+def bench_zenoh_side_by_side() -> tuple[dict, dict, dict, dict]:
+    """Raw zenoh (64 B and the rig frame's size; the latter also with FIFO receive) and the
+    rig over Zenoh, interleaved.
 
     Returns
     -------
-    raw_64, raw_frame_size, rig : dict
+    raw_64, raw_frame_size, raw_fifo_frame_size, rig : dict
     """
     raw = RawPingPong()
+    try:
+        fifo = RawPingPong("fifo")
+    except BaseException:
+        raw.finish()
+        raise
     try:
         rig = RigLink(zenoh_config())
     except BaseException:
         raw.finish()
+        fifo.finish()
         raise
     size = rig.frame_bytes
-    runs = [lambda: raw.round_trip(RAW_PAYLOAD), lambda: raw.round_trip(size), rig.round_trip]
+    runs = [lambda: raw.round_trip(RAW_PAYLOAD), lambda: raw.round_trip(size),
+            lambda: fifo.round_trip(size), rig.round_trip]
     per_block = ROUND_TRIPS // BLOCKS
     try:
         for block in range(BLOCKS):
@@ -224,34 +294,47 @@ def bench_zenoh_side_by_side() -> tuple[dict, dict, dict]:
                 for _ in range(per_block):
                     run()
     finally:
-        raw_figures = raw.finish()
-        rig_figures = rig.finish("zenoh")
-    return raw_figures[RAW_PAYLOAD], raw_figures[size], rig_figures
+        try:
+            raw_figures = raw.finish()
+            fifo_figures = fifo.finish()
+        finally:
+            rig_figures = rig.finish("zenoh")
+    return raw_figures[RAW_PAYLOAD], raw_figures[size], fifo_figures[size], rig_figures
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run every measurement and print one JSON object on stdout."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--raw-echo", metavar="ENDPOINT", help=argparse.SUPPRESS)
+    parser.add_argument("--handler", choices=HANDLERS, default="callback",
+                        help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.raw_echo:
-        return raw_echo(args.raw_echo)
+        return raw_echo(args.raw_echo, args.handler)
     started = time.monotonic()
-    raw, raw_same_size, rig_zenoh = bench_zenoh_side_by_side()
+    raw, raw_same_size, raw_fifo, rig_zenoh = bench_zenoh_side_by_side()
     with CanHub(port=free_port()) as hub:
         rig_can = bench_rig(can_config(hub.port), "can_hub")
     rig_p50 = rig_zenoh["round_trip"]["p50_us"]
+    raw_p50 = raw_same_size["round_trip"]["p50_us"]
+    fifo_p50 = raw_fifo["round_trip"]["p50_us"]
+    ratio = round(rig_p50 / raw_p50, 3)
     result = {
         "benchmark": "bus",
         "round_trips": ROUND_TRIPS,
         "side_by_side_blocks": BLOCKS,
         "raw_zenoh": raw,
         "raw_zenoh_frame_size": raw_same_size,
+        "raw_zenoh_fifo": raw_fifo,
         "rig_zenoh": rig_zenoh,
         "rig_can_hub": rig_can,
-        "rig_roundtrip_over_raw_zenoh": round(rig_p50 / raw_same_size["round_trip"]["p50_us"], 3),
+        "rig_roundtrip_over_raw_zenoh": ratio,
         "rig_roundtrip_over_raw_zenoh_64B": round(rig_p50 / raw["round_trip"]["p50_us"], 3),
-        "rig_roundtrip_over_raw_zenoh_goal": 1.3,
+        "rig_roundtrip_over_raw_zenoh_goal": RATIO_GOAL,
+        "rig_roundtrip_over_raw_zenoh_met": ratio <= RATIO_GOAL,
+        "rig_roundtrip_over_raw_zenoh_fifo": round(rig_p50 / fifo_p50, 3),
+        "split_p50_us": {"raw_zenoh": raw_p50, "fifo_hand_over": round(fifo_p50 - raw_p50, 1),
+                         "rig_python": round(rig_p50 - fifo_p50, 1)},
         "elapsed_s": round(time.monotonic() - started, 2),
     }
     print(json.dumps(result))
