@@ -13,8 +13,10 @@ Then
 * ``plant_s`` = t2 - t1: the plant's residence (decode, ``run_sample``, encode, its Python);
 * ``fc_s`` = t0' - t3: the flight computer's (decode, law step, encode, records, status);
 * ``transport_s`` = (t3 - t0) - (t2 - t1): both frames' way through Zenoh, from the
-  sender's ``put`` (a send is stamped just before it) to the receiver's ``recv`` returning
-  the sample (wake-up included).
+  sender's ``put`` (a send is stamped just before it) to the receiver's ``recv`` taking
+  the sample (wake-up included).  A receiver still busy with the previous step's work (the
+  flight computer writes its records while the plant integrates) takes the frame late, and
+  that wait counts here too; ``transport_p10_us`` is closer to the bare way through.
 
 ``transport_share`` = sum of ``transport_s`` / wall time of the steps, and
 ``transport_limit_speed`` = T / median ``transport_s``: the speed lockstep would reach with
@@ -86,6 +88,7 @@ def step_breakdown(run_dir: Path, catalog: Catalog) -> dict | None:
     us = lambda a: round(float(np.median(a)) * 1e6, 1)  # noqa: E731
     return {"steps": n, "step_us": us(np.diff(t0)), "plant_us": us(plant), "fc_us": us(fc),
             "transport_us": us(transport),
+            "transport_p10_us": round(float(np.percentile(transport, 10)) * 1e6, 1),
             "transport_p99_us": round(float(np.percentile(transport, 99)) * 1e6, 1),
             "transport_share": round(float(transport[:-1].sum()) / wall, 3) if wall else None}
 
@@ -127,7 +130,8 @@ def measure(duration: float, repeats: int, extra: list[str] = ()) -> dict:
         figures[label] = {
             "speed_factor": speed, "speed_factors": speeds, "goal": goal,
             **{key: _median(runs[label], key) for key in
-               ("step_us", "plant_us", "fc_us", "transport_us", "transport_share",
+               ("step_us", "plant_us", "fc_us", "transport_us", "transport_p10_us",
+                "transport_share",
                 "transport_limit_speed")},
             "verdicts": [r["verdict"] for r in runs[label]], "runs": runs[label],
         }

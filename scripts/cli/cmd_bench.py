@@ -47,6 +47,16 @@ def run_one(script: Path, timeout: float) -> dict:
     return {"ok": True, "elapsed_s": elapsed, "figures": figures}
 
 
+def goals_met(figures: dict) -> dict[str, bool | None]:
+    """A benchmark's goals and whether each was met, from its own JSON: every entry of its
+    ``met`` mapping and every top-level key ending in ``_met`` or ``_meets_goal``."""
+    met = {str(k): v for k, v in (figures.get("met") or {}).items()}
+    for key, value in figures.items():
+        if key.endswith(("_met", "_meets_goal")) and isinstance(value, bool | None):
+            met[key.removesuffix("_meets_goal").removesuffix("_met")] = value
+    return met
+
+
 def _bench(args) -> int:
     scripts = discover(args.only)
     results = {}
@@ -55,15 +65,19 @@ def _bench(args) -> int:
         results[script.stem] = run_one(script, args.timeout)
     output = Path(args.output or ROOT / "runs" / f"bench-{time.strftime('%Y%m%d-%H%M%S')}.json")
     output.parent.mkdir(parents=True, exist_ok=True)
+    goals = {name: goals_met(r["figures"]) for name, r in results.items()
+             if r["ok"] and isinstance(r["figures"], dict)}
     report = {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "python": sys.version.split()[0],
-              "benchmarks": results}
+              "benchmarks": results, "goals_met": {n: g for n, g in goals.items() if g}}
     output.write_text(json.dumps(report, indent=2) + "\n")
     if args.json:
         print(json.dumps(report))
     else:
         for name, result in results.items():
             status = "ok" if result["ok"] else f"FAILED: {result.get('error', '')[:200]}"
-            print(f"{name}: {status}", file=sys.stderr)
+            met = ", ".join(f"{goal} {'met' if ok else 'missed' if ok is False else '-'}"
+                            for goal, ok in goals.get(name, {}).items())
+            print(f"{name}: {status}" + (f" (goals: {met})" if met else ""), file=sys.stderr)
         print(output)
     return 0 if all(r["ok"] for r in results.values()) else 1
 
