@@ -36,9 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bus.can_hub import free_port
 from bus.catalog import Catalog
 from config import load_config
+from config.errors import HilrigError
 from scripts.rig_runner import UpOptions, run_rig
 
 GOALS = {"T0.01": 40.0, "T0.05": 150.0}
@@ -51,9 +51,8 @@ imports alone) has taken more than the default 10 s.  Steps are not timed by it.
 
 
 def _overrides(sample_time: float, extra: list[str]) -> list[str]:
-    endpoint = f'["tcp/127.0.0.1:{free_port()}"]'
-    return [f"bus.zenoh.listen={endpoint}", f"bus.zenoh.connect={endpoint}",
-            f"controller.law.sample_time_s={sample_time}",
+    # bus.free_ports: rig up claims its own free ports (others run rigs on this host too)
+    return ["bus.free_ports=true", f"controller.law.sample_time_s={sample_time}",
             f"bus.lockstep.peer_timeout_s={PEER_TIMEOUT_S}", *extra]
 
 
@@ -97,8 +96,12 @@ def one_run(root: Path, name: str, sample_time: float, duration: float,
             extra: list[str]) -> dict:
     """One lockstep run: its speed factor, verdict and step breakdown."""
     overrides = _overrides(sample_time, extra)
-    result = run_rig(UpOptions(overrides=overrides, duration_s=duration, lockstep=True,
-                               run_dir=str(root / name), status=False))
+    try:
+        result = run_rig(UpOptions(overrides=overrides, duration_s=duration, lockstep=True,
+                                   run_dir=str(root / name), status=False))
+    except HilrigError as exc:  # one run that could not start does not void the others
+        return {"speed_factor": None, "verdict": "not_started", "error": str(exc),
+                "breakdown": None}
     catalog = Catalog.from_config(load_config(overrides=overrides).bus)
     breakdown = step_breakdown(root / name, catalog)
     speed = result["timing"]["speed_factor"]
