@@ -110,7 +110,7 @@ def measure(windows: int, window_s: float) -> dict:
     passed = sum(row["met"] for row in rows)
     return {"windows": windows, "window_s": window_s, "wall_s": time.monotonic() - started,
             "load_average": os.getloadavg(), "goal": GOAL, "per_window": rows,
-            "windows_met": passed, "met": passed == windows,
+            "windows_passed": passed, "met": {"rig_within_bare_every_window": passed == windows},
             "worst": {side: {"p999_s": max(r[side]["p999_s"] or 0.0 for r in rows),
                              "max_s": max(r[side]["max_s"] or 0.0 for r in rows),
                              "overrun_fraction": max(r[side]["overrun_fraction"] or 0.0
