@@ -389,9 +389,10 @@ class FrameDecoder:
     stats : dict of str to dict of str to int
         Per frame name (plus ``"unknown"``): the counters of :data:`STAT_KEYS`.
         ``lost`` counts frames missing from the counter sequence (a gap of n counts n-1
-        lost, less the frames of that type already rejected as corrupt or of wrong length
-        since the last accepted one, so each fault is counted once; the frame after the gap
-        is accepted).  An exact repeat of the last accepted frame is rejected as
+        lost, less the frames of that type rejected as corrupt or of wrong length and not
+        yet matched to an earlier gap, so each fault is counted once; such a frame fills a
+        gap that opens within :data:`BEHIND_WINDOW` frames, as it may have overtaken a late
+        one; the frame after the gap is accepted).  An exact repeat of the last accepted frame is rejected as
         ``duplicated``; a counter up to :data:`BEHIND_WINDOW` behind the last accepted one
         as ``out_of_order`` if it is one counted as lost (a late frame: the loss is taken
         back), else as ``replayed``, like a repeated counter with other bytes (module
@@ -411,7 +412,9 @@ class FrameDecoder:
         self.stats = {name: dict.fromkeys(STAT_KEYS, 0) for name in names}
         self.reasons = collections.deque(maxlen=self.history)
         self._sequences: dict[tuple[str, int], _Sequence] = collections.defaultdict(_Sequence)
+        # corrupt frames not yet matched to a gap, and the frames accepted since the newest
         self._rejected_since: dict[str, int] = dict.fromkeys(names, 0)
+        self._rejected_age: dict[str, int] = dict.fromkeys(names, 0)
         self.run_tag = self.catalog.run_tag
         # per arbitration id, everything decode() needs, looked up once: the frame, its
         # counters, its fast layout (None: cantools decodes), the frame id's CRC prefix,
@@ -433,6 +436,7 @@ class FrameDecoder:
         self.stats[name][kind] += 1
         if kind in ("corrupt", "wrong_length"):
             self._rejected_since[name] += 1
+            self._rejected_age[name] = 0
         self.reasons.append(reason)
         return Rejection(name, kind, reason, timestamp)
 
@@ -524,8 +528,11 @@ class FrameDecoder:
                     timestamp,
                 )
             if gap != 1:
-                # frames already rejected as corrupt fill the gap: each fault is counted once
-                missing = gap - 1 - min(gap - 1, self._rejected_since[name])
+                # frames rejected as corrupt (not yet matched to a gap) fill the gap: each
+                # fault is counted once
+                filled = min(gap - 1, self._rejected_since[name])
+                self._rejected_since[name] -= filled
+                missing = gap - 1 - filled
                 # which of the gap's counters were the corrupt ones is unknown (their CRC
                 # failed): a late frame with any of them may claim one of the losses
                 sequence.missing = tuple((counter - 1 - i) % COUNTER_MODULO
@@ -539,9 +546,15 @@ class FrameDecoder:
                     )
             else:
                 sequence.missing, sequence.unclaimed = (), 0
+                # a corrupt frame may have overtaken a late one (``0, 2 corrupt, 1, 3``):
+                # its gap comes after up to BEHIND_WINDOW frames of the next counter
+                self._rejected_age[name] += 1
+                if self._rejected_age[name] > BEHIND_WINDOW:
+                    self._rejected_since[name] = 0
+        else:  # the first frame: the corrupt ones before it are taken as earlier ones
+            self._rejected_since[name] = 0
         sequence.last = counter
         sequence.data = data
-        self._rejected_since[name] = 0
         counters["accepted"] += 1
         if saturated:
             counters["saturated"] += 1

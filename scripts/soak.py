@@ -172,6 +172,10 @@ class SoakSupervisor:
     # ------------------------------------------------------------ runner hooks
     def start(self, run_dir: Path, cfg) -> None:
         self.run_dir = run_dir
+        # a restarted node gets exactly the overrides its predecessor got: the run's id
+        # (its run tag and Zenoh keys) and any moved ports included
+        self.overrides = list(json.loads((run_dir / "config.json").read_text())["run"]
+                              ["overrides"])
         self.dirs = {"plant": [run_dir], "flight_computer": [run_dir]}
         self._files = [(run_dir / "rss.csv").open("w", newline=""),
                        (run_dir / "records.csv").open("w", newline="")]

@@ -155,3 +155,56 @@ def test_decoder_counts_a_reordered_frame_once_as_out_of_order_not_lost():
     stats = decoder.stats["sensors"]
     assert (stats["accepted"], stats["lost"], stats["out_of_order"]) == (4, 0, 1)
     # sent 5 = accepted 4 + lost 0 + rejected 1
+
+
+def test_decoder_counts_a_corrupt_frame_that_overtook_a_reordered_one_once():
+    """Frame 1 held back (reorder), frame 2 corrupted: the receiver gets 0, 2 (corrupt), 1, 3.
+
+    Frame 2 is rejected as corrupt; accepting frame 1 (the next counter) must not forget it,
+    else frame 3's gap counts frame 2 lost as well (the soak's ``unaccounted = -1``)."""
+    encoder, decoder = FrameEncoder(CATALOG), FrameDecoder(CATALOG)
+    values = {"airspeed_ft_s": 190.0, "pitch_rad": 0.0, "altitude_ft": 2000.0}
+    frames = [encoder.encode("sensors", values) for _ in range(5)]
+    flipped = bytearray(frames[2].data)
+    flipped[3] ^= 0x10
+    arrivals = [frames[0].data, bytes(flipped), frames[1].data, frames[3].data, frames[4].data]
+    results = [decoder.decode(frames[0].arbitration_id, data) for data in arrivals]
+    assert [getattr(r, "kind", "accepted") for r in results] == [
+        "accepted", "corrupt", "accepted", "accepted", "accepted"]
+    stats = decoder.stats["sensors"]
+    # sent 5 = accepted 4 + lost 0 + rejected 1
+    assert (stats["accepted"], stats["lost"], stats["corrupt"]) == (4, 0, 1)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_every_frame_through_the_fault_chain_is_accounted_for_once(seed):
+    """Seeded faults (many of each, and every combination of neighbours) through the real
+    scheduler into the real decoder: sent + duplicates = accepted + lost + rejected."""
+    spec = "drop=0.03,burst=2,duplicate=0.1,reorder=0.2,corrupt=0.2"
+    encoder, decoder = FrameEncoder(CATALOG), FrameDecoder(CATALOG)
+    n = 3000
+    frames = [encoder.encode("sensors", {"airspeed_ft_s": 150.0 + i % 100, "pitch_rad": 0.0,
+                                         "altitude_ft": 2000.0}) for i in range(n)]
+    got: list[bytes] = []
+    log = FaultLog(None)
+    scheduler = FaultScheduler(lambda _s, _i, data: got.append(data), log)
+    model = FaultModel(parse_faults(spec), seed, "s")
+    actions = []
+    decoder.decode(frames[0].arbitration_id, frames[0].data)  # the receiver is listening
+    for frame in frames[1:]:  # no delay: a held frame goes right after the next one
+        decision = model.decide(frame.arbitration_id, frame.data)
+        actions.append(decision.action)
+        scheduler.submit("s", frame.arbitration_id, decision)
+    scheduler.close(drain_s=2.0)
+    counts = log.snapshot()["s"][f"0x{frames[0].arbitration_id:03X}"]
+    assert counts["pending"] == 0 and counts["delivered"] == len(got)
+    for data in got:
+        decoder.decode(frames[0].arbitration_id, data)
+    stats = decoder.stats["sensors"]
+    rejected = sum(stats[k] for k in ("corrupt", "duplicated", "replayed", "out_of_order"))
+    assert stats["corrupt"] == counts["corrupted"] and stats["replayed"] == 0
+    unseen = 0  # frames dropped at the very end: no gap shows them
+    while actions[-1 - unseen] == "drop":
+        unseen += 1
+    assert stats["lost"] == counts["dropped"] - unseen
+    assert n - unseen + counts["duplicated"] == stats["accepted"] + stats["lost"] + rejected
