@@ -392,12 +392,12 @@ class FrameDecoder:
         lost, less the frames of that type rejected as corrupt or of wrong length and not
         yet matched to an earlier gap, so each fault is counted once; such a frame fills a
         gap that opens within :data:`BEHIND_WINDOW` frames, as it may have overtaken a late
-        one; the frame after the gap is accepted).  An exact repeat of the last accepted frame is rejected as
-        ``duplicated``; a counter up to :data:`BEHIND_WINDOW` behind the last accepted one
-        as ``out_of_order`` if it is one counted as lost (a late frame: the loss is taken
-        back), else as ``replayed``, like a repeated counter with other bytes (module
-        docstring); a CRC mismatch as ``corrupt``; a frame with another run's tag as
-        ``foreign``.
+        one; the frame after the gap is accepted).  An exact repeat of the last accepted
+        frame is rejected as ``duplicated``; a counter up to :data:`BEHIND_WINDOW` behind
+        the last accepted one as ``out_of_order`` if it is one counted as lost (a late
+        frame: the loss is taken back), else as ``replayed``, like a repeated counter with
+        other bytes (module docstring); a CRC mismatch as ``corrupt``; a frame with another
+        run's tag as ``foreign``.
     reasons : collections.deque of str
         The most recent rejection and loss reasons.
     """

@@ -13,10 +13,15 @@ from config.errors import HilrigError
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH_DIR = ROOT / "bench"
+ON_REQUEST = {"memory": 1200.0}
+"""Benchmarks run only when named (``--only memory``: a 10-minute soak), with their default
+timeout [s]."""
+DEFAULT_TIMEOUT_S = 300.0
 
 
 def discover(only: list[str] | None = None) -> list[Path]:
-    """The benchmark scripts, optionally only those named (``bus`` or ``bench_bus``)."""
+    """The benchmark scripts, optionally only those named (``bus`` or ``bench_bus``); those
+    of :data:`ON_REQUEST` only when named."""
     scripts = sorted(BENCH_DIR.glob("bench_*.py"))
     if only:
         wanted = {name.removeprefix("bench_").removesuffix(".py") for name in only}
@@ -24,6 +29,8 @@ def discover(only: list[str] | None = None) -> list[Path]:
         missing = wanted - {p.stem.removeprefix("bench_") for p in scripts}
         if missing:
             raise HilrigError(f"rig bench --only: no benchmark named {sorted(missing)}")
+    else:
+        scripts = [p for p in scripts if p.stem.removeprefix("bench_") not in ON_REQUEST]
     return scripts
 
 
@@ -52,7 +59,9 @@ def _bench(args) -> int:
     results = {}
     for script in scripts:
         print(f"rig bench: {script.stem} ...", file=sys.stderr, flush=True)
-        results[script.stem] = run_one(script, args.timeout)
+        timeout = args.timeout or ON_REQUEST.get(script.stem.removeprefix("bench_"),
+                                                 DEFAULT_TIMEOUT_S)
+        results[script.stem] = run_one(script, timeout)
     output = Path(args.output or ROOT / "runs" / f"bench-{time.strftime('%Y%m%d-%H%M%S')}.json")
     output.parent.mkdir(parents=True, exist_ok=True)
     report = {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "python": sys.version.split()[0],
@@ -73,7 +82,10 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser("bench", help="run the benchmarks under bench/ into one JSON")
     parser.add_argument("--output", "-o", help="JSON file to write (default runs/bench-*.json)")
     parser.add_argument("--only", action="append", metavar="NAME",
-                        help="run only this benchmark (e.g. bus); repeatable")
-    parser.add_argument("--timeout", type=seconds, default=300.0, help="per benchmark, seconds")
+                        help="run only this benchmark (e.g. bus); repeatable; 'memory' (a "
+                             "10-minute soak) runs only when named")
+    parser.add_argument("--timeout", type=seconds, default=None,
+                        help=f"per benchmark, seconds (default {DEFAULT_TIMEOUT_S:g}; "
+                             f"memory {ON_REQUEST['memory']:g})")
     parser.add_argument("--json", action="store_true", help="print the report on stdout")
     parser.set_defaults(func=_bench)

@@ -2,9 +2,10 @@
 
 Runs the rig for ``--duration`` seconds (``--lockstep``: ``--steps`` samples) over Zenoh, the
 CAN hub or SocketCAN, with seeded transport faults (``--faults``) in the fault proxy or the
-sending transport and process faults (``--kill-fc``, ``--kill-plant``), then judges it: the
-loop's verdict, every frame accounted for, the timing budgets, each process's memory growth,
-complete and flushed records, each process fault recovered.  Prints the table (or
+sending transport and process faults (``--kill-fc``, ``--kill-plant``, ``--kill-hub``), then
+judges it: the loop's verdict, every frame accounted for, the timing budgets, each process's
+memory growth, complete and flushed records, each process fault recovered (or, for the hub,
+the run ended ``failed`` naming it).  Prints the table (or
 ``--json``: the report), writes ``soak.json`` into the run directory; exit code 0 when the
 soak passes, 1 when it fails, 2 for bad options.
 """
@@ -47,6 +48,10 @@ def register(subparsers) -> None:
     parser.add_argument("--kill-plant", type=_POSITIVE, action="append", default=[],
                         metavar="T", help="kill the plant (SIGKILL) T seconds into the run "
                                           "and start it again from its last state")
+    parser.add_argument("--kill-hub", type=_POSITIVE, action="append", default=[],
+                        metavar="T", help="with --transport can: kill the CAN hub (SIGKILL) T "
+                                          "seconds into the run; the run is to end failed "
+                                          "naming the hub")
     parser.add_argument("--down", type=_POSITIVE, default=1.0, metavar="S",
                         help="how long a killed node stays down (default 1 s)")
     parser.add_argument("--rss-bound-mb", type=_POSITIVE, default=10.0, metavar="MB",
@@ -73,6 +78,7 @@ def run(args) -> int:
         duration_s=duration, transport=args.transport, channel=args.channel,
         faults=parse_faults(args.faults), seed=args.seed, fault_site=args.fault_site,
         kill_fc_at_s=list(args.kill_fc), kill_plant_at_s=list(args.kill_plant),
+        kill_hub_at_s=list(args.kill_hub),
         down_s=args.down, lockstep=args.lockstep,
         rss_bound_mb=args.rss_bound_mb, scenario=args.scenario, config_dir=args.config,
         overrides=list(args.overrides), run_dir=args.run_dir, status=not args.quiet))

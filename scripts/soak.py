@@ -21,6 +21,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -58,6 +59,10 @@ class SoakOptions:
     kill_fc_at_s, kill_plant_at_s : list of float
         Times (seconds of the closed loop: the plant's time) at which the flight computer or
         the plant is killed with SIGKILL.
+    kill_hub_at_s : list of float
+        Time at which the rig's CAN hub is killed with SIGKILL (``--transport can``).  The
+        nodes' python-can-remote clients do not reconnect, so the run is to end ``failed``
+        naming the hub (the rig runner stops the nodes), which the report checks.
     down_s : float
         How long it stays down before it is started again (the flight computer with
         ``--rejoin``, the plant with ``--resume`` from its predecessor's last truth row).
@@ -75,6 +80,7 @@ class SoakOptions:
     fault_site: str | None = None
     kill_fc_at_s: list[float] = field(default_factory=list)
     kill_plant_at_s: list[float] = field(default_factory=list)
+    kill_hub_at_s: list[float] = field(default_factory=list)
     down_s: float = 1.0
     lockstep: bool = False
     rss_bound_mb: float = 10.0
@@ -110,7 +116,13 @@ def check_options(opts: SoakOptions) -> None:
     if opts.site() not in ("proxy", "sender"):
         raise ConfigError(f"--fault-site {opts.site()!r}: choose proxy or sender")
     kills = [("--kill-fc", t) for t in opts.kill_fc_at_s] + [
-        ("--kill-plant", t) for t in opts.kill_plant_at_s]
+        ("--kill-plant", t) for t in opts.kill_plant_at_s] + [
+        ("--kill-hub", t) for t in opts.kill_hub_at_s]
+    if opts.kill_hub_at_s and opts.transport != "can":
+        raise ConfigError(f"--kill-hub: needs --transport can (the python-can-remote hub); "
+                          f"{opts.transport} has no hub")
+    if len(opts.kill_hub_at_s) > 1:
+        raise ConfigError("--kill-hub: once per run (the run ends failed naming the hub)")
     if opts.lockstep and kills:
         raise ConfigError(f"{kills[0][0]}: process faults need the real-time rig "
                           f"(not --lockstep)")
@@ -164,8 +176,9 @@ class SoakSupervisor:
         self._kills = sorted([(t, "flight_computer") for t in opts.kill_fc_at_s]
                              + [(t, "plant") for t in opts.kill_plant_at_s])
         self._restart_due: tuple[float, str] | None = None
+        self._hub_kills = sorted(opts.kill_hub_at_s)
         self._loop_offset = 0.0  # loop time of the plant processes before the current one
-        self._next_sample = self._next_look = 0.0
+        self._next_sample = self._next_look = self._next_hub_look = 0.0
         self._rss = self._records = None
         self._files: list = []
 
@@ -241,6 +254,12 @@ class SoakSupervisor:
         if now >= self._next_sample:
             self._next_sample = now + SAMPLE_PERIOD_S
             self._sample(elapsed, children)
+        if self._hub_kills and now >= self._next_hub_look:
+            self._next_hub_look = now + 0.1
+            loop_t = self._loop_time()
+            if loop_t >= self._hub_kills[0]:
+                self._hub_kills.pop(0)
+                self._kill_hub(loop_t)
         role = self._kills[0][1] if self._kills else None
         child = children.get(role) if role else None
         loop_t = -1.0
@@ -282,6 +301,25 @@ class SoakSupervisor:
                         f"{children[role].process.pid}, {extra[0]}, {remaining:.1f} s left) "
                         f"into {run_dir.name}/")
         return {self._restart_due[1]} if self._restart_due is not None else set()
+
+    def _hub_pid(self) -> int | None:
+        """The PID of the rig's CAN hub (the rig runner's ``hub_started`` event)."""
+        with (self.run_dir / "rig_events.csv").open(newline="") as handle:
+            for row in csv.DictReader(handle):
+                found = re.match(r"pid (\d+)", row["detail"])
+                if row["kind"] == "hub_started" and found:
+                    return int(found.group(1))
+        return None
+
+    def _kill_hub(self, at_s: float) -> None:
+        pid = self._hub_pid()
+        if pid is None:
+            self._event("hub_kill_skipped", "no hub_started event in rig_events.csv")
+            return
+        killed_at = time.monotonic()
+        os.kill(pid, signal.SIGKILL)  # the rig runner's own child: it reaps it and reacts
+        self._event("hub_kill", f"CAN hub (pid {pid}) killed with SIGKILL at t={at_s:.2f} s of "
+                                f"the loop", killed_at)
 
     def _sample(self, elapsed: float, children: dict) -> None:
         processes = {role: c.process.pid for role, c in children.items()}

@@ -343,10 +343,19 @@ def _flushing(run_dir: Path) -> dict:
 def _records(plant_dirs: list[Path], fc_dirs: list[Path]) -> dict:
     checks = []
 
-    def check(what: str, status: dict, recorded: int, expected: int | None) -> None:
+    def check(what: str, status: dict, recorded: int, expected: int | None,
+              step: bool = False) -> None:
         final = bool(status.get("final"))
+        ok = recorded == expected
+        # a node ended by an error (a lost CAN hub) during step k: k is in its status, the
+        # step's row may not have been written
+        broken = step and status.get("verdict") in ("failed", "error")
+        if broken and expected is not None:
+            ok = recorded in (expected - 1, expected)
         checks.append({"what": what, "recorded": recorded, "expected": expected,
-                       "final": final, "ok": (recorded == expected) if final else None})
+                       "final": final, "ok": ok if final else None,
+                       **({"note": f"ended {status['verdict']} during its last step"}
+                          if broken else {})})
 
     def label(d: Path, first: Path) -> str:
         return "" if d == first else f" ({d.name})"
@@ -355,7 +364,7 @@ def _records(plant_dirs: list[Path], fc_dirs: list[Path]) -> dict:
         status = _json(d / "plant_status.json")
         truth = read_csv(d / "truth.csv")
         check(f"truth rows = plant steps{label(d, plant_dirs[0])}", status,
-              len(truth.get("t", [])), status.get("k", -1) + 1)
+              len(truth.get("t", [])), status.get("k", -1) + 1, step=True)
         check(f"plant{label(d, plant_dirs[0])}: bus log frames = frames sent", status,
               len(read_candump(d / "bus_plant.log", rx=False)),
               sum((status.get("sent") or {}).values()))
@@ -363,7 +372,7 @@ def _records(plant_dirs: list[Path], fc_dirs: list[Path]) -> dict:
         status = _json(d / "fc_status.json")
         rows = read_csv(d / "fc.csv")
         check(f"FC rows = samples{label(d, fc_dirs[0])}", status, len(rows.get("t", [])),
-              status.get("k", -1) + 1 - (status.get("skipped_samples") or 0))
+              status.get("k", -1) + 1 - (status.get("skipped_samples") or 0), step=True)
         check(f"flight computer{label(d, fc_dirs[0])}: bus log frames = frames sent", status,
               len(read_candump(d / "bus_fc.log", rx=False)),
               sum((status.get("sent") or {}).values()))
@@ -395,8 +404,8 @@ def _process_faults(supervisor, T: float, h: float) -> list[dict]:
             m = kill["mono_s"]
             restart = restarts[n]["mono_s"] if n < len(restarts) else None
             detected = next((t for t, k, _ in watcher if k == detect and t >= m), None)
-            recovered = next((t for t, k, _ in watcher if k == clear and restart is not None
-                              and t >= restart), None)
+            recovered, resync = next(((t, d) for t, k, d in watcher if k == clear
+                                      and restart is not None and t >= restart), (None, None))
             new = dirs[n + 1] if n + 1 < len(dirs) else None
             own = _events([new], f"{'fc' if role == 'fc' else 'plant'}_events.csv") if new \
                 else []
@@ -410,7 +419,9 @@ def _process_faults(supervisor, T: float, h: float) -> list[dict]:
                     "by": "plant watchdog" if role == "fc"
                     else "flight computer holds (sensors lost)", "after_s": detected - m},
                 "restarted_after_s": None if restart is None else restart - m,
-                "rejoined": rejoin, "observer_reinitialized": rejoin if role == "fc" else None,
+                # the flight computer's observer: the new one's at its first sample, or
+                # the running one's when it resyncs on the new plant's sensors
+                "rejoined": rejoin, "observer_reinitialized": rejoin if role == "fc" else resync,
                 "recovered": None if recovered is None else {
                     "by": "plant applies the new flight computer's controls" if role == "fc"
                     else "flight computer resyncs on the new plant's sensors",
@@ -419,6 +430,39 @@ def _process_faults(supervisor, T: float, h: float) -> list[dict]:
                          None if first is None else max(0, round((first - m) / period) - 1)},
                 "ok": recovered is not None,
             })
+    return out
+
+
+def _hub_faults(supervisor, summary: dict, duration_s: float, T: float, h: float) -> list[dict]:
+    """Each CAN hub kill: injected, detected by the rig runner, and the run's end, which must
+    be ``failed`` naming the hub (the nodes' python-can-remote clients do not reconnect)."""
+    rig = (summary.get("events") or {}).get("rig") or []
+    ended = summary.get("ended_by") or {}
+    reached = summary.get("sim_time_s") or {}
+    out = []
+    for kill in (e for e in supervisor.events if e["kind"] == "hub_kill"):
+        m = kill["mono_s"]
+        detected = next((e["mono_s"] for e in rig if e["kind"] == "hub_failed"
+                         and e["mono_s"] >= m), None)
+        stopped = [e["mono_s"] for e in rig if e["kind"].endswith("_ended") and e["mono_s"] >= m]
+        failed_on_hub = summary.get("verdict") == "failed" and ended.get("part") == "hub"
+        lost = {}
+        for role, name, period in (("flight_computer", "samples_not_run", T),
+                                   ("plant", "plant_steps_not_run", h)):
+            if role in reached:
+                lost[name] = max(0, round((duration_s - float(reached[role])) / period))
+        out.append({
+            "fault": "CAN hub killed (SIGKILL)", "injected_mono_s": m, "detail": kill["detail"],
+            "detected": None if detected is None else {
+                "by": "rig runner (hub process ended)", "after_s": detected - m},
+            "restarted_after_s": None, "rejoined": None, "observer_reinitialized": None,
+            "recovered": None,
+            "outcome": {"expected": "the run ends failed naming the hub",
+                        "verdict": summary.get("verdict"), "part": ended.get("part"),
+                        "reason": summary.get("reason"),
+                        "nodes_stopped_after_s": max(stopped) - m if stopped else None},
+            "lost": lost, "ok": failed_on_hub and detected is not None,
+        })
     return out
 
 
@@ -492,14 +536,24 @@ def build_report(opts, summary: dict, supervisor) -> dict:
     unaccounted = sum(r["unaccounted"] for d in accounting.values() for r in d.values())
     unmatched = sum(r["unmatched"] for d in accounting.values() for r in d.values())
     T = summary.get("sample_time_s") or 0.05
-    process_faults = _process_faults(supervisor, T, summary.get("plant_step_s") or 0.001)
+    h = summary.get("plant_step_s") or 0.001
+    process_faults = _process_faults(supervisor, T, h) + _hub_faults(
+        supervisor, summary, opts.duration_s, T, h)
     rss = _rss(run_dir, opts)
     records = _records(plant_dirs, fc_dirs)
     flushing = _flushing(run_dir)
     expected = summary.get("expected_verdict") or "stable"
     final = _final_state(plant_dirs[-1], summary, cfg)
-    nodes_ok = all((v or {}).get("verdict") not in BAD_VERDICTS
-                   for v in summary.get("node_verdicts", {}).values())
+    hub_killed = any(p.get("outcome") for p in process_faults)
+    # a killed hub ends the run: the nodes' verdicts (a lost transport) and the state at the
+    # end are the hub fault's outcome, judged there
+    verdicts = [(v or {}).get("verdict") for v in summary.get("node_verdicts", {}).values()]
+    verdicts += [_json(d / name).get("verdict") for dirs, name in (
+        (plant_dirs, "plant_status.json"), (fc_dirs, "fc_status.json")) for d in dirs[1:]]
+    nodes_ok = hub_killed or all(v not in BAD_VERDICTS for v in verdicts)
+    if hub_killed and not final["ok"]:
+        final = {**final, "ok": True, "judged": False,
+                 "detail": final["detail"] + " (not judged: the run ended with the hub's kill)"}
     # with a killed flight computer the rig's verdict covers its first process only
     verdict_ok = bool(process_faults) or summary.get("verdict") == expected
     loop_ok = final["ok"] and nodes_ok and verdict_ok
@@ -591,6 +645,12 @@ def soak_table(report: dict) -> str:
     for p in report["process_faults"]:
         det, rec = p["detected"], p["recovered"]
         detected = "-" if det is None else f"{det['after_s'] * 1e3:.0f} ms"
+        if p.get("outcome"):  # the hub: the run is to end failed naming it
+            out = p["outcome"]
+            lines.append(f"process   {p['fault']}: detected {detected} after; the run ended "
+                         f"{out['verdict']} (part {out['part']}; expected: failed, hub)"
+                         f"{'' if p['ok'] else '  UNEXPECTED'}; lost {p['lost']}")
+            continue
         recovered = "NO" if rec is None else f"{rec['recovery_s']:.2f} s"
         lines.append(f"process   {p['fault']}: detected {detected} after, restarted "
                      f"{p['restarted_after_s'] or 0:.2f} s after, recovered {recovered} "

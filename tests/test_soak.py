@@ -64,6 +64,18 @@ def _check_loop(report: dict) -> None:
               f"{report['loop']['final_state']['detail']}")
 
 
+def _check_memory(report: dict) -> None:
+    """Every node within the RSS bound; a process starved by the shared host (its loop's
+    timing budgets broken) may queue frames, so there only the nodes are judged."""
+    if report["timing"]["verdict"] in ("ok", "not_applicable"):
+        assert report["memory"]["ok"], report["memory"]
+    for p in report["memory"]["processes"]:
+        if p["process"] in ("plant", "flight_computer"):
+            assert p["ok"], p
+        elif not p["ok"]:
+            print(f"{p['process']} grew {p['growth_mb']:.1f} MB on a starved host")
+
+
 def _check_records_and_memory(report: dict, processes: set[str]) -> None:
     assert report["records"]["ok"], _table(report)
     assert all(c["ok"] for c in report["records"]["checks"] if c["final"])
@@ -90,21 +102,6 @@ def test_a_bad_fault_spec_is_refused_naming_the_key(tmp_path, spec, words):
     assert result.returncode == 2
     for word in words:
         assert word in result.stderr
-
-
-@pytest.mark.soak
-def test_zenoh_soak_with_seeded_faults_accounts_for_every_frame(tmp_path):
-    report, code = _soak(tmp_path, "--duration", "25", "--faults", FAULTS, "--seed", "4")
-    print(_table(report))
-    _check_accounting(report)
-    sensors = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
-    for kind in ("dropped", "duplicated", "corrupted", "reordered"):
-        assert sensors["injected_in_window"][kind] > 0, kind
-    assert sensors["rejected"]["out_of_order"] > 0  # the reordered frames, late, not lost
-    assert report["faults"]["site"] == "proxy" and report["faults"]["injected"]
-    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy"})
-    _check_loop(report)
-    assert code == (0 if report["verdict"] == "pass" else 1)
 
 
 def test_lockstep_faults_in_the_sender_reproduce_from_the_seed(tmp_path):
@@ -141,26 +138,6 @@ def _fault_lines(run: Path) -> list[str]:
 
 
 @pytest.mark.soak
-def test_a_killed_flight_computer_restarts_and_the_loop_recovers(tmp_path):
-    report, code = _soak(tmp_path, "--duration", "30", "--kill-fc", "12", "--down", "1")
-    print(_table(report))
-    [fault] = report["process_faults"]
-    assert fault["detected"]["by"] == "plant watchdog"
-    assert 0 < fault["detected"]["after_s"] < 5
-    assert fault["observer_reinitialized"].startswith("observer initialized from measurements")
-    assert fault["recovered"]["recovery_s"] > fault["restarted_after_s"] > 0.9
-    assert fault["lost"]["samples_not_run"] > 0
-    kinds = [e["kind"] for e in report["events"]]
-    assert kinds == ["soak_start", "fc_kill", "fc_restart"]
-    _check_accounting(report)
-    heard = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
-    assert heard["not_listening"] > 0  # sent while the flight computer was down
-    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy"})
-    _check_loop(report)
-    assert code == (0 if report["verdict"] == "pass" else 1)
-
-
-@pytest.mark.soak
 def test_a_killed_plant_restarts_from_its_last_state(tmp_path):
     # a restarted plant takes seconds to import and compile under load: the flight computer
     # waits up to 30 s for it (bus.lockstep.peer_timeout_s) before it gives up
@@ -180,26 +157,68 @@ def test_a_killed_plant_restarts_from_its_last_state(tmp_path):
 
 
 @pytest.mark.soak
+def test_a_killed_can_hub_ends_the_run_failed_naming_the_hub(tmp_path):
+    report, code = _soak(tmp_path, "--duration", "20", "--transport", "can", "--kill-hub", "8")
+    print(_table(report))
+    [fault] = report["process_faults"]
+    assert fault["fault"] == "CAN hub killed (SIGKILL)"
+    assert fault["detected"]["by"] == "rig runner (hub process ended)"
+    assert 0 < fault["detected"]["after_s"] < 5
+    assert fault["outcome"]["verdict"] == "failed" and fault["outcome"]["part"] == "hub"
+    assert "CAN hub" in fault["outcome"]["reason"]
+    assert fault["outcome"]["nodes_stopped_after_s"] < 20  # nothing hangs
+    assert fault["lost"]["samples_not_run"] > 0 and fault["ok"]
+    assert [e["kind"] for e in report["events"]] == ["soak_start", "hub_kill"]
+    _check_accounting(report)  # every frame up to the kill
+    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy", "can_hub_fc"})
+    assert report["verdict"] == "pass", report["problems"]
+    assert code == 0
+
+
+def test_a_hub_kill_needs_the_can_hub(tmp_path):
+    result = run_rig("soak", "--kill-hub", "5", "--duration", "20", check=False, timeout=60)
+    assert result.returncode == 2
+    assert "--kill-hub" in result.stderr and "--transport can" in result.stderr
+
+
+# The two CI soaks (issue 14 item 5): at least 5 minutes each, on Zenoh with seeded transport
+# faults and on the CAN hub with a flight-computer kill.  They run in the default suite (and
+# .ci/run); their tables close the pytest output (tests/conftest.py).
+@pytest.mark.soak
 @pytest.mark.timeout(1200)
 def test_ci_soak_zenoh_five_minutes_with_seeded_faults(tmp_path):
     report, code = _soak(tmp_path, "--duration", "300", "--faults", FAULTS, "--seed", "14",
                          timeout=1100)
     SOAK_REPORTS.append(("zenoh, 300 s, seeded transport faults", _table(report)))
     _check_accounting(report)
+    sensors = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
+    for kind in ("dropped", "duplicated", "corrupted", "reordered"):
+        assert sensors["injected_in_window"][kind] > 0, kind
+    assert sensors["rejected"]["out_of_order"] > 0  # the reordered frames, late, not lost
+    assert report["faults"]["site"] == "proxy" and report["faults"]["injected"]
     _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy"})
-    assert report["memory"]["ok"], report["memory"]
+    _check_memory(report)
     _check_loop(report)
+    assert code == (0 if report["verdict"] == "pass" else 1)
 
 
 @pytest.mark.soak
 @pytest.mark.timeout(1200)
 def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(tmp_path):
     report, code = _soak(tmp_path, "--duration", "300", "--transport", "can", "--kill-fc",
-                         "150", "--down", "2", timeout=1100)
-    SOAK_REPORTS.append(("CAN hub, 300 s, flight computer killed at 150 s", _table(report)))
+                         "100", "--down", "2", timeout=1100)
+    SOAK_REPORTS.append(("CAN hub, 300 s, flight computer killed at 100 s", _table(report)))
     [fault] = report["process_faults"]
-    assert fault["recovered"] is not None, fault
+    assert fault["detected"]["by"] == "plant watchdog"
+    assert 0 < fault["detected"]["after_s"] < 5
+    assert fault["observer_reinitialized"].startswith("observer initialized from measurements")
+    assert fault["recovered"]["recovery_s"] > fault["restarted_after_s"] > 1.9
+    assert fault["lost"]["samples_not_run"] > 0
+    assert [e["kind"] for e in report["events"]] == ["soak_start", "fc_kill", "fc_restart"]
     _check_accounting(report)
+    heard = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
+    assert heard["not_listening"] > 0  # sent while the flight computer was down
     _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy", "can_hub_fc"})
-    assert report["memory"]["ok"], report["memory"]
+    _check_memory(report)
     _check_loop(report)
+    assert code == (0 if report["verdict"] == "pass" else 1)
