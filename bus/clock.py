@@ -25,6 +25,7 @@ Nothing here imports ``plant_sim`` or ``flight_computer``.
 from __future__ import annotations
 
 import argparse
+import array
 import json
 import math
 import os
@@ -238,8 +239,10 @@ class LatenessStats:
 
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
-        self._values: list[float] = []
-        self._missed: list[bool] = []
+        # packed (8 + 4 bytes a step), not lists of Python objects (about 40 bytes a step):
+        # a 1 kHz loop would otherwise grow by 2.4 MB a minute (the soak's memory bound)
+        self._values = array.array("d")
+        self._missed = array.array("i")
         self.overruns = 0
         self.max_s = 0.0
 
@@ -247,7 +250,7 @@ class LatenessStats:
         """Record one iteration's lateness [s] and the deadlines it missed (a flag, or a
         count when skipped deadlines are attributed to it: :meth:`DeadlineClock.wait_skipping`)."""
         self._values.append(lateness_s)
-        self._missed.append(missed)
+        self._missed.append(int(missed))
         self.overruns += missed
         if lateness_s > self.max_s:
             self.max_s = lateness_s

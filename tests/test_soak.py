@@ -86,6 +86,27 @@ def _check_records_and_memory(report: dict, processes: set[str]) -> None:
         assert p["samples"] >= 3 and p["rss_end_mb"] > 10  # a Python process, sampled
 
 
+def test_a_node_s_timing_record_grows_by_12_bytes_a_step():
+    """The plant keeps every step's lateness for its percentiles: at 1 kHz, as Python floats
+    in lists (40 bytes a step) that alone is 21 MB from minute 1 to minute 10, past the
+    soak's 10 MB bound; packed it is 12 bytes a step (6.5 MB)."""
+    import tracemalloc
+
+    from bus.clock import LatenessStats
+
+    stats = LatenessStats(0.001)
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    for i in range(100_000):
+        stats.add(1e-6 * (i % 977), i % 500 == 0)
+    grown = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    print(f"LatenessStats: {grown / 100_000:.1f} bytes a step")
+    assert grown < 100_000 * 16
+    summary = stats.summary()
+    assert summary["count"] == 100_000 and summary["overruns"] == 200
+
+
 @pytest.mark.skipif(socketcan_available()[0], reason="this host has SocketCAN")
 def test_socketcan_soak_is_refused_here_naming_af_can(tmp_path):
     result = run_rig("soak", "--transport", "socketcan", "--channel", "vcan0", "--duration",
@@ -183,12 +204,16 @@ def test_a_hub_kill_needs_the_can_hub(tmp_path):
 
 # The two CI soaks (issue 14 item 5): at least 5 minutes each, on Zenoh with seeded transport
 # faults and on the CAN hub with a flight-computer kill.  They run in the default suite (and
-# .ci/run); their tables close the pytest output (tests/conftest.py).
+# .ci/run); their tables close the pytest output (tests/conftest.py).  The plant publishes its
+# sensors every 10 steps (100 Hz, 5 frames per sample of T = 0.05 s): at 1 kHz each frame
+# crosses three or four Python processes (plant, hub, proxy, hub, flight computer), which on a
+# shared 2-core host delays the loop past its critical delay (about 50 ms) and ends the run
+# diverged within minutes, before the faults it is there to judge.
+CI_SOAK = ("--duration", "300", "--set", "rig.sensor_every_steps=10")
 @pytest.mark.soak
 @pytest.mark.timeout(1200)
 def test_ci_soak_zenoh_five_minutes_with_seeded_faults(tmp_path):
-    report, code = _soak(tmp_path, "--duration", "300", "--faults", FAULTS, "--seed", "14",
-                         timeout=1100)
+    report, code = _soak(tmp_path, *CI_SOAK, "--faults", FAULTS, "--seed", "14", timeout=1100)
     SOAK_REPORTS.append(("zenoh, 300 s, seeded transport faults", _table(report)))
     _check_accounting(report)
     sensors = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
@@ -205,8 +230,8 @@ def test_ci_soak_zenoh_five_minutes_with_seeded_faults(tmp_path):
 @pytest.mark.soak
 @pytest.mark.timeout(1200)
 def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(tmp_path):
-    report, code = _soak(tmp_path, "--duration", "300", "--transport", "can", "--kill-fc",
-                         "100", "--down", "2", timeout=1100)
+    report, code = _soak(tmp_path, *CI_SOAK, "--transport", "can", "--kill-fc", "100",
+                         "--down", "2", timeout=1100)
     SOAK_REPORTS.append(("CAN hub, 300 s, flight computer killed at 100 s", _table(report)))
     [fault] = report["process_faults"]
     assert fault["detected"]["by"] == "plant watchdog"
