@@ -89,6 +89,39 @@ def read_candump(path: Path, rx: bool | None = None) -> list[tuple[float, int, b
     return out
 
 
+def count_rows(path: Path) -> int:
+    """Complete rows of a CSV record (lines ended by a newline, less the header), read in
+    blocks: a torn last line is not a row."""
+    if not path.exists():
+        return 0
+    lines = 0
+    with path.open("rb") as handle:
+        while block := handle.read(1 << 20):
+            lines += block.count(b"\n")
+    return max(0, lines - 1)
+
+
+def tail_rows(path: Path, last_s: float, block: int = 1 << 22) -> dict[str, np.ndarray]:
+    """The numeric columns of a record's rows within ``last_s`` of its last ``t`` (read
+    from the end: :func:`scripts.rig_runner.read_csv` of the whole record, when the tail read
+    does not reach back that far)."""
+    if not path.exists():
+        return {}
+    with path.open("rb") as handle:
+        header = handle.readline().decode().rstrip("\n").split(",")
+        size = handle.seek(0, 2)
+        start = max(handle.tell() if size <= block else size - block, 0)
+        handle.seek(start)
+        text = handle.read().decode(errors="replace")
+    lines = text.split("\n")[1 if start else 0:-1]  # a partial first and a torn last line
+    rows = [r for r in csv.reader(lines) if len(r) == len(header) and r != header]
+    columns = {name: np.array([float(r[i]) if r[i] != "" else np.nan for r in rows])
+               for i, name in enumerate(header) if name in ("t", "V", "theta")}
+    if start and (not rows or columns["t"][-1] - columns["t"][0] < last_s):
+        return read_csv(path)
+    return columns
+
+
 def _json(path: Path) -> dict:
     try:
         return json.loads(path.read_text())
@@ -362,16 +395,14 @@ def _records(plant_dirs: list[Path], fc_dirs: list[Path]) -> dict:
 
     for d in plant_dirs:
         status = _json(d / "plant_status.json")
-        truth = read_csv(d / "truth.csv")
         check(f"truth rows = plant steps{label(d, plant_dirs[0])}", status,
-              len(truth.get("t", [])), status.get("k", -1) + 1, step=True)
+              count_rows(d / "truth.csv"), status.get("k", -1) + 1, step=True)
         check(f"plant{label(d, plant_dirs[0])}: bus log frames = frames sent", status,
               len(read_candump(d / "bus_plant.log", rx=False)),
               sum((status.get("sent") or {}).values()))
     for d in fc_dirs:
         status = _json(d / "fc_status.json")
-        rows = read_csv(d / "fc.csv")
-        check(f"FC rows = samples{label(d, fc_dirs[0])}", status, len(rows.get("t", [])),
+        check(f"FC rows = samples{label(d, fc_dirs[0])}", status, count_rows(d / "fc.csv"),
               status.get("k", -1) + 1 - (status.get("skipped_samples") or 0), step=True)
         check(f"flight computer{label(d, fc_dirs[0])}: bus log frames = frames sent", status,
               len(read_candump(d / "bus_fc.log", rx=False)),
@@ -473,7 +504,7 @@ def _final_state(plant_dir: Path, summary: dict, cfg, last_s: float = 5.0) -> di
     :data:`BOUNDED_FACTOR` times the settle bands of the set point (a loop that a stall of the
     host or the faults disturb, but that does not run away); settled: within the bands.
     """
-    truth = read_csv(plant_dir / "truth.csv")
+    truth = tail_rows(plant_dir / "truth.csv", last_s)
     setpoint = (summary.get("response") or {}).get("setpoint")
     if not setpoint or not len(truth.get("t", [])):
         return {"ok": False, "settled": False, "detail": "no truth rows or no set point"}

@@ -9,6 +9,7 @@ machine is shared, so the budgets may break; the report lists each breach.
 from __future__ import annotations
 
 import json
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -210,10 +211,22 @@ def test_a_hub_kill_needs_the_can_hub(tmp_path):
 # shared 2-core host delays the loop past its critical delay (about 50 ms) and ends the run
 # diverged within minutes, before the faults it is there to judge.
 CI_SOAK = ("--duration", "300", "--set", "rig.sensor_every_steps=10")
+CI_SOAKS = {"zenoh": (*CI_SOAK, "--faults", FAULTS, "--seed", "14"),
+            "can": (*CI_SOAK, "--transport", "can", "--kill-fc", "100", "--down", "2")}
+
+
+@pytest.fixture(scope="module")
+def ci_soaks(tmp_path_factory):
+    """Both CI soaks, started together (about 7 minutes instead of 14 in CI): name ->
+    future of ``(report, exit code)``."""
+    root = tmp_path_factory.mktemp("ci_soaks")
+    with ThreadPoolExecutor(max_workers=len(CI_SOAKS)) as pool:
+        yield {name: pool.submit(_soak, root / name, *args, timeout=1100)
+               for name, args in CI_SOAKS.items()}
 @pytest.mark.soak
 @pytest.mark.timeout(1200)
-def test_ci_soak_zenoh_five_minutes_with_seeded_faults(tmp_path):
-    report, code = _soak(tmp_path, *CI_SOAK, "--faults", FAULTS, "--seed", "14", timeout=1100)
+def test_ci_soak_zenoh_five_minutes_with_seeded_faults(ci_soaks):
+    report, code = ci_soaks["zenoh"].result()
     SOAK_REPORTS.append(("zenoh, 300 s, seeded transport faults", _table(report)))
     _check_accounting(report)
     sensors = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
@@ -229,9 +242,8 @@ def test_ci_soak_zenoh_five_minutes_with_seeded_faults(tmp_path):
 
 @pytest.mark.soak
 @pytest.mark.timeout(1200)
-def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(tmp_path):
-    report, code = _soak(tmp_path, *CI_SOAK, "--transport", "can", "--kill-fc", "100",
-                         "--down", "2", timeout=1100)
+def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(ci_soaks):
+    report, code = ci_soaks["can"].result()
     SOAK_REPORTS.append(("CAN hub, 300 s, flight computer killed at 100 s", _table(report)))
     [fault] = report["process_faults"]
     assert fault["detected"]["by"] == "plant watchdog"
