@@ -211,8 +211,12 @@ def test_a_hub_kill_needs_the_can_hub(tmp_path):
 # shared 2-core host delays the loop past its critical delay (about 50 ms) and ends the run
 # diverged within minutes, before the faults it is there to judge.
 CI_SOAK = ("--duration", "300", "--set", "rig.sensor_every_steps=10")
+# side by side, the two plants' SCHED_FIFO timing threads on the same CPU would starve each
+# other (one spins while the other waits): the CAN soak swaps the CPUs
 CI_SOAKS = {"zenoh": (*CI_SOAK, "--faults", FAULTS, "--seed", "14"),
-            "can": (*CI_SOAK, "--transport", "can", "--kill-fc", "100", "--down", "2")}
+            "can": (*CI_SOAK, "--transport", "can", "--kill-fc", "100", "--down", "2",
+                    "--set", "rig.scheduling.plant_cpus=[0]",
+                    "--set", "rig.scheduling.flight_computer_cpus=[1]")}
 
 
 @pytest.fixture(scope="module")
