@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from bus.can_transport import socketcan_available
-from tests.conftest import SOAK_REPORTS, run_rig
+from tests.rig_cli import run_rig
 
 FAULTS = "drop=0.01,burst=5,delay=2ms,jitter=1ms,duplicate=0.005,reorder=0.005,corrupt=0.005"
 
@@ -227,11 +227,13 @@ def ci_soaks(tmp_path_factory):
     with ThreadPoolExecutor(max_workers=len(CI_SOAKS)) as pool:
         yield {name: pool.submit(_soak, root / name, *args, timeout=1100)
                for name, args in CI_SOAKS.items()}
+
+
 @pytest.mark.soak
 @pytest.mark.timeout(1200)
-def test_ci_soak_zenoh_five_minutes_with_seeded_faults(ci_soaks):
+def test_ci_soak_zenoh_five_minutes_with_seeded_faults(ci_soaks, soak_reports):
     report, code = ci_soaks["zenoh"].result()
-    SOAK_REPORTS.append(("zenoh, 300 s, seeded transport faults", _table(report)))
+    soak_reports.append(("zenoh, 300 s, seeded transport faults", _table(report)))
     _check_accounting(report)
     sensors = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
     for kind in ("dropped", "duplicated", "corrupted", "reordered"):
@@ -246,9 +248,9 @@ def test_ci_soak_zenoh_five_minutes_with_seeded_faults(ci_soaks):
 
 @pytest.mark.soak
 @pytest.mark.timeout(1200)
-def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(ci_soaks):
+def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(ci_soaks, soak_reports):
     report, code = ci_soaks["can"].result()
-    SOAK_REPORTS.append(("CAN hub, 300 s, flight computer killed at 100 s", _table(report)))
+    soak_reports.append(("CAN hub, 300 s, flight computer killed at 100 s", _table(report)))
     [fault] = report["process_faults"]
     assert fault["detected"]["by"] == "plant watchdog"
     assert 0 < fault["detected"]["after_s"] < 5

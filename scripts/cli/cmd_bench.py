@@ -8,10 +8,10 @@ import sys
 import time
 from pathlib import Path
 
-from config.arguments import seconds
+from bus.runtime.arguments import seconds
 from config.errors import HilrigError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BENCH_DIR = ROOT / "bench"
 ON_REQUEST = {"memory": 1200.0}
 """Benchmarks run only when named (``--only memory``: a 10-minute soak), with their default
