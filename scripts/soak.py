@@ -177,6 +177,7 @@ class SoakSupervisor:
                              + [(t, "plant") for t in opts.kill_plant_at_s])
         self._restart_due: tuple[float, str] | None = None
         self._hub_kills = sorted(opts.kill_hub_at_s)
+        self._rig_hub: int | None = None  # the rig runner's CAN hub (0: none)
         self._loop_offset = 0.0  # loop time of the plant processes before the current one
         self._next_sample = self._next_look = self._next_hub_look = 0.0
         self._rss = self._records = None
@@ -327,6 +328,10 @@ class SoakSupervisor:
             processes["fault_proxy"] = self.proxy.pid
         if self.fc_hub is not None and self.fc_hub.pid:
             processes["can_hub_fc"] = self.fc_hub.pid
+        if self._rig_hub is None:
+            self._rig_hub = (self._hub_pid() or 0) if self.opts.transport == "can" else 0
+        if self._rig_hub:
+            processes["can_hub"] = self._rig_hub
         for name, pid in processes.items():
             value = rss_kb(pid)
             if value is not None:

@@ -211,8 +211,11 @@ def test_a_hub_kill_needs_the_can_hub(tmp_path):
 # shared 2-core host delays the loop past its critical delay (about 50 ms) and ends the run
 # diverged within minutes, before the faults it is there to judge.
 CI_SOAK = ("--duration", "300", "--set", "rig.sensor_every_steps=10")
-# side by side, the two plants' SCHED_FIFO timing threads on the same CPU would starve each
-# other (one spins while the other waits): the CAN soak swaps the CPUs
+# Side by side, the two plants' SCHED_FIFO timing threads on the same CPU would starve each
+# other (one spins while the other waits): the CAN soak swaps the CPUs.  It keeps the proxy
+# although it injects no transport faults: the proxy's log holds every frame sent, where a
+# flight computer killed with SIGKILL loses the last unflushed lines of its own bus log
+# (with --fault-site sender those frames were received but matched no frame sent)
 CI_SOAKS = {"zenoh": (*CI_SOAK, "--faults", FAULTS, "--seed", "14"),
             "can": (*CI_SOAK, "--transport", "can", "--kill-fc", "100", "--down", "2",
                     "--set", "rig.scheduling.plant_cpus=[0]",
@@ -220,13 +223,16 @@ CI_SOAKS = {"zenoh": (*CI_SOAK, "--faults", FAULTS, "--seed", "14"),
 
 
 @pytest.fixture(scope="module")
-def ci_soaks(tmp_path_factory):
-    """Both CI soaks, started together (about 7 minutes instead of 14 in CI): name ->
-    future of ``(report, exit code)``."""
+def ci_soaks(request, tmp_path_factory):
+    """The CI soaks of the selected tests, started together (about 7 minutes instead of 14
+    in CI): name -> future of ``(report, exit code)``."""
     root = tmp_path_factory.mktemp("ci_soaks")
+    selected = [item.name for item in request.session.items]
+    wanted = {name: args for name, args in CI_SOAKS.items()
+              if any(n.startswith(f"test_ci_soak_{name}") for n in selected)}
     with ThreadPoolExecutor(max_workers=len(CI_SOAKS)) as pool:
         yield {name: pool.submit(_soak, root / name, *args, timeout=1100)
-               for name, args in CI_SOAKS.items()}
+               for name, args in wanted.items()}
 
 
 @pytest.mark.soak
@@ -261,7 +267,8 @@ def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(ci_soaks, soak
     _check_accounting(report)
     heard = report["frames"]["per_direction"]["plant->flight_computer"]["sensors"]
     assert heard["not_listening"] > 0  # sent while the flight computer was down
-    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy", "can_hub_fc"})
+    _check_records_and_memory(report, {"plant", "flight_computer", "fault_proxy", "can_hub",
+                                       "can_hub_fc"})
     _check_memory(report)
     _check_loop(report)
     assert code == (0 if report["verdict"] == "pass" else 1)
