@@ -353,7 +353,10 @@ def _rss(run_dir: Path, opts) -> dict:
             "ok": bool(out) and all(p["ok"] for p in out)}
 
 
-def _flushing(run_dir: Path) -> dict:
+def _flushing(run_dir: Path, stall_s: float = 0.0) -> dict:
+    """The longest time each steady record went without growing, against
+    :data:`FLUSH_LIMIT_S` plus ``stall_s``, the plant's longest stall (a record cannot grow
+    while the host does not run its loop: that is timing, reported as such)."""
     sizes: dict[str, list] = defaultdict(list)
     path = run_dir / "records.csv"
     if path.exists():
@@ -368,9 +371,11 @@ def _flushing(run_dir: Path) -> dict:
         gaps = np.diff(grew) if len(grew) > 1 else np.array([])
         out[name] = {"growths": len(grew), "max_gap_s": float(gaps.max()) if gaps.size
                      else None}
-    ok = bool(out) and all(v["growths"] >= 2 and (v["max_gap_s"] or 0) <= FLUSH_LIMIT_S
+    limit = FLUSH_LIMIT_S + stall_s
+    ok = bool(out) and all(v["growths"] >= 2 and (v["max_gap_s"] or 0) <= limit
                            for v in out.values())
-    return {"files": out, "limit_s": FLUSH_LIMIT_S, "ok": ok}
+    return {"files": out, "limit_s": limit, "flush_limit_s": FLUSH_LIMIT_S,
+            "plant_stall_s": stall_s, "ok": ok}
 
 
 def _records(plant_dirs: list[Path], fc_dirs: list[Path]) -> dict:
@@ -572,7 +577,8 @@ def build_report(opts, summary: dict, supervisor) -> dict:
         supervisor, summary, opts.duration_s, T, h)
     rss = _rss(run_dir, opts)
     records = _records(plant_dirs, fc_dirs)
-    flushing = _flushing(run_dir)
+    step = ((summary.get("timing") or {}).get("plant_step") or {})
+    flushing = _flushing(run_dir, float(step.get("max_s") or 0.0))
     expected = summary.get("expected_verdict") or "stable"
     final = _final_state(plant_dirs[-1], summary, cfg)
     hub_killed = any(p.get("outcome") for p in process_faults)
@@ -672,7 +678,8 @@ def soak_table(report: dict) -> str:
         lines.append(f"records   {c['what']}: {c['recorded']} / {c['expected']} {mark}")
     gaps = [v["max_gap_s"] for v in report["flushing"]["files"].values() if v["max_gap_s"]]
     lines.append(f"flushing  longest time a record did not grow: "
-                 f"{max(gaps) if gaps else 0:.1f} s (limit {report['flushing']['limit_s']:g} s)")
+                 f"{max(gaps) if gaps else 0:.1f} s (limit {report['flushing']['limit_s']:.1f} s"
+                 f": {FLUSH_LIMIT_S:g} s + the plant's longest stall)")
     for p in report["process_faults"]:
         det, rec = p["detected"], p["recovered"]
         detected = "-" if det is None else f"{det['after_s'] * 1e3:.0f} ms"
