@@ -272,3 +272,17 @@ def test_ci_soak_can_hub_five_minutes_with_a_flight_computer_kill(ci_soaks, soak
     _check_memory(report)
     _check_loop(report)
     assert code == (0 if report["verdict"] == "pass" else 1)
+
+
+def test_flushing_allows_the_plant_s_longest_stall(tmp_path):
+    """A record that did not grow for 7 s is unflushed on a host that ran the loop (limit
+    5 s) or stalled it for 1.5 s, not on one that stalled the plant for 2.5 s."""
+    from scripts.soak_report import _flushing
+
+    rows = ["t,file,bytes"] + [f"{t},truth.csv,{100 * (t if t < 10 else t + 1)}"
+                               for t in list(range(10)) + list(range(16, 20))]
+    (tmp_path / "records.csv").write_text("\n".join(rows) + "\n")
+    assert _flushing(tmp_path)["files"]["truth.csv"]["max_gap_s"] == 7.0
+    assert not _flushing(tmp_path)["ok"]
+    assert not _flushing(tmp_path, stall_s=1.5)["ok"]
+    assert _flushing(tmp_path, stall_s=2.5)["ok"]
