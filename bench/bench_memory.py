@@ -48,8 +48,10 @@ def measure(duration_s: float, transport: str = "zenoh") -> dict:
             "reference": "RSS at minute 1 of each process's life -> at its end",
             "processes": processes, "max_node_growth_mb": worst, "reached_s": reached,
             "complete": complete,
-            "met": bool(complete and len(nodes) == len(NODES) and worst is not None
-                        and worst <= GOAL_MB),
+            # the rig bench convention: goal name -> met (scripts.cli.cmd_bench.goals_met)
+            "met": {"rss_growth_1min_to_end": bool(complete and len(nodes) == len(NODES)
+                                                    and worst is not None
+                                                    and worst <= GOAL_MB)},
             "soak_verdict": report["verdict"], "soak_problems": report["problems"],
             "timing_verdict": report["timing"]["verdict"]}
 
