@@ -12,19 +12,15 @@ import pytest
 from config import load_config
 from plant_sim.parameters import parameter_vector
 from plant_sim.trim import trim
+from tests.reports import REPORTS as SOAK_REPORTS  # noqa: F401 (tests append to it)
+from tests.reports import print_reports
 
 REPO = Path(__file__).resolve().parents[1]
-SOAK_REPORTS: list[tuple[str, str]] = []
-"""(test, table) of every soak a test ran: printed at the end of the pytest output."""
 
 
 def pytest_terminal_summary(terminalreporter) -> None:
-    """Print the soak reports last, so they close the CI log."""
-    if SOAK_REPORTS:
-        terminalreporter.section("soak reports")
-        for name, table in SOAK_REPORTS:
-            terminalreporter.write_line(f"--- {name}")
-            terminalreporter.write_line(table)
+    """Print the reports the tests registered (``tests/reports.py``) last: they close the CI log."""
+    print_reports(terminalreporter)
 
 
 def _threads() -> list[int]:

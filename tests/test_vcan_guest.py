@@ -2,11 +2,13 @@
 
 This host's kernel has no AF_CAN, so :mod:`scripts.vcan_guest` boots Debian's kernel under qemu
 and runs, with the host's ``.venv`` over the read-only root share: the tests marked
-``socketcan`` (they skip on this host), a lockstep rig over ``socketcan``/``vcan0`` exchanging
-at least 10^4 frames each way, and a short real-time rig whose timing figures are printed, not
-gated (the guest is far slower than the host).  Where qemu cannot start the tests skip with the
-reason; ``HILRIG_VCAN_GUEST=0`` skips them on purpose.  Results come back through a read-write
-share (``tmp_path``).  Step timings are printed (``pytest -s`` shows them).
+``socketcan`` (they skip on this host), a lockstep ``rig soak`` over ``socketcan``/``vcan0``
+with seeded faults (injected in the sending transports) exchanging at least 10^4 frames each
+way with 0 unaccounted, and a short real-time ``rig soak`` whose timing figures are printed,
+not gated (the guest is far slower than the host).  Both soak tables and the timing figures are
+registered with :mod:`tests.reports`, so they close the pytest output.  Where qemu cannot start
+the tests skip with the reason; ``HILRIG_VCAN_GUEST=0`` skips them on purpose.  Results come
+back through a read-write share (``tmp_path``).  Step timings are printed (``pytest -s``).
 """
 
 from __future__ import annotations
@@ -24,20 +26,23 @@ import pytest
 
 from scripts import vcan_guest
 from scripts.vcan_guest import GuestUnavailable
+from tests import reports
 
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = sys.executable  # the host's .venv, seen by the guest over the read-only root share
 RIG = str(Path(PYTHON).with_name("rig"))
 GUEST_TIMEOUT_S = 1500.0
 LOCKSTEP_FRAMES = 10_000
-SOCKETCAN = [
-    "--set", "bus.can.interface=socketcan", "--set", "bus.can.channel=vcan0",
-    "--set", "bus.can.start_hub=false",
-]  # fmt: skip
-SLOW_GUEST = [  # the guest starts Python processes in tens of seconds: wait for them
-    "--set", "rig.start_timeout_s=900", "--set", "bus.lockstep.timeout_s=2.0",
-    "--set", "bus.lockstep.retries=30", "--set", "bus.lockstep.peer_timeout_s=600",
-    "--set", "bus.recording.enabled=false",  # every frame logged costs ~0.1 ms in the guest
+FAULTS = "drop=0.002,burst=2,duplicate=0.005,reorder=0.005,corrupt=0.002"
+"""Every kind of transport fault but delay and jitter (a lockstep step waits for each frame
+anyway).  In lockstep a dropped or corrupted frame costs a retry timeout (a burst drops the
+retries too), so drops and corruption are rarer than in the issue's real-time spec."""
+SEED = 14
+SOCKETCAN = ["--transport", "socketcan", "--channel", "vcan0"]
+SLOW_GUEST = [  # the guest starts Python processes in minutes when loaded: wait for them
+    "--set", "rig.start_timeout_s=900", "--set", "bus.lockstep.peer_timeout_s=600",
+    # a retry after 0.5 s (a lost frame costs that), up to 60 times (a stalled guest)
+    "--set", "bus.lockstep.timeout_s=0.5", "--set", "bus.lockstep.retries=60",
 ]  # fmt: skip
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(GUEST_TIMEOUT_S + 300)]
@@ -69,14 +74,27 @@ def _in_guest(image, label: str, command: list[str], rw: Path) -> vcan_guest.Gue
     return result
 
 
-def _rig_up(run_name: str, rw: Path, *args: str) -> list[str]:
-    """``rig up --json`` into the guest's tmpfs (records stay off the slow share); the
-    summary is copied to the read-write share."""
+def _rig_in_tmpfs(run_name: str, rw: Path, *args: str) -> list[str]:
+    """``rig ARGS --json --quiet`` with its records in the guest's tmpfs (off the slow share);
+    its JSON and the run's JSON files are copied to the read-write share."""
     run_dir = f"/tmp/{run_name}"
-    rig = " ".join([RIG, "up", "--json", "--quiet", "--run-dir", run_dir, *SOCKETCAN, *args])
+    rig = " ".join([RIG, *args, "--json", "--quiet", "--run-dir", run_dir])
     script = (f"{rig} > {rw}/{run_name}.json; code=$?; "
               f"cp {run_dir}/*.json {rw}/ 2>/dev/null; exit $code")
     return ["sh", "-c", script]
+
+
+def _soak_report(label: str, result: vcan_guest.GuestResult, path: Path) -> dict:
+    """The soak's JSON report, registered for the end of the log before anything is judged."""
+    from scripts.soak_report import soak_table
+
+    try:
+        report = json.loads(path.read_text())
+    except (OSError, ValueError):
+        pytest.fail(f"{label}: no JSON report (exit {result.returncode}):\n"
+                    f"{result.output[-3000:]}")
+    reports.add(f"vcan guest: {label} (guest wall {result.wall_s:.0f} s)", soak_table(report))
+    return report
 
 
 def _socketcan_test_files() -> list[str]:
@@ -100,44 +118,60 @@ def test_socketcan_tests_pass_in_the_guest(image, tmp_path):
     assert counts["skipped"] == 0, f"SocketCAN tests skipped even with vcan0: {counts}"
 
 
-def test_lockstep_over_vcan0_exchanges_ten_thousand_frames_each_way(image, tmp_path):
+def test_lockstep_soak_over_vcan0_with_seeded_faults_accounts_for_every_frame(image, tmp_path):
     sample = 0.005
-    steps = LOCKSTEP_FRAMES + 100
-    command = _rig_up("lockstep", tmp_path, "--lockstep", "--transport", "can",
-                      "--duration", f"{steps * sample:g}", *SLOW_GUEST,
-                      "--set", f"controller.law.sample_time_s={sample}",
-                      "--set", f"simulation.plant_step_s={sample}")
-    result = _in_guest(image, f"lockstep {steps} steps over vcan0", command, tmp_path)
-    summary = json.loads((tmp_path / "lockstep.json").read_text())
-    print(json.dumps({k: summary.get(k) for k in ("verdict", "reason", "wall_s", "timing",
-                                                  "frames", "node_verdicts")}, indent=1))
-    assert result.returncode == 0, summary.get("reason")
-    assert summary["transport"] == "can" and summary["mode"] == "lockstep"
-    frames = summary["frames"]
-    for direction, name in (("plant_rx", "controls"), ("fc_rx", "sensors")):
-        counts = frames[direction][name]
-        assert counts["accepted"] >= LOCKSTEP_FRAMES, (direction, counts)
-        assert counts["lost"] == counts["corrupt"] == 0, (direction, counts)
-    verdicts = {node: v["verdict"] for node, v in summary["node_verdicts"].items()}
-    assert verdicts == {"plant": "completed", "flight_computer": "completed"}
+    steps = LOCKSTEP_FRAMES + 50
+    command = _rig_in_tmpfs("lockstep", tmp_path, "soak", "--lockstep", "--steps", str(steps),
+                            *SOCKETCAN, "--faults", FAULTS, "--seed", str(SEED), *SLOW_GUEST,
+                            "--set", f"controller.law.sample_time_s={sample}",
+                            "--set", f"simulation.plant_step_s={sample}")
+    label = f"lockstep soak, {steps} steps over vcan0, faults {FAULTS}, seed {SEED}"
+    result = _in_guest(image, label, command, tmp_path)
+    report = _soak_report(label, result, tmp_path / "lockstep.json")
+    assert report["transport"] == "socketcan" and report["mode"] == "lockstep"
+    assert report["channel"] == "vcan0" and report["faults"]["site"] == "sender"
+    per_direction = report["frames"]["per_direction"]
+    for direction, name in (("flight_computer->plant", "controls"),
+                            ("plant->flight_computer", "sensors")):
+        row = per_direction[direction][name]
+        assert row["sent"] >= LOCKSTEP_FRAMES and row["accepted"] >= LOCKSTEP_FRAMES, row
+    injected = sum(n for rows in per_direction.values() for row in rows.values()
+                   for n in row["injected_in_window"].values())
+    assert injected > 0, "no fault was injected"
+    unaccounted = {(d, name): row["unaccounted"] for d, rows in per_direction.items()
+                   for name, row in rows.items()}
+    assert set(unaccounted.values()) == {0}, unaccounted
+    assert report["frames"]["unaccounted"] == report["frames"]["unmatched"] == 0
+    assert report["loop"]["ok"], report["loop"]
+    assert report["loop"]["verdict"] == report["loop"]["expected"], report["loop"]
+    assert all(c["ok"] for c in report["records"]["checks"]), report["records"]
+    # Judged on real-time runs, the memory and flushing checks measure start-up in the guest
+    # (imports take minutes under emulation: past the RSS reference, and the plant's records
+    # wait that long for the flight computer): reported, and the only problems allowed.
+    others = [p for p in report["problems"]
+              if not p.startswith(("memory:", "records: not flushed"))]
+    assert not others, report["problems"]
+    assert result.returncode == (0 if report["verdict"] == "pass" else 1)
 
 
-def test_realtime_over_vcan0_reports_its_timing(image, tmp_path):
-    command = _rig_up("realtime", tmp_path, "--transport", "can", "--duration", "5",
-                      *SLOW_GUEST)
-    result = _in_guest(image, "real time 5 s over vcan0", command, tmp_path)
-    summary = json.loads((tmp_path / "realtime.json").read_text())
-    figures = {k: summary.get(k) for k in ("verdict", "reason", "timing_verdict",
-                                           "timing_reasons", "timing", "wall_s")}
-    print("[vcan guest] real-time figures (not gated; the guest is emulated):")
-    print(json.dumps(figures, indent=1))
-    assert summary["mode"] != "lockstep"
-    assert result.returncode in (0, 1, 3), result.output[-2000:]  # 2: arguments refused
-    frames = summary.get("frames", {})
-    accepted = {direction: frames.get(direction, {}).get(name, {}).get("accepted", 0)
-                for direction, name in (("plant_rx", "controls"), ("fc_rx", "sensors"))}
+def test_realtime_soak_over_vcan0_reports_its_timing(image, tmp_path):
+    command = _rig_in_tmpfs("realtime", tmp_path, "soak", "--duration", "5", *SOCKETCAN,
+                            *SLOW_GUEST)
+    label = "real-time soak, 5 s over vcan0 (timing printed, not gated: the guest is emulated)"
+    result = _in_guest(image, label, command, tmp_path)
+    report = _soak_report(label, result, tmp_path / "realtime.json")
+    figures = report["timing"]["figures"] or {}
+    reports.add("vcan guest: real-time timing figures (not gated)",
+                {"timing_verdict": report["timing"]["verdict"],
+                 "breaches": report["timing"]["breaches"], "wall_s": report["wall_s"],
+                 **figures})
+    assert report["mode"] == "realtime" and report["transport"] == "socketcan"
+    assert result.returncode in (0, 1), result.output[-2000:]  # 2: arguments refused
+    rows = report["frames"]["per_direction"]
+    accepted = {"controls": rows["flight_computer->plant"]["controls"]["accepted"],
+                "sensors": rows["plant->flight_computer"]["sensors"]["accepted"]}
     print(f"[vcan guest] real-time frames accepted: {accepted}")
-    assert min(accepted.values()) > 0, f"frames did not cross vcan0 both ways: {frames}"
+    assert min(accepted.values()) > 0, f"frames did not cross vcan0 both ways: {rows}"
 
 
 def test_a_guest_that_cannot_boot_is_reported_unavailable(tmp_path):
