@@ -7,10 +7,13 @@
 #                    table; its exit code is the run's (rig up's)
 #   plant            python -m plant_sim of the announced run (the AD-5)
 #   flight-computer  python -m flight_computer of the announced run, with its design.json
-#   (telemetry, the MAVLink bridge, is not here yet: the project has no bridge to run)
+#   telemetry        python -m bus.telemetry of the announced run: the MAVLink 2 bridge,
+#                    streaming to TELEMETRY_GCS (the host's UDP 14550 by default); the rig
+#                    stops it after the nodes and reports it in summary.json (telemetry)
 #
 # Environment (with defaults): SCENARIO=perturbation DURATION=30 TRANSPORT=zenoh
 #   RIG_SET="key=value ..." (more --set for the run), ZENOH_PORT=7447, CAN_HUB_PORT=54701,
+#   TELEMETRY=1 (0: the run has no bridge), TELEMETRY_GCS=udpout:gcs:14550 (gcs: the host),
 #   CAN_INTERFACE=remote, CAN_CHANNEL=vcan0, PLANT_CPUS=1, FC_CPUS=0, RIG_RTPRIO=99,
 #   HILRIG_IMAGE=hilrig:latest, BASE_IMAGE=python:3.11-slim (build only).
 # Variants (README "Containers"): -f docker-compose.host.yml (host networking, 127.0.0.1),
@@ -42,6 +45,17 @@ services:
     command: ["rig", "up", "--node", "flight_computer"]
     cpuset: "${FC_CPUS:-0}"
 
+  telemetry:
+    image: ${HILRIG_IMAGE:-hilrig:latest}
+    volumes:
+      - runs:/hilrig/runs
+    stop_grace_period: 20s
+    # "gcs" is the host (its address on the engine's bridge), where a ground station listens
+    extra_hosts: ["gcs:host-gateway"]
+    environment:
+      TELEMETRY_GCS: ${TELEMETRY_GCS:-udpout:gcs:14550}
+    command: ["sh", "-c", "exec rig up --node telemetry --set \"telemetry.gcs=$$TELEMETRY_GCS\""]
+
   rig:
     image: ${HILRIG_IMAGE:-hilrig:latest}
     build:
@@ -54,6 +68,7 @@ services:
     depends_on:
       - plant
       - flight-computer
+      - telemetry
     stop_grace_period: 30s
     environment:
       SCENARIO: ${SCENARIO:-perturbation}
@@ -64,6 +79,7 @@ services:
       CAN_HUB_PORT: ${CAN_HUB_PORT:-54701}
       CAN_INTERFACE: ${CAN_INTERFACE:-remote}
       CAN_CHANNEL: ${CAN_CHANNEL:-vcan0}
+      TELEMETRY: ${TELEMETRY:-1}
     # the nodes find each other by service name: the plant listens on its own address, the
     # flight computer connects to it; the rig serves the CAN hub (multicast scouting is off)
     command:
@@ -72,6 +88,7 @@ services:
       - >-
         set --;
         for s in $$RIG_SET; do set -- "$$@" --set "$$s"; done;
+        case "$$TELEMETRY" in 1|true|yes) set -- "$$@" --telemetry;; esac;
         exec rig up --external-nodes --scenario "$$SCENARIO" --duration "$$DURATION"
         --transport "$$TRANSPORT"
         --set "bus.zenoh.listen=[\"tcp/plant:$$ZENOH_PORT\"]"

@@ -10,14 +10,15 @@ simulated time reached), 2 for refused arguments; CI gates on ``verdict`` and
 
 With the nodes in their own containers (``docker compose up rig``): ``--external-nodes``
 prepares and announces the run, waits for the nodes and judges it; ``--node ROLE`` runs one
-node of the announced run (:mod:`scripts.supervise`).
+node (or, ``telemetry``, the MAVLink bridge) of the announced run (:mod:`scripts.supervise`);
+``--external-nodes --telemetry`` also waits for the bridge.
 """
 
 from __future__ import annotations
 
 from config.arguments import seconds
 from scripts.common import add_config_arguments, print_json
-from scripts.rig_runner import NODES, UpOptions, closing_table, run_rig
+from scripts.rig_runner import MODULES, UpOptions, closing_table, run_rig
 from scripts.run_ending import exit_code
 
 
@@ -48,9 +49,10 @@ def register(subparsers) -> None:
     external.add_argument("--external-nodes", action="store_true",
                           help="start no node: announce the run in rig.runs_dir, wait for the "
                                "nodes started elsewhere (`rig up --node`), judge the run")
-    external.add_argument("--node", choices=sorted(NODES), default=None, metavar="ROLE",
-                          help="run one node (plant | flight_computer) of the run a "
-                               "`rig up --external-nodes` announces; --set adds to its settings")
+    external.add_argument("--node", choices=sorted(MODULES), default=None, metavar="ROLE",
+                          help="run one node (plant | flight_computer | telemetry) of the run "
+                               "a `rig up --external-nodes` announces; --set adds to its "
+                               "settings")
     parser.set_defaults(func=run)
 
 

@@ -15,6 +15,12 @@ supervisor's stop request (:data:`STOP_FILE`) on to it, and writes the node's ex
 (:data:`EXIT_FILES`) into the run directory, since the supervisor cannot see the exit codes
 of processes in other containers.
 
+With ``--telemetry`` (the compose service ``telemetry``: ``rig up --node telemetry``) the
+supervisor also waits for the MAVLink bridge, which runs the announced run's ``python -m
+bus.telemetry``: as in ``rig up --telemetry`` it is asked to stop once both nodes ended, its
+exit and its figures go to ``summary.json`` -> ``telemetry`` and its failure is not the run's.
+A bridge service started for a run announced without telemetry ends at once (exit 0).
+
 The supervisor knows a node has ended from its exit file; a node whose status file stops
 being rewritten for :data:`SILENT_S` without a final status and without an exit file (its
 container was killed) is a failure of that part (:mod:`scripts.run_ending`: ``failed``).
@@ -44,6 +50,7 @@ from scripts.rig_runner import (
     run_time_limit,
     status_line,
     summarize_run,
+    telemetry_summary,
 )
 
 ANNOUNCE = ".run-{rig_id}.json"
@@ -51,6 +58,12 @@ ANNOUNCE = ".run-{rig_id}.json"
 STOP_FILE = "stop_request"
 """In the run directory: the supervisor asks the nodes to stop (a signal, a timeout)."""
 EXIT_FILES = {"plant": "plant_exit.json", "flight_computer": "fc_exit.json"}
+"""In the run directory: each node's exit, written by its ``rig up --node``."""
+BRIDGE = "telemetry"
+"""The role of the MAVLink bridge (``rig up --node telemetry``)."""
+ROLE_FILES = {**{r: (EXIT_FILES[r], STATUS_FILES[r]) for r in EXIT_FILES},
+              BRIDGE: ("telemetry_exit.json", "telemetry_status.json")}
+"""Role -> (exit file, status file) in the run directory, the bridge's included."""
 SILENT_S = 15.0
 """A running node's status older than this (wall seconds) means its container is gone."""
 STATUS_EVERY_S = 5.0
@@ -99,6 +112,7 @@ def supervise(opts: UpOptions, stream=None) -> dict:
     announce = announce_path(cfg)
     hub = None
     started = time.monotonic()
+    limit = run_time_limit(cfg, run.duration_s, opts.lockstep)
     try:
         bus = cfg.bus
         if bus.transport == "can" and bus.can.interface == "remote" and bus.can.start_hub:
@@ -107,35 +121,45 @@ def supervise(opts: UpOptions, stream=None) -> dict:
             "run_dir": str(run_dir), "design": str(run.design_path),
             "scenario": run.scenario.name, "duration_s": run.duration_s, "mode": run.mode,
             "config_dir": opts.config_dir, "overrides": run.overrides,
+            "telemetry": opts.telemetry,
+            # the bridge's own limit; the supervisor stops it once the nodes ended
+            "telemetry_duration_s": limit + cfg.rig.stop_grace_s + SILENT_S + 10.0,
             "announced_boot_s": _boot_s(), "supervisor": socket.gethostname()})
         print(f"rig: run {run_dir} announced; waiting for the nodes", file=stream, flush=True)
-        exits = _wait_for_nodes(run, opts, stream, interrupted)
+        exits = _wait_for_nodes(run, opts, stream, interrupted, limit)
     finally:
         announce.unlink(missing_ok=True)
         if hub is not None:
             hub.stop()
+        run.claim.release()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+    bridge = exits.pop(BRIDGE, None)
     failures = [{"part": role, "cause": info["lost"], "t_s": info.get("t_s", 0.0)}
                 for role, info in exits.items() if info.get("lost")]
     summary = summarize_run(run_dir, cfg, run.scenario, run.mode, exits, interrupted,
                             wall_s=time.monotonic() - started, duration_s=run.duration_s,
                             failures=failures)
+    if bridge is not None:  # as rig up --telemetry reports it
+        status = _read_json(run_dir / ROLE_FILES[BRIDGE][1])
+        summary["telemetry"] = {"process": bridge, **telemetry_summary(status)}
     write_json(run_dir / "summary.json", summary)
     return summary
 
 
-def _wait_for_nodes(run, opts: UpOptions, stream, interrupted: list[str]) -> dict:
-    """Poll the exit and status files until both nodes ended; the ``exits`` of the summary.
+def _wait_for_nodes(run, opts: UpOptions, stream, interrupted: list[str],
+                    limit: float) -> dict:
+    """Poll the exit and status files until both nodes (and the bridge) ended; their exits.
 
-    Like ``rig up``'s watch: a signal or the run's time limit asks both nodes to stop, and
-    when one node ended the other gets ``rig.stop_grace_s`` (+3 s) before it is asked.  A
-    node that has not ended :data:`SILENT_S` + 10 s after being asked counts as lost.
+    Like ``rig up``'s watch: a signal or the run's time limit (``limit`` wall seconds) asks
+    every part to stop, and when one node ended the other gets ``rig.stop_grace_s`` (+3 s)
+    before it is asked; the bridge is asked once both nodes ended.  A part that has not ended
+    :data:`SILENT_S` + 10 s after being asked counts as lost.
     """
     rig = run.cfg.rig
     run_dir = run.run_dir
+    roles = [*EXIT_FILES, *([BRIDGE] if opts.telemetry else [])]
     exits: dict[str, dict] = {}
-    limit = run_time_limit(run.cfg, run.duration_s, opts.lockstep)
     deadline = time.monotonic() + limit
     start_by = time.monotonic() + 2 * rig.start_timeout_s
     grace_by = asked_at = None
@@ -143,20 +167,23 @@ def _wait_for_nodes(run, opts: UpOptions, stream, interrupted: list[str]) -> dic
     while True:
         now = time.monotonic()
         give_up = asked_at is not None and now > asked_at + rig.stop_grace_s + SILENT_S + 10.0
-        for role in EXIT_FILES:
+        for role in roles:
             if role not in exits:
                 info = _node_end(run_dir, role, now > start_by, give_up)
                 if info is not None:
                     exits[role] = info
-        if len(exits) == len(EXIT_FILES):
+        if len(exits) == len(roles):
             return exits
         reason = None
-        if exits and grace_by is None:
+        ended = [role for role in EXIT_FILES if role in exits]
+        if ended and grace_by is None:
             grace_by = now + rig.stop_grace_s + 3.0
         if interrupted and not interrupted[-1].startswith("timeout"):
             reason = f"supervisor got {interrupted[-1]}"
         elif now > deadline:
             reason = f"timeout after {limit:.0f} s"
+        elif len(ended) == len(EXIT_FILES):
+            reason = "the nodes ended"
         elif grace_by is not None and now > grace_by:
             reason = "the other node ended"
         if reason and asked_at is None:
@@ -175,10 +202,11 @@ def _node_end(run_dir: Path, role: str, late: bool, give_up: bool) -> dict | Non
 
     ``late``: the node should have started by now; ``give_up``: it was asked to stop long ago.
     """
-    info = _read_json(run_dir / EXIT_FILES[role])
+    exit_file, status_file = ROLE_FILES[role]
+    info = _read_json(run_dir / exit_file)
     if info is not None:
         return info
-    path = run_dir / STATUS_FILES[role]
+    path = run_dir / status_file
     try:
         age = time.time() - path.stat().st_mtime
     except FileNotFoundError:
@@ -232,10 +260,15 @@ def run_node(role: str, opts: UpOptions, stream=None) -> int:
         if info is None:
             return 0
         run_dir = Path(info["run_dir"])
+        if role == BRIDGE and not info.get("telemetry"):
+            print(f"rig: the run {run_dir} has no telemetry; {role} ends", file=stream,
+                  flush=True)
+            return 0
         node_opts = UpOptions(config_dir=info.get("config_dir"), scenario=info["scenario"],
                               lockstep=info["mode"] == "lockstep")
+        duration = info["telemetry_duration_s"] if role == BRIDGE else info["duration_s"]
         command = node_command(role, node_opts, [*info["overrides"], *opts.overrides],
-                               run_dir, info["duration_s"], Path(info["design"]))
+                               run_dir, duration, Path(info["design"]))
         child = _spawn(role, command, run_dir)
         print(f"rig: {role} started (pid {child.process.pid}) in {run_dir}", file=stream,
               flush=True)
@@ -249,7 +282,7 @@ def run_node(role: str, opts: UpOptions, stream=None) -> int:
             _terminate(child)
             child.stderr_file.close()
         exit_info = child.exit_info()
-        write_json_atomic(run_dir / EXIT_FILES[role], exit_info)
+        write_json_atomic(run_dir / ROLE_FILES[role][0], exit_info)
         print(f"rig: {role} ended: {json.dumps(exit_info)}", file=stream, flush=True)
         code = child.process.returncode
         return 128 - code if code < 0 else code

@@ -7,9 +7,12 @@ runs (and stops that one, by its PID, at the end), builds the base image once
 (``scripts/docker_base.sh``, kept by name) and the rig image (``scripts/docker_image.sh``),
 then runs the rig for a few seconds with every container on host networking (127.0.0.1, free
 ports): Zenoh with ``docker compose`` (v2), CAN through the hub with ``docker-compose``
-(v1.29).  It checks the ``rig`` service's exit code, its closing table and the
-``summary.json`` in the named volume, and removes the containers, networks and volumes it
-made.  It skips, saying why, only where no engine can be had.  Every step prints its time.
+(v1.29), each with the ``telemetry`` service streaming MAVLink to a pymavlink ground station
+in this process (``udpin:127.0.0.1:PORT``).  It checks the ``rig`` service's exit code, its
+closing table, the ``summary.json`` in the named volume (its ``telemetry`` figures too) and
+the HEARTBEAT and ATTITUDE messages the ground station got, and removes the containers,
+networks and volumes it made.  It skips, saying why, only where no engine can be had.  Every
+step prints its time.
 """
 
 from __future__ import annotations
@@ -20,13 +23,16 @@ import re
 import shutil
 import subprocess
 import sys
+import threading
 import time
+from collections import Counter
 from pathlib import Path
 
 import pytest
 
 from bus.can_hub import free_port
 from bus.rt_privileges import has_capability
+from tests.test_telemetry import free_udp_port
 
 REPO = Path(__file__).resolve().parents[1]
 BASE_IMAGE = "hilrig-base:bookworm"
@@ -179,15 +185,49 @@ def engine(tmp_path_factory):
                 started_dockerd.wait(timeout=30)
 
 
+class GroundStation:
+    """A MAVLink listener in the test process (``udpin:127.0.0.1:PORT``): counts by type."""
+
+    def __init__(self) -> None:
+        from bus.telemetry.link import mavutil  # MAVLink 2 framing
+
+        self.port = free_udp_port()
+        self.link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}")
+        self.counts: Counter = Counter()
+        self.systems: set[int] = set()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._listen, daemon=True)
+        self._thread.start()
+
+    def _listen(self) -> None:
+        while not self._stop.is_set():
+            message = self.link.recv_match(blocking=True, timeout=0.2)
+            if message is not None and message.get_type() != "BAD_DATA":
+                self.counts[message.get_type()] += 1
+                self.systems.add(message.get_srcSystem())
+
+    def close(self) -> dict:
+        """Stop listening; the counts per message type."""
+        self._stop.set()
+        self._thread.join(timeout=10)
+        self.link.close()
+        return dict(self.counts)
+
+
 def _compose_up(engine, command: list[str], project: str, extra_files: list[str]) -> dict:
-    """``up rig`` with host networking and free ports; the output, exit code and summary."""
-    env = dict(engine["env"], ZENOH_PORT=str(free_port()), CAN_HUB_PORT=str(free_port()))
+    """``up rig`` with host networking, free ports and a ground station in this process; the
+    output, exit code, summary and the MAVLink messages the ground station got."""
+    gcs = GroundStation()
+    env = dict(engine["env"], ZENOH_PORT=str(free_port()), CAN_HUB_PORT=str(free_port()),
+               TELEMETRY_GCS=f"udpout:127.0.0.1:{gcs.port}")
     files = [a for f in [*engine["files"], *extra_files] for a in ("-f", str(REPO / f))]
     base = [*command, "-p", project, *files]
     t = time.monotonic()
+    mavlink = None
     try:
         up = _run([*base, "up", "--exit-code-from", "rig", "rig"], env=env, timeout=600,
                   check=False)
+        mavlink = gcs.close()
         _step(f"{' '.join(command)} up rig", t)
         output = up.stdout + up.stderr
         print(output[-4000:])
@@ -195,8 +235,12 @@ def _compose_up(engine, command: list[str], project: str, extra_files: list[str]
         assert match, f"no closing table in the rig's log:\n{output[-3000:]}"
         container = _run([*base, "ps", "-a", "-q", "rig"], env=env).stdout.split()[0]
         summary = _read_summary(container, match.group(1), env)
-        return {"returncode": up.returncode, "output": output, "summary": summary}
+        print(f"[compose CI] ground station got {mavlink} from systems {sorted(gcs.systems)}")
+        return {"returncode": up.returncode, "output": output, "summary": summary,
+                "mavlink": mavlink}
     finally:
+        if mavlink is None:
+            gcs.close()
         t = time.monotonic()
         _run([*base, "down", "-v", "--remove-orphans"], env=env, check=False)
         _step(f"{' '.join(command)} down -v", t)
@@ -232,6 +276,20 @@ def _check_run(run: dict, transport: str) -> None:
         notes = " ".join(sched["notes"])
         print(f"[compose CI] {role}: {sched['policy']} cpus={sched['affinity']} {notes}")
         assert sched["policy"] == "SCHED_FIFO" or "lacks" in notes, (role, sched)
+    _check_telemetry(run)
+
+
+def _check_telemetry(run: dict) -> None:
+    """The telemetry service streamed to the ground station and the rig reported it."""
+    telemetry = run["summary"].get("telemetry")
+    print(f"[compose CI] telemetry {json.dumps(telemetry)}")
+    assert telemetry, "summary.json has no telemetry"
+    assert telemetry["process"]["returncode"] == 0, telemetry["process"]
+    assert telemetry["verdict"] is not None and telemetry["rates_hz"]["attitude"] > 0
+    assert telemetry["signing"]["enabled"] is False and telemetry["commands"] is not None
+    assert run["mavlink"].get("HEARTBEAT", 0) >= 1, run["mavlink"]
+    assert run["mavlink"].get("ATTITUDE", 0) >= 1, run["mavlink"]
+    assert "telemetry" not in run["summary"]["processes"]  # the bridge is not a node
 
 
 def test_compose_v2_up_rig_over_zenoh(engine):

@@ -1,5 +1,6 @@
 """``rig up --external-nodes`` and ``rig up --node ROLE`` (the compose services) as processes
-on this host: the handshake through the runs directory, the judging, a killed node."""
+on this host: the handshake through the runs directory, the judging, a killed node, the
+MAVLink bridge as a service, the port claims given back after a run."""
 
 from __future__ import annotations
 
@@ -16,7 +17,10 @@ import pytest
 
 from bus.can_hub import free_port
 from bus.clock import write_json_atomic
-from scripts.supervise import EXIT_FILES, process_start_boot_s, wait_for_announcement
+from bus.ports import active_runs
+from scripts.rig_runner import UpOptions
+from scripts.supervise import EXIT_FILES, process_start_boot_s, supervise, wait_for_announcement
+from tests.test_telemetry import free_udp_port, ground_station
 
 RIG = [sys.executable, "-m", "scripts.cli", "up"]
 
@@ -26,15 +30,26 @@ def _start(args: list[str], log: Path) -> subprocess.Popen:
                             stdin=subprocess.DEVNULL, text=True)
 
 
-def _rig(tmp_path: Path, supervisor_args: list[str]) -> tuple[subprocess.Popen, dict]:
-    port = free_port()
+def _zenoh_sets(port: int) -> list[str]:
+    return [f'bus.zenoh.listen=["tcp/127.0.0.1:{port}"]',
+            f'bus.zenoh.connect=["tcp/127.0.0.1:{port}"]']
+
+
+def _start_nodes(tmp_path: Path, roles=("plant", "flight_computer"), extra=None,
+                 tag: str = "") -> dict:
+    """``rig up --node ROLE`` processes (``extra``: role -> more arguments)."""
     common = ["--set", f"rig.runs_dir={tmp_path / 'runs'}"]
-    nodes = {role: _start(["--node", role, *common], tmp_path / f"{role}.log")
-             for role in ("plant", "flight_computer")}
-    supervisor = _start(["--external-nodes", "--json", "--quiet", *common,
-                         "--set", f'bus.zenoh.listen=["tcp/127.0.0.1:{port}"]',
-                         "--set", f'bus.zenoh.connect=["tcp/127.0.0.1:{port}"]',
-                         *supervisor_args], tmp_path / "rig.log")
+    return {role: _start(["--node", role, *common, *(extra or {}).get(role, [])],
+                         tmp_path / f"{role}{tag}.log") for role in roles}
+
+
+def _rig(tmp_path: Path, supervisor_args: list[str], roles=("plant", "flight_computer"),
+         extra=None) -> tuple[subprocess.Popen, dict]:
+    nodes = _start_nodes(tmp_path, roles, extra)
+    sets = [a for text in _zenoh_sets(free_port()) for a in ("--set", text)]
+    supervisor = _start(["--external-nodes", "--json", "--quiet", "--set",
+                         f"rig.runs_dir={tmp_path / 'runs'}", *sets, *supervisor_args],
+                        tmp_path / "rig.log")
     return supervisor, nodes
 
 
@@ -100,3 +115,58 @@ def test_a_killed_node_container_aborts_the_run(tmp_path):
     assert summary["verdict"] == "failed"
     assert summary["reason"].startswith("plant container stopped reporting")
     assert summary["processes"]["plant"]["lost"]
+
+
+@pytest.mark.slow
+def test_two_supervised_runs_in_a_row_on_the_same_ports(tmp_path):
+    """The supervisor gives its port claims back (:mod:`bus.ports`): a second run on the same
+    Zenoh port by the same process is not refused, and no claim is left after either.  (A
+    bridge service, for a run announced without telemetry, ends at once with 0.)"""
+    port = free_port()
+    opts = UpOptions(overrides=[f"rig.runs_dir={tmp_path / 'runs'}", *_zenoh_sets(port)],
+                     scenario="probe", duration_s=1.0, lockstep=True, status=False)
+    for attempt in range(2):
+        roles = ("plant", "flight_computer", "telemetry")
+        nodes = _start_nodes(tmp_path, roles, tag=f"-{attempt}")
+        try:
+            summary = supervise(opts)
+        finally:
+            codes = {role: node.wait(timeout=120) for role, node in nodes.items()}
+        print(attempt, summary["verdict"], summary["reason"], codes)
+        assert summary["verdict"] == "stable" and codes["telemetry"] == 0
+        assert "telemetry" not in summary
+        held = [c for c in active_runs() if c.get("port") == port]
+        assert not held, f"run {attempt}: the port claim outlived the run: {held}"
+
+
+@pytest.mark.slow
+def test_the_bridge_service_streams_and_is_reported(tmp_path):
+    """``--external-nodes --telemetry`` with ``rig up --node telemetry``: a ground station
+    process gets the streams; the summary has the bridge's exit and figures, as ``rig up
+    --telemetry`` writes them."""
+    gcs = free_udp_port()
+    seen: dict = {}
+    listener = threading.Thread(target=lambda: seen.update(ground_station(
+        gcs, [{"wait": "ATTITUDE", "timeout": 120}, {"count": 2.0}], timeout=180)))
+    listener.start()  # listening before the bridge starts
+    supervisor, nodes = _rig(
+        tmp_path, ["--telemetry", "--duration", "10", "--scenario", "probe"],
+        roles=("plant", "flight_computer", "telemetry"),
+        extra={"telemetry": ["--set", f"telemetry.gcs=udpout:127.0.0.1:{gcs}"]})
+    listener.join(timeout=200)
+    out, _ = supervisor.communicate(timeout=300)
+    codes = {role: node.wait(timeout=60) for role, node in nodes.items()}
+    summary = json.loads(out)
+    counts = seen["steps"][1]["counts"]
+    print(json.dumps({"counts": counts, "telemetry": summary.get("telemetry"), "codes": codes}))
+    assert supervisor.returncode == 0, (tmp_path / "rig.log").read_text()
+    assert summary["verdict"] == "stable", summary["reason"]
+    assert seen["steps"][0]["found"] and counts.get("HEARTBEAT", 0) >= 1
+    assert counts.get("ATTITUDE", 0) >= 5
+    assert codes["telemetry"] == 0
+    telemetry = summary["telemetry"]
+    assert telemetry["process"]["returncode"] == 0, telemetry
+    assert telemetry["verdict"] is not None and telemetry["rates_hz"]["attitude"] > 0
+    assert telemetry["signing"]["enabled"] is False
+    assert set(summary["processes"]) == set(EXIT_FILES)  # the bridge is not a node
+    assert (Path(summary["run_dir"]) / "telemetry_exit.json").exists()
