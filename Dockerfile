@@ -1,4 +1,4 @@
-# One image for every service of docker-compose.yml (plant, flight-computer, rig).
+# One image for every service of docker-compose.yml (plant, flight-computer, telemetry, rig).
 #
 # The project is installed into a virtual environment (/opt/hilrig) from wheels built from
 # this checkout on the host (scripts/docker_image.sh puts the dependencies' wheels in
@@ -24,7 +24,7 @@ RUN if ls /src/docker/wheels/hilrig/hilrig-*.whl >/dev/null 2>&1; then \
     else \
         /opt/hilrig/bin/pip install --no-cache-dir /src; \
     fi \
- && /opt/hilrig/bin/python -c "import plant_sim, flight_computer, bus, scripts.cli"
+ && /opt/hilrig/bin/python -c "import plant_sim, flight_computer, bus.telemetry.node, scripts.cli"
 # numba compiles the plant once here (its cache lands in the venv), not at every node start
 RUN /opt/hilrig/bin/rig simulate --scenario probe --duration 0.2 --json >/dev/null
 

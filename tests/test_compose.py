@@ -170,8 +170,10 @@ def engine(tmp_path_factory):
         pid = started_dockerd.pid if started_dockerd else _dockerd_pid()
         if _has_rt_budget(pid):
             files.append("docker-compose.rt.yml")
+        # a node's start (container, imports) on a busy 2-CPU host took over the default
+        # 2 x rig.start_timeout_s (60 s) here: a longer start wait, no timing gate
         env.update(HILRIG_IMAGE=IMAGE, SCENARIO=SCENARIO, DURATION=DURATION,
-                   RIG_RTPRIO=str(_rtprio_for(pid)))
+                   RIG_RTPRIO=str(_rtprio_for(pid)), RIG_SET="rig.start_timeout_s=120")
         print(f"[compose CI] files {files}, RIG_RTPRIO={env['RIG_RTPRIO']}")
         _step("setup total", total)
         yield {"env": env, "files": files}
