@@ -16,8 +16,8 @@ node (or, ``telemetry``, the MAVLink bridge) of the announced run (:mod:`scripts
 
 from __future__ import annotations
 
-from config.arguments import seconds
-from scripts.common import add_config_arguments, print_json
+from bus.runtime.arguments import add_config_arguments, seconds
+from scripts.cli.output import print_json
 from scripts.rig_runner import MODULES, UpOptions, closing_table, run_rig
 from scripts.run_ending import exit_code
 
