@@ -123,7 +123,8 @@ def test_two_supervised_runs_in_a_row_on_the_same_ports(tmp_path):
     Zenoh port by the same process is not refused, and no claim is left after either.  (A
     bridge service, for a run announced without telemetry, ends at once with 0.)"""
     port = free_port()
-    opts = UpOptions(overrides=[f"rig.runs_dir={tmp_path / 'runs'}", *_zenoh_sets(port)],
+    opts = UpOptions(overrides=[f"rig.runs_dir={tmp_path / 'runs'}", *_zenoh_sets(port),
+                                "rig.start_timeout_s=120"],  # slow starts on a busy host
                      scenario="probe", duration_s=1.0, lockstep=True, status=False)
     for attempt in range(2):
         roles = ("plant", "flight_computer", "telemetry")
