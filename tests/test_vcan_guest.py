@@ -168,8 +168,9 @@ def test_realtime_soak_over_vcan0_reports_its_timing(image, tmp_path):
     assert report["mode"] == "realtime" and report["transport"] == "socketcan"
     assert result.returncode in (0, 1), result.output[-2000:]  # 2: arguments refused
     rows = report["frames"]["per_direction"]
-    accepted = {"controls": rows["flight_computer->plant"]["controls"]["accepted"],
-                "sensors": rows["plant->flight_computer"]["sensors"]["accepted"]}
+    accepted = {name: rows.get(direction, {}).get(name, {}).get("accepted", 0)
+                for direction, name in (("flight_computer->plant", "controls"),
+                                        ("plant->flight_computer", "sensors"))}
     print(f"[vcan guest] real-time frames accepted: {accepted}")
     assert min(accepted.values()) > 0, f"frames did not cross vcan0 both ways: {rows}"
 
