@@ -28,9 +28,10 @@ import threading
 import time
 from pathlib import Path
 
-from bus.clock import stop_on_signals, write_json_atomic
 from bus.faults import FaultLog, FaultModel, FaultPlan, FaultScheduler, stream_name
 from bus.recording import BusRecorder
+from bus.runtime.signals import stop_on_signals
+from bus.runtime.status import write_json_atomic
 from bus.transport import ReceivedFrame, Transport, open_transport
 from config.bus_schema import BusConfig
 from config.errors import HilrigError

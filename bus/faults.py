@@ -33,7 +33,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from bus.clock import write_json_atomic
+from bus.runtime.status import write_json_atomic
 from bus.transport import ReceivedFrame, Transport
 from config.errors import ConfigError
 

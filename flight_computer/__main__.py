@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import sys
 
-from bus.clock import node_main
+from bus.runtime.node_base import node_main
 from config.errors import ConfigError
 
 
@@ -33,7 +33,8 @@ def _design_argument(parser) -> None:
 
 
 def _flight_computer_node(args, cfg, scenario, duration_s, stop):
-    from flight_computer.node import DESIGN_HINT, FlightComputerNode
+    from flight_computer.design_store import DESIGN_HINT
+    from flight_computer.node import FlightComputerNode
 
     if args.design is None:
         raise ConfigError("no controller design (--design FILE): this node does not design "

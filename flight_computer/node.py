@@ -3,7 +3,7 @@
 Real time
     Waits for the plant's sensor frames, sends ``sync``/``start`` until the plant's
     ``heartbeat`` says *running*, and takes that heartbeat's arrival as ``t0``.  Sample ``k``
-    is due at ``t0 + k T`` (:class:`bus.clock.DeadlineClock`): it takes the newest sensor
+    is due at ``t0 + k T`` (:class:`bus.runtime.clock.DeadlineClock`): it takes the newest sensor
     frame (recording its age; older than ``rig.sensor_stale_periods`` publication periods is
     *stale* and recorded as an event), runs the law, waits the computation delay tau (to
     ``t0 + k T + tau``) and sends the ``controls`` frame through the D/A.  At the end it
@@ -20,7 +20,7 @@ Design
     flight computer knows the aircraft only through the bus).  It runs the law of a stored
     design, ``--design FILE``, written by ``rig design --save FILE`` (or by ``rig up``, which
     designs before it starts the processes and puts ``design.json`` in the run directory);
-    see :func:`design_document` and :func:`law_from_document`.  A design made for other
+    see :mod:`flight_computer.design_store`.  A design made for other
     settings than the node's (the sample time, the aircraft, the controller weights, ...) is
     refused with the differing keys.
 
@@ -36,7 +36,6 @@ read the same monotonic clock.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import threading
@@ -45,30 +44,21 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, Catalog
-from bus.clock import (
-    GIL_SWITCH_INTERVAL_S,
-    NS,
-    BackgroundWriter,
-    DeadlineClock,
-    LatenessStats,
-    RunFinished,
-    apply_scheduling,
-    lockstep_scheduling,
-    node_outcome,
-    polling,
-    write_json_atomic,
-)
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.lockstep import LockstepClient
 from bus.recording import BusRecorder
-from bus.run_log import CsvLog
+from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
+from bus.runtime.os_scheduling import apply_scheduling, lockstep_scheduling
+from bus.runtime.records import BackgroundWriter, CsvLog
+from bus.runtime.run_end import RunFinished, node_outcome
+from bus.runtime.stats import LatenessStats
+from bus.runtime.status import write_json_atomic
 from bus.transport import Transport, open_transport, sent_frames
 from config.errors import ConfigError, HilrigError
 from config.rig_config import RigConfig
 from config.rig_schema import sensor_frames
 from config.scenarios import Scenario, controller_config
-from flight_computer.controller_design import ControllerDesign, design_from_dict, design_to_dict
-from flight_computer.law import ControlLaw
+from flight_computer.design_store import DESIGN_HINT, law_from_document, read_design
 from flight_computer.signals import CHANNELS, Command, Measurement, Setpoint
 
 FC_COLUMNS = (
@@ -88,124 +78,6 @@ HOLD_AFTER_S = 1.0
 """Real time: with sensors older than this (the plant is gone or its frames are), the law is
 not stepped (its integrators would wind up on a stale measurement) and no command is sent
 (the plant's watchdog takes over); once sensors are fresh again the law is reset from them."""
-
-
-DESIGN_FORMAT = "hilrig-controller-design"
-"""``format`` of a stored design (:func:`design_document`)."""
-DESIGN_VERSION = 1
-DESIGN_SECTIONS = ("aircraft", "flight_condition", "controller")
-"""Config sections a design depends on (trim, linearization, weights, observer, law)."""
-DESIGN_HINT = ("run `rig design --save design.json` with the run's --config, --set and "
-               "--scenario, then start the node with --design design.json")
-"""What the operator should do when the node has no (or the wrong) design."""
-
-
-def _plain(obj):
-    """JSON-normalized ``obj`` (tuples -> lists, ...), for comparing config sections."""
-    return json.loads(json.dumps(obj))
-
-
-def design_inputs(ctrl_cfg: RigConfig) -> dict:
-    """The config sections of :data:`DESIGN_SECTIONS` as plain JSON (what a design assumed)."""
-    dump = ctrl_cfg.model_dump(mode="json")
-    return _plain({name: dump[name] for name in DESIGN_SECTIONS})
-
-
-def design_document(design: ControllerDesign, ctrl_cfg: RigConfig,
-                    scenario: str | None = None) -> dict:
-    """The JSON document of a stored design (``rig design --save``, ``design.json``).
-
-    Parameters
-    ----------
-    design : ControllerDesign
-        Made from ``ctrl_cfg`` (at ``ctrl_cfg.controller.law.sample_time_s``).
-    ctrl_cfg : RigConfig
-        The flight computer's config (:func:`config.scenarios.controller_config`).
-    scenario : str, optional
-        Scenario name, for the reader's information.
-
-    Returns
-    -------
-    dict
-        ``format``, ``version``, ``sample_time_s`` and ``computation_delay_s`` (the law's
-        T and tau), ``law`` (the law settings it is for), ``inputs`` (the config sections it
-        was made from, :data:`DESIGN_SECTIONS`), ``scenario`` and ``design``
-        (:func:`flight_computer.controller_design.design_to_dict`).
-    """
-    law = ctrl_cfg.controller.law
-    return {
-        "format": DESIGN_FORMAT, "version": DESIGN_VERSION,
-        "sample_time_s": law.sample_time_s, "computation_delay_s": law.computation_delay_s,
-        "mode": design.mode, "scenario": scenario, "law": _plain(law.model_dump(mode="json")),
-        "inputs": design_inputs(ctrl_cfg), "design": design_to_dict(design),
-    }  # fmt: skip
-
-
-def _differences(stored, current, prefix: str = "") -> list[str]:
-    if isinstance(stored, dict) and isinstance(current, dict):
-        out = []
-        for key in sorted(set(stored) | set(current)):
-            name = f"{prefix}.{key}" if prefix else key
-            if key not in stored or key not in current:
-                where = "missing in the design" if key not in stored else "not in this config"
-                out.append(f"{name} ({where})")
-            else:
-                out += _differences(stored[key], current[key], name)
-        return out
-    return [] if stored == current else [f"{prefix}: design {stored!r}, this run {current!r}"]
-
-
-def read_design(path: str | os.PathLike) -> dict:
-    """The stored design document at ``path`` (checked for its format, not yet its inputs)."""
-    path = Path(path)
-    try:
-        document = json.loads(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"controller design {path}: cannot read it ({exc.strerror}); "
-                          f"{DESIGN_HINT}") from None
-    except ValueError as exc:
-        raise ConfigError(f"controller design {path}: not JSON ({exc}); {DESIGN_HINT}") from None
-    if not isinstance(document, dict) or document.get("format") != DESIGN_FORMAT:
-        raise ConfigError(f"controller design {path}: not a {DESIGN_FORMAT!r} document; "
-                          f"{DESIGN_HINT}")
-    if document.get("version") != DESIGN_VERSION:
-        raise ConfigError(f"controller design {path}: version {document.get('version')!r}, "
-                          f"this node reads version {DESIGN_VERSION}; {DESIGN_HINT}")
-    return document
-
-
-def law_from_document(document: Mapping, ctrl_cfg: RigConfig, origin: str = "design") -> ControlLaw:
-    """The control law of a stored design, refused unless it was made for ``ctrl_cfg``.
-
-    Parameters
-    ----------
-    document : mapping
-        A :func:`design_document` (e.g. from :func:`read_design`).
-    ctrl_cfg : RigConfig
-        The node's flight-computer config; the design's ``inputs`` must equal its
-        :data:`DESIGN_SECTIONS` (so the stored design is the one ``rig design`` would make
-        now, and the law is the same, bit for bit).
-    origin : str
-        Name of the document in messages (its path).
-
-    Raises
-    ------
-    ConfigError
-        The design was made for other settings (names up to 8 differing keys).
-    """
-    problems = _differences(document.get("inputs"), design_inputs(ctrl_cfg))
-    if problems:
-        more = f" (and {len(problems) - 8} more)" if len(problems) > 8 else ""
-        raise ConfigError(
-            f"controller design {origin} was made for other settings than this run's: "
-            + "; ".join(problems[:8]) + more + f"; {DESIGN_HINT}"
-        )
-    try:
-        design = design_from_dict(document["design"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ConfigError(f"controller design {origin}: malformed 'design' ({exc!r}); "
-                          f"{DESIGN_HINT}") from None
-    return ControlLaw(design, ctrl_cfg.controller.law)
 
 
 def measurement_of(values: dict, full_state: bool) -> Measurement:
@@ -474,7 +346,7 @@ class FlightComputerNode:
 
         A sample whose deadline lies a whole period or more in the past (a stall of this
         process or of the machine) is not replayed: the missed samples are skipped and
-        counted as overruns (:meth:`bus.clock.DeadlineClock.wait_skipping`), the law runs
+        counted as overruns (:meth:`bus.runtime.clock.DeadlineClock.wait_skipping`), the law runs
         once at the next deadline with its ordinary step, so the integrators are held over
         the gap, and the gap is recorded (``skipped`` column, a ``samples_skipped`` event,
         ``skipped_samples`` in the status).

@@ -76,3 +76,17 @@ def advance(x, u, params, d, h: float, n: int = 1) -> np.ndarray:
 def step(x, u, params, d=None, h: float = 1e-3) -> np.ndarray:
     """One RK4 step (see :func:`advance`)."""
     return advance(x, u, params, d, h, 1)
+
+
+def rk4(rates, z: np.ndarray, h: float, k1: np.ndarray | None = None) -> np.ndarray:
+    """One RK4 step of ``h`` of ``dz/dt = rates(z)`` for any state (not compiled).
+
+    The continuous reference integrates the aircraft and the continuous controller as one
+    state with it; the plant's own steps use the compiled :func:`rk4_into`.  ``k1``:
+    ``rates(z)`` if the caller has it already.
+    """
+    k1 = rates(z) if k1 is None else k1
+    k2 = rates(z + 0.5 * h * k1)
+    k3 = rates(z + 0.5 * h * k2)
+    k4 = rates(z + h * k3)
+    return z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)

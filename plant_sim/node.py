@@ -2,7 +2,7 @@
 
 Real time
     After the flight computer's ``sync``/``start`` frame, RK4 step ``k`` (of h) is due at
-    ``t0 + k h`` on the monotonic clock (:class:`bus.clock.DeadlineClock`).  At each step
+    ``t0 + k h`` on the monotonic clock (:class:`bus.runtime.clock.DeadlineClock`).  At each step
     the plant applies the newest ``controls`` frame received (zero-order hold from its
     arrival, quantized to the step boundary), checks the watchdog and divergence, publishes
     ``sensors`` (and ``sensors_aux``) through the A/D every ``rig.sensor_every_steps`` steps,
@@ -29,23 +29,15 @@ from pathlib import Path
 import numpy as np
 
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, Catalog
-from bus.clock import (
-    GIL_SWITCH_INTERVAL_S,
-    NS,
-    BackgroundWriter,
-    DeadlineClock,
-    LatenessStats,
-    RunFinished,
-    apply_scheduling,
-    lockstep_scheduling,
-    node_outcome,
-    polling,
-    write_json_atomic,
-)
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.lockstep import LockstepServer
 from bus.recording import BusRecorder
-from bus.run_log import CsvLog
+from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
+from bus.runtime.os_scheduling import apply_scheduling, lockstep_scheduling
+from bus.runtime.records import BackgroundWriter, CsvLog
+from bus.runtime.run_end import RunFinished, node_outcome
+from bus.runtime.stats import LatenessStats
+from bus.runtime.status import write_json_atomic
 from bus.transport import Transport, open_transport, sent_frames
 from config.errors import HilrigError, ModelDomainError
 from config.rig_config import RigConfig
@@ -58,7 +50,8 @@ from plant_sim.setup import build_plant
 TRUTH_COLUMNS = ("t", *STATE_NAMES, "elevator_dev", "flap_dev", "throttle", "k", "lateness_s",
                  "overrun", "mono_s")
 """Truth record: the in-process harness's columns, then the step index and (real time) the
-step's lateness, whether its deadline was missed (:mod:`bus.clock`) and its monotonic start."""
+step's lateness, whether its deadline was missed (:mod:`bus.runtime.clock`) and its
+monotonic start."""
 RX_COLUMNS = ("t", "k", "counter", "rx_mono_s", "applied_mono_s", "elevator_rad", "flap_rad",
               "throttle")
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")

@@ -1,7 +1,7 @@
 """``rig design``: the LQR gain F, closed-loop poles and the reduced-order observer.
 
 ``--save FILE`` also writes the design as a JSON document
-(:func:`flight_computer.node.design_document`: the matrices, the law settings and sample
+(:func:`flight_computer.design_store.design_document`: the matrices, the law settings and sample
 time it is for, and the config sections it was made from).  The flight-computer process runs
 it with ``python -m flight_computer --design FILE``: that process never designs, so it never
 imports the plant model.  Use the same ``--config``, ``--set`` and ``--scenario`` as the run.
@@ -9,15 +9,14 @@ imports the plant model.  Use the same ``--config``, ``--set`` and ``--scenario`
 
 from __future__ import annotations
 
-import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
 from config.arguments import number
 from flight_computer.controller_design import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from flight_computer.design import design_controller
+from flight_computer.design_store import save_design
 from scripts.common import add_config_arguments, format_matrix, load_from_args, print_json
 
 
@@ -53,22 +52,6 @@ def design_config(cfg, scenario=None, sample_time_s: float | None = None):
         return ctrl
     return with_setting(ctrl, "controller.law.sample_time_s", float(sample_time_s),
                         f"--sample-time {sample_time_s}")
-
-
-def save_design(path, ctrl_cfg, scenario_name: str | None = None, design=None) -> dict:
-    """Design from ``ctrl_cfg`` (unless ``design`` is given) and write the JSON document.
-
-    Returns the document (:func:`flight_computer.node.design_document`).
-    """
-    from flight_computer.node import design_document
-
-    if design is None:
-        design = design_controller(ctrl_cfg)
-    document = design_document(design, ctrl_cfg, scenario_name)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(document, indent=1) + "\n")
-    return document
 
 
 def _pairs(values: np.ndarray) -> list[list[float]]:
@@ -108,7 +91,7 @@ def run(args) -> int:
     cfg = design_config(cfg, scenario, args.sample_time)
     design = design_controller(cfg)
     if args.save is not None:
-        save_design(args.save, cfg, args.scenario, design)
+        save_design(args.save, cfg, design, args.scenario)
         print(f"rig design: saved to {args.save} (run it with python -m flight_computer "
               f"--design {args.save})", file=sys.stderr)
     if args.json:

@@ -14,7 +14,7 @@ import sys
 
 import numpy as np
 
-from bus.run_log import CsvLog
+from bus.runtime.records import CsvLog
 from config.arguments import number, seconds
 from config.envelope_schema import AxisName
 from scripts import envelope as env

@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from bus.run_log import CsvLog
+from bus.runtime.records import CsvLog
 from config.arguments import number, seconds
 from config.scenarios import FULL_STATE_SUFFIX, Scenario, load_scenario
 from flight_computer.sensitivity import SensitivityResult, trajectory_sensitivity

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from bus.run_log import CsvLog
+from bus.runtime.records import CsvLog
 from config.arguments import number, seconds
 from config.errors import ConfigError
 from config.scenarios import load_scenario

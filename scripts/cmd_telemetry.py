@@ -31,7 +31,7 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Run the bridge; print its final report."""
-    from bus.clock import stop_on_signals
+    from bus.runtime.signals import stop_on_signals
     from bus.telemetry.node import TelemetryNode
     from scripts.records import new_run_dir
 

@@ -20,25 +20,31 @@ from pathlib import Path
 import numpy as np
 
 from bus.catalog import Catalog
-from bus.run_log import CsvLog
+from bus.runtime.records import CsvLog
 from config.bus_schema import BusConfig
 from config.errors import ModelDomainError
 from config.rig_config import RigConfig
 from config.scenarios import Scenario, controller_config, plant_config
 from flight_computer.factory import build_law
-from flight_computer.signals import Measurement, Setpoint
+from flight_computer.sampling import (
+    FC_COLUMNS,
+    apply_dac,
+    command_signals,
+    measurement_of,
+    received_sensors,
+    sample_row,
+    setpoint_of,
+)
+from flight_computer.signals import CHANNELS, Measurement
+from plant_sim.integrator import rk4
 from plant_sim.linear_plant import LinearPlant
-from plant_sim.model import STATE_NAMES
-from plant_sim.plant import DivergenceBounds, Plant, divergence
+from plant_sim.plant import SENSOR_SIGNALS, DivergenceBounds, Plant, divergence
+from plant_sim.sampling import TRUTH_COLUMNS, Diverged, run_sample, truth_row
 from plant_sim.setup import build_plant, design_trim
 from scripts.metrics import ResponseSummary, summarize
 
-TRUTH_COLUMNS = ("t", *STATE_NAMES, "elevator_dev", "flap_dev", "throttle")
-FC_COLUMNS = (
-    "t", "k", "V_meas", "theta_meas", "H_meas", "alpha_meas", "q_meas", "alpha_hat", "q_hat",
-    "x6", "x7", "elevator_rad", "flap_rad", "throttle", "saturated",
-)  # fmt: skip
-_SENSOR_SIGNALS = ("alpha_rad", "airspeed_ft_s", "pitch_rad", "pitch_rate_rad_s", "altitude_ft")
+_SENSOR_SIGNALS = tuple(SENSOR_SIGNALS.values())
+"""The sensor signals in state order (``Trajectory.measured``'s columns)."""
 
 
 @dataclass
@@ -92,31 +98,16 @@ class Trajectory:
     def write_csv(self, directory: str | Path) -> None:
         """``truth.csv`` and ``fc.csv`` in the run-record format."""
         directory = Path(directory)
+        deviation = self.control_deviation()
         with CsvLog(directory / "truth.csv", TRUTH_COLUMNS) as log:
             for k, t in enumerate(self.t):
-                log.write(
-                    [t, *self.truth[k], *self.control_deviation()[k, :2], self.commands[k, 2]]
-                )
-        names = ("elevator_rad", "flap_rad", "throttle")
+                log.write(truth_row(t, self.truth[k], (*deviation[k, :2], self.commands[k, 2])))
         with CsvLog(directory / "fc.csv", FC_COLUMNS, text=("saturated",)) as log:
             for k, t in enumerate(self.t):
-                m = self.measured[k]
-                flags = frozenset(n for n, s in zip(names, self.saturated[k], strict=True) if s)
-                log.write(
-                    [
-                        t,
-                        k,
-                        m[1],
-                        m[2],
-                        m[4],
-                        m[0],
-                        m[3],
-                        *self.estimates[k],
-                        *self.integrators[k],
-                        *self.commands[k],
-                        flags,
-                    ]
-                )
+                flags = frozenset(n for n, s in zip(CHANNELS, self.saturated[k], strict=True) if s)
+                measured = dict(zip(_SENSOR_SIGNALS, self.measured[k], strict=True))
+                log.write(sample_row(t, k, measured, self.estimates[k], self.integrators[k],
+                                     self.commands[k], flags))
 
 
 def simulate(
@@ -160,10 +151,7 @@ def simulate(
     plant = _plant(cfg, scenario, linear)
     catalog = converters(ctrl_cfg.bus)
     reference = design_trim(cfg, scenario)
-    setpoint = Setpoint(
-        V_ref=float(reference.x[1] + scenario.setpoint_offset.V),
-        theta_ref=float(reference.x[2] + scenario.setpoint_offset.theta),
-    )
+    setpoint = setpoint_of(reference.x, scenario)
     rng = np.random.default_rng(seed)
     noise = sensor_noise or {}
     limits = DivergenceBounds.of(plant_config(cfg, scenario).simulation.divergence)
@@ -175,38 +163,26 @@ def simulate(
         sensors = plant.sensors()
         for name, sigma in noise.items():
             sensors[name] += sigma * rng.standard_normal()
-        measured = _adc(catalog, sensors, full_state, quantize)
-        command = law.step(_measurement(measured, full_state), setpoint)
-        values = {
-            "elevator_rad": command.elevator_rad,
-            "flap_rad": command.flap_rad,
-            "throttle": command.throttle,
-        }
-        if command.held or not all(map(math.isfinite, values.values())):
+        measured = received_sensors(catalog, sensors, settings.measurement, quantize)
+        command = law.step(measurement_of(measured, full_state), setpoint)
+        if command.held or not all(map(math.isfinite, command_signals(command).values())):
             diverged = (f"t = {k * period:.3f} s: the control law's input or output is not "
                         f"finite (measured {measured})")
             break
-        applied, dac_saturated = (
-            catalog.quantize("controls", values) if quantize else (values, frozenset())
-        )
-        flags = command.saturated | dac_saturated
+        applied, flags = apply_dac(catalog, command, quantize)
         rows["t"].append(k * period)
         rows["truth"].append(plant.x.copy())
         rows["measured"].append([measured.get(s, np.nan) for s in _SENSOR_SIGNALS])
-        rows["commands"].append([applied["elevator_rad"], applied["flap_rad"], applied["throttle"]])
-        rows["saturated"].append([n in flags for n in ("elevator_rad", "flap_rad", "throttle")])
+        rows["commands"].append([applied[n] for n in CHANNELS])
+        rows["saturated"].append([n in flags for n in CHANNELS])
         rows["est"].append([command.state.alpha_hat, command.state.q_hat])
         rows["int"].append([command.state.x6, command.state.x7])
         if k == steps:
             break
         try:
-            plant.run_sample(applied, period, delay)
-        except ModelDomainError as exc:
-            diverged = f"model domain left at t = {plant.time_s:.3f} s: {exc}"
-            break
-        reason = divergence(plant.x, limits)
-        if reason:
-            diverged = f"t = {(k + 1) * period:.3f} s: {reason}"
+            run_sample(plant, applied, period, delay, limits)
+        except Diverged as exc:
+            diverged = exc.message(None if exc.domain else (k + 1) * period, spaced=True)
             break
     return Trajectory(
         scenario=scenario, sample_time_s=period, trim_x=reference.x, trim_u=reference.u,
@@ -244,23 +220,6 @@ def _plant(cfg: RigConfig, scenario: Scenario, linear: bool) -> Plant:
     )  # fmt: skip
 
 
-def _adc(catalog: Catalog, sensors: dict, full_state: bool, quantize: bool) -> dict:
-    frames = ("sensors", "sensors_aux") if full_state else ("sensors",)
-    convert = catalog.quantize if quantize else catalog.clip
-    measured: dict[str, float] = {}
-    for frame in frames:
-        measured.update(convert(frame, sensors)[0])
-    return measured
-
-
-def _measurement(measured: dict[str, float], full_state: bool) -> Measurement:
-    return Measurement(
-        V=measured["airspeed_ft_s"], theta=measured["pitch_rad"], H=measured["altitude_ft"],
-        alpha=measured.get("alpha_rad") if full_state else None,
-        q=measured.get("pitch_rate_rad_s") if full_state else None,
-    )  # fmt: skip
-
-
 def simulate_continuous(
     cfg: RigConfig,
     scenario: Scenario,
@@ -269,8 +228,9 @@ def simulate_continuous(
 ) -> Trajectory:
     """The thesis's DEC-10 reference: plant and controller integrated together, no sampling.
 
-    One RK4 step of h advances the aircraft and the continuous controller (integrators and
-    observer, :class:`~flight_computer.continuous.ContinuousController`) at once; no converters.
+    One RK4 step of h (:func:`plant_sim.integrator.rk4`) advances the aircraft and the
+    continuous controller (integrators and observer,
+    :class:`~flight_computer.continuous.ContinuousController`) at once; no converters.
     """
     from flight_computer.continuous import ContinuousController
     from flight_computer.design import design_controller
@@ -280,10 +240,7 @@ def simulate_continuous(
     controller = ContinuousController(design_controller(ctrl_cfg), ctrl_cfg.controller.law)
     plant = build_plant(cfg, scenario)
     reference = design_trim(cfg, scenario)
-    setpoint = Setpoint(
-        V_ref=float(reference.x[1] + scenario.setpoint_offset.V),
-        theta_ref=float(reference.x[2] + scenario.setpoint_offset.theta),
-    )
+    setpoint = setpoint_of(reference.x, scenario)
     limits = plant_config(cfg, scenario).simulation.divergence
 
     def measure(x):
@@ -311,21 +268,16 @@ def simulate_continuous(
             rows["t"].append(i * h)
             rows["x"].append(z[:5].copy())
             rows["cmd"].append([cmd.elevator_rad, cmd.flap_rad, cmd.throttle])
-            rows["sat"].append(
-                [n in cmd.saturated for n in ("elevator_rad", "flap_rad", "throttle")]
-            )
+            rows["sat"].append([n in cmd.saturated for n in CHANNELS])
             rows["est"].append([cmd.state.alpha_hat, cmd.state.q_hat])
             rows["int"].append([cmd.state.x6, cmd.state.x7])
         if i == steps:
             break
         try:
-            k2 = rates(z + 0.5 * h * k1)[0]
-            k3 = rates(z + 0.5 * h * k2)[0]
-            k4 = rates(z + h * k3)[0]
+            z = rk4(lambda state: rates(state)[0], z, h, k1)
         except ModelDomainError as exc:
             diverged = f"model domain left at t = {i * h:.3f} s: {exc}"
             break
-        z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         reason = divergence(z[:5], limits)
         if reason:
             diverged = f"t = {(i + 1) * h:.3f} s: {reason}"

@@ -33,16 +33,17 @@ from pathlib import Path
 import numpy as np
 
 from bus.can_hub import CanHub
-from bus.clock import distribution, lateness_summary
 from bus.ports import PortClaim, claim_ports, free_port_overrides, new_run_id
-from bus.run_log import CsvLog
+from bus.runtime.records import CsvLog
+from bus.runtime.stats import distribution, lateness_summary
 from bus.zenoh_transport import read_credentials
 from config import load_config
 from config.errors import BusError
 from config.rig_config import RigConfig
 from config.rig_schema import DEFAULT_SCENARIO
 from config.scenarios import Scenario, controller_config, load_scenario
-from scripts.cmd_design import save_design
+from flight_computer.design import design_controller
+from flight_computer.design_store import save_design
 from scripts.records import new_run_dir, write_config, write_json
 from scripts.run_ending import exit_code, one_line, run_ending
 
@@ -229,7 +230,8 @@ def prepare_run(opts: UpOptions) -> PreparedRun:
         write_config(run_dir, cfg, {"run": {"scenario": scenario.name, "overrides": overrides,
                                             "mode": mode, "duration_s": duration}})
         design_path = run_dir / DESIGN_FILE
-        save_design(design_path, controller_config(cfg, scenario), scenario.name)
+        ctrl_cfg = controller_config(cfg, scenario)
+        save_design(design_path, ctrl_cfg, design_controller(ctrl_cfg), scenario.name)
     except BaseException:
         claim.release()
         raise

@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 from bus.can_hub import CanHub
-from bus.clock import write_json_atomic
+from bus.runtime.status import write_json_atomic
 from config import load_config
 from scripts.records import write_json
 from scripts.rig_runner import (

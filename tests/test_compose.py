@@ -249,7 +249,7 @@ def test_compose_v1_up_rig_over_can_hub(engine):
 
 def test_refused_fifo_names_the_missing_privilege(engine):
     """A container without CAP_SYS_NICE runs on SCHED_OTHER and says what it lacked."""
-    probe = ("import json; from bus.clock import apply_scheduling; "
+    probe = ("import json; from bus.runtime.os_scheduling import apply_scheduling; "
              "print(json.dumps(apply_scheduling(True, 50, [])))")
     result = _run(["docker", "run", "--rm", "--network", "host", "--cap-drop", "SYS_NICE",
                    IMAGE, "python", "-c", probe], env=engine["env"])

@@ -112,7 +112,7 @@ def test_an_exception_of_the_can_library_ends_the_node_with_failed(tmp_path):
     import time
 
     from bus.can_hub import CanHub
-    from bus.run_log import plain_text
+    from bus.runtime.records import plain_text
     from config import load_config
     from config.scenarios import load_scenario
     from plant_sim.node import PlantNode

@@ -64,15 +64,15 @@ def test_node_without_a_design_tells_the_operator_what_to_run(tmp_path):
 
 
 def test_stored_design_gives_the_same_law_bit_for_bit(tmp_path):
+    from flight_computer.design import design_controller
+    from flight_computer.design_store import law_from_document, read_design, save_design
     from flight_computer.factory import build_law
-    from flight_computer.node import law_from_document, read_design
-    from scripts.cmd_design import save_design
 
     cfg = load_config(overrides=["controller.design=discrete",
                                  "controller.law.sample_time_s=0.04"])
     scenario = load_scenario("perturbation")
     ctrl = controller_config(cfg, scenario)
-    save_design(tmp_path / "d.json", ctrl, scenario.name)
+    save_design(tmp_path / "d.json", ctrl, design_controller(ctrl), scenario.name)
     stored = law_from_document(read_design(tmp_path / "d.json"), ctrl)
     fresh = build_law(ctrl)
     for name, gain in fresh.gains().items():
@@ -88,11 +88,12 @@ def test_stored_design_gives_the_same_law_bit_for_bit(tmp_path):
 
 
 def test_a_design_for_other_settings_is_refused_with_the_keys(tmp_path):
-    from flight_computer.node import law_from_document, read_design
-    from scripts.cmd_design import save_design
+    from flight_computer.design import design_controller
+    from flight_computer.design_store import law_from_document, read_design, save_design
 
     scenario = load_scenario("perturbation")
-    save_design(tmp_path / "d.json", controller_config(load_config(), scenario))
+    ctrl = controller_config(load_config(), scenario)
+    save_design(tmp_path / "d.json", ctrl, design_controller(ctrl))
     other = controller_config(load_config(overrides=["controller.law.sample_time_s=0.02",
                                                      "aircraft.Cla=4.7"]), scenario)
     with pytest.raises(ConfigError) as info:

@@ -18,7 +18,7 @@ import time
 import numpy as np
 import pytest
 
-from bus.clock import DeadlineClock
+from bus.runtime.clock import DeadlineClock
 from scripts.rig_runner import read_csv
 from tests.rig_process import events, finish, start_rig, wait_status, zenoh_sets
 

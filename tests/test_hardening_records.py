@@ -153,7 +153,7 @@ def test_a_run_saturated_throughout_reports_no_more_than_its_length(tmp_path):
 
 def test_text_cells_stay_in_their_column(tmp_path):
     """A reason with commas, a '#' and a line break still loads as one cell."""
-    from bus.run_log import CsvLog
+    from bus.runtime.records import CsvLog
 
     path = tmp_path / "events.csv"
     with CsvLog(path, ("t", "kind", "detail"), text=("kind", "detail")) as log:

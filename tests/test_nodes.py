@@ -11,13 +11,9 @@ import time
 import numpy as np
 import pytest
 
-from bus.clock import (
-    DeadlineClock,
-    LatenessStats,
-    apply_scheduling,
-    distribution,
-    lateness_summary,
-)
+from bus.runtime.clock import DeadlineClock
+from bus.runtime.os_scheduling import apply_scheduling
+from bus.runtime.stats import LatenessStats, distribution, lateness_summary
 from config import load_config
 from config.errors import ConfigError
 from config.rig_schema import sensor_frames
@@ -135,7 +131,7 @@ def test_closing_table_of_a_lockstep_summary():
 
 @pytest.mark.parametrize("action", ["hold", "trim", "stop"])
 def test_watchdog_acts_as_configured_and_records_the_event(tmp_path, action):
-    from bus.clock import RunFinished
+    from bus.runtime.run_end import RunFinished
     from plant_sim.node import PlantNode
 
     cfg = load_config(overrides=[f"rig.watchdog.action={action}"])

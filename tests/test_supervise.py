@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from bus.can_hub import free_port
-from bus.clock import write_json_atomic
+from bus.runtime.status import write_json_atomic
 from scripts.supervise import EXIT_FILES, process_start_boot_s, wait_for_announcement
 
 RIG = [sys.executable, "-m", "scripts.cli", "up"]

@@ -1,4 +1,10 @@
-"""The node runtime: what every node process shares (a node base on :mod:`bus.clock`).
+"""The node runtime: what every node process shares.
+
+Deadline clock (:mod:`~bus.runtime.clock`), lateness statistics (:mod:`~bus.runtime.stats`),
+OS scheduling (:mod:`~bus.runtime.os_scheduling`), stop signals (:mod:`~bus.runtime.signals`),
+the records writer (:mod:`~bus.runtime.records`), atomic status files
+(:mod:`~bus.runtime.status`), the run's end (:mod:`~bus.runtime.run_end`) and the node base
+with the nodes' ``main`` (:mod:`~bus.runtime.node_base`).
 
 May import ``bus`` and ``config``; never ``plant_sim``, ``flight_computer`` or ``scripts``.
 """

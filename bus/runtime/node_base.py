@@ -6,33 +6,38 @@ accepted frame, :meth:`NodeBase.on_tick` for each period of a paced loop
 for its figures.  The base owns the event log (``<prefix>_events.csv``), the status file
 (``<prefix>_status.json``, rewritten every ``rig.status_period_s``), the bus recording
 (``bus_<prefix>.log``), the background record writer, the decoder, and the run's end: a
-:class:`bus.clock.RunFinished` (or a bus or config error, or a stop signal) becomes the final
-verdict and reason, every record is closed and the final status written.  Its clock and
-statistics are :mod:`bus.clock`'s.
+:class:`~bus.runtime.run_end.RunFinished` (or a bus or config error, or a stop signal) becomes
+the final verdict and reason, every record is closed and the final status written.  Its clock and
+statistics are :mod:`bus.runtime.clock`'s and :mod:`bus.runtime.stats`'s; :func:`node_main`
+is every node's ``python -m`` entry.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
+import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-from bus.clock import (
-    NS,
-    BackgroundWriter,
-    DeadlineClock,
-    LatenessStats,
-    RunFinished,
-    polling,
-    write_json_atomic,
-)
+from bus.catalog import NODES
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.recording import BusRecorder
-from bus.run_log import CsvLog
-from bus.transport import Transport, open_transport
-from config.errors import BusError, HilrigError, PeerSilentError
+from bus.runtime.clock import NS, DeadlineClock, polling
+from bus.runtime.os_scheduling import apply_scheduling, lockstep_scheduling
+from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
+from bus.runtime.run_end import FAILING_VERDICTS, RunFinished, node_outcome
+from bus.runtime.signals import signal_name, stop_on_signals
+from bus.runtime.stats import LatenessStats
+from bus.runtime.status import write_json_atomic
+from bus.transport import Transport, open_transport, sent_frames
+from config.bus_schema import BusConfig
+from config.errors import BusError, HilrigError
 from config.rig_config import RigConfig
+from config.rig_schema import add_node_arguments, load_node_arguments
 
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
 
@@ -48,14 +53,19 @@ class NodeBase:
         Names the node's files (``<prefix>_status.json``, ``<prefix>_events.csv``,
         ``bus_<prefix>.log``).
     stop : threading.Event, optional
-        Set (by SIGTERM/SIGINT, :func:`bus.clock.stop_on_signals`) to end the run.
+        Set (by SIGTERM/SIGINT, :func:`bus.runtime.signals.stop_on_signals`) to end the run.
+    bus : BusConfig, optional
+        The bus settings the codec uses (default ``cfg.bus``; the flight computer's are its
+        scenario's view of the config).
     """
 
     role = "node"
     """Transport role (:data:`bus.transport.ROLES`) and the report's ``role``."""
+    retry_open = True
+    """Retry opening the transport for ``rig.start_timeout_s`` (:meth:`open`)."""
 
     def __init__(self, cfg: RigConfig, run_dir: str | Path, prefix: str,
-                 stop: threading.Event | None = None) -> None:
+                 stop: threading.Event | None = None, bus: BusConfig | None = None) -> None:
         from bus.catalog import Catalog
 
         self.cfg = cfg
@@ -63,7 +73,7 @@ class NodeBase:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.prefix = prefix
         self.stop = stop or threading.Event()
-        self.catalog = Catalog.from_config(cfg.bus)
+        self.catalog = Catalog.from_config(cfg.bus if bus is None else bus)
         self.encoder = FrameEncoder(self.catalog)
         self.decoder = FrameDecoder(self.catalog)
         self.events: list[dict] = []
@@ -71,23 +81,27 @@ class NodeBase:
         self.mode, self.k, self.period_s = "realtime", 0, 0.0
         self.lateness: LatenessStats | None = None
         self.scheduling: dict | None = None
+        self.transport: Transport | None = None
         self.writer = BackgroundWriter()
         period = cfg.bus.recording.flush_period_s
         self._logs: list[CsvLog] = []
-        self.event_log = self.add_log(f"{prefix}_events.csv", EVENT_COLUMNS)
+        self.event_log = self.add_log(f"{prefix}_events.csv", EVENT_COLUMNS,
+                                      text=("kind", "detail"))
         self.recorder = (BusRecorder(self.run_dir / f"bus_{prefix}.{cfg.bus.recording.format}",
                                      flush_period=period) if cfg.bus.recording.enabled else None)
 
     # ------------------------------------------------------------------ records
-    def add_log(self, name: str, columns) -> CsvLog:
-        """A CSV record in the run directory, flushed with the status and closed at the end."""
-        log = CsvLog(self.run_dir / name, columns, self.cfg.bus.recording.flush_period_s)
+    def add_log(self, name: str, columns, text=()) -> CsvLog:
+        """A CSV record in the run directory, flushed with the status and closed at the end
+        (``text``: its text columns, :class:`~bus.runtime.records.CsvLog`)."""
+        log = CsvLog(self.run_dir / name, columns, self.cfg.bus.recording.flush_period_s,
+                     text=text)
         self._logs.append(log)
         return log
 
     def record(self, log: CsvLog, row) -> None:
         """Write a row off the loop, flushed at once (events, set points: rare and precious)."""
-        self.writer.submit(_write_flushed, log, row)
+        self.writer.submit(write_flushed, log, row)
 
     def event(self, kind: str, detail: str) -> None:
         """Log an event (kept in the status's last 50)."""
@@ -113,7 +127,8 @@ class NodeBase:
             "verdict": self.verdict if final else "running", "reason": self.reason,
             "overruns": timing.overruns if timing else 0,
             "timing": timing.summary() if final and timing and timing.count else None,
-            "frames": self.decoder.stats, "frame_reasons": list(self.decoder.reasons)[-10:],
+            "frames": self.decoder.stats, "sent": sent_frames(self.transport),
+            "frame_reasons": list(self.decoder.reasons)[-10:],
             "scheduling": self.scheduling, "events": self.events[-50:], **self.status(),
         }
 
@@ -162,11 +177,40 @@ class NodeBase:
             if self.k % status_every == 0:
                 self.write_status()
             if self.stop.is_set():
-                raise RunFinished("stopped", f"stopped by {signal_name(self.stop)} at "
-                                           f"t={self.time_s():.3f} s")
+                raise self.stopped()
             if end_k is not None and self.k >= end_k:
                 raise RunFinished("completed", f"duration {duration_s} s reached")
             self.k += 1
+
+    def stopped(self, at: bool = True) -> RunFinished:
+        """The ending of a stop signal (``at``: with the node's time)."""
+        where = f" at t={self.time_s():.3f} s" if at else ""
+        return RunFinished("stopped", f"stopped by {signal_name(self.stop)}{where}")
+
+    def schedule(self, cpus, lockstep: bool) -> None:
+        """Ask for the node's OS scheduling on ``cpus`` (lockstep: affinity only, the whole
+        process; real time: ``rig.scheduling.fifo``/``priority`` for this thread)."""
+        sched = self.cfg.rig.scheduling
+        self.scheduling = (lockstep_scheduling(cpus) if lockstep
+                           else apply_scheduling(sched.fifo, sched.priority, cpus))
+
+    def enter_lockstep(self, period_s: float) -> None:
+        """Switch to lockstep: ``mode``, time in samples of ``period_s``, and records written
+        in the caller's thread (no deadline to protect; no GIL hand-over on every frame)."""
+        self.mode, self.period_s = "lockstep", period_s
+        self.writer.close()
+        self.writer = BackgroundWriter(threaded=False)
+
+    def send_health(self, transport: Transport, node: str, saturated: bool = False) -> None:
+        """The ``status`` frame for the telemetry bridge: saturation, frames lost and
+        corrupt, overruns."""
+        stats = self.decoder.stats.values()
+        transport.send(self.encoder.encode("status", {
+            "node": NODES[node], "saturated": int(saturated),
+            "frames_lost": min(4095, sum(s["lost"] for s in stats)),
+            "frames_corrupt": min(4095, sum(s["corrupt"] + s["unknown"] + s["wrong_length"]
+                                            for s in stats)),
+            "overruns": min(65535, self.lateness.overruns if self.lateness else 0)}))
 
     def main(self, transport: Transport, lockstep: bool) -> None:
         """The node's run; must end by raising :class:`RunFinished`."""
@@ -180,22 +224,20 @@ class NodeBase:
             try:
                 return open_transport(self.cfg.bus, self.role, recorder=self.recorder)
             except BusError:
-                if time.monotonic() > deadline or self.stop.is_set():
+                if not self.retry_open or time.monotonic() > deadline or self.stop.is_set():
                     raise
                 time.sleep(0.5)
 
     def run(self, lockstep: bool = False) -> dict:
-        """Open the transport, :meth:`main`, close every record; return the final report."""
+        """Open the transport, :meth:`main`, close every record; return the final report
+        (the verdict of whatever ended the run: :func:`~bus.runtime.run_end.node_outcome`)."""
         try:
             with self.open() as transport:
-                self.write_status()
+                self.transport = transport
+                self.write_status()  # "ready": the transport is open
                 self.main(transport, lockstep)
-        except RunFinished as done:
-            self.verdict, self.reason = done.verdict, done.reason
-        except PeerSilentError as exc:
-            self.verdict, self.reason = "aborted", str(exc)
-        except HilrigError as exc:
-            self.verdict, self.reason = "error", str(exc)
+        except Exception as exc:  # noqa: BLE001 - every ending gets a verdict and an event
+            self.verdict, self.reason = node_outcome(exc)
         finally:
             self.event("end", f"{self.verdict}: {self.reason}")
             self.close()
@@ -211,11 +253,28 @@ class NodeBase:
         write_json_atomic(self.run_dir / f"{self.prefix}_status.json", self.report(final=True))
 
 
-def _write_flushed(log: CsvLog, row) -> None:
-    log.write(row)
-    log.flush()
+def node_main(prog: str, description: str, make_node: Callable, argv: list[str] | None,
+              add_arguments: Callable | None = None) -> int:
+    """The shared ``main`` of ``python -m plant_sim`` and ``python -m flight_computer``.
 
-
-def signal_name(stop: threading.Event) -> str:
-    """The signal that set ``stop`` (:func:`bus.clock.stop_on_signals`), or ``request``."""
-    return getattr(stop, "signal_name", None) or "request"
+    Parses the node arguments (``config.rig_schema.add_node_arguments`` plus
+    ``add_arguments(parser)``), builds the node with ``make_node(args, cfg, scenario,
+    duration_s, stop)``, runs it, prints its final report as one JSON line and returns 0 (or
+    1 for a :data:`FAILING_VERDICTS` verdict, 2 for a refused configuration).
+    """
+    parser = argparse.ArgumentParser(prog=f"python -m {prog}", description=description,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_node_arguments(parser)
+    if add_arguments is not None:
+        add_arguments(parser)
+    args = parser.parse_args(argv)
+    stop = stop_on_signals()
+    try:
+        cfg, scenario, duration = load_node_arguments(args)
+        node = make_node(args, cfg, scenario, duration, stop)
+    except HilrigError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    report = node.run(lockstep=args.lockstep)
+    print(json.dumps({k: report[k] for k in ("role", "verdict", "reason", "t", "k")}))
+    return 1 if report["verdict"] in FAILING_VERDICTS else 0

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import sys
 
-from bus.clock import node_main
+from bus.runtime.node_base import node_main
 
 
 def _telemetry_node(args, cfg, _scenario, duration_s, stop):

@@ -1,8 +1,8 @@
-"""Line-oriented CSV records of a run (truth, flight-computer view), flushed as they go.
+"""The records writer of a run: line-oriented CSV records, flushed as they go, off the loop.
 
 A crash loses at most ``flush_period_s`` of rows: the file is flushed (and fsync'ed) on that
-period, and on close.  Both processes and the offline harness write through this one class, so
-their records share one format: every cell of a numeric column is a plain decimal float or
+period, and on close.  Both processes and the offline harness write through :class:`CsvLog`,
+so their records share one format: every cell of a numeric column is a plain decimal float or
 integer (``repr`` of a Python number, NumPy scalars included), a value that does not apply
 (``None`` or ``""``: no timing in lockstep, a state the sensors do not measure) is ``nan``, so
 ``numpy.genfromtxt(path, delimiter=",", names=True)`` and ``float()`` over the ``csv`` module's
@@ -10,14 +10,20 @@ cells both read every numeric column.  Text columns (declared with ``text``) hol
 set of names is written ``a|b``.  ``genfromtxt`` knows neither quotes nor line breaks inside a
 cell and ends a line at ``#``, so a text cell's commas become ``;``, its line breaks spaces and
 its ``#`` ``no.`` (the JSON status files keep the full text).
+
+A node writes its rows through a :class:`BackgroundWriter`, so blocking calls never delay a
+deadline.
 """
 
 from __future__ import annotations
 
 import csv
 import os
+import queue
+import sys
+import threading
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -107,3 +113,54 @@ _PLAIN_TEXT = str.maketrans({",": ";", "\n": " ", "\r": " ", "#": "no."})
 def plain_text(text: str) -> str:
     """``text`` as a text cell stores it (no commas, line breaks or ``#``: see the module)."""
     return text.translate(_PLAIN_TEXT)
+
+
+class BackgroundWriter:
+    """A thread that runs record writes (CSV rows, status files) off a timing loop.
+
+    Blocking calls (``fsync``, file replacement) then never delay a deadline.  Work items
+    run in submission order; :meth:`close` runs what is queued and stops the thread.
+
+    Parameters
+    ----------
+    threaded : bool
+        ``False`` runs each item at once in the caller (lockstep: no deadline to protect,
+        and no GIL hand-over between two busy threads on every frame).
+    """
+
+    def __init__(self, threaded: bool = True) -> None:
+        self.threaded = threaded
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._loop, name="record-writer", daemon=True)
+        if threaded:
+            self._thread.start()
+
+    def submit(self, fn: Callable, *args) -> None:
+        """Queue ``fn(*args)`` (or run it now when not threaded)."""
+        if self.threaded:
+            self._queue.put((fn, args))
+        else:
+            fn(*args)
+
+    def _loop(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            fn, args = item
+            try:
+                fn(*args)
+            except Exception as exc:  # a record write must not kill the node silently
+                print(f"record writer: {fn!r} failed: {exc}", file=sys.stderr)
+
+    def close(self) -> None:
+        """Finish the queued work and stop (idempotent)."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join(timeout=10.0)
+
+
+def write_flushed(log: CsvLog, row) -> None:
+    """Write ``row`` and flush at once (events, set points: rare and precious)."""
+    log.write(row)
+    log.flush()

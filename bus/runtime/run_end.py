@@ -1,0 +1,55 @@
+"""The end of a node's run: :class:`RunFinished` and the verdict of any exception."""
+
+from __future__ import annotations
+
+import sys
+
+from config.errors import HilrigError
+
+
+class RunFinished(Exception):
+    """Ends a node's run from inside a step, with its verdict (divergence, watchdog stop...)."""
+
+    def __init__(self, verdict: str, reason: str) -> None:
+        super().__init__(reason)
+        self.verdict, self.reason = verdict, reason
+
+
+FAILING_VERDICTS = ("error", "failed")
+"""Node verdicts of a run that broke: ``error`` (a :class:`~config.errors.HilrigError`: the
+project refused or lost something and said why), ``failed`` (any other exception)."""
+
+
+def failure_cause(exc: BaseException) -> str:
+    """One line naming an exception that is not the project's own: ``Type: message``, and
+    the exception it was raised while handling, if any (often the first failure)."""
+
+    def name(error: BaseException) -> str:
+        text = " ".join(str(error).split())
+        return f"{type(error).__name__}: {text}" if text else type(error).__name__
+
+    context = exc.__cause__ or (None if exc.__suppress_context__ else exc.__context__)
+    return name(exc) + (f" (while handling {name(context)})" if context is not None else "")
+
+
+def node_outcome(exc: BaseException) -> tuple[str, str]:
+    """A node's ``(verdict, reason)`` for the exception that ended its run.
+
+    :class:`RunFinished` carries its own; a :class:`~config.errors.PeerSilentError` is
+    ``aborted``; another :class:`~config.errors.HilrigError` is ``error``; anything else is
+    ``failed`` with :func:`failure_cause` (its traceback goes to stderr), never
+    ``completed``.
+    """
+    from config.errors import PeerSilentError
+
+    if isinstance(exc, RunFinished):
+        return exc.verdict, exc.reason
+    if isinstance(exc, PeerSilentError):
+        return "aborted", str(exc)
+    if isinstance(exc, HilrigError):
+        return "error", str(exc)
+    import traceback
+
+    traceback.print_exception(exc, file=sys.stderr)
+    return "failed", failure_cause(exc)
+
