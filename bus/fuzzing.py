@@ -81,7 +81,7 @@ def check_decode(
         raise PropertyViolation(f"non-finite {bad} from {_describe(arbitration_id, data)}")
     command = None
     if law is not None and result.name == "sensors" and law.settings.measurement == "observer":
-        from flight_computer.node import measurement_of
+        from flight_computer.sampling import measurement_of
 
         command = law.step(measurement_of(result.values, full_state=False))
         figures = (command.elevator_rad, command.flap_rad, command.throttle)

@@ -3,9 +3,9 @@
 Real time
     Waits for the plant's sensor frames, sends ``sync``/``start`` until the plant's
     ``heartbeat`` says *running*, and takes that heartbeat's arrival as ``t0``.  Sample ``k``
-    is due at ``t0 + k T`` (:class:`bus.runtime.clock.DeadlineClock`): it takes the newest sensor
-    frame (recording its age; older than ``rig.sensor_stale_periods`` publication periods is
-    *stale* and recorded as an event), runs the law, waits the computation delay tau (to
+    is due at ``t0 + k T`` (:class:`bus.runtime.clock.DeadlineClock`): it takes the newest
+    sensor frame (recording its age; older than ``rig.sensor_stale_periods`` publication
+    periods is *stale* and recorded as an event), runs the law, waits the computation delay tau (to
     ``t0 + k T + tau``) and sends the ``controls`` frame through the D/A.  At the end it
     sends ``sync``/``stop``.  After a stall it does not replay the samples it missed: they
     are skipped, counted as overruns and recorded, and the law runs once at the next
@@ -32,6 +32,9 @@ The control-latency figure (sample to plant application) is measured by matching
 plant's ``controls_rx.csv`` (alive counter, arrival and application on ``CLOCK_MONOTONIC``)
 to this node's ``fc.csv`` rows (counter, sample and send time): both processes on one host
 read the same monotonic clock.
+
+The node is :class:`bus.runtime.node_base.NodeBase` (records, status, signals, run end) plus
+its sampling; a sample's flight-computer half is :mod:`flight_computer.sampling`'s.
 """
 
 from __future__ import annotations
@@ -43,34 +46,35 @@ import time
 from collections.abc import Mapping
 from pathlib import Path
 
-from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, Catalog
-from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
+from bus.catalog import NODE_STATES, NODES, SYNC_KINDS
 from bus.lockstep import LockstepClient
-from bus.recording import BusRecorder
 from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
-from bus.runtime.os_scheduling import apply_scheduling, lockstep_scheduling
-from bus.runtime.records import BackgroundWriter, CsvLog
-from bus.runtime.run_end import RunFinished, node_outcome
+from bus.runtime.node_base import NodeBase
+from bus.runtime.run_end import RunFinished
 from bus.runtime.stats import LatenessStats
-from bus.runtime.status import write_json_atomic
-from bus.transport import Transport, open_transport, sent_frames
+from bus.transport import Transport
 from config.errors import ConfigError, HilrigError
 from config.rig_config import RigConfig
 from config.rig_schema import sensor_frames
 from config.scenarios import Scenario, controller_config
 from flight_computer.design_store import DESIGN_HINT, law_from_document, read_design
-from flight_computer.signals import CHANNELS, Command, Measurement, Setpoint
+from flight_computer.sampling import (
+    SAMPLE_COLUMNS,
+    apply_dac,
+    command_signals,
+    measurement_of,
+    sample_row,
+    setpoint_of,
+)
+from flight_computer.signals import CHANNELS, Command, Setpoint
 
-FC_COLUMNS = (
-    "t", "k", "V_meas", "theta_meas", "H_meas", "alpha_meas", "q_meas", "alpha_hat", "q_hat",
-    "x6", "x7", "elevator_rad", "flap_rad", "throttle", "saturated",
-    "sample_mono_s", "jitter_s", "overrun", "sensor_age_s", "stale", "counter", "sent_mono_s",
-    "skipped",
-)  # fmt: skip
-"""Flight-computer record: the in-process harness's columns, then the real-time ones
-(``overrun``: deadlines missed before this sample ran, ``skipped``: samples skipped before
-it; both 0 normally)."""
-EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
+REALTIME_COLUMNS = ("sample_mono_s", "jitter_s", "overrun", "sensor_age_s", "stale", "counter",
+                    "sent_mono_s", "skipped")
+"""``fc.csv``'s real-time columns (``overrun``: deadlines missed before this sample ran,
+``skipped``: samples skipped before it; both 0 normally; empty in lockstep)."""
+FC_COLUMNS = (*SAMPLE_COLUMNS, *REALTIME_COLUMNS)
+"""Flight-computer record: every run's columns (:data:`flight_computer.sampling.SAMPLE_COLUMNS`),
+then the real-time ones."""
 SETPOINT_COLUMNS = ("t", "k", "mono_s", "V_ref", "theta_ref", "accepted", "reason")
 """``setpoints.csv``: each set point and the sample it took effect at (or its refusal)."""
 START_RESEND_S = 0.2
@@ -80,16 +84,7 @@ not stepped (its integrators would wind up on a stale measurement) and no comman
 (the plant's watchdog takes over); once sensors are fresh again the law is reset from them."""
 
 
-def measurement_of(values: dict, full_state: bool) -> Measurement:
-    """The law's :class:`Measurement` from decoded sensor signals."""
-    return Measurement(
-        V=values["airspeed_ft_s"], theta=values["pitch_rad"], H=values["altitude_ft"],
-        alpha=values.get("alpha_rad") if full_state else None,
-        q=values.get("pitch_rate_rad_s") if full_state else None,
-    )  # fmt: skip
-
-
-class FlightComputerNode:
+class FlightComputerNode(NodeBase):
     """The flight-computer process's state and loops.
 
     Parameters
@@ -115,49 +110,38 @@ class FlightComputerNode:
     """
 
     role = "flight_computer"
+    retry_open = False
 
     def __init__(self, cfg: RigConfig, scenario: Scenario, run_dir: str | Path,
                  duration_s: float, stop: threading.Event | None = None,
                  design: str | os.PathLike | Mapping | None = None,
                  rejoin: bool = False) -> None:
-        self.cfg = cfg
-        self.rejoin = rejoin
         ctrl = controller_config(cfg, scenario)
         if design is None:
             raise ConfigError(f"flight computer: no controller design given (--design FILE); "
                               f"the node does not design, it never imports the plant model: "
                               f"{DESIGN_HINT}")
         if isinstance(design, Mapping):
-            self.law = law_from_document(design, ctrl)
+            law = law_from_document(design, ctrl)
         else:
-            self.law = law_from_document(read_design(design), ctrl, str(design))
+            law = law_from_document(read_design(design), ctrl, str(design))
+        super().__init__(cfg, run_dir, "fc", stop, bus=ctrl.bus)
+        self.law = law
+        self.rejoin = rejoin
         self.settings = ctrl.controller.law
-        self.run_dir = Path(run_dir)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        self.stop = stop or threading.Event()
-        trim_x = self.law.design.trim_x
-        self.setpoint = Setpoint(V_ref=float(trim_x[1] + scenario.setpoint_offset.V),
-                                 theta_ref=float(trim_x[2] + scenario.setpoint_offset.theta))
-        self.T = self.settings.sample_time_s
+        self.setpoint = setpoint_of(self.law.design.trim_x, scenario)
+        self.T = self.period_s = self.settings.sample_time_s
         self.tau = self.settings.computation_delay_s
         self.full_state = self.settings.measurement == "full_state"
         self.frames = sensor_frames(self.settings.measurement)
         self.steps = round(duration_s / self.T)
-        self.catalog = Catalog.from_config(ctrl.bus)
-        self.encoder = FrameEncoder(self.catalog)
-        self.decoder = FrameDecoder(self.catalog)
         publish = cfg.rig.sensor_every_steps * cfg.simulation.plant_step_s
         self.stale_limit_s = cfg.rig.sensor_stale_periods * publish
-        self.jitter = LatenessStats(self.T)
+        self.lateness = LatenessStats(self.T)
         self.ages: list[float] = []
         self.stale_samples = 0
         self.skipped_samples = 0
         self.gaps = 0
-        self.events: list[dict] = []
-        self.scheduling: dict | None = None
-        self.verdict, self.reason = "completed", ""
-        self.mode = "realtime"
-        self.k = 0
         self.wall_s: float | None = None
         self.retries_used = 0
         self._latest: dict[str, tuple[dict, float]] = {}
@@ -171,84 +155,41 @@ class FlightComputerNode:
         self.bus_every = max(1, round(1.0 / (cfg.telemetry.bus_rate_hz * self.T)))
         self._last_step: tuple | None = None  # (command, applied, saturated) of the last step
         self._holding = False
-        self.transport: Transport | None = None
-        period = cfg.bus.recording.flush_period_s
-        self.writer = BackgroundWriter()
-        self.log = CsvLog(self.run_dir / "fc.csv", FC_COLUMNS, period, text=("saturated",))
-        self.event_log = CsvLog(self.run_dir / "fc_events.csv", EVENT_COLUMNS, period,
-                                text=("kind", "detail"))
-        self.setpoint_log = CsvLog(self.run_dir / "setpoints.csv", SETPOINT_COLUMNS, period,
-                                   text=("reason",))
-        self.recorder = (
-            BusRecorder(self.run_dir / f"bus_fc.{cfg.bus.recording.format}",
-                        flush_period=period) if cfg.bus.recording.enabled else None
-        )
+        self.log = self.add_log("fc.csv", FC_COLUMNS, text=("saturated",))
+        self.setpoint_log = self.add_log("setpoints.csv", SETPOINT_COLUMNS, text=("reason",))
 
     # ------------------------------------------------------------------ records
-    def _event(self, kind: str, detail: str) -> None:
-        row = {"t": self.k * self.T, "mono_s": time.monotonic(), "kind": kind, "detail": detail}
-        self.events.append(row)
-        self.writer.submit(_write_flushed, self.event_log, row)
-
-    def _command_values(self, command: Command) -> tuple[dict, frozenset]:
-        raw = {name: getattr(command, name) for name in CHANNELS}
-        applied, dac_saturated = self.catalog.quantize("controls", raw)
-        return applied, command.saturated | dac_saturated
-
     def _row(self, values: dict, command: Command, applied: dict, saturated: frozenset,
              realtime: dict | None = None) -> None:
         state = command.state
         self.writer.submit(self.log.write, [
-            self.k * self.T, self.k, values["airspeed_ft_s"], values["pitch_rad"],
-            values["altitude_ft"], values.get("alpha_rad", ""),
-            values.get("pitch_rate_rad_s", ""), state.alpha_hat, state.q_hat, state.x6,
-            state.x7, applied["elevator_rad"], applied["flap_rad"], applied["throttle"],
-            saturated,
-            *([realtime[c] for c in FC_COLUMNS[15:]] if realtime else [""] * len(FC_COLUMNS[15:])),
-        ])  # fmt: skip
+            *sample_row(self.k * self.T, self.k, values, (state.alpha_hat, state.q_hat),
+                        (state.x6, state.x7), [applied[name] for name in CHANNELS], saturated),
+            *([realtime[c] for c in REALTIME_COLUMNS] if realtime
+              else [""] * len(REALTIME_COLUMNS)),
+        ])
         self._last_command = applied
 
-    def report(self, final: bool = False) -> dict:
-        """The node's status: figures so far, decoder stats, scheduling, events."""
+    def status(self) -> dict:
+        """The node's figures: samples, staleness, gaps, lockstep retries, last controls."""
         return {
-            "role": self.role, "final": final, "mode": self.mode, "pid": os.getpid(),
-            "t": self.k * self.T, "k": self.k, "samples_planned": self.steps + 1,
-            "verdict": self.verdict if final else "running", "reason": self.reason,
-            "controls": self._last_command, "overruns": self.jitter.overruns,
+            "samples_planned": self.steps + 1, "controls": self._last_command,
             "stale_samples": self.stale_samples, "stale_limit_s": self.stale_limit_s,
             "skipped_samples": self.skipped_samples, "gaps": self.gaps,
             "wall_s": self.wall_s, "retries_used": self.retries_used,
-            "frames": self.decoder.stats, "sent": sent_frames(self.transport),
-            "frame_reasons": list(self.decoder.reasons)[-10:],
-            "scheduling": self.scheduling, "events": self.events[-50:],
         }
 
-    def _write_status(self, final: bool = False) -> None:
-        """Queue the status file, and a flush of the records (a crash then loses at most
-        one status period of rows)."""
-        self.writer.submit(write_json_atomic, self.run_dir / "fc_status.json",
-                           self.report(final))
-        self.writer.submit(self.log.flush)
-
     # ------------------------------------------------------------------ receive
-    def _handle(self, received) -> None:
-        frame = self.decoder.decode(received.arbitration_id, received.data, received.timestamp)
-        if not isinstance(frame, DecodedFrame):
-            return
+    def on_frame(self, frame, timestamp: float) -> None:
+        """Keep the newest sensor frames, a set point, the plant's state."""
         if frame.name in self.frames:
-            self._latest[frame.name] = (frame.values, received.timestamp)
+            self._latest[frame.name] = (frame.values, timestamp)
         elif frame.name == "setpoint":
             self._requested = frame.values
         elif frame.name == "heartbeat" and frame.values["node"] == NODES["plant"]:
             self._plant_state = frame.values["state"]
             if frame.values["state"] == NODE_STATES["running"] and self._running_at is None:
-                self._running_at = received.timestamp
-
-    def _receive(self, transport: Transport, timeout: float) -> None:
-        received = transport.recv(timeout)
-        while received is not None:
-            self._handle(received)
-            received = transport.recv(0.0)
+                self._running_at = timestamp
 
     # ------------------------------------------------------------------ real time
     def _start(self, transport: Transport) -> int:
@@ -260,7 +201,7 @@ class FlightComputerNode:
             if time.monotonic() > deadline:
                 raise RunFinished("aborted", f"no sensor frames from the plant within "
                                            f"{self.cfg.rig.start_timeout_s} s")
-            self._receive(transport, 0.05)
+            self.drain(transport, 0.05)
         start = {"step": 0, "kind": SYNC_KINDS["start"], "node": NODES["flight_computer"]}
         while self._running_at is None:
             if self.stop.is_set():
@@ -270,8 +211,8 @@ class FlightComputerNode:
             transport.send(self.encoder.encode("sync", start))
             resend = time.monotonic() + START_RESEND_S
             while self._running_at is None and time.monotonic() < resend:
-                self._receive(transport, 0.01)
-        self._event("start", "plant running")
+                self.drain(transport, 0.01)
+        self.event("start", "plant running")
         return round(self._running_at * NS)
 
     def _newest(self, sample_s: float) -> tuple[dict, float]:
@@ -288,15 +229,15 @@ class FlightComputerNode:
             self.stale_samples += 1
             if not self._stale:
                 self._stale = True
-                self._event("stale_sensors", f"newest sensor frame {age * 1e3:.1f} ms old "
-                                             f"(> {self.stale_limit_s * 1e3:.1f} ms)")
+                self.event("stale_sensors", f"newest sensor frame {age * 1e3:.1f} ms old "
+                                            f"(> {self.stale_limit_s * 1e3:.1f} ms)")
             silence = self.cfg.bus.lockstep.peer_timeout_s
             if age > silence:
                 raise RunFinished("aborted", f"plant silent for {age:.1f} s (> {silence} s) at "
                                            f"t={self.k * self.T:.3f} s")
         elif self._stale:
             self._stale = False
-            self._event("sensors_fresh", f"sensor age back to {age * 1e3:.1f} ms")
+            self.event("sensors_fresh", f"sensor age back to {age * 1e3:.1f} ms")
 
     def _take_setpoint(self, sample_s: float) -> None:
         """Apply a received set point at this sample if inside the envelope, else refuse it
@@ -310,9 +251,9 @@ class FlightComputerNode:
         if reason is None:
             self.setpoint = Setpoint(V_ref=V, theta_ref=theta)
         self._refused = None if reason is None else (V, theta)
-        self._event("setpoint" if reason is None else "setpoint_refused",
-                    f"V_ref={V:.4f} theta_ref={theta:.5f}" + (f": {reason}" if reason else ""))
-        self.writer.submit(_write_flushed, self.setpoint_log, {
+        self.event("setpoint" if reason is None else "setpoint_refused",
+                   f"V_ref={V:.4f} theta_ref={theta:.5f}" + (f": {reason}" if reason else ""))
+        self.record(self.setpoint_log, {
             "t": self.k * self.T, "k": self.k, "mono_s": sample_s, "V_ref": V,
             "theta_ref": theta, "accepted": int(reason is None), "reason": reason or ""})
 
@@ -320,26 +261,21 @@ class FlightComputerNode:
                        saturated: frozenset) -> None:
         """The low-rate frames for the telemetry bridge: set point in force, estimates,
         health."""
-        state, stats = command.state, self.decoder.stats.values()
+        state = command.state
         transport.send(self.encoder.encode("fc_state", {
             "airspeed_ft_s": self.setpoint.V_ref, "pitch_rad": self.setpoint.theta_ref,
             "sensor_age_ms": min(255, round(age * 1e3))}))
         transport.send(self.encoder.encode("fc_estimate", {
             "alpha_rad": state.alpha_hat, "pitch_rate_rad_s": state.q_hat}))
-        transport.send(self.encoder.encode("status", {
-            "node": NODES["flight_computer"], "saturated": int(bool(saturated)),
-            "frames_lost": min(4095, sum(s["lost"] for s in stats)),
-            "frames_corrupt": min(4095, sum(s["corrupt"] + s["unknown"] + s["wrong_length"]
-                                            for s in stats)),
-            "overruns": min(65535, self.jitter.overruns)}))
+        self.send_health(transport, "flight_computer", bool(saturated))
 
     def _skipped(self, k: int, skipped: int) -> None:
         """Record a gap: ``skipped`` samples before sample ``k`` were not run."""
         self.skipped_samples += skipped
         self.gaps += 1
-        self._event("samples_skipped", f"{skipped} sample(s) missed ({skipped * self.T:.3f} s, "
-                                       f"k={k - skipped}..{k - 1}) and skipped; the law runs "
-                                       f"once at k={k}, integrators held over the gap")
+        self.event("samples_skipped", f"{skipped} sample(s) missed ({skipped * self.T:.3f} s, "
+                                      f"k={k - skipped}..{k - 1}) and skipped; the law runs "
+                                      f"once at k={k}, integrators held over the gap")
 
     def run_realtime(self, transport: Transport) -> None:
         """Sample on absolute deadlines until the duration or a stop (see the module).
@@ -357,7 +293,7 @@ class FlightComputerNode:
         tau_ns = round(self.tau * NS)
         status_every = max(1, round(self.cfg.rig.status_period_s / self.T))
 
-        idle = polling(lambda: self._receive(transport, 0.0), self.cfg.rig.scheduling.poll_s)
+        idle = polling(lambda: self.drain(transport), self.cfg.rig.scheduling.poll_s)
         started = time.monotonic()
         self.writer.submit(self.setpoint_log.write, {
             "t": 0.0, "k": 0, "mono_s": t0 / NS, "V_ref": self.setpoint.V_ref,
@@ -373,24 +309,24 @@ class FlightComputerNode:
             missed = skipped + int(clock.missed and k > 0)
             if skipped:
                 self._skipped(k, skipped)
-            self._receive(transport, 0.0)
+            self.drain(transport)
             sample_s = deadline / NS + jitter
-            self.jitter.add(jitter, missed)
+            self.lateness.add(jitter, missed)
             values, age = self._newest(sample_s)
             self.ages.append(age)
             self._check_age(age)
             if (k == 0 and self.rejoin) or (self._holding and age <= HOLD_AFTER_S):
                 self.law.reset(measurement_of(values, self.full_state))
-                self._event("rejoin" if k == 0 else "resync",
-                            f"observer initialized from measurements "
-                            f"V={values['airspeed_ft_s']:.2f} theta={values['pitch_rad']:+.4f} "
-                            f"H={values['altitude_ft']:.1f}")
+                self.event("rejoin" if k == 0 else "resync",
+                           f"observer initialized from measurements "
+                           f"V={values['airspeed_ft_s']:.2f} theta={values['pitch_rad']:+.4f} "
+                           f"H={values['altitude_ft']:.1f}")
                 self._holding = False
             if age > HOLD_AFTER_S and self._last_step is not None:
                 if not self._holding:
                     self._holding = True
-                    self._event("hold", f"sensors {age:.2f} s old (> {HOLD_AFTER_S} s): law "
-                                        f"held, no commands sent")
+                    self.event("hold", f"sensors {age:.2f} s old (> {HOLD_AFTER_S} s): law "
+                                       f"held, no commands sent")
                 self._row(values, *self._last_step, {
                     "sample_mono_s": sample_s, "jitter_s": jitter, "sensor_age_s": age,
                     "stale": 1, "overrun": missed, "skipped": skipped, "counter": "",
@@ -401,7 +337,7 @@ class FlightComputerNode:
             if self._requested is not None:
                 self._take_setpoint(sample_s)
             command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
-            applied, saturated = self._command_values(command)
+            applied, saturated = apply_dac(self.catalog, command)
             self._last_step = (command, applied, saturated)
             if tau_ns:
                 clock.wait_until(deadline + tau_ns, idle)
@@ -422,17 +358,14 @@ class FlightComputerNode:
     def _end_sample(self, status_every: int, skipped: int) -> None:
         """After a sample (run or held): the status file when due, the stop signal."""
         if self.k % status_every == 0 or skipped:
-            self._write_status()
+            self.write_status()
         if self.stop.is_set():
-            raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
-                                       f"t={self.k * self.T:.3f} s")
+            raise self.stopped()
 
     # ------------------------------------------------------------------ lockstep
     def run_lockstep(self, transport: Transport) -> None:
         """The harness's sample order over the bus (see the module)."""
-        self.mode = "lockstep"
-        self.writer.close()
-        self.writer = BackgroundWriter(threaded=False)
+        self.enter_lockstep(self.T)
         ls = self.cfg.bus.lockstep
         client = LockstepClient(transport, self.catalog, self.frames, ls.timeout_s, ls.retries)
         self.decoder = client.decoder
@@ -449,56 +382,40 @@ class FlightComputerNode:
                 self.k = k
                 command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
                 if self.k == self.steps or self.stop.is_set():
-                    self._row(values, command, *self._command_values(command))
+                    self._row(values, command, *apply_dac(self.catalog, command))
                     break
 
                 def records(values=values, command=command) -> None:
                     # sample k's row (and the status) while the plant integrates; the D/A
                     # values are those of the frame sent (the encoder quantizes the same way)
                     nonlocal next_status
-                    self._row(values, command, *self._command_values(command))
+                    self._row(values, command, *apply_dac(self.catalog, command))
                     now = monotonic()
                     if now >= next_status:
                         next_status = now + status_period
                         self.wall_s = now - started
-                        self._write_status()
+                        self.write_status()
 
-                raw = {name: getattr(command, name) for name in CHANNELS}
-                values = client.exchange(self.k, raw, records)
+                values = client.exchange(self.k, command_signals(command), records)
         finally:
             self.retries_used = client.retries_used
             self.wall_s = time.monotonic() - started
         client.stop()
         if self.stop.is_set():
-            raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
-                                       f"t={self.k * self.T:.3f} s")
+            raise self.stopped()
         raise RunFinished("completed", f"{self.steps + 1} samples")
 
     # ------------------------------------------------------------------ entry
-    def run(self, lockstep: bool = False) -> dict:
-        """Open the transport, run, close every record; return the final report."""
-        sched = self.cfg.rig.scheduling
+    def main(self, transport: Transport, lockstep: bool) -> None:
+        """Lockstep, or real time ending with the ``sync``/``stop`` frame."""
+        self.schedule(self.cfg.rig.scheduling.flight_computer_cpus, lockstep)
+        if lockstep:
+            self.run_lockstep(transport)
+            return
         try:
-            with open_transport(self.cfg.bus, "flight_computer",
-                                recorder=self.recorder) as transport:
-                self.transport = transport
-                try:
-                    if lockstep:
-                        self.scheduling = lockstep_scheduling(sched.flight_computer_cpus)
-                        self.run_lockstep(transport)
-                    else:
-                        self.scheduling = apply_scheduling(sched.fifo, sched.priority,
-                                                           sched.flight_computer_cpus)
-                        self.run_realtime(transport)
-                finally:
-                    if not lockstep:
-                        self._send_stop(transport)
-        except Exception as exc:  # noqa: BLE001 - every ending gets a verdict and an event
-            self.verdict, self.reason = node_outcome(exc)
+            self.run_realtime(transport)
         finally:
-            self._event("end", f"{self.verdict}: {self.reason}")
-            self.close()
-        return self.report(final=True)
+            self._send_stop(transport)
 
     def _send_stop(self, transport: Transport) -> None:
         stop = {"step": 0, "kind": SYNC_KINDS["stop"], "node": NODES["flight_computer"]}
@@ -507,22 +424,3 @@ class FlightComputerNode:
                 transport.send(self.encoder.encode("sync", stop))
             except HilrigError:
                 return
-
-    def close(self) -> None:
-        """Flush and close every record, write the final status."""
-        self.writer.close()
-        self.log.close()
-        self.event_log.close()
-        self.setpoint_log.close()
-        if self.recorder is not None:
-            self.recorder.close()
-        write_json_atomic(self.run_dir / "fc_status.json", self.report(final=True))
-
-
-def _write_flushed(log: CsvLog, row: dict) -> None:
-    log.write(row)
-    log.flush()
-
-
-def _signal_name(stop: threading.Event) -> str:
-    return getattr(stop, "signal_name", None) or "request"

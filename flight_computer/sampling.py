@@ -2,7 +2,7 @@
 
 The in-process harness, the two-process lockstep and the real-time node all take a sample
 through these functions, and write its ``fc.csv`` row with :func:`sample_row` (the record's
-columns: :data:`FC_COLUMNS`).  Nothing here imports ``plant_sim``.
+columns: :data:`SAMPLE_COLUMNS`).  Nothing here imports ``plant_sim``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from config.rig_schema import sensor_frames
 from config.scenarios import Scenario
 from flight_computer.signals import CHANNELS, Command, Measurement, Setpoint
 
-FC_COLUMNS = (
+SAMPLE_COLUMNS = (
     "t", "k", "V_meas", "theta_meas", "H_meas", "alpha_meas", "q_meas", "alpha_hat", "q_hat",
     "x6", "x7", "elevator_rad", "flap_rad", "throttle", "saturated",
 )  # fmt: skip
@@ -68,7 +68,7 @@ def apply_dac(catalog: Catalog, command: Command,
 def sample_row(t: float, k: int, measured: Mapping[str, float], estimates: Sequence[float],
                integrators: Sequence[float], applied: Sequence[float],
                saturated: frozenset[str]) -> list:
-    """One ``fc.csv`` row (:data:`FC_COLUMNS`): received signals (absent: ``nan``), the law's
+    """One ``fc.csv`` row (:data:`SAMPLE_COLUMNS`): received signals (absent: ``nan``), the law's
     alpha and q, its integrators x6 and x7, the applied controls and the saturated ones."""
     return [t, k, measured["airspeed_ft_s"], measured["pitch_rad"], measured["altitude_ft"],
             measured.get("alpha_rad", ""), measured.get("pitch_rate_rad_s", ""),

@@ -16,6 +16,9 @@ Records (in the run directory, flushed as they go): ``truth.csv``, ``controls_rx
 (real time: each control frame's arrival and application), ``plant_events.csv``,
 ``bus_plant.log`` and ``plant_status.json`` (rewritten every ``rig.status_period_s``; the
 final one has ``"final": true``).
+
+The node is :class:`bus.runtime.node_base.NodeBase` (records, status, signals, run end) plus
+its watchdog, hold and stepping; a sample's plant half is :mod:`plant_sim.sampling`'s.
 """
 
 from __future__ import annotations
@@ -28,38 +31,35 @@ from pathlib import Path
 
 import numpy as np
 
-from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, Catalog
-from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
+from bus.catalog import NODE_STATES, NODES, SYNC_KINDS
 from bus.lockstep import LockstepServer
-from bus.recording import BusRecorder
 from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
-from bus.runtime.os_scheduling import apply_scheduling, lockstep_scheduling
-from bus.runtime.records import BackgroundWriter, CsvLog
-from bus.runtime.run_end import RunFinished, node_outcome
+from bus.runtime.node_base import NodeBase
+from bus.runtime.run_end import RunFinished
+from bus.runtime.signals import signal_name
 from bus.runtime.stats import LatenessStats
-from bus.runtime.status import write_json_atomic
-from bus.transport import Transport, open_transport, sent_frames
-from config.errors import HilrigError, ModelDomainError
+from bus.transport import Transport
+from config.errors import HilrigError
 from config.rig_config import RigConfig
 from config.rig_schema import sensor_frames
 from config.scenarios import Scenario, controller_config, plant_config
 from plant_sim.model import STATE_NAMES
-from plant_sim.plant import Plant, divergence
+from plant_sim.plant import DivergenceBounds, Plant
+from plant_sim.sampling import TRUTH_COLUMNS as SAMPLE_COLUMNS
+from plant_sim.sampling import Diverged, check_bounds, run_sample, step, truth_row
 from plant_sim.setup import build_plant
 
-TRUTH_COLUMNS = ("t", *STATE_NAMES, "elevator_dev", "flap_dev", "throttle", "k", "lateness_s",
-                 "overrun", "mono_s")
-"""Truth record: the in-process harness's columns, then the step index and (real time) the
-step's lateness, whether its deadline was missed (:mod:`bus.runtime.clock`) and its
-monotonic start."""
+TRUTH_COLUMNS = (*SAMPLE_COLUMNS, "k", "lateness_s", "overrun", "mono_s")
+"""Truth record: every run's columns (:data:`plant_sim.sampling.TRUTH_COLUMNS`), then the
+step index and (real time) the step's lateness, whether its deadline was missed
+(:mod:`bus.runtime.clock`) and its monotonic start."""
 RX_COLUMNS = ("t", "k", "counter", "rx_mono_s", "applied_mono_s", "elevator_rad", "flap_rad",
               "throttle")
-EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
 ARMED_PUBLISH_S = 0.01
 """Period of the initial-state sensor frames while waiting for the start."""
 
 
-class PlantNode:
+class PlantNode(NodeBase):
     """The plant process's state and loops.
 
     Parameters
@@ -82,33 +82,22 @@ class PlantNode:
     """
 
     role = "plant"
+    retry_open = False
 
     def __init__(self, cfg: RigConfig, scenario: Scenario, run_dir: str | Path,
                  duration_s: float | None = None, stop: threading.Event | None = None,
                  resume: str | Path | None = None) -> None:
-        self.cfg = cfg
+        super().__init__(cfg, run_dir, "plant", stop)
         self.scenario = scenario
-        self.run_dir = Path(run_dir)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
         self.duration_s = duration_s
-        self.stop = stop or threading.Event()
         law = controller_config(cfg, scenario).controller.law
         self.sample_time_s = law.sample_time_s
         self.delay_s = law.computation_delay_s
         self.frames = sensor_frames(law.measurement)
-        self.limits = plant_config(cfg, scenario).simulation.divergence
+        self.bounds = DivergenceBounds.of(plant_config(cfg, scenario).simulation.divergence)
         self.plant: Plant = build_plant(cfg, scenario)
-        self.h = self.plant.step_s
-        self.catalog = Catalog.from_config(cfg.bus)
-        self.encoder = FrameEncoder(self.catalog)
-        self.decoder = FrameDecoder(self.catalog)
-        self.events: list[dict] = []
-        self.scheduling: dict | None = None
-        self.stats = LatenessStats(self.h)
-        self.verdict = "completed"
-        self.reason = ""
-        self.k = 0
-        self.mode = "realtime"
+        self.h = self.period_s = self.plant.step_s
+        self.lateness = LatenessStats(self.h)
         self._t0_ns: int | None = None
         self._pending: tuple[dict, int, float] | None = None
         self._held: dict = {"elevator_rad": 0.0, "flap_rad": 0.0,
@@ -118,19 +107,9 @@ class PlantNode:
         self._peer_stopped = False
         self._next_status = 0.0
         self.bus_every = max(1, round(1.0 / (cfg.telemetry.bus_rate_hz * self.h)))
-        self._csv_period = cfg.bus.recording.flush_period_s
-        self.truth = CsvLog(self.run_dir / "truth.csv", TRUTH_COLUMNS, self._csv_period)
-        self.event_log = CsvLog(self.run_dir / "plant_events.csv", EVENT_COLUMNS,
-                                self._csv_period, text=("kind", "detail"))
-        self.rx_log: CsvLog | None = None
-        self.transport: Transport | None = None
+        self.truth = self.add_log("truth.csv", TRUTH_COLUMNS)
+        self.rx_log = None
         self.resumed = self._resume(resume) if resume is not None else None
-        self.writer = BackgroundWriter()
-        self.recorder = (
-            BusRecorder(self.run_dir / f"bus_plant.{cfg.bus.recording.format}",
-                        flush_period=cfg.bus.recording.flush_period_s)
-            if cfg.bus.recording.enabled else None
-        )
 
     def _resume(self, truth_csv: str | Path) -> str:
         """Take the last complete row of a previous plant's truth record (state, controls)."""
@@ -150,46 +129,22 @@ class PlantNode:
                 f"theta={float(last['theta']):+.4f}")
 
     # ------------------------------------------------------------------ helpers
-    def _event(self, kind: str, detail: str) -> None:
-        t = self.k * (self.h if self.mode == "realtime" else self.sample_time_s)
-        row = {"t": t, "mono_s": time.monotonic(), "kind": kind, "detail": detail}
-        self.events.append(row)
-        self.writer.submit(_write_flushed, self.event_log, row)
-
     def _truth_row(self, t: float, k: int, x, lateness_s: float | str = "",
                    overrun: int | str = "", mono_s: float | str = "") -> None:
-        u = self.plant.u
-        self.writer.submit(self.truth.write, [
-            t, *x.tolist(), float(u[0] - self.plant.trim_u[0]),
-            float(u[1] - self.plant.trim_u[1]), float(u[2]), k, lateness_s, overrun, mono_s])
+        u, trim_u = self.plant.u, self.plant.trim_u
+        deviation = (float(u[0] - trim_u[0]), float(u[1] - trim_u[1]), float(u[2]))
+        self.writer.submit(self.truth.write, [*truth_row(t, x.tolist(), deviation), k,
+                                              lateness_s, overrun, mono_s])
 
-    def report(self, final: bool = False) -> dict:
-        """The node's status: state, figures so far, decoder stats, scheduling, events."""
-        sensors = self.plant.sensors()
+    def status(self) -> dict:
+        """The node's figures: state, controls, steps, lateness, watchdog."""
         return {
-            "role": self.role, "final": final, "mode": self.mode, "pid": _pid(),
-            "t": self.k * (self.h if self.mode == "realtime" else self.sample_time_s),
-            "k": self.k, "verdict": self.verdict if final else "running", "reason": self.reason,
-            "sensors": sensors, "controls": dict(self._held),
-            "steps": self.stats.count, "overruns": self.stats.overruns,
-            "max_lateness_s": self.stats.max_s,
-            "timing": self.stats.summary() if final and self.mode == "realtime" else None,
-            "frames": self.decoder.stats, "sent": sent_frames(self.transport),
-            "frame_reasons": list(self.decoder.reasons)[-10:],
-            "scheduling": self.scheduling, "events": self.events[-50:],
+            "sensors": self.plant.sensors(), "controls": dict(self._held),
+            "steps": self.lateness.count, "max_lateness_s": self.lateness.max_s,
             "watchdog": {"periods": self.cfg.rig.watchdog.periods,
                          "action": self.cfg.rig.watchdog.action,
                          "trips": sum(e["kind"] == "watchdog" for e in self.events)},
         }
-
-    def _write_status(self, final: bool = False) -> None:
-        """Queue the status file, and a flush of the records (a crash then loses at most
-        one status period of rows)."""
-        self.writer.submit(write_json_atomic, self.run_dir / "plant_status.json",
-                           self.report(final))
-        for log in (self.truth, self.rx_log, self.event_log):
-            if log is not None:
-                self.writer.submit(log.flush)
 
     def _heartbeat(self, transport: Transport, state: str) -> None:
         uptime = 0 if self._t0_ns is None else (time.monotonic_ns() - self._t0_ns) // NS
@@ -203,41 +158,22 @@ class PlantNode:
 
     def _publish_health(self, transport: Transport) -> None:
         """The low-rate frames for the telemetry bridge: truth (alpha, q) and health."""
-        x, stats = self.plant.x, self.decoder.stats.values()
+        x = self.plant.x
         transport.send(self.encoder.encode("truth", {"alpha_rad": float(x[0]),
                                                      "pitch_rate_rad_s": float(x[3])}))
-        transport.send(self.encoder.encode("status", {
-            "node": NODES["plant"], "saturated": 0,
-            "frames_lost": min(4095, sum(s["lost"] for s in stats)),
-            "frames_corrupt": min(4095, sum(s["corrupt"] + s["unknown"] + s["wrong_length"]
-                                            for s in stats)),
-            "overruns": min(65535, self.stats.overruns)}))
+        self.send_health(transport, "plant")
 
     # ------------------------------------------------------------------ receive
-    def _handle(self, received) -> None:
-        frame = self.decoder.decode(received.arbitration_id, received.data, received.timestamp)
-        if not isinstance(frame, DecodedFrame):
-            return
+    def on_frame(self, frame, timestamp: float) -> None:
+        """Hold the newest controls; the flight computer's start and stop."""
         if frame.name == "controls":
-            self._pending = (frame.values, frame.counter, received.timestamp)
+            self._pending = (frame.values, frame.counter, timestamp)
         elif frame.name == "sync" and frame.values["node"] == NODES["flight_computer"]:
             kind = frame.values["kind"]
             if kind == SYNC_KINDS["start"] and self._t0_ns is None:
-                self._t0_ns = round(received.timestamp * NS)
+                self._t0_ns = round(timestamp * NS)
             elif kind == SYNC_KINDS["stop"]:
                 self._peer_stopped = True
-
-    def _receive(self, transport: Transport, timeout: float) -> None:
-        received = transport.recv(timeout)
-        if received is not None:
-            self._handle(received)
-
-    def _drain(self, transport: Transport) -> None:
-        while True:
-            received = transport.recv(0.0)
-            if received is None:
-                return
-            self._handle(received)
 
     # ------------------------------------------------------------------ real time
     def _wait_for_start(self, transport: Transport) -> bool:
@@ -251,9 +187,9 @@ class PlantNode:
                 self._publish(transport)
                 self._heartbeat(transport, "init")
                 next_publish = now + ARMED_PUBLISH_S
-            self._receive(transport, min(ARMED_PUBLISH_S, max(0.0, next_publish - now)))
+            self.drain(transport, min(ARMED_PUBLISH_S, max(0.0, next_publish - now)))
             if now >= self._next_status:
-                self._write_status()
+                self.write_status()
                 self._next_status = now + self.cfg.rig.status_period_s
         return True
 
@@ -267,7 +203,7 @@ class PlantNode:
         self._last_control_mono = rx_mono
         if self._watchdog_tripped:
             self._watchdog_tripped = False
-            self._event("watchdog_clear", f"controls resumed (counter {counter})")
+            self.event("watchdog_clear", f"controls resumed (counter {counter})")
         self.writer.submit(self.rx_log.write, [
             self.k * self.h, self.k, counter, rx_mono, applied_s, values["elevator_rad"],
             values["flap_rad"], values["throttle"]])
@@ -282,8 +218,8 @@ class PlantNode:
             return
         self._watchdog_tripped = True
         action = self.cfg.rig.watchdog.action
-        self._event("watchdog", f"controls {age * 1e3:.1f} ms old (> {limit * 1e3:.1f} ms); "
-                                f"action {action}")
+        self.event("watchdog", f"controls {age * 1e3:.1f} ms old (> {limit * 1e3:.1f} ms); "
+                               f"action {action}")
         if action == "trim":
             self._held = {"elevator_rad": 0.0, "flap_rad": 0.0,
                           "throttle": float(self.plant.trim_u[2])}
@@ -293,20 +229,24 @@ class PlantNode:
                                        f"t={self.k * self.h:.3f} s")
 
     def run_realtime(self, transport: Transport) -> None:
-        """Wait for the start, then step on absolute deadlines until stopped (see module)."""
-        self.rx_log = CsvLog(self.run_dir / "controls_rx.csv", RX_COLUMNS, self._csv_period)
+        """Wait for the start, then step on absolute deadlines until stopped (see module).
+
+        Leaving the divergence bounds or the model's domain raises
+        :class:`~plant_sim.sampling.Diverged` (:meth:`main` makes it the verdict).
+        """
+        self.rx_log = self.add_log("controls_rx.csv", RX_COLUMNS)
         rig = self.cfg.rig
         copy.deepcopy(self.plant).step()  # load the compiled step before the clock starts
         if self.resumed is not None:  # restarted: the flight computer is already sampling
             self._t0_ns = time.monotonic_ns()
-            self._event("rejoin", self.resumed)
+            self.event("rejoin", self.resumed)
         if not self._wait_for_start(transport):
             if not self.stop.is_set():
                 raise RunFinished("aborted", f"no start from the flight computer within "
                                            f"{rig.start_timeout_s} s")
-            raise RunFinished("stopped", f"stopped ({_signal_name(self.stop)}) before the start")
+            raise RunFinished("stopped", f"stopped ({signal_name(self.stop)}) before the start")
         self._heartbeat(transport, "running")
-        self._event("start", "flight computer's start received")
+        self.event("start", "flight computer's start received")
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         clock = DeadlineClock(self.h, rig.scheduling.spin_s, start_ns=self._t0_ns)
         end_k = None if self.duration_s is None else round(
@@ -314,13 +254,13 @@ class PlantNode:
         every = rig.sensor_every_steps
         status_every = max(1, round(rig.status_period_s / self.h))
 
-        idle = polling(lambda: self._drain(transport), rig.scheduling.poll_s)
+        idle = polling(lambda: self.drain(transport), rig.scheduling.poll_s)
         while True:
             deadline = clock.deadline_ns(self.k)
             lateness = clock.wait_until(deadline, idle) / NS
             missed = clock.missed and self.k > 0  # step 0 starts when the start is handled
-            self._drain(transport)
-            self.stats.add(lateness, missed)
+            self.drain(transport)
+            self.lateness.add(lateness, missed)
             self._apply_pending(time.monotonic())
             self._watchdog(time.monotonic())
             if self.k % every == 0:
@@ -329,25 +269,18 @@ class PlantNode:
                 self._publish_health(transport)
             self._truth_row(self.k * self.h, self.k, self.plant.x, lateness, int(missed),
                             deadline / NS + lateness)
-            reason = divergence(self.plant.x, self.limits)
-            if reason:
-                raise RunFinished("diverged", f"t={self.k * self.h:.3f} s: {reason}")
+            check_bounds(self.plant, self.bounds)
             if self.k % status_every == 0:
                 self._heartbeat(transport, "running")
-                self._write_status()
+                self.write_status()
             if self.stop.is_set():
-                raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)} at "
-                                           f"t={self.k * self.h:.3f} s")
+                raise self.stopped()
             if self._peer_stopped:
                 self._stop_received(self.k * self.h)
             if end_k is not None and self.k >= end_k:
                 raise RunFinished("completed", "duration reached without the flight "
                                              "computer's stop")
-            try:
-                self.plant.step()
-            except ModelDomainError as exc:
-                raise RunFinished("diverged", f"model domain left at t={self.k * self.h:.3f} s: "
-                                            f"{exc}") from None
+            step(self.plant)
             self.k += 1
 
     def _stop_received(self, t: float, detail: str = "") -> None:
@@ -364,9 +297,7 @@ class PlantNode:
     # ------------------------------------------------------------------ lockstep
     def run_lockstep(self, transport: Transport) -> None:
         """Serve lockstep requests: ``run_sample(command, T, tau)`` per step."""
-        self.mode = "lockstep"
-        self.writer.close()
-        self.writer = BackgroundWriter(threaded=False)
+        self.enter_lockstep(self.sample_time_s)
         ls = self.cfg.bus.lockstep
         server = LockstepServer(transport, self.catalog, self.frames, ls.peer_timeout_s)
         self.decoder = server.decoder
@@ -388,14 +319,12 @@ class PlantNode:
             self._held = controls
             row[0], row[1] = k, self.plant.x.copy()
             try:
-                self.plant.run_sample(controls, period, delay)
-            except ModelDomainError as exc:
-                raise RunFinished("diverged", f"model domain left at t={k * period:.3f} s: "
-                                            f"{exc}") from None
-            reason = divergence(self.plant.x, self.limits)
-            if reason:
-                after_answer(k)
-                raise RunFinished("diverged", f"t={(k + 1) * period:.3f} s: {reason}")
+                run_sample(self.plant, controls, period, delay, self.bounds)
+            except Diverged as exc:
+                if not exc.domain:
+                    after_answer(k)  # the row of the sample that ended outside the bounds
+                raise RunFinished("diverged", exc.message(
+                    k * period if exc.domain else (k + 1) * period)) from None
             return self.plant.sensors()
 
         def after_answer(k: int) -> None:
@@ -406,59 +335,24 @@ class PlantNode:
             now = monotonic()
             if now >= next_status[0]:
                 next_status[0] = now + status_period
-                self._write_status()
+                self.write_status()
 
         server.serve(on_controls, self.plant.sensors(), stop=self.stop,
                      after_answer=after_answer)
         self.k = server.steps
         self._truth_row(server.steps * period, server.steps, self.plant.x)
         if self.stop.is_set():
-            raise RunFinished("stopped", f"stopped by {_signal_name(self.stop)}")
+            raise self.stopped(at=False)
         self._stop_received(server.steps * period, f" after {server.steps} steps")
 
     # ------------------------------------------------------------------ entry
-    def run(self, lockstep: bool = False) -> dict:
-        """Open the transport, run, close every record; return the final report."""
-        sched = self.cfg.rig.scheduling
+    def main(self, transport: Transport, lockstep: bool) -> None:
+        """Lockstep or real time; a divergence in real time ends the run ``diverged``."""
+        self.schedule(self.cfg.rig.scheduling.plant_cpus, lockstep)
+        if lockstep:
+            self.run_lockstep(transport)
+            return
         try:
-            with open_transport(self.cfg.bus, "plant", recorder=self.recorder) as transport:
-                self.transport = transport
-                self._write_status()  # "ready": the transport is open
-                if lockstep:
-                    self.scheduling = lockstep_scheduling(sched.plant_cpus)
-                    self.run_lockstep(transport)
-                else:
-                    self.scheduling = apply_scheduling(sched.fifo, sched.priority,
-                                                       sched.plant_cpus)
-                    self.run_realtime(transport)
-        except Exception as exc:  # noqa: BLE001 - every ending gets a verdict and an event
-            self.verdict, self.reason = node_outcome(exc)
-        finally:
-            self._event("end", f"{self.verdict}: {self.reason}")
-            self.close()
-        return self.report(final=True)
-
-    def close(self) -> None:
-        """Flush and close every record, write the final status."""
-        self.writer.close()
-        for log in (self.truth, self.event_log, self.rx_log):
-            if log is not None:
-                log.close()
-        if self.recorder is not None:
-            self.recorder.close()
-        write_json_atomic(self.run_dir / "plant_status.json", self.report(final=True))
-
-
-def _write_flushed(log: CsvLog, row: dict) -> None:
-    log.write(row)
-    log.flush()
-
-
-def _pid() -> int:
-    import os
-
-    return os.getpid()
-
-
-def _signal_name(stop: threading.Event) -> str:
-    return getattr(stop, "signal_name", None) or "request"
+            self.run_realtime(transport)
+        except Diverged as exc:
+            raise RunFinished("diverged", exc.message(self.k * self.h)) from None

@@ -27,7 +27,7 @@ from config.rig_config import RigConfig
 from config.scenarios import Scenario, controller_config, plant_config
 from flight_computer.factory import build_law
 from flight_computer.sampling import (
-    FC_COLUMNS,
+    SAMPLE_COLUMNS,
     apply_dac,
     command_signals,
     measurement_of,
@@ -102,7 +102,7 @@ class Trajectory:
         with CsvLog(directory / "truth.csv", TRUTH_COLUMNS) as log:
             for k, t in enumerate(self.t):
                 log.write(truth_row(t, self.truth[k], (*deviation[k, :2], self.commands[k, 2])))
-        with CsvLog(directory / "fc.csv", FC_COLUMNS, text=("saturated",)) as log:
+        with CsvLog(directory / "fc.csv", SAMPLE_COLUMNS, text=("saturated",)) as log:
             for k, t in enumerate(self.t):
                 flags = frozenset(n for n, s in zip(CHANNELS, self.saturated[k], strict=True) if s)
                 measured = dict(zip(_SENSOR_SIGNALS, self.measured[k], strict=True))

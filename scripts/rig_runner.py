@@ -44,6 +44,7 @@ from config.rig_schema import DEFAULT_SCENARIO
 from config.scenarios import Scenario, controller_config, load_scenario
 from flight_computer.design import design_controller
 from flight_computer.design_store import save_design
+from flight_computer.sampling import setpoint_of
 from scripts.records import new_run_dir, write_config, write_json
 from scripts.run_ending import exit_code, one_line, run_ending
 
@@ -608,8 +609,8 @@ def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: floa
     t = t[: len(index)]
     states = np.column_stack([truth[n][index] for n in ("alpha", "V", "theta", "q", "H")])
     reference = design_trim(cfg, scenario)
-    setpoint = (float(reference.x[1] + scenario.setpoint_offset.V),
-                float(reference.x[2] + scenario.setpoint_offset.theta))
+    scenario_setpoint = setpoint_of(reference.x, scenario)
+    setpoint = (scenario_setpoint.V_ref, scenario_setpoint.theta_ref)
     accepted = commanded.get("accepted") if commanded else None
     if accepted is not None and np.nansum(accepted) > 1:  # a ground station moved it
         last = np.flatnonzero(accepted == 1)[-1]

@@ -126,7 +126,7 @@ class NodeBase:
             "t": self.time_s(), "k": self.k,
             "verdict": self.verdict if final else "running", "reason": self.reason,
             "overruns": timing.overruns if timing else 0,
-            "timing": timing.summary() if final and timing and timing.count else None,
+            "timing": timing.summary() if final and timing and self.mode == "realtime" else None,
             "frames": self.decoder.stats, "sent": sent_frames(self.transport),
             "frame_reasons": list(self.decoder.reasons)[-10:],
             "scheduling": self.scheduling, "events": self.events[-50:], **self.status(),
