@@ -14,8 +14,8 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from config.errors import ConfigError
-from config.rig_config import RigConfig
-from flight_computer.controller_design import ControllerDesign, design_from_dict, design_to_dict
+from config.full_config import RigConfig
+from flight_computer.design_result import ControllerDesign, design_from_dict, design_to_dict
 from flight_computer.law import ControlLaw
 
 DESIGN_FORMAT = "hilrig-controller-design"
@@ -48,7 +48,7 @@ def design_document(design: ControllerDesign, ctrl_cfg: RigConfig,
     design : ControllerDesign
         Made from ``ctrl_cfg`` (at ``ctrl_cfg.controller.law.sample_time_s``).
     ctrl_cfg : RigConfig
-        The flight computer's config (:func:`config.scenarios.controller_config`).
+        The flight computer's config (:func:`config.scenario_catalog.controller_config`).
     scenario : str, optional
         Scenario name, for the reader's information.
 
@@ -58,7 +58,7 @@ def design_document(design: ControllerDesign, ctrl_cfg: RigConfig,
         ``format``, ``version``, ``sample_time_s`` and ``computation_delay_s`` (the law's
         T and tau), ``law`` (the law settings it is for), ``inputs`` (the config sections it
         was made from, :data:`DESIGN_SECTIONS`), ``scenario`` and ``design``
-        (:func:`flight_computer.controller_design.design_to_dict`).
+        (:func:`flight_computer.design_result.design_to_dict`).
     """
     law = ctrl_cfg.controller.law
     return {

@@ -54,9 +54,9 @@ from bus.runtime.run_end import RunFinished
 from bus.runtime.stats import LatenessStats
 from bus.transport import Transport
 from config.errors import ConfigError, HilrigError
-from config.rig_config import RigConfig
+from config.full_config import RigConfig
 from config.rig_schema import sensor_frames
-from config.scenarios import Scenario, controller_config
+from config.scenario_catalog import Scenario, controller_config
 from flight_computer.design_store import DESIGN_HINT, law_from_document, read_design
 from flight_computer.sampling import (
     SAMPLE_COLUMNS,

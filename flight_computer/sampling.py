@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 
 from bus.catalog import Catalog
 from config.rig_schema import sensor_frames
-from config.scenarios import Scenario
+from config.scenario_catalog import Scenario
 from flight_computer.signals import CHANNELS, Command, Measurement, Setpoint
 
 SAMPLE_COLUMNS = (

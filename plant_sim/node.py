@@ -40,14 +40,14 @@ from bus.runtime.signals import signal_name
 from bus.runtime.stats import LatenessStats
 from bus.transport import Transport
 from config.errors import HilrigError
-from config.rig_config import RigConfig
+from config.full_config import RigConfig
 from config.rig_schema import sensor_frames
-from config.scenarios import Scenario, controller_config, plant_config
+from config.scenario_catalog import Scenario, controller_config, plant_config
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant import DivergenceBounds, Plant
+from plant_sim.plant_factory import build_plant
 from plant_sim.sampling import TRUTH_COLUMNS as SAMPLE_COLUMNS
 from plant_sim.sampling import Diverged, check_bounds, run_sample, step, truth_row
-from plant_sim.setup import build_plant
 
 TRUTH_COLUMNS = (*SAMPLE_COLUMNS, "k", "lateness_s", "overrun", "mono_s")
 """Truth record: every run's columns (:data:`plant_sim.sampling.TRUTH_COLUMNS`), then the

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from config.errors import ModelDomainError
+from plant_sim.errors import ModelDomainError
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant import DivergenceBounds, Plant, divergence
 

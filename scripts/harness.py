@@ -22,9 +22,8 @@ import numpy as np
 from bus.catalog import Catalog
 from bus.runtime.records import CsvLog
 from config.bus_schema import BusConfig
-from config.errors import ModelDomainError
-from config.rig_config import RigConfig
-from config.scenarios import Scenario, controller_config, plant_config
+from config.full_config import RigConfig
+from config.scenario_catalog import Scenario, controller_config, plant_config
 from flight_computer.factory import build_law
 from flight_computer.sampling import (
     SAMPLE_COLUMNS,
@@ -36,11 +35,12 @@ from flight_computer.sampling import (
     setpoint_of,
 )
 from flight_computer.signals import CHANNELS, Measurement
+from plant_sim.errors import ModelDomainError
 from plant_sim.integrator import rk4
 from plant_sim.linear_plant import LinearPlant
 from plant_sim.plant import SENSOR_SIGNALS, DivergenceBounds, Plant, divergence
+from plant_sim.plant_factory import build_plant, design_trim
 from plant_sim.sampling import TRUTH_COLUMNS, Diverged, run_sample, truth_row
-from plant_sim.setup import build_plant, design_trim
 from scripts.metrics import ResponseSummary, summarize
 
 _SENSOR_SIGNALS = tuple(SENSOR_SIGNALS.values())
@@ -233,7 +233,7 @@ def simulate_continuous(
     :class:`~flight_computer.continuous.ContinuousController`) at once; no converters.
     """
     from flight_computer.continuous import ContinuousController
-    from flight_computer.design import design_controller
+    from flight_computer.lqr_design import design_controller
     from plant_sim.model import derivatives
 
     ctrl_cfg = controller_config(cfg, scenario)

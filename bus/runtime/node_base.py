@@ -25,7 +25,9 @@ from pathlib import Path
 
 from bus.catalog import NODES
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
+from bus.errors import BusError
 from bus.recording import BusRecorder
+from bus.runtime.arguments import add_node_arguments, load_node_arguments
 from bus.runtime.clock import NS, DeadlineClock, polling
 from bus.runtime.os_scheduling import apply_scheduling, lockstep_scheduling
 from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
@@ -35,9 +37,8 @@ from bus.runtime.stats import LatenessStats
 from bus.runtime.status import write_json_atomic
 from bus.transport import Transport, open_transport, sent_frames
 from config.bus_schema import BusConfig
-from config.errors import BusError, HilrigError
-from config.rig_config import RigConfig
-from config.rig_schema import add_node_arguments, load_node_arguments
+from config.errors import HilrigError
+from config.full_config import RigConfig
 
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
 

@@ -40,7 +40,7 @@ def node_outcome(exc: BaseException) -> tuple[str, str]:
     ``failed`` with :func:`failure_cause` (its traceback goes to stderr), never
     ``completed``.
     """
-    from config.errors import PeerSilentError
+    from bus.errors import PeerSilentError
 
     if isinstance(exc, RunFinished):
         return exc.verdict, exc.reason
