@@ -39,7 +39,6 @@ bus:
     timeout_s: 0.25         # one attempt's wait for the plant's answer
     retries: 8              # extra attempts before PeerSilentError
     peer_timeout_s: 10.0    # plant: silence of the flight computer before PeerSilentError
-    sensor_frames: [sensors]  # add sensors_aux for full-state runs
   recording:
     enabled: true
     format: log             # candump .log | asc

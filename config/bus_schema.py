@@ -155,22 +155,14 @@ class LockstepSettings(StrictModel):
     peer_timeout_s : float
         Plant: how long without any request from the flight computer before
         ``PeerSilentError`` (also the wait for the first request).
-    sensor_frames : list of str
-        Frames the plant answers with each step (add ``sensors_aux`` for full-state runs).
+
+    The frames of an answer follow the law's measurement mode
+    (:func:`config.rig_schema.sensor_frames`).
     """
 
     timeout_s: float = Field(default=0.25, gt=0)
     retries: int = Field(default=8, ge=0)
     peer_timeout_s: float = Field(default=10.0, gt=0)
-    sensor_frames: list[str] = Field(default_factory=lambda: ["sensors"], min_length=1)
-
-    @model_validator(mode="after")
-    def _known_frames(self) -> LockstepSettings:
-        allowed = {"sensors", "sensors_aux"}
-        bad = [f for f in self.sensor_frames if f not in allowed]
-        if bad:
-            raise ValueError(f"sensor_frames {bad} not allowed; choose from {sorted(allowed)}")
-        return self
 
 
 class RecordingSettings(StrictModel):

@@ -15,6 +15,7 @@ from bus.errors import BusError, PeerSilentError
 from bus.lockstep import LockstepClient, LockstepServer
 from bus.transport import open_transport
 from config.bus_schema import BusConfig
+from config.rig_schema import sensor_frames
 from tests.bus_loopback import REPO, FaultyTransport, can_config, python_command, zenoh_config
 
 pytestmark = pytest.mark.timeout(120)
@@ -24,16 +25,21 @@ INITIAL = {"airspeed_ft_s": 190.66, "pitch_rad": 0.0, "altitude_ft": 2000.0,
 STEPS = 30
 
 
-def _server(transport, catalog: Catalog, config: BusConfig) -> LockstepServer:
-    """A server with ``bus.lockstep``'s sensor frames and peer timeout."""
-    ls = config.lockstep
-    return LockstepServer(transport, catalog, ls.sensor_frames, ls.peer_timeout_s)
+FULL_STATE = sensor_frames("full_state")
+"""The frames of an answer in these tests (both sensor frames), unless a test names others."""
 
 
-def _client(transport, catalog: Catalog, config: BusConfig) -> LockstepClient:
-    """A client with ``bus.lockstep``'s sensor frames, timeout and retries."""
+def _server(transport, catalog: Catalog, config: BusConfig,
+            frames=FULL_STATE) -> LockstepServer:
+    """A server with ``frames`` and ``bus.lockstep``'s peer timeout."""
+    return LockstepServer(transport, catalog, frames, config.lockstep.peer_timeout_s)
+
+
+def _client(transport, catalog: Catalog, config: BusConfig,
+            frames=FULL_STATE) -> LockstepClient:
+    """A client with ``frames`` and ``bus.lockstep``'s timeout and retries."""
     ls = config.lockstep
-    return LockstepClient(transport, catalog, ls.sensor_frames, ls.timeout_s, ls.retries)
+    return LockstepClient(transport, catalog, frames, ls.timeout_s, ls.retries)
 
 
 def toy_plant(k: int, controls: dict) -> dict:
@@ -97,8 +103,7 @@ def finish(plant: subprocess.Popen) -> dict:
 
 
 def lockstep_config(base: BusConfig, **lockstep) -> BusConfig:
-    settings = {"timeout_s": 0.3, "retries": 20, "peer_timeout_s": 30.0,
-                "sensor_frames": ["sensors", "sensors_aux"], **lockstep}
+    settings = {"timeout_s": 0.3, "retries": 20, "peer_timeout_s": 30.0, **lockstep}
     return base.model_copy(update={"lockstep": base.lockstep.model_copy(update=settings)})
 
 
@@ -195,13 +200,14 @@ def test_silent_flight_computer_is_reported_by_the_plant():
 
 
 def test_a_skipped_step_is_refused_on_both_sides():
-    config = lockstep_config(zenoh_config(), sensor_frames=["sensors"])
+    config = lockstep_config(zenoh_config())
+    frames = sensor_frames("observer")
     catalog = Catalog.from_config(config)
     errors: list[BaseException] = []
     with open_transport(config, "plant") as plant_transport, open_transport(
         config, "flight_computer"
     ) as fc_transport:
-        server = _server(plant_transport, catalog, config)
+        server = _server(plant_transport, catalog, config, frames)
 
         def serve() -> None:
             try:
@@ -211,7 +217,7 @@ def test_a_skipped_step_is_refused_on_both_sides():
 
         thread = threading.Thread(target=serve, daemon=True)
         thread.start()
-        client = _client(fc_transport, catalog, config)
+        client = _client(fc_transport, catalog, config, frames)
         sensors = client.start()
         sensors = client.exchange(0, controls_of(0, sensors))
         with pytest.raises(BusError, match="steps must follow one another"):
