@@ -33,16 +33,18 @@ from pathlib import Path
 import numpy as np
 
 from bus.can_hub import CanHub
-from bus.clock import distribution, lateness_summary
 from bus.errors import BusError
 from bus.ports import PortClaim, claim_ports, free_port_overrides, new_run_id
-from bus.run_log import CsvLog
+from bus.runtime.records import CsvLog
+from bus.runtime.stats import distribution, lateness_summary
 from bus.zenoh_transport import read_credentials
 from config import load_config
 from config.full_config import RigConfig
 from config.rig_schema import DEFAULT_SCENARIO
 from config.scenario_catalog import Scenario, controller_config, load_scenario
-from scripts.cli.cmd_design import save_design
+from flight_computer.design_store import save_design
+from flight_computer.lqr_design import design_controller
+from flight_computer.sampling import setpoint_of
 from scripts.run_directory import new_run_dir, write_config, write_json
 from scripts.run_ending import exit_code, one_line, run_ending
 
@@ -229,7 +231,8 @@ def prepare_run(opts: UpOptions) -> PreparedRun:
         write_config(run_dir, cfg, {"run": {"scenario": scenario.name, "overrides": overrides,
                                             "mode": mode, "duration_s": duration}})
         design_path = run_dir / DESIGN_FILE
-        save_design(design_path, controller_config(cfg, scenario), scenario.name)
+        ctrl_cfg = controller_config(cfg, scenario)
+        save_design(design_path, ctrl_cfg, design_controller(ctrl_cfg), scenario.name)
     except BaseException:
         claim.release()
         raise
@@ -606,8 +609,8 @@ def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: floa
     t = t[: len(index)]
     states = np.column_stack([truth[n][index] for n in ("alpha", "V", "theta", "q", "H")])
     reference = design_trim(cfg, scenario)
-    setpoint = (float(reference.x[1] + scenario.setpoint_offset.V),
-                float(reference.x[2] + scenario.setpoint_offset.theta))
+    scenario_setpoint = setpoint_of(reference.x, scenario)
+    setpoint = (scenario_setpoint.V_ref, scenario_setpoint.theta_ref)
     accepted = commanded.get("accepted") if commanded else None
     if accepted is not None and np.nansum(accepted) > 1:  # a ground station moved it
         last = np.flatnonzero(accepted == 1)[-1]

@@ -93,7 +93,7 @@ def test_a_node_s_timing_record_grows_by_12_bytes_a_step():
     soak's 10 MB bound; packed it is 12 bytes a step (6.5 MB)."""
     import tracemalloc
 
-    from bus.clock import LatenessStats
+    from bus.runtime.stats import LatenessStats
 
     stats = LatenessStats(0.001)
     tracemalloc.start()

@@ -13,8 +13,8 @@ import sys
 
 import numpy as np
 
-from bus.run_log import CsvLog
 from bus.runtime.arguments import add_config_arguments, load_from_args, number, seconds
+from bus.runtime.records import CsvLog
 from config.scenario_catalog import FULL_STATE_SUFFIX, Scenario, load_scenario
 from flight_computer.sensitivity import SensitivityResult, trajectory_sensitivity
 from plant_sim.model import STATE_NAMES
