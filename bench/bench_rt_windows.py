@@ -4,7 +4,7 @@ The host's stalls vary from hour to hour, so the rig is judged against a bare lo
 in the same run, on the same CPU: ``--windows`` pairs of windows of ``--window-s`` seconds
 alternate
 
-* **bare**: a sleep-then-spin loop at the plant's step h (:class:`bus.clock.DeadlineClock`,
+* **bare**: a sleep-then-spin loop at the plant's step h (:class:`bus.runtime.clock.DeadlineClock`,
   ``rig.scheduling.spin_s``) in its own process, with the plant's scheduling
   (``SCHED_FIFO`` at ``rig.scheduling.priority`` when permitted, ``plant_cpus``), doing
   nothing else;
@@ -31,7 +31,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from bus.clock import NS, DeadlineClock, LatenessStats, apply_scheduling
+from bus.runtime.clock import NS, DeadlineClock
+from bus.runtime.os_scheduling import apply_scheduling
+from bus.runtime.stats import LatenessStats
 from config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]

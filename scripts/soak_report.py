@@ -89,6 +89,39 @@ def read_candump(path: Path, rx: bool | None = None) -> list[tuple[float, int, b
     return out
 
 
+def count_rows(path: Path) -> int:
+    """Complete rows of a CSV record (lines ended by a newline, less the header), read in
+    blocks: a torn last line is not a row."""
+    if not path.exists():
+        return 0
+    lines = 0
+    with path.open("rb") as handle:
+        while block := handle.read(1 << 20):
+            lines += block.count(b"\n")
+    return max(0, lines - 1)
+
+
+def tail_rows(path: Path, last_s: float, block: int = 1 << 22) -> dict[str, np.ndarray]:
+    """The numeric columns of a record's rows within ``last_s`` of its last ``t`` (read
+    from the end: :func:`scripts.rig_runner.read_csv` of the whole record, when the tail read
+    does not reach back that far)."""
+    if not path.exists():
+        return {}
+    with path.open("rb") as handle:
+        header = handle.readline().decode().rstrip("\n").split(",")
+        size = handle.seek(0, 2)
+        start = max(handle.tell() if size <= block else size - block, 0)
+        handle.seek(start)
+        text = handle.read().decode(errors="replace")
+    lines = text.split("\n")[1 if start else 0:-1]  # a partial first and a torn last line
+    rows = [r for r in csv.reader(lines) if len(r) == len(header) and r != header]
+    columns = {name: np.array([float(r[i]) if r[i] != "" else np.nan for r in rows])
+               for i, name in enumerate(header) if name in ("t", "V", "theta")}
+    if start and (not rows or columns["t"][-1] - columns["t"][0] < last_s):
+        return read_csv(path)
+    return columns
+
+
 def _json(path: Path) -> dict:
     try:
         return json.loads(path.read_text())
@@ -320,7 +353,10 @@ def _rss(run_dir: Path, opts) -> dict:
             "ok": bool(out) and all(p["ok"] for p in out)}
 
 
-def _flushing(run_dir: Path) -> dict:
+def _flushing(run_dir: Path, stall_s: float = 0.0) -> dict:
+    """The longest time each steady record went without growing, against
+    :data:`FLUSH_LIMIT_S` plus ``stall_s``, the plant's longest stall (a record cannot grow
+    while the host does not run its loop: that is timing, reported as such)."""
     sizes: dict[str, list] = defaultdict(list)
     path = run_dir / "records.csv"
     if path.exists():
@@ -335,35 +371,44 @@ def _flushing(run_dir: Path) -> dict:
         gaps = np.diff(grew) if len(grew) > 1 else np.array([])
         out[name] = {"growths": len(grew), "max_gap_s": float(gaps.max()) if gaps.size
                      else None}
-    ok = bool(out) and all(v["growths"] >= 2 and (v["max_gap_s"] or 0) <= FLUSH_LIMIT_S
+    limit = FLUSH_LIMIT_S + stall_s
+    ok = bool(out) and all(v["growths"] >= 2 and (v["max_gap_s"] or 0) <= limit
                            for v in out.values())
-    return {"files": out, "limit_s": FLUSH_LIMIT_S, "ok": ok}
+    return {"files": out, "limit_s": limit, "flush_limit_s": FLUSH_LIMIT_S,
+            "plant_stall_s": stall_s, "ok": ok}
 
 
 def _records(plant_dirs: list[Path], fc_dirs: list[Path]) -> dict:
     checks = []
 
-    def check(what: str, status: dict, recorded: int, expected: int | None) -> None:
+    def check(what: str, status: dict, recorded: int, expected: int | None,
+              step: bool = False) -> None:
         final = bool(status.get("final"))
+        ok = recorded == expected
+        # a node ended by an error (a lost CAN hub) during step k: k is in its status, the
+        # step's row may not have been written
+        broken = step and status.get("verdict") in ("failed", "error")
+        if broken and expected is not None:
+            ok = recorded in (expected - 1, expected)
         checks.append({"what": what, "recorded": recorded, "expected": expected,
-                       "final": final, "ok": (recorded == expected) if final else None})
+                       "final": final, "ok": ok if final else None,
+                       **({"note": f"ended {status['verdict']} during its last step"}
+                          if broken else {})})
 
     def label(d: Path, first: Path) -> str:
         return "" if d == first else f" ({d.name})"
 
     for d in plant_dirs:
         status = _json(d / "plant_status.json")
-        truth = read_csv(d / "truth.csv")
         check(f"truth rows = plant steps{label(d, plant_dirs[0])}", status,
-              len(truth.get("t", [])), status.get("k", -1) + 1)
+              count_rows(d / "truth.csv"), status.get("k", -1) + 1, step=True)
         check(f"plant{label(d, plant_dirs[0])}: bus log frames = frames sent", status,
               len(read_candump(d / "bus_plant.log", rx=False)),
               sum((status.get("sent") or {}).values()))
     for d in fc_dirs:
         status = _json(d / "fc_status.json")
-        rows = read_csv(d / "fc.csv")
-        check(f"FC rows = samples{label(d, fc_dirs[0])}", status, len(rows.get("t", [])),
-              status.get("k", -1) + 1 - (status.get("skipped_samples") or 0))
+        check(f"FC rows = samples{label(d, fc_dirs[0])}", status, count_rows(d / "fc.csv"),
+              status.get("k", -1) + 1 - (status.get("skipped_samples") or 0), step=True)
         check(f"flight computer{label(d, fc_dirs[0])}: bus log frames = frames sent", status,
               len(read_candump(d / "bus_fc.log", rx=False)),
               sum((status.get("sent") or {}).values()))
@@ -395,8 +440,8 @@ def _process_faults(supervisor, T: float, h: float) -> list[dict]:
             m = kill["mono_s"]
             restart = restarts[n]["mono_s"] if n < len(restarts) else None
             detected = next((t for t, k, _ in watcher if k == detect and t >= m), None)
-            recovered = next((t for t, k, _ in watcher if k == clear and restart is not None
-                              and t >= restart), None)
+            recovered, resync = next(((t, d) for t, k, d in watcher if k == clear
+                                      and restart is not None and t >= restart), (None, None))
             new = dirs[n + 1] if n + 1 < len(dirs) else None
             own = _events([new], f"{'fc' if role == 'fc' else 'plant'}_events.csv") if new \
                 else []
@@ -410,7 +455,9 @@ def _process_faults(supervisor, T: float, h: float) -> list[dict]:
                     "by": "plant watchdog" if role == "fc"
                     else "flight computer holds (sensors lost)", "after_s": detected - m},
                 "restarted_after_s": None if restart is None else restart - m,
-                "rejoined": rejoin, "observer_reinitialized": rejoin if role == "fc" else None,
+                # the flight computer's observer: the new one's at its first sample, or
+                # the running one's when it resyncs on the new plant's sensors
+                "rejoined": rejoin, "observer_reinitialized": rejoin if role == "fc" else resync,
                 "recovered": None if recovered is None else {
                     "by": "plant applies the new flight computer's controls" if role == "fc"
                     else "flight computer resyncs on the new plant's sensors",
@@ -422,6 +469,39 @@ def _process_faults(supervisor, T: float, h: float) -> list[dict]:
     return out
 
 
+def _hub_faults(supervisor, summary: dict, duration_s: float, T: float, h: float) -> list[dict]:
+    """Each CAN hub kill: injected, detected by the rig runner, and the run's end, which must
+    be ``failed`` naming the hub (the nodes' python-can-remote clients do not reconnect)."""
+    rig = (summary.get("events") or {}).get("rig") or []
+    ended = summary.get("ended_by") or {}
+    reached = summary.get("sim_time_s") or {}
+    out = []
+    for kill in (e for e in supervisor.events if e["kind"] == "hub_kill"):
+        m = kill["mono_s"]
+        detected = next((e["mono_s"] for e in rig if e["kind"] == "hub_failed"
+                         and e["mono_s"] >= m), None)
+        stopped = [e["mono_s"] for e in rig if e["kind"].endswith("_ended") and e["mono_s"] >= m]
+        failed_on_hub = summary.get("verdict") == "failed" and ended.get("part") == "hub"
+        lost = {}
+        for role, name, period in (("flight_computer", "samples_not_run", T),
+                                   ("plant", "plant_steps_not_run", h)):
+            if role in reached:
+                lost[name] = max(0, round((duration_s - float(reached[role])) / period))
+        out.append({
+            "fault": "CAN hub killed (SIGKILL)", "injected_mono_s": m, "detail": kill["detail"],
+            "detected": None if detected is None else {
+                "by": "rig runner (hub process ended)", "after_s": detected - m},
+            "restarted_after_s": None, "rejoined": None, "observer_reinitialized": None,
+            "recovered": None,
+            "outcome": {"expected": "the run ends failed naming the hub",
+                        "verdict": summary.get("verdict"), "part": ended.get("part"),
+                        "reason": summary.get("reason"),
+                        "nodes_stopped_after_s": max(stopped) - m if stopped else None},
+            "lost": lost, "ok": failed_on_hub and detected is not None,
+        })
+    return out
+
+
 def _final_state(plant_dir: Path, summary: dict, cfg, last_s: float = 5.0) -> dict:
     """The loop at the end: bounded (the soak's criterion) and settled (the scenario's bands).
 
@@ -429,7 +509,7 @@ def _final_state(plant_dir: Path, summary: dict, cfg, last_s: float = 5.0) -> di
     :data:`BOUNDED_FACTOR` times the settle bands of the set point (a loop that a stall of the
     host or the faults disturb, but that does not run away); settled: within the bands.
     """
-    truth = read_csv(plant_dir / "truth.csv")
+    truth = tail_rows(plant_dir / "truth.csv", last_s)
     setpoint = (summary.get("response") or {}).get("setpoint")
     if not setpoint or not len(truth.get("t", [])):
         return {"ok": False, "settled": False, "detail": "no truth rows or no set point"}
@@ -492,14 +572,25 @@ def build_report(opts, summary: dict, supervisor) -> dict:
     unaccounted = sum(r["unaccounted"] for d in accounting.values() for r in d.values())
     unmatched = sum(r["unmatched"] for d in accounting.values() for r in d.values())
     T = summary.get("sample_time_s") or 0.05
-    process_faults = _process_faults(supervisor, T, summary.get("plant_step_s") or 0.001)
+    h = summary.get("plant_step_s") or 0.001
+    process_faults = _process_faults(supervisor, T, h) + _hub_faults(
+        supervisor, summary, opts.duration_s, T, h)
     rss = _rss(run_dir, opts)
     records = _records(plant_dirs, fc_dirs)
-    flushing = _flushing(run_dir)
+    step = ((summary.get("timing") or {}).get("plant_step") or {})
+    flushing = _flushing(run_dir, float(step.get("max_s") or 0.0))
     expected = summary.get("expected_verdict") or "stable"
     final = _final_state(plant_dirs[-1], summary, cfg)
-    nodes_ok = all((v or {}).get("verdict") not in BAD_VERDICTS
-                   for v in summary.get("node_verdicts", {}).values())
+    hub_killed = any(p.get("outcome") for p in process_faults)
+    # a killed hub ends the run: the nodes' verdicts (a lost transport) and the state at the
+    # end are the hub fault's outcome, judged there
+    verdicts = [(v or {}).get("verdict") for v in summary.get("node_verdicts", {}).values()]
+    verdicts += [_json(d / name).get("verdict") for dirs, name in (
+        (plant_dirs, "plant_status.json"), (fc_dirs, "fc_status.json")) for d in dirs[1:]]
+    nodes_ok = hub_killed or all(v not in BAD_VERDICTS for v in verdicts)
+    if hub_killed and not final["ok"]:
+        final = {**final, "ok": True, "judged": False,
+                 "detail": final["detail"] + " (not judged: the run ended with the hub's kill)"}
     # with a killed flight computer the rig's verdict covers its first process only
     verdict_ok = bool(process_faults) or summary.get("verdict") == expected
     loop_ok = final["ok"] and nodes_ok and verdict_ok
@@ -587,10 +678,17 @@ def soak_table(report: dict) -> str:
         lines.append(f"records   {c['what']}: {c['recorded']} / {c['expected']} {mark}")
     gaps = [v["max_gap_s"] for v in report["flushing"]["files"].values() if v["max_gap_s"]]
     lines.append(f"flushing  longest time a record did not grow: "
-                 f"{max(gaps) if gaps else 0:.1f} s (limit {report['flushing']['limit_s']:g} s)")
+                 f"{max(gaps) if gaps else 0:.1f} s (limit {report['flushing']['limit_s']:.1f} s"
+                 f": {FLUSH_LIMIT_S:g} s + the plant's longest stall)")
     for p in report["process_faults"]:
         det, rec = p["detected"], p["recovered"]
         detected = "-" if det is None else f"{det['after_s'] * 1e3:.0f} ms"
+        if p.get("outcome"):  # the hub: the run is to end failed naming it
+            out = p["outcome"]
+            lines.append(f"process   {p['fault']}: detected {detected} after; the run ended "
+                         f"{out['verdict']} (part {out['part']}; expected: failed, hub)"
+                         f"{'' if p['ok'] else '  UNEXPECTED'}; lost {p['lost']}")
+            continue
         recovered = "NO" if rec is None else f"{rec['recovery_s']:.2f} s"
         lines.append(f"process   {p['fault']}: detected {detected} after, restarted "
                      f"{p['restarted_after_s'] or 0:.2f} s after, recovered {recovered} "

@@ -9,18 +9,13 @@ import pytest
 from config import load_config
 from plant_sim.parameters import parameter_vector
 from plant_sim.trim import trim
-
-_SOAK_REPORTS: list[tuple[str, str]] = []
-"""(test, table) of every soak a test ran: printed at the end of the pytest output."""
+from tests.reports import REPORTS as _SOAK_REPORTS
+from tests.reports import print_reports
 
 
 def pytest_terminal_summary(terminalreporter) -> None:
-    """Print the soak reports last, so they close the CI log."""
-    if _SOAK_REPORTS:
-        terminalreporter.section("soak reports")
-        for name, table in _SOAK_REPORTS:
-            terminalreporter.write_line(f"--- {name}")
-            terminalreporter.write_line(table)
+    """Print the reports the tests registered (``tests/reports.py``) last: they close the CI log."""
+    print_reports(terminalreporter)
 
 
 def _threads() -> list[int]:

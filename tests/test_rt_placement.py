@@ -15,14 +15,14 @@ from pathlib import Path
 
 import pytest
 
-from bus.clock import (
+from bus.runtime.os_scheduling import (
     HELPER_PRIORITY,
-    BackgroundWriter,
     apply_scheduling,
     housekeeping_cpus,
     leave_realtime_cpus,
-    write_json_atomic,
 )
+from bus.runtime.records import BackgroundWriter
+from bus.runtime.status import write_json_atomic
 from tests.rig_process import finish, start_rig, wait_status, zenoh_sets
 
 PLANT_CPU = 1

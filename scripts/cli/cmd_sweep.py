@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from bus.run_log import CsvLog
 from bus.runtime.arguments import add_config_arguments, load_from_args, number, seconds
+from bus.runtime.records import CsvLog
 from config.scenario_catalog import load_scenario
 from scripts.cli.output import print_json
 from scripts.plots import plot_sweep

@@ -1,0 +1,185 @@
+"""OS scheduling of a node: ``SCHED_FIFO`` and CPU affinity, with clean fallbacks; the CPUs
+and priority of the other threads of a real-time run; the start-up heap frozen before the
+clock."""
+
+from __future__ import annotations
+
+import gc
+import os
+import threading
+from collections.abc import Sequence
+
+from bus.rt_privileges import fifo_refusal_cause
+
+
+def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
+                     all_threads: bool = False, keep_off: Sequence[int] = ()) -> dict:
+    """Ask for ``SCHED_FIFO`` and CPU affinity for the calling thread; fall back cleanly.
+
+    Parameters
+    ----------
+    fifo : bool
+        Request ``SCHED_FIFO`` at ``priority``.
+    priority : int
+    cpus : sequence of int
+        Wanted CPUs (empty: leave the affinity alone).  CPUs this machine lacks are dropped.
+    all_threads : bool
+        Give the affinity to every thread of the process (Linux ``/proc/self/task``), not
+        only the caller: lockstep pins the whole node, its transport's threads included, so
+        a frame's hand-over between them never needs a wake-up on the other CPU.
+    keep_off : sequence of int
+        Real time: CPUs every *other* thread of the process leaves (the plant's,
+        :func:`housekeeping_cpus`); the threads they start later inherit that.
+
+    Returns
+    -------
+    dict
+        ``policy`` (``"SCHED_FIFO"`` or ``"SCHED_OTHER"``), ``priority``, ``affinity`` (the
+        CPUs in force), ``requested``, ``scope`` (``"thread"`` or ``"process"``),
+        ``notes`` (why a request was not granted), ``others_cpus`` (the other threads' CPUs
+        with ``keep_off``, else ``None``) and ``helpers`` (:func:`_raise_helpers`).
+    """
+    notes: list[str] = []
+    others = None if all_threads else housekeeping_cpus(keep_off)
+    policy = "SCHED_OTHER"
+    granted_priority = 0
+    if fifo:
+        if not hasattr(os, "sched_setscheduler"):
+            notes.append("SCHED_FIFO unavailable on this platform")
+        else:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+                policy, granted_priority = "SCHED_FIFO", priority
+            except (PermissionError, OSError) as exc:
+                notes.append(f"SCHED_FIFO refused ({exc}; {fifo_refusal_cause(priority)}); "
+                             "running SCHED_OTHER")
+    affinity: list[int] | None = None
+    if hasattr(os, "sched_getaffinity"):
+        affinity = sorted(os.sched_getaffinity(0))
+        if cpus:
+            try:
+                # the kernel keeps the wanted CPUs the process may use (its cpuset): the
+                # caller's own mask is no limit (the supervisor may have narrowed it)
+                os.sched_setaffinity(0, cpus)
+                affinity = sorted(os.sched_getaffinity(0))
+            except OSError as exc:
+                notes.append(f"CPU affinity {list(cpus)} refused ({exc})")
+            missing = sorted(set(cpus) - set(affinity))
+            if missing:
+                notes.append(f"CPUs {missing} not available (have {affinity})")
+            if all_threads and set(affinity) <= set(cpus):
+                notes += pin_threads(affinity)
+    elif cpus:
+        notes.append("CPU affinity unavailable on this platform")
+    if others is not None:
+        notes += pin_threads(others, skip=threading.get_native_id())
+    helpers = _raise_helpers() if policy == "SCHED_FIFO" and not all_threads else None
+    return {"policy": policy, "priority": granted_priority, "affinity": affinity,
+            "requested": {"fifo": fifo, "priority": priority, "cpus": list(cpus)},
+            "scope": "process" if all_threads else "thread", "notes": notes,
+            "others_cpus": others, "helpers": helpers}
+
+
+HELPER_PRIORITY = 1
+"""``SCHED_FIFO`` priority of a real-time node's other threads (the lowest)."""
+
+
+def _raise_helpers() -> dict:
+    """Give the process's other threads ``SCHED_FIFO`` at :data:`HELPER_PRIORITY`.
+
+    The timing thread waits for what they hold: the GIL (the record writer, the bus
+    recorder, the receive watchdog) and the subscriber channel's lock (Zenoh's receive
+    thread, while it queues a frame).  As ordinary threads on a busy CPU, one preempted
+    while holding either kept the timing thread waiting for 0.5-8 ms (traced 2026-12-15);
+    at the lowest real-time priority only a real-time thread (the flight computer's) can
+    preempt them.
+    """
+    try:
+        tids = [int(name) for name in os.listdir("/proc/self/task")]
+    except OSError as exc:
+        return {"policy": None, "notes": [f"other threads not raised ({exc})"]}
+    me = threading.get_native_id()
+    raised, refused = 0, []
+    for tid in tids:
+        if tid == me:
+            continue
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(HELPER_PRIORITY))
+            raised += 1
+        except OSError:  # ended meanwhile, or refused
+            refused.append(tid)
+    return {"policy": "SCHED_FIFO", "priority": HELPER_PRIORITY, "threads": raised,
+            "refused": refused}
+
+
+def pin_threads(cpus: Sequence[int], pid: int | None = None, skip: int | None = None
+                ) -> list[str]:
+    """Give ``cpus`` to every thread of process ``pid`` (default: this one) but ``skip``
+    (a thread id); notes on what could not be done."""
+    try:
+        tids = [int(name) for name in os.listdir(f"/proc/{pid or 'self'}/task")]
+    except OSError as exc:
+        return [f"threads not pinned ({exc})"]
+    refused = []
+    for tid in tids:
+        if tid == skip:
+            continue
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except OSError:  # a thread that ended meanwhile, or a refusal
+            refused.append(tid)
+    return [f"threads {refused} not pinned"] if refused else []
+
+
+def housekeeping_cpus(realtime_cpus: Sequence[int]) -> list[int] | None:
+    """The CPUs for everything of a real-time run but the plant's timing thread.
+
+    Every available CPU except ``realtime_cpus`` (the plant's, ``rig.scheduling.plant_cpus``);
+    ``None`` when there is nothing to keep apart (no affinity support, no real-time CPU
+    among the available ones, or no CPU left over).
+    """
+    if not hasattr(os, "sched_getaffinity") or not realtime_cpus:
+        return None
+    available = sorted(os.sched_getaffinity(0))
+    rest = [c for c in available if c not in set(realtime_cpus)]
+    return rest if rest and len(rest) < len(available) else None
+
+
+def leave_realtime_cpus(realtime_cpus: Sequence[int]) -> list[int] | None:
+    """Move the calling thread to :func:`housekeeping_cpus` (``None``: left as it was).
+
+    The supervisor's thread, while the nodes run: nothing of a real-time run but the
+    plant's timing thread runs on the plant's CPU, where a thread in a system call (this
+    kernel does not preempt one, ``PREEMPT_NONE``) or holding the GIL delays the plant's
+    wake-up.  The nodes move their own other threads (:func:`apply_scheduling`).
+    """
+    cpus = housekeeping_cpus(realtime_cpus)
+    if cpus is None:
+        return None
+    try:
+        os.sched_setaffinity(0, cpus)
+    except OSError:
+        return None
+    return cpus
+
+
+def freeze_heap() -> int:
+    """Collect garbage once and move every object alive to the permanent generation.
+
+    Call it when a node's start-up objects exist (modules, config, model, transport) and
+    before its clock starts: a full collection then walks only what the loop allocated
+    since, not the ~140 000 start-up objects (a 53 ms pause in a plant step, measured
+    2026-12-15); the young collections stay as they are.  Returns the objects frozen.
+    """
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
+
+
+def lockstep_scheduling(cpus: Sequence[int]) -> dict:
+    """Lockstep: no SCHED_FIFO (there is no deadline); the whole process, transport threads
+    included, on the node's CPUs (:func:`apply_scheduling`)."""
+    report = apply_scheduling(False, 1, cpus, all_threads=True)
+    report["notes"].insert(0, "lockstep: SCHED_FIFO not requested")
+    return report
+
