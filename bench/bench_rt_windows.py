@@ -43,9 +43,9 @@ GOAL = {"overrun_margin": 1e-3, "p99_floor_s": 3e-4, "p99_ratio": 1.5,
 FIGURES = ("count", "overruns", "overrun_fraction", "p50_s", "p99_s", "p999_s", "max_s")
 
 
-def bare_loop(duration_s: float) -> dict:
+def bare_loop(duration_s: float, overrides: list[str] = ()) -> dict:
     """Run the bare loop for ``duration_s`` with the plant's scheduling; its timing figures."""
-    cfg = load_config(None, [])
+    cfg = load_config(None, list(overrides))
     sched, h = cfg.rig.scheduling, cfg.simulation.plant_step_s
     scheduling = apply_scheduling(sched.fifo, sched.priority, sched.plant_cpus)
     stats = LatenessStats(h)
@@ -61,24 +61,26 @@ def _figures(step: dict) -> dict:
     return {key: step.get(key) for key in FIGURES}
 
 
-def _bare_window(duration_s: float) -> dict:
+def _bare_window(duration_s: float, overrides: list[str]) -> dict:
     """The bare loop in its own process (as a node is): its JSON line."""
+    sets = [arg for text in overrides for arg in ("--set", text)]
     result = subprocess.run([sys.executable, "-m", "bench.bench_rt_windows", "--bare",
-                             repr(duration_s)], cwd=ROOT, capture_output=True, text=True,
+                             repr(duration_s), *sets], cwd=ROOT, capture_output=True, text=True,
                             timeout=duration_s + 60.0, check=False)
     if result.returncode != 0:
         raise RuntimeError(f"bare loop failed: {result.stderr.strip()[-2000:]}")
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
-def _rig_window(root: Path, index: int, duration_s: float) -> dict:
+def _rig_window(root: Path, index: int, duration_s: float, overrides: list[str]) -> dict:
     """A default ``rig up`` (free ports, status line to a file); its plant-step figures."""
     from scripts.rig_runner import UpOptions, run_rig
 
     run_dir = root / f"rig{index}"
     run_dir.mkdir(parents=True)
     with (run_dir / "status_line.txt").open("w") as stream:
-        summary = run_rig(UpOptions(overrides=["bus.free_ports=true"], duration_s=duration_s,
+        summary = run_rig(UpOptions(overrides=["bus.free_ports=true", *overrides],
+                                    duration_s=duration_s,
                                     run_dir=str(run_dir), status=True), stream=stream)
     step = summary["timing"]["plant_step"]
     return {**_figures(step), "verdict": summary["verdict"], "reason": summary["reason"],
@@ -98,19 +100,20 @@ def judge(bare: dict, rig: dict) -> dict:
             "overruns_ok": ok_overruns, "p99_ok": ok_p99, "met": ok_overruns and ok_p99}
 
 
-def measure(windows: int, window_s: float) -> dict:
+def measure(windows: int, window_s: float, overrides: list[str] = ()) -> dict:
     """Alternate ``windows`` bare and rig windows; figures per window and the verdict."""
     rows = []
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="bench_rt_windows_") as tmp:
         for index in range(windows):
-            bare = _bare_window(window_s)
-            rig = _rig_window(Path(tmp), index, window_s)
+            bare = _bare_window(window_s, list(overrides))
+            rig = _rig_window(Path(tmp), index, window_s, list(overrides))
             rows.append({"window": index, "bare": bare, "rig": rig, **judge(bare, rig)})
             print(f"window {index}: bare {_text(bare)} | rig {_text(rig)} | "
                   f"{'met' if rows[-1]['met'] else 'MISSED'}", file=sys.stderr, flush=True)
     passed = sum(row["met"] for row in rows)
-    return {"windows": windows, "window_s": window_s, "wall_s": time.monotonic() - started,
+    return {"windows": windows, "window_s": window_s, "overrides": list(overrides),
+            "wall_s": time.monotonic() - started,
             "load_average": os.getloadavg(), "goal": GOAL, "per_window": rows,
             "windows_passed": passed, "met": {"rig_within_bare_every_window": passed == windows},
             "worst": {side: {"p999_s": max(r[side]["p999_s"] or 0.0 for r in rows),
@@ -133,14 +136,16 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--windows", type=int, default=5, help="window pairs (default 5)")
     parser.add_argument("--window-s", type=float, default=30.0, help="seconds per window")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="config override for both sides (not the default goal run)")
     parser.add_argument("--bare", type=float, metavar="S", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.bare is not None:
-        print(json.dumps(bare_loop(args.bare)))
+        print(json.dumps(bare_loop(args.bare, args.set)))
         return 0
     if args.windows < 1 or args.window_s <= 0:
         parser.error("--windows must be >= 1 and --window-s > 0")
-    print(json.dumps(measure(args.windows, args.window_s)))
+    print(json.dumps(measure(args.windows, args.window_s, args.set)))
     return 0
 
 
