@@ -17,7 +17,7 @@ rig:
   scheduling:
     fifo: true                # SCHED_FIFO when permitted (falls back and says so)
     priority: 50
-    plant_cpus: [1]           # affinity of the plant's timing thread ([] = any)
+    plant_cpus: [1]           # the plant's timing thread ([] = any); real time keeps all else off
     flight_computer_cpus: [0]
     spin_s: 0.0002            # sleep until 0.2 ms before a deadline, then spin
     poll_s: 0.0002            # while sleeping, take received frames every 0.2 ms
