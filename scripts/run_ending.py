@@ -97,7 +97,7 @@ def run_ending(exits: dict, statuses: dict, last_t: dict, run_dir: Path,
     Parameters
     ----------
     exits : dict
-        Per role, :meth:`scripts.rig_runner._Child.exit_info`.
+        Per role, :meth:`scripts.node_processes.Child.exit_info`.
     statuses : dict
         Per role, the node's last status file (``{}`` if none).
     last_t : dict

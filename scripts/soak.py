@@ -32,7 +32,9 @@ from bus.can_hub import CanHub, free_port
 from bus.can_transport import socketcan_available
 from bus.faults import FAULT_ENV, FaultPlan, FaultSpec
 from config.errors import ConfigError
-from scripts.rig_runner import DESIGN_FILE, ROOT, UpOptions, node_command, run_rig
+from scripts.node_processes import ROOT, node_command
+from scripts.rig_options import UpOptions
+from scripts.rig_runner import DESIGN_FILE, run_rig
 
 TRANSPORTS = ("zenoh", "can", "socketcan")
 SAMPLE_PERIOD_S = 1.0

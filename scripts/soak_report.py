@@ -43,7 +43,7 @@ import numpy as np
 from bus.catalog import Catalog
 from bus.codec import DecodedFrame, FrameDecoder
 from config import load_config
-from scripts.rig_runner import read_csv
+from scripts.run_records import read_csv
 
 LOOKAHEAD = 400
 """Frames of a new receiver used to place its first frame among the identical ones sent."""

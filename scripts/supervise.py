@@ -4,12 +4,12 @@
 without the processes: it prepares the run (:func:`~scripts.rig_runner.prepare_run`:
 ``config.json``, ``design.json``), starts the CAN hub when the config asks for it, then
 announces the run in the shared runs directory (:data:`ANNOUNCE`, written last, atomically),
-waits for both nodes and judges the run with :func:`~scripts.rig_runner.summarize_run`
+waits for both nodes and judges the run with :func:`~scripts.run_judge.summarize_run`
 (``summary.json``; the closing table and the exit code are ``rig up``'s).
 
 ``rig up --node ROLE`` (the services ``plant`` and ``flight-computer``) waits for an
 announcement made after this process started, starts that node with
-:func:`~scripts.rig_runner.node_command` (the run's scenario, duration, mode and ``--set``
+:func:`~scripts.node_processes.node_command` (the run's scenario, duration, mode and ``--set``
 overrides; the flight computer with the run's ``design.json``), passes SIGTERM/SIGINT and the
 supervisor's stop request (:data:`STOP_FILE`) on to it, and writes the node's exit
 (:data:`EXIT_FILES`) into the run directory, since the supervisor cannot see the exit codes
@@ -32,19 +32,18 @@ from pathlib import Path
 from bus.can_hub import CanHub
 from bus.clock import write_json_atomic
 from config import load_config
-from scripts.rig_runner import (
+from scripts.node_processes import (
     STATUS_FILES,
-    UpOptions,
-    _read_json,
-    _spawn,
-    _terminate,
     node_command,
-    prepare_run,
-    run_time_limit,
+    read_json,
+    spawn,
     status_line,
-    summarize_run,
+    terminate,
 )
+from scripts.rig_options import UpOptions
+from scripts.rig_runner import prepare_run, run_time_limit
 from scripts.run_directory import write_json
+from scripts.run_judge import summarize_run
 
 ANNOUNCE = ".run-{rig_id}.json"
 """In ``rig.runs_dir``: the run the supervisor prepared (run dir, scenario, duration, ...)."""
@@ -175,7 +174,7 @@ def _node_end(run_dir: Path, role: str, late: bool, give_up: bool) -> dict | Non
 
     ``late``: the node should have started by now; ``give_up``: it was asked to stop long ago.
     """
-    info = _read_json(run_dir / EXIT_FILES[role])
+    info = read_json(run_dir / EXIT_FILES[role])
     if info is not None:
         return info
     path = run_dir / STATUS_FILES[role]
@@ -186,7 +185,7 @@ def _node_end(run_dir: Path, role: str, late: bool, give_up: bool) -> dict | Non
             return {"returncode": None, "signal": None, "by_runner": False,
                     "lost": f"container never started its node (no {path.name})"}
         return None
-    status = _read_json(path) or {}
+    status = read_json(path) or {}
     if (age > SILENT_S or give_up) and not status.get("final"):
         return {"returncode": None, "signal": None, "by_runner": False,
                 "t_s": float(status.get("t") or 0.0),
@@ -206,7 +205,7 @@ def request_stop(run_dir: Path, reason: str) -> None:
 def wait_for_announcement(path: Path, since_boot_s: float, stop: list) -> dict | None:
     """The supervisor's announcement made after ``since_boot_s`` (``None`` if stopped first)."""
     while not stop:
-        info = _read_json(path)
+        info = read_json(path)
         if info and info.get("announced_boot_s", 0.0) >= since_boot_s \
                 and Path(info["design"]).exists():
             return info
@@ -236,17 +235,17 @@ def run_node(role: str, opts: UpOptions, stream=None) -> int:
                               lockstep=info["mode"] == "lockstep")
         command = node_command(role, node_opts, [*info["overrides"], *opts.overrides],
                                run_dir, info["duration_s"], Path(info["design"]))
-        child = _spawn(role, command, run_dir)
+        child = spawn(role, command, run_dir)
         print(f"rig: {role} started (pid {child.process.pid}) in {run_dir}", file=stream,
               flush=True)
         try:
             while child.process.poll() is None:
                 if stop or (run_dir / STOP_FILE).exists():
-                    _terminate(child, timeout=30.0)
+                    terminate(child, timeout=30.0)
                     break
                 time.sleep(0.1)
         finally:
-            _terminate(child)
+            terminate(child)
             child.stderr_file.close()
         exit_info = child.exit_info()
         write_json_atomic(run_dir / EXIT_FILES[role], exit_info)

@@ -20,7 +20,9 @@ from config.full_config import RigConfig
 from config.scenario_catalog import Scenario
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant_factory import design_trim
-from scripts.rig_runner import UpOptions, read_csv, run_rig
+from scripts.rig_options import UpOptions
+from scripts.rig_runner import run_rig
+from scripts.run_records import read_csv
 from scripts.sweep import PointFailed
 
 _CHANNELS = ("elevator_rad", "flap_rad", "throttle")

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from config.bus_schema import BusConfig
-from scripts.rig_runner import read_csv
+from scripts.run_records import read_csv
 from tests.attacker import FORGED
 from tests.rig_cli import REPO
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from bus.can_hub import free_port
 from bus.catalog import run_tag
-from scripts.rig_runner import read_csv
+from scripts.run_records import read_csv
 from tests.bus_loopback import can_config, zenoh_config
 from tests.concurrent_rigs import (
     assert_ran_undisturbed,

@@ -1,8 +1,9 @@
 """The flight computer at run time knows the aircraft only through the bus.
 
 Its process (``python -m flight_computer``) never imports ``plant_sim`` (nor the design
-modules that linearize it): it runs a stored design (``rig design --save``), which must give
-exactly the law ``flight_computer.factory.build_law`` makes.
+modules that linearize it; ``tests/test_layers.py`` checks the imports): it runs a stored
+design (``rig design --save``), which must give exactly the law
+``flight_computer.factory.build_law`` makes.
 """
 
 from __future__ import annotations
@@ -20,29 +21,17 @@ from config.scenario_catalog import controller_config, load_scenario
 from flight_computer.signals import Measurement, Setpoint
 from tests.rig_cli import REPO
 
-FORBIDDEN = ("plant_sim", "flight_computer.factory", "flight_computer.lqr_design")
-
-CHECK_IMPORTS = f"""
-import sys
-forbidden = {FORBIDDEN!r}
-def loaded():
-    return sorted(m for m in sys.modules if any(m == f or m.startswith(f + '.') for f in forbidden))
-import flight_computer.node, flight_computer.__main__
-assert not loaded(), loaded()
-code = flight_computer.__main__.main(sys.argv[1:])
-assert not loaded(), loaded()
-print("plant-free", code)
-"""
-
 
 def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", CHECK_IMPORTS, *args], cwd=REPO,
+    """``python -m flight_computer ARGS`` (that it never imports the plant model is
+    ``tests/test_layers.py``'s)."""
+    return subprocess.run([sys.executable, "-m", "flight_computer", *args], cwd=REPO,
                           capture_output=True, text=True, timeout=timeout)
 
 
-def test_node_module_and_main_never_load_the_plant(tmp_path):
-    """Import, build the node from a stored design and run it to its end (no plant there:
-    it gives up after the start timeout) -- ``plant_sim`` is never loaded."""
+def test_node_runs_a_stored_design_to_its_end(tmp_path):
+    """Build the node from a stored design and run it to its end (no plant there: it gives
+    up after the start timeout)."""
     design = tmp_path / "design.json"
     from scripts.cli.main import main as rig_main
 
@@ -51,14 +40,13 @@ def test_node_module_and_main_never_load_the_plant(tmp_path):
                   "1", "--set", "rig.start_timeout_s=0.3",
                   "--set", 'bus.zenoh.connect=["tcp/127.0.0.1:9"]')
     assert result.returncode == 0, result.stderr
-    assert "plant-free 0" in result.stdout
     report = json.loads(result.stdout.splitlines()[0])
     assert report["verdict"] == "aborted" and "no sensor frames" in report["reason"]
 
 
 def test_node_without_a_design_tells_the_operator_what_to_run(tmp_path):
     result = _run("--run-dir", str(tmp_path / "run"))
-    assert "plant-free 2" in result.stdout, result.stderr
+    assert result.returncode == 2, result.stderr
     assert "rig design --save design.json" in result.stderr
     assert "--design" in result.stderr
 

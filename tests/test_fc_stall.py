@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from bus.clock import DeadlineClock
-from scripts.rig_runner import read_csv
+from scripts.run_records import read_csv
 from tests.rig_process import events, finish, start_rig, wait_status, zenoh_sets
 
 STALL_S = 1.0

@@ -22,7 +22,8 @@ from config import load_config
 from config.errors import ConfigError
 from config.rig_schema import sensor_frames
 from config.scenario_catalog import load_scenario
-from scripts.rig_runner import closing_table, match_controls, read_csv
+from scripts.closing_table import closing_table
+from scripts.run_records import match_controls, read_csv
 
 
 def test_deadlines_are_absolute_and_do_not_drift():
@@ -163,7 +164,8 @@ def test_watchdog_acts_as_configured_and_records_the_event(tmp_path, action):
 
 
 def test_node_commands_carry_absolute_paths(tmp_path, monkeypatch):
-    from scripts.rig_runner import UpOptions, node_command
+    from scripts.node_processes import node_command
+    from scripts.rig_options import UpOptions
 
     monkeypatch.chdir(tmp_path)
     opts = UpOptions(config_dir="cfgdir", lockstep=True)

@@ -32,7 +32,9 @@ from bus.recording import read_log
 from config import load_config
 from config.scenario_catalog import load_scenario
 from scripts.harness import simulate
-from scripts.rig_runner import UpOptions, read_csv, run_rig
+from scripts.rig_options import UpOptions
+from scripts.rig_runner import run_rig
+from scripts.run_records import read_csv
 from tests.rig_cli import REPO
 from tests.rig_cli import run_rig as run_rig_cli
 

@@ -9,8 +9,8 @@ import signal
 
 import pytest
 
-from scripts.rig_runner import read_csv
 from scripts.run_ending import EXIT_CODES
+from scripts.run_records import read_csv
 from tests.rig_process import events, finish, start_rig, verdict_line, wait_status, zenoh_sets
 
 DURATION = 15.0

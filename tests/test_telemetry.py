@@ -27,7 +27,7 @@ import pytest
 from bus.can_hub import free_port
 from bus.telemetry.messages import FT
 from config import load_config
-from scripts.rig_runner import read_csv
+from scripts.run_records import read_csv
 
 REPO = Path(__file__).resolve().parents[1]
 GCS = Path(__file__).with_name("mavlink_gcs.py")

@@ -17,7 +17,10 @@ from __future__ import annotations
 
 from bus.runtime.arguments import add_config_arguments, seconds
 from scripts.cli.output import print_json
-from scripts.rig_runner import NODES, UpOptions, closing_table, run_rig
+from scripts.closing_table import closing_table
+from scripts.node_processes import NODES
+from scripts.rig_options import UpOptions
+from scripts.rig_runner import run_rig
 from scripts.run_ending import exit_code
 
 

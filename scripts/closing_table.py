@@ -1,0 +1,56 @@
+"""The table ``rig up`` prints at the end of a run, from its summary."""
+
+from __future__ import annotations
+
+
+def _ms(value) -> str:
+    return "-" if value is None else f"{value * 1e3:.3f}"
+
+
+def closing_table(summary: dict) -> str:
+    """The table ``rig up`` prints at the end (figures in ms unless stated)."""
+    lines = [f"run       {summary['run_dir']}",
+             f"scenario  {summary['scenario']}  ({summary['mode']} over {summary['transport']})",
+             f"verdict   {summary['verdict']}: {summary['reason']}"
+             + (f"  (expected {summary['expected_verdict']})"
+                if summary.get("expected_verdict") and not summary.get("ended_by") else ""),
+             f"timing    {summary['timing_verdict']}"
+             + ("".join(f"\n          - {r}" for r in summary["timing_reasons"]))]
+    timing = summary["timing"]
+    if summary["mode"] == "realtime":
+        step, fc = timing["plant_step"], timing["fc_sample"]
+        age, lat = timing["sensor_age"], timing["control_latency"]["sample_to_apply"]
+        lines += [
+            "                        p50      p99    p99.9      max   count  overruns",
+            f"plant step lateness {_ms(step['p50_s']):>8} {_ms(step['p99_s']):>8} "
+            f"{_ms(step['p999_s']):>8} {_ms(step['max_s']):>8} {step['count']:>7} "
+            f"{step['overruns']:>5} ({(step['overrun_fraction'] or 0):.3%})",
+            f"FC sample jitter    {_ms(fc['p50_s']):>8} {_ms(fc['p99_s']):>8} "
+            f"{_ms(fc['p999_s']):>8} {_ms(fc['max_s']):>8} {fc['count']:>7} "
+            f"{fc['overruns']:>5}  skipped {fc.get('skipped_samples', 0)} in "
+            f"{fc.get('gaps', 0)} gap(s)",
+            f"sensor age          {_ms(age['p50_s']):>8} {_ms(age['p99_s']):>8} "
+            f"{_ms(age['p999_s']):>8} {_ms(age['max_s']):>8} {age['count']:>7}  "
+            f"stale {age['stale_samples']}",
+            f"control latency     {_ms(lat['p50_s']):>8} {_ms(lat['p99_s']):>8} "
+            f"{_ms(lat['p999_s']):>8} {_ms(lat['max_s']):>8} {lat['count']:>7}  "
+            f"(sample -> plant, tau {_ms(summary['computation_delay_s'])})",
+        ]
+    else:
+        speed = timing.get("speed_factor")
+        lines.append(f"lockstep  speed factor {speed:.1f}x real time" if speed else
+                     "lockstep  speed factor -")
+    lines.append("frames            received  lost  dup  corrupt  late  foreign  replayed"
+                 "  rejected")
+    for side, table in summary["frames"].items():
+        for name, row in table.items():
+            lines.append(f"  {side + ' ' + name:<16}{row['received']:>8}{row['lost']:>6}"
+                         f"{row['duplicated']:>5}{row['corrupt']:>9}{row['late']:>6}"
+                         f"{row.get('foreign', 0):>9}{row.get('replayed', 0):>10}"
+                         f"{row.get('rejected', 0):>10}")
+    for role, sched in summary["scheduling"].items():
+        if sched:
+            notes = "; ".join(sched.get("notes") or [])
+            lines.append(f"sched {role:<16} {sched.get('policy')} "
+                         f"cpus={sched.get('affinity')} {notes}".rstrip())
+    return "\n".join(lines)

@@ -1,0 +1,233 @@
+"""Judging a rig run from its records: timing figures, frame accounting, response, verdict.
+
+:func:`summarize_run` computes every figure of ``summary.json`` from the run directory, so a run
+whose process was killed still gets its figures up to that moment and a verdict naming what
+happened (:mod:`scripts.run_ending`).  Control latency (sample -> plant application) is
+measured by matching each row of the plant's ``controls_rx.csv`` to the flight computer's
+``fc.csv`` row with the same alive counter sent last before the arrival
+(:func:`scripts.run_records.match_controls`); both processes stamp ``CLOCK_MONOTONIC``, which
+one host shares (on two hosts this figure needs synchronized clocks and is not meaningful).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from bus.clock import distribution, lateness_summary
+from config.full_config import RigConfig
+from config.scenario_catalog import Scenario, controller_config
+from scripts.node_processes import STATUS_FILES, read_json
+from scripts.run_ending import exit_code, run_ending
+from scripts.run_records import match_controls, read_csv
+
+FRAME_KEYS = ("received", "accepted", "lost", "duplicated", "corrupt", "wrong_length",
+              "foreign", "replayed")
+ALERT_KEYS = ("foreign", "replayed")
+"""Frame rejections that mean another run or an intruder is on the bus (the verdict says so)."""
+
+
+def telemetry_summary(status: dict | None) -> dict:
+    """The bridge's verdict, commands and signing counters (rejections) from its status."""
+    status = status or {}
+    return {key: status.get(key) for key in ("verdict", "reason", "commands", "signing",
+                                             "alerts", "rates_hz")}
+
+
+def _frames(status: dict | None, late: dict[str, int]) -> dict:
+    if not status or not status.get("frames"):
+        return {}
+    table = {}
+    for name, stats in status["frames"].items():
+        if stats.get("received", 0) or name in late:
+            row = {k: stats.get(k, 0) for k in FRAME_KEYS}
+            row["corrupt"] += row.pop("wrong_length") + stats.get("unknown", 0)
+            row["rejected"] = row["received"] - row["accepted"]  # every check, summed
+            row["late"] = late.get(name, 0)
+            table[name] = row
+    return table
+
+
+def frame_alerts(frames: dict) -> dict:
+    """Foreign and replayed frames over both receivers, and the verdict's note about them.
+
+    Returns
+    -------
+    dict
+        ``foreign``, ``replayed`` (totals), ``by_frame`` (``"<side> <frame>"`` -> counts, only
+        frames that had any) and ``note`` (empty when there were none).
+    """
+    totals = dict.fromkeys(ALERT_KEYS, 0)
+    by_frame = {}
+    for side, table in frames.items():
+        for name, row in table.items():
+            counts = {k: row.get(k, 0) for k in ALERT_KEYS}
+            if any(counts.values()):
+                by_frame[f"{side} {name}"] = counts
+                for key, value in counts.items():
+                    totals[key] += value
+    note = ""
+    if any(totals.values()):
+        where = ", ".join(f"{k}: {', '.join(f'{n} {c}' for n, c in v.items() if c)}"
+                          for k, v in by_frame.items())
+        note = (f"bus: {totals['foreign']} foreign and {totals['replayed']} replayed frame(s) "
+                f"rejected ({where}): another run or an intruder is on the bus")
+    return {**totals, "by_frame": by_frame, "note": note}
+
+
+def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: float,
+              mode: str, diverged: str | None, commanded: dict | None = None) -> dict | None:
+    from plant_sim.plant_factory import design_trim
+    from scripts.metrics import summarize
+
+    if not truth or not fc or len(fc.get("t", [])) < 2:
+        return None
+    t = fc["t"]
+    if mode == "lockstep":
+        index = np.arange(min(len(t), len(truth["t"])))
+    else:
+        index = np.clip(np.round(t / h).astype(int), 0, len(truth["t"]) - 1)
+    t = t[: len(index)]
+    states = np.column_stack([truth[n][index] for n in ("alpha", "V", "theta", "q", "H")])
+    reference = design_trim(cfg, scenario)
+    setpoint = (float(reference.x[1] + scenario.setpoint_offset.V),
+                float(reference.x[2] + scenario.setpoint_offset.theta))
+    accepted = commanded.get("accepted") if commanded else None
+    if accepted is not None and np.nansum(accepted) > 1:  # a ground station moved it
+        last = np.flatnonzero(accepted == 1)[-1]
+        setpoint = (float(commanded["V_ref"][last]), float(commanded["theta_ref"][last]))
+    commands = np.column_stack([fc["elevator_rad"], fc["flap_rad"],
+                                fc["throttle"] - reference.u[2]])[: len(index)]
+    flags = fc.get("saturated", np.array([""] * len(t), dtype=object))[: len(index)]
+    saturated = np.array([[n in str(f).split("|") for n in ("elevator_rad", "flap_rad",
+                                                            "throttle")] for f in flags])
+    result = summarize(t, states, setpoint, commands, saturated, cfg.simulation.response,
+                       diverged).as_dict()
+    result["final"] = {"V_ft_s": float(states[-1, 1]), "theta_rad": float(states[-1, 2]),
+                       "H_ft": float(states[-1, 4])}
+    result["setpoint"] = {"V_ft_s": setpoint[0], "theta_rad": setpoint[1]}
+    return result
+
+
+def _budget_reasons(cfg: RigConfig, timing: dict, tau: float) -> list[str]:
+    budgets = cfg.rig.budgets
+    step = timing["plant_step"]
+    reasons = []
+
+    def check(value, limit, text):
+        if value is not None and limit is not None and value > limit:
+            reasons.append(f"{text} {value * 1e3:.3f} ms > {limit * 1e3:.3f} ms")
+
+    check(step["p99_s"], budgets.lateness_p99_s, "plant lateness p99")
+    check(step["p999_s"], budgets.lateness_p999_s, "plant lateness p99.9")
+    check(step["max_s"], budgets.lateness_max_s, "plant lateness max")
+    fraction = step.get("overrun_fraction")
+    if fraction is not None and fraction > budgets.overrun_fraction:
+        reasons.append(f"plant overruns {fraction:.4%} > {budgets.overrun_fraction:.4%}")
+    check(timing["fc_sample"]["p99_s"], budgets.fc_jitter_p99_s, "FC jitter p99")
+    latency = timing["control_latency"]["sample_to_apply"]["p99_s"]
+    if latency is not None and budgets.control_latency_p99_s is not None:
+        check(latency - tau, budgets.control_latency_p99_s, "control latency beyond tau p99")
+    return reasons
+
+
+def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, exits: dict,
+                  interrupted: list[str] | None = None, wall_s: float | None = None,
+                  duration_s: float | None = None, failures: list[dict] | None = None) -> dict:
+    """Every figure and the verdicts of one run, from its records (see the module).
+
+    A run that did not reach its end gets the verdict of :func:`scripts.run_ending.run_ending`
+    (``ended_by`` names the part, the cause and the simulated time), else its response's.
+    """
+    run_dir = Path(run_dir)
+    law = controller_config(cfg, scenario).controller.law
+    T, tau, h = law.sample_time_s, law.computation_delay_s, cfg.simulation.plant_step_s
+    truth = read_csv(run_dir / "truth.csv")
+    fc = read_csv(run_dir / "fc.csv")
+    rx = read_csv(run_dir / "controls_rx.csv")
+    statuses = {role: read_json(run_dir / name) or {} for role, name in STATUS_FILES.items()}
+    last_t = {"plant": float(truth["t"][-1]) if truth.get("t") is not None and len(truth["t"])
+              else 0.0,
+              "flight_computer": float(fc["t"][-1]) if fc.get("t") is not None and len(fc["t"])
+              else 0.0}
+    recorded_t = dict(last_t)
+    for role, status in statuses.items():  # the status file may be newer than the CSV
+        last_t[role] = max(last_t[role], float(status.get("t") or 0.0))
+    timing: dict = {"mode": mode}
+    late: dict[str, int] = {}
+    if mode == "realtime":
+        latency = match_controls(fc, rx)
+        ages = fc.get("sensor_age_s", np.array([]))
+        stale = int(np.nansum(fc.get("stale", np.array([]))))
+        timing.update(
+            plant_step=lateness_summary(truth.get("lateness_s", np.array([])), h,
+                                        truth.get("overrun")),
+            fc_sample={**lateness_summary(fc.get("jitter_s", np.array([])), T,
+                                          fc.get("overrun")),
+                       "skipped_samples": int(np.nansum(fc.get("skipped", np.array([])))),
+                       "gaps": int(np.sum(fc.get("skipped", np.array([])) > 0))},
+            sensor_age={**distribution(ages), "stale_samples": stale,
+                        "stale_limit_s": statuses["flight_computer"].get("stale_limit_s")},
+            control_latency={
+                "sample_to_apply": distribution(latency["sample_to_apply"]),
+                "sample_to_rx": distribution(latency["sample_to_rx"]),
+                "send_to_rx": distribution(latency["send_to_rx"]),
+                "computation_delay_s": tau, "matched": int(latency["sample_to_apply"].size),
+                "unmatched": int(latency["unmatched"]),
+                "method": "alive counter + CLOCK_MONOTONIC shared by both processes on one "
+                          "host; application is at the next plant step boundary",
+            },
+        )
+        late = {"controls": int((latency["sample_to_apply"] > T).sum()), "sensors": stale}
+        reasons = _budget_reasons(cfg, timing, tau)
+        if not timing["plant_step"]["count"] or not timing["fc_sample"]["count"]:
+            timing_verdict = "not_available"
+            reasons.append("no real-time steps or samples were recorded")
+        else:
+            timing_verdict = "budget_exceeded" if reasons else "ok"
+    else:
+        fc_wall = statuses["flight_computer"].get("wall_s")
+        sim = last_t["flight_computer"]
+        timing["speed_factor"] = (sim / fc_wall) if fc_wall else None
+        timing["fc_wall_s"] = fc_wall
+        timing["retries_used"] = statuses["flight_computer"].get("retries_used")
+        reasons, timing_verdict = [], "not_applicable"
+    diverged = statuses["plant"].get("reason") if statuses["plant"].get(
+        "verdict") == "diverged" else None
+    response = _response(cfg, scenario, truth, fc, h, mode, diverged,
+                         read_csv(run_dir / "setpoints.csv"))
+    verdict, reason = (response["verdict"], response["reason"]) if response else (
+        "aborted", "no closed-loop samples recorded")
+    end_s = round(duration_s / T) * T if duration_s is not None else None
+    ending = run_ending(exits, statuses, last_t, run_dir, failures, interrupted, end_s, T)
+    if ending is not None:
+        verdict, reason = ending.verdict, ending.reason
+    expected = scenario.expected_verdict.get(law.measurement)
+    frames = {"plant_rx": _frames(statuses["plant"], {"controls": late.get("controls", 0)}
+                                  if late else {}),
+              "fc_rx": _frames(statuses["flight_computer"],
+                               {"sensors": late.get("sensors", 0)} if late else {})}
+    alerts = frame_alerts(frames)
+    if alerts["note"]:
+        reason = f"{reason}; {alerts['note']}" if reason else alerts["note"]
+    return {
+        "run_dir": str(run_dir), "run_id": cfg.bus.run_id, "scenario": scenario.name,
+        "mode": mode,
+        "transport": cfg.bus.transport, "duration_s": duration_s,
+        "sim_time_s": last_t, "recorded_until_s": recorded_t, "wall_s": wall_s, "sample_time_s": T,
+        "computation_delay_s": tau, "plant_step_s": h,
+        "verdict": verdict, "reason": reason, "expected_verdict": expected,
+        "ended_by": ending.as_dict() if ending is not None else None,
+        "exit_code": exit_code(verdict),
+        "timing_verdict": timing_verdict, "timing_reasons": reasons,
+        "interrupted": interrupted or [], "processes": exits,
+        "node_verdicts": {r: {"verdict": s.get("verdict"), "reason": s.get("reason")}
+                          for r, s in statuses.items()},
+        "timing": timing,
+        "frames": frames, "frame_alerts": alerts,
+        "scheduling": {r: s.get("scheduling") for r, s in statuses.items()},
+        "budgets": cfg.rig.budgets.model_dump(),
+        "events": {r: s.get("events", []) for r, s in statuses.items()},
+        "response": response,
+    }

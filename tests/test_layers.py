@@ -1,0 +1,202 @@
+"""The packages' layers (README "Layout"): every import of the product points down.
+
+Each module of the five product packages is parsed (``ast``, so imports inside functions and
+under ``TYPE_CHECKING`` count too) and each import of a project module is checked against the
+layers, lowest first::
+
+    config.errors < config < bus < bus.runtime < bus.telemetry | plant_sim | flight_computer
+                  < scripts (run engines) < scripts.cli
+
+A module may import its own room (the longest matching name of :data:`LAYERS`) and any lower
+layer; rooms on one level never import each other, except that the flight computer's design
+modules (:data:`FC_DESIGN`) may import ``plant_sim`` to linearize it.  The other
+``flight_computer`` modules (law, signals, node, stored design ...) import neither ``plant_sim``
+nor a design module; with the rule that no lower layer imports ``plant_sim``, the flight
+computer's process never loads the plant model.
+"""
+
+from __future__ import annotations
+
+import ast
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from tests.rig_cli import REPO
+
+PACKAGES = ("config", "bus", "plant_sim", "flight_computer", "scripts")
+"""The product packages (what ``pip install`` installs)."""
+
+LAYERS = {
+    "config.errors": 0,
+    "config": 1,
+    "bus": 2,
+    "bus.runtime": 3,
+    "bus.telemetry": 4,
+    "plant_sim": 4,
+    "flight_computer": 4,
+    "scripts": 5,
+    "scripts.cli": 6,
+}
+"""Room -> level; a module belongs to the room with the longest matching name."""
+
+ROOMS = {
+    "bus.clock": "bus.runtime",
+    "bus.fault_proxy": "bus.runtime",
+}
+"""Modules of ``bus/`` that belong to the node runtime's room: the deadline clock and node main
+(moving into ``bus/runtime/``) and the fault proxy, a process built on the runtime's signal
+handling."""
+
+PENDING = frozenset({
+    ("scripts.rig_runner", "scripts.cli.cmd_design"),
+    ("bus.faults", "bus.clock"),
+})
+"""Known imports against the layers that the work on issue 11 in flight removes: the stored
+design's writer moves out of the CLI into ``flight_computer``, and the atomic JSON writer of
+the fault log out of the clock module.  Delete an entry once its import is gone."""
+
+FC_DESIGN = frozenset({
+    "flight_computer.lqr_design", "flight_computer.factory", "flight_computer.analysis",
+    "flight_computer.scheduling", "flight_computer.sensitivity",
+})
+"""Flight-computer modules that design from the plant model (and so may import ``plant_sim``)."""
+
+
+def room(module: str) -> str:
+    """The room of ``module``: :data:`ROOMS`, else the longest name of :data:`LAYERS` it is in."""
+    if module in ROOMS:
+        return ROOMS[module]
+    parts = module.split(".")
+    for n in range(len(parts), 0, -1):
+        if ".".join(parts[:n]) in LAYERS:
+            return ".".join(parts[:n])
+    raise KeyError(module)
+
+
+def modules(root: Path) -> dict[str, Path]:
+    """Dotted name -> file of every module of the product packages under ``root``."""
+    found = {}
+    for package in PACKAGES:
+        for path in sorted((root / package).rglob("*.py")):
+            parts = list(path.relative_to(root).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            found[".".join(parts)] = path
+    return found
+
+
+def imports(name: str, path: Path, known: dict[str, Path]) -> list[tuple[int, str]]:
+    """``(line, module)`` of every project module that ``name`` (at ``path``) imports."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            targets = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*anchor, *([base] if base else [])])
+            # ``from pkg import sub`` imports the module pkg.sub when there is one
+            targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in known else base
+                       for a in node.names]
+        else:
+            continue
+        found += [(node.lineno, t) for t in dict.fromkeys(targets) if t.split(".")[0] in PACKAGES]
+    return found
+
+
+def violations(root: Path, pending: frozenset = frozenset()) -> list[str]:
+    """Every import under ``root`` against the layers, as ``file:line: a imports b (why)``.
+
+    ``(module, imported)`` pairs in ``pending`` are not reported.
+    """
+    known = modules(root)
+    found = []
+    for name, path in known.items():
+        mine = room(name)
+        for line, target in imports(name, path, known):
+            if (name, target) in pending:
+                continue
+            theirs = room(target)
+            why = None
+            if theirs == mine:
+                pass
+            elif LAYERS[theirs] > LAYERS[mine]:
+                why = f"{mine} (level {LAYERS[mine]}) is below {theirs} (level {LAYERS[theirs]})"
+            elif LAYERS[theirs] == LAYERS[mine] and not (
+                name in FC_DESIGN and theirs == "plant_sim"
+            ):
+                why = f"{mine} and {theirs} are rooms of one level"
+            if mine == "flight_computer" and name not in FC_DESIGN and (
+                theirs == "plant_sim" or target in FC_DESIGN
+            ):
+                why = "the flight computer's law, signals and node never use the plant model"
+            if why:
+                where = path.relative_to(root)
+                found.append(f"{where}:{line}: {name} imports {target} ({why})")
+    return found
+
+
+def test_the_product_imports_only_down_the_layers():
+    assert violations(REPO, PENDING) == []
+
+
+def test_every_product_module_is_in_a_room():
+    names = modules(REPO)
+    assert {"config.errors", "bus.runtime.arguments", "scripts.cli.main"} <= set(names)
+    assert all(room(name) for name in names)
+
+
+def _tree(root: Path, files: dict[str, str]) -> Path:
+    for package in PACKAGES:
+        (root / package).mkdir(parents=True, exist_ok=True)
+        (root / package / "__init__.py").touch()
+    for relative, text in files.items():
+        path = root / relative
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(textwrap.dedent(text))
+    return root
+
+
+ALLOWED = {
+    "config/loader.py": "from config.errors import ConfigError\n",
+    "bus/codec.py": "from config import loader\nimport config.errors\n",
+    "bus/runtime/__init__.py": "",
+    "bus/runtime/node_base.py": "from bus import codec\n",
+    "plant_sim/node.py": "from bus.runtime.node_base import x\nfrom . import model\n",
+    "plant_sim/model.py": "",
+    "flight_computer/lqr_design.py": "from plant_sim.model import f\n",
+    "flight_computer/law.py": "from flight_computer.signals import Measurement\n",
+    "flight_computer/signals.py": "",
+    "scripts/harness.py": "import plant_sim.model\nimport flight_computer.law\n",
+    "scripts/cli/__init__.py": "",
+    "scripts/cli/cmd_x.py": "from scripts.harness import simulate\n",
+}
+
+
+def test_a_tree_that_keeps_the_layers_passes(tmp_path):
+    assert violations(_tree(tmp_path, ALLOWED)) == []
+
+
+@pytest.mark.parametrize("path, text, words", [
+    ("config/errors.py", "from config.loader import load_config\n", "config.errors (level 0)"),
+    ("config/loader.py", "import bus.codec\n", "config (level 1) is below bus"),
+    ("bus/codec.py", "def f():\n    from bus.runtime.node_base import x\n",
+     "bus (level 2) is below bus.runtime"),
+    ("bus/runtime/node_base.py", "from plant_sim import model\n", "is below plant_sim"),
+    ("plant_sim/node.py", "from flight_computer.law import ControlLaw\n", "rooms of one level"),
+    ("flight_computer/law.py", "from plant_sim.model import f\n", "never use the plant model"),
+    ("flight_computer/signals.py", "from . import lqr_design\n", "never use the plant model"),
+    ("scripts/harness.py", "from scripts.cli.cmd_x import run\n",
+     "scripts (level 5) is below scripts.cli"),
+    ("bus/telemetry/node.py", "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+     "    from flight_computer.law import Command\n", "rooms of one level"),
+])
+def test_an_import_against_the_layers_is_named(tmp_path, path, text, words):
+    tree = _tree(tmp_path, {**ALLOWED, "flight_computer/lqr_design.py": "", path: text})
+    found = violations(tree)
+    assert len(found) == 1, found
+    assert found[0].startswith(f"{path}:") and words in found[0], found
