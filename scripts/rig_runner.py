@@ -25,12 +25,13 @@ from pathlib import Path
 from bus.can_hub import CanHub
 from bus.errors import BusError
 from bus.ports import PortClaim, claim_ports, free_port_overrides, new_run_id
-from bus.run_log import CsvLog
+from bus.runtime.records import CsvLog
 from bus.zenoh_transport import read_credentials
 from config import load_config
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario, controller_config, load_scenario
-from scripts.cli.cmd_design import save_design
+from flight_computer.design_store import save_design
+from flight_computer.lqr_design import design_controller
 from scripts.node_processes import (
     STATUS_FILES,
     Child,
@@ -89,7 +90,8 @@ def prepare_run(opts: UpOptions) -> PreparedRun:
         write_config(run_dir, cfg, {"run": {"scenario": scenario.name, "overrides": overrides,
                                             "mode": mode, "duration_s": duration}})
         design_path = run_dir / DESIGN_FILE
-        save_design(design_path, controller_config(cfg, scenario), scenario.name)
+        ctrl_cfg = controller_config(cfg, scenario)
+        save_design(design_path, ctrl_cfg, design_controller(ctrl_cfg), scenario.name)
     except BaseException:
         claim.release()
         raise

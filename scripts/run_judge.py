@@ -15,9 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from bus.clock import distribution, lateness_summary
+from bus.runtime.stats import distribution, lateness_summary
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario, controller_config
+from flight_computer.sampling import setpoint_of
 from scripts.node_processes import STATUS_FILES, read_json
 from scripts.run_ending import exit_code, run_ending
 from scripts.run_records import match_controls, read_csv
@@ -91,8 +92,8 @@ def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: floa
     t = t[: len(index)]
     states = np.column_stack([truth[n][index] for n in ("alpha", "V", "theta", "q", "H")])
     reference = design_trim(cfg, scenario)
-    setpoint = (float(reference.x[1] + scenario.setpoint_offset.V),
-                float(reference.x[2] + scenario.setpoint_offset.theta))
+    scenario_setpoint = setpoint_of(reference.x, scenario)
+    setpoint = (scenario_setpoint.V_ref, scenario_setpoint.theta_ref)
     accepted = commanded.get("accepted") if commanded else None
     if accepted is not None and np.nansum(accepted) > 1:  # a ground station moved it
         last = np.flatnonzero(accepted == 1)[-1]

@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 from bus.can_hub import CanHub
-from bus.clock import write_json_atomic
+from bus.status_file import write_json_atomic
 from config import load_config
 from scripts.node_processes import (
     STATUS_FILES,

@@ -41,21 +41,9 @@ LAYERS = {
 }
 """Room -> level; a module belongs to the room with the longest matching name."""
 
-ROOMS = {
-    "bus.clock": "bus.runtime",
-    "bus.fault_proxy": "bus.runtime",
-}
-"""Modules of ``bus/`` that belong to the node runtime's room: the deadline clock and node main
-(moving into ``bus/runtime/``) and the fault proxy, a process built on the runtime's signal
-handling."""
-
-PENDING = frozenset({
-    ("scripts.rig_runner", "scripts.cli.cmd_design"),
-    ("bus.faults", "bus.clock"),
-})
-"""Known imports against the layers that the work on issue 11 in flight removes: the stored
-design's writer moves out of the CLI into ``flight_computer``, and the atomic JSON writer of
-the fault log out of the clock module.  Delete an entry once its import is gone."""
+ROOMS = {"bus.fault_proxy": "bus.runtime"}
+"""Modules of ``bus/`` in the node runtime's room: the fault proxy is a process built on the
+runtime's signal handling."""
 
 FC_DESIGN = frozenset({
     "flight_computer.lqr_design", "flight_computer.factory", "flight_computer.analysis",
@@ -108,18 +96,13 @@ def imports(name: str, path: Path, known: dict[str, Path]) -> list[tuple[int, st
     return found
 
 
-def violations(root: Path, pending: frozenset = frozenset()) -> list[str]:
-    """Every import under ``root`` against the layers, as ``file:line: a imports b (why)``.
-
-    ``(module, imported)`` pairs in ``pending`` are not reported.
-    """
+def violations(root: Path) -> list[str]:
+    """Every import under ``root`` against the layers, as ``file:line: a imports b (why)``."""
     known = modules(root)
     found = []
     for name, path in known.items():
         mine = room(name)
         for line, target in imports(name, path, known):
-            if (name, target) in pending:
-                continue
             theirs = room(target)
             why = None
             if theirs == mine:
@@ -141,7 +124,7 @@ def violations(root: Path, pending: frozenset = frozenset()) -> list[str]:
 
 
 def test_the_product_imports_only_down_the_layers():
-    assert violations(REPO, PENDING) == []
+    assert violations(REPO) == []
 
 
 def test_every_product_module_is_in_a_room():

@@ -14,8 +14,8 @@ import sys
 
 import numpy as np
 
-from bus.run_log import CsvLog
 from bus.runtime.arguments import add_config_arguments, load_from_args, number, seconds
+from bus.runtime.records import CsvLog
 from config.envelope_schema import AxisName
 from scripts import envelope as env
 from scripts.cli.output import print_json
