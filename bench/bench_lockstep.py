@@ -39,7 +39,8 @@ import numpy as np
 from bus.catalog import Catalog
 from config import load_config
 from config.errors import HilrigError
-from scripts.rig_runner import UpOptions, run_rig
+from scripts.rig_options import UpOptions
+from scripts.rig_runner import run_rig
 
 GOALS = {"T0.01": 40.0, "T0.05": 150.0}
 """Speed factor against real time that lockstep must reach, per sample time."""
