@@ -16,10 +16,11 @@ Lockstep
     in-process harness's order, so the records match it bit for bit.
 
 Design
-    The node never designs: it does not import the plant model (DESIGN.md: at run time the
-    flight computer knows the aircraft only through the bus).  It runs the law of a stored
-    design, ``--design FILE``, written by ``rig design --save FILE`` (or by ``rig up``, which
-    designs before it starts the processes and puts ``design.json`` in the run directory);
+    The node never designs: it does not import the plant model (at run time the flight
+    computer knows the aircraft only through the bus; ``tests/test_layers.py`` checks it).
+    It runs the law of a stored design, ``--design FILE``, written by
+    ``rig design --save FILE`` (or by ``rig up``, which designs before it starts the
+    processes and puts ``design.json`` in the run directory);
     see :mod:`flight_computer.design_store`.  A design made for other
     settings than the node's (the sample time, the aircraft, the controller weights, ...) is
     refused with the differing keys.
