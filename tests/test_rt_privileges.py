@@ -1,8 +1,8 @@
-"""What a refused SCHED_FIFO lacked (:mod:`bus.rt_privileges`), from the kernel's own files."""
+"""What a refused SCHED_FIFO lacked (:mod:`bus.runtime.rt_privileges`), from the kernel's files."""
 
 from __future__ import annotations
 
-from bus.rt_privileges import CAP_SYS_NICE, cgroup_rt_runtime_us, has_capability
+from bus.runtime.rt_privileges import CAP_SYS_NICE, cgroup_rt_runtime_us, has_capability
 
 STATUS = "Name:\tpython\nCapPrm:\t000001ffffffffff\nCapEff:\t{mask}\nCapBnd:\t000001ffffffffff\n"
 

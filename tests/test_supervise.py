@@ -17,8 +17,8 @@ import pytest
 
 from bus.can_hub import free_port
 from bus.ports import active_runs
-from bus.runtime.status import write_json_atomic
-from scripts.rig_runner import UpOptions
+from bus.status_file import write_json_atomic
+from scripts.rig_options import UpOptions
 from scripts.supervise import EXIT_FILES, process_start_boot_s, supervise, wait_for_announcement
 from tests.test_telemetry import free_udp_port, ground_station
 

@@ -34,7 +34,7 @@ from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
 from bus.runtime.run_end import FAILING_VERDICTS, RunFinished, node_outcome
 from bus.runtime.signals import signal_name, stop_on_signals
 from bus.runtime.stats import LatenessStats
-from bus.runtime.status import write_json_atomic
+from bus.status_file import write_json_atomic
 from bus.transport import Transport, open_transport, sent_frames
 from config.bus_schema import BusConfig
 from config.errors import HilrigError
