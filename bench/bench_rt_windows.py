@@ -74,7 +74,8 @@ def _bare_window(duration_s: float, overrides: list[str]) -> dict:
 
 def _rig_window(root: Path, index: int, duration_s: float, overrides: list[str]) -> dict:
     """A default ``rig up`` (free ports, status line to a file); its plant-step figures."""
-    from scripts.rig_runner import UpOptions, run_rig
+    from scripts.rig_options import UpOptions
+    from scripts.rig_runner import run_rig
 
     run_dir = root / f"rig{index}"
     run_dir.mkdir(parents=True)

@@ -31,7 +31,7 @@ from pathlib import Path
 from bus.faults import FaultLog, FaultModel, FaultPlan, FaultScheduler, stream_name
 from bus.recording import BusRecorder
 from bus.runtime.signals import stop_on_signals
-from bus.runtime.status import write_json_atomic
+from bus.status_file import write_json_atomic
 from bus.transport import ReceivedFrame, Transport, open_transport
 from config.bus_schema import BusConfig
 from config.errors import HilrigError

@@ -31,7 +31,7 @@ from pathlib import Path
 import pytest
 
 from bus.can_hub import free_port
-from bus.rt_privileges import has_capability
+from bus.runtime.rt_privileges import has_capability
 from tests.test_telemetry import free_udp_port
 
 REPO = Path(__file__).resolve().parents[1]

@@ -22,7 +22,7 @@ from bus.runtime.os_scheduling import (
     leave_realtime_cpus,
 )
 from bus.runtime.records import BackgroundWriter
-from bus.runtime.status import write_json_atomic
+from bus.status_file import write_json_atomic
 from tests.rig_process import finish, start_rig, wait_status, zenoh_sets
 
 PLANT_CPU = 1

@@ -9,7 +9,7 @@ import os
 import threading
 from collections.abc import Sequence
 
-from bus.rt_privileges import fifo_refusal_cause
+from bus.runtime.rt_privileges import fifo_refusal_cause
 
 
 def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],

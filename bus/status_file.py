@@ -1,4 +1,4 @@
-"""Atomic JSON status files (a reader never sees half a file)."""
+"""Atomic JSON files (status files read by another process: a reader never sees half a file)."""
 
 from __future__ import annotations
 
