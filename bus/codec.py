@@ -395,7 +395,8 @@ class FrameDecoder:
         Per frame name (plus ``"unknown"``): the counters of :data:`STAT_KEYS`.
         ``lost`` counts frames missing from the counter sequence (a gap of n counts n-1
         lost, less the frames of that type rejected as corrupt or of wrong length and not
-        yet matched to an earlier gap, so each fault is counted once; such a frame fills a
+        yet matched to an earlier gap nor damaged copies of a frame accepted beside them, so
+        each fault is counted once; such a frame fills a
         gap that opens within :data:`BEHIND_WINDOW` frames, as it may have overtaken a late
         one; the frame after the gap is accepted).  An exact repeat of the last accepted
         frame is rejected as ``duplicated``; a counter up to :data:`BEHIND_WINDOW` behind
@@ -417,8 +418,9 @@ class FrameDecoder:
         self.stats = {name: dict.fromkeys(STAT_KEYS, 0) for name in names}
         self.reasons = collections.deque(maxlen=self.history)
         self._sequences: dict[tuple[str, int], _Sequence] = collections.defaultdict(_Sequence)
-        # corrupt frames not yet matched to a gap, and the frames accepted since the newest
-        self._rejected_since: dict[str, int] = dict.fromkeys(names, 0)
+        # the bytes of corrupt frames not yet matched to a gap, and the frames accepted since
+        # the newest
+        self._unmatched: dict[str, list[bytes]] = {name: [] for name in names}
         self._rejected_age: dict[str, int] = dict.fromkeys(names, 0)
         self.run_tag = self.catalog.run_tag
         # per arbitration id, everything decode() needs, looked up once: the frame, its
@@ -437,10 +439,11 @@ class FrameDecoder:
             for f in self.catalog.frames.values()
         }
 
-    def _reject(self, name: str, kind: str, reason: str, timestamp: float) -> Rejection:
+    def _reject(self, name: str, kind: str, reason: str, timestamp: float,
+                data: bytes = b"") -> Rejection:
         self.stats[name][kind] += 1
         if kind in ("corrupt", "wrong_length"):
-            self._rejected_since[name] += 1
+            self._unmatched[name].append(data)
             self._rejected_age[name] = 0
         self.reasons.append(reason)
         return _rejection(name, kind, reason, timestamp)
@@ -478,6 +481,7 @@ class FrameDecoder:
                 "wrong_length",
                 f"frame {name!r} (0x{arbitration_id:X}): {len(data)} bytes, expected {spec.length}",
                 timestamp,
+                data,
             )
         crc = _crc8(id_bytes + data[1:])
         if crc != data[0]:
@@ -487,6 +491,7 @@ class FrameDecoder:
                 f"frame {name!r} (0x{arbitration_id:X}): CRC 0x{data[0]:02X}, "
                 f"computed 0x{crc:02X}",
                 timestamp,
+                data,
             )
         tag = data[1] >> 4  # bits 12..15
         if tag != self.run_tag:
@@ -535,8 +540,9 @@ class FrameDecoder:
             if gap != 1:
                 # frames rejected as corrupt (not yet matched to a gap) fill the gap: each
                 # fault is counted once
-                filled = min(gap - 1, self._rejected_since[name])
-                self._rejected_since[name] -= filled
+                unmatched = self._unmatched[name]
+                filled = min(gap - 1, len(unmatched))
+                del unmatched[:filled]
                 missing = gap - 1 - filled
                 # which of the gap's counters were the corrupt ones is unknown (their CRC
                 # failed): a late frame with any of them may claim one of the losses
@@ -555,9 +561,14 @@ class FrameDecoder:
                 # its gap comes after up to BEHIND_WINDOW frames of the next counter
                 self._rejected_age[name] += 1
                 if self._rejected_age[name] > BEHIND_WINDOW:
-                    self._rejected_since[name] = 0
+                    self._unmatched[name].clear()
+            unmatched = self._unmatched[name]
+            if unmatched:
+                # damaged copies of this very frame (one bit flipped, or cut short) arrived
+                # beside it: they stand for no lost frame
+                unmatched[:] = [bad for bad in unmatched if not _damaged_copy(bad, data)]
         else:  # the first frame: the corrupt ones before it are taken as earlier ones
-            self._rejected_since[name] = 0
+            self._unmatched[name].clear()
         sequence.last = counter
         sequence.data = data
         counters["accepted"] += 1
@@ -587,3 +598,10 @@ class FrameDecoder:
     def total(self, key: str) -> int:
         """Sum of one counter over every frame type."""
         return sum(c[key] for c in self.stats.values())
+
+
+def _damaged_copy(bad: bytes, good: bytes) -> bool:
+    """Whether a rejected frame is ``good`` with one bit flipped or cut to another length."""
+    if len(bad) != len(good):
+        return good.startswith(bad) or bad.startswith(good)
+    return (int.from_bytes(bad, "big") ^ int.from_bytes(good, "big")).bit_count() == 1
