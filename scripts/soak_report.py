@@ -354,19 +354,25 @@ def _rss(run_dir: Path, opts) -> dict:
 
 
 def _flushing(run_dir: Path, stall_s: float = 0.0) -> dict:
-    """The longest time each steady record went without growing, against
-    :data:`FLUSH_LIMIT_S` plus ``stall_s``, the plant's longest stall (a record cannot grow
-    while the host does not run its loop: that is timing, reported as such)."""
+    """The longest time each steady record went without growing until the plant's loop
+    ended, against :data:`FLUSH_LIMIT_S` plus ``stall_s``, the plant's longest stall (a
+    record cannot grow while the host does not run its loop: that is timing, reported as
+    such)."""
     sizes: dict[str, list] = defaultdict(list)
     path = run_dir / "records.csv"
     if path.exists():
         with path.open(newline="") as handle:
             for row in csv.DictReader(handle):
                 sizes[row["file"]].append((float(row["t"]), int(row["bytes"])))
+    # the plant's loop ends the run: after its truth record stops growing the others may too
+    truth = sizes.get("truth.csv", [])
+    grew_truth = [t for (t, b), (_, b0) in zip(truth[1:], truth[:-1], strict=False) if b > b0]
+    end = grew_truth[-1] if grew_truth else float("inf")
     out = {}
     for name, samples in sizes.items():
         if not name.endswith(STEADY_RECORDS):
             continue
+        samples = [(t, b) for t, b in samples if t <= end]
         grew = [t for (t, b), (_, b0) in zip(samples[1:], samples[:-1], strict=True) if b > b0]
         gaps = np.diff(grew) if len(grew) > 1 else np.array([])
         out[name] = {"growths": len(grew), "max_gap_s": float(gaps.max()) if gaps.size

@@ -286,3 +286,18 @@ def test_flushing_allows_the_plant_s_longest_stall(tmp_path):
     assert not _flushing(tmp_path)["ok"]
     assert not _flushing(tmp_path, stall_s=1.5)["ok"]
     assert _flushing(tmp_path, stall_s=2.5)["ok"]
+
+
+def test_flushing_ends_with_the_plant_s_loop(tmp_path):
+    """After the plant's loop ended (its truth record stops growing) a flight computer's
+    record may wait for its own end: not a record left unflushed while the run went on."""
+    from scripts.soak_report import _flushing
+
+    rows = ["t,file,bytes"]
+    for t in range(20):
+        rows.append(f"{t},truth.csv,{100 * min(t, 12)}")
+        rows.append(f"{t},fc-restart-1/fc.csv,{100 * (min(t, 12) + (t == 19))}")
+    (tmp_path / "records.csv").write_text("\n".join(rows) + "\n")
+    flushing = _flushing(tmp_path)
+    assert flushing["files"]["fc-restart-1/fc.csv"]["max_gap_s"] == 1.0
+    assert flushing["ok"]
