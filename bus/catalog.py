@@ -568,3 +568,8 @@ class Catalog:
     def dbc_string(self) -> str:
         """The catalog as DBC text (readable by ``cantools.database.load_file``)."""
         return self.database.as_dbc_string()
+
+
+def sensor_frames(measurement: str) -> tuple[str, ...]:
+    """Sensor frames a run needs: ``sensors``, plus ``sensors_aux`` for ``full_state``."""
+    return ("sensors", "sensors_aux") if measurement == "full_state" else ("sensors",)

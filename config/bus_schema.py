@@ -157,7 +157,7 @@ class LockstepSettings(StrictModel):
         ``PeerSilentError`` (also the wait for the first request).
 
     The frames of an answer follow the law's measurement mode
-    (:func:`config.rig_schema.sensor_frames`).
+    (:func:`bus.catalog.sensor_frames`).
     """
 
     timeout_s: float = Field(default=0.25, gt=0)

@@ -123,10 +123,5 @@ class RigSettings(StrictModel):
     runs_dir: str = "runs"
 
 
-def sensor_frames(measurement: str) -> tuple[str, ...]:
-    """Sensor frames a run needs: ``sensors``, plus ``sensors_aux`` for ``full_state``."""
-    return ("sensors", "sensors_aux") if measurement == "full_state" else ("sensors",)
-
-
 DEFAULT_SCENARIO = "perturbation"
 """Scenario of ``rig up`` and of the nodes when none is named."""

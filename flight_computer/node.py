@@ -47,7 +47,7 @@ import time
 from collections.abc import Mapping
 from pathlib import Path
 
-from bus.catalog import NODE_STATES, NODES, SYNC_KINDS
+from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, sensor_frames
 from bus.lockstep import LockstepClient
 from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
 from bus.runtime.node_base import NodeBase
@@ -56,7 +56,6 @@ from bus.runtime.stats import LatenessStats
 from bus.transport import Transport
 from config.errors import ConfigError, HilrigError
 from config.full_config import RigConfig
-from config.rig_schema import sensor_frames
 from config.scenario_catalog import Scenario, controller_config
 from flight_computer.design_store import DESIGN_HINT, law_from_document, read_design
 from flight_computer.sampling import (

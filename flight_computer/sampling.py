@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from bus.catalog import Catalog
-from config.rig_schema import sensor_frames
+from bus.catalog import Catalog, sensor_frames
 from config.scenario_catalog import Scenario
 from flight_computer.signals import CHANNELS, Command, Measurement, Setpoint
 
@@ -40,7 +39,7 @@ def received_sensors(catalog: Catalog, sensors: Mapping[str, float], measurement
                      quantize: bool = True) -> dict[str, float]:
     """The sensor signals the flight computer receives in a ``measurement`` mode.
 
-    The frames of :func:`config.rig_schema.sensor_frames` through the catalog's A/D
+    The frames of :func:`bus.catalog.sensor_frames` through the catalog's A/D
     (``quantize``; else clipped to the frames' ranges only), as encode -> decode gives them.
     """
     convert = catalog.quantize if quantize else catalog.clip

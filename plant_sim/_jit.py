@@ -17,4 +17,7 @@ def njit(function):
     if _numba_njit is None:
         function.py_func = function
         return function
-    return _numba_njit(cache=True)(function)
+    compiled = _numba_njit(cache=True)(function)
+    if not hasattr(compiled, "py_func"):  # NUMBA_DISABLE_JIT=1: numba returns the function
+        compiled.py_func = function
+    return compiled

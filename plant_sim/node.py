@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bus.catalog import NODE_STATES, NODES, SYNC_KINDS
+from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, sensor_frames
 from bus.lockstep import LockstepServer
 from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
 from bus.runtime.node_base import NodeBase
@@ -41,7 +41,6 @@ from bus.runtime.stats import LatenessStats
 from bus.transport import Transport
 from config.errors import HilrigError
 from config.full_config import RigConfig
-from config.rig_schema import sensor_frames
 from config.scenario_catalog import Scenario, controller_config, plant_config
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant import DivergenceBounds, Plant

@@ -52,6 +52,10 @@ KERNEL_META = "linux-image-amd64"
 XZ_MAGIC = b"\xfd7zXZ\x00"
 DEFAULT_CACHE = Path(os.environ.get("HILRIG_VCAN_CACHE", Path.home() / ".cache" / "hilrig-vcan"))
 GUEST_PATH = "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin"
+NUMBA_DISABLE_JIT = "1"
+"""The guest runs numba's kernels as the Python they are written in: compiling them under
+software emulation takes minutes per checkout (the cache is keyed by path and mtime), running
+them uncompiled costs the guest's lockstep soak seconds (pass ``env`` to override)."""
 EXIT_TIMEOUT = 124
 EXIT_UNAVAILABLE = 125
 
@@ -355,7 +359,8 @@ def run_in_guest(
     for path in shares:
         path.mkdir(parents=True, exist_ok=True)
     full_env = {"PATH": GUEST_PATH, "HOME": "/root", "LANG": "C.UTF-8", "TERM": "dumb",
-                "VCAN_GUEST": "1", "NUMBA_CACHE_DIR": str(numba), **(env or {})}
+                "VCAN_GUEST": "1", "NUMBA_CACHE_DIR": str(numba),
+                "NUMBA_DISABLE_JIT": NUMBA_DISABLE_JIT, **(env or {})}
     with tempfile.TemporaryDirectory(prefix="vcan-guest-") as tmp:
         ctl = Path(tmp)
         (ctl / "rw_paths").write_text("".join(f"{p}\n" for p in shares))

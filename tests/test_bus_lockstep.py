@@ -10,12 +10,11 @@ import threading
 import pytest
 
 from bus.can_hub import CanHub
-from bus.catalog import Catalog
+from bus.catalog import Catalog, sensor_frames
 from bus.errors import BusError, PeerSilentError
 from bus.lockstep import LockstepClient, LockstepServer
 from bus.transport import open_transport
 from config.bus_schema import BusConfig
-from config.rig_schema import sensor_frames
 from tests.bus_loopback import REPO, FaultyTransport, can_config, python_command, zenoh_config
 
 pytestmark = pytest.mark.timeout(120)

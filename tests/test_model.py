@@ -163,3 +163,20 @@ def test_trim_without_throttle_authority_is_a_clear_error():
     assert result.returncode == 2
     assert "the throttle has no effect on thrust" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_the_complex_step_path_runs_with_numba_disabled():
+    """``NUMBA_DISABLE_JIT=1`` (the vcan guest's setting): a complex state still reaches the
+    kernel's Python original (``py_func``), as the sensitivity equations need."""
+    import os
+    import subprocess
+    import sys
+
+    probe = ("import numpy as np; from plant_sim.model import derivatives; "
+             "from plant_sim.parameters import parameter_vector; from config import load_config; "
+             "x = np.array([0.05, 190.0, 0.05, 0.0, 2000.0]) + 1e-20j; "
+             "p = parameter_vector(load_config().aircraft); "
+             "print(derivatives(x, np.array([0.0, 0.0, 0.5]), p).dtype)")
+    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                            env={**os.environ, "NUMBA_DISABLE_JIT": "1"}, timeout=120)
+    assert result.returncode == 0 and result.stdout.strip() == "complex128", result.stderr

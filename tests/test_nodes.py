@@ -11,12 +11,12 @@ import time
 import numpy as np
 import pytest
 
+from bus.catalog import sensor_frames
 from bus.runtime.clock import DeadlineClock
 from bus.runtime.os_scheduling import apply_scheduling
 from bus.runtime.stats import LatenessStats, distribution, lateness_summary
 from config import load_config
 from config.errors import ConfigError
-from config.rig_schema import sensor_frames
 from config.scenario_catalog import load_scenario
 from scripts.closing_table import closing_table
 from scripts.run_records import match_controls, read_csv
