@@ -286,10 +286,11 @@ class PlantNode(NodeBase):
     def _stop_received(self, t: float, detail: str = "") -> None:
         """End the run on the flight computer's stop: ``completed`` at the end of the run,
         ``interrupted`` if the stop came a sample or more before it (the stop's sender gave
-        up early, or it is not this run's flight computer)."""
+        up early, or it is not this run's flight computer).  A resumed plant (restarted mid-run)
+        cannot know how long it was down: the flight computer's stop is the run's end."""
         T = self.sample_time_s
         end = None if self.duration_s is None else round(self.duration_s / T) * T
-        if end is not None and t < end - T + 1e-9:
+        if end is not None and self.resumed is None and t < end - T + 1e-9:
             raise RunFinished("interrupted", f"flight computer's stop{detail} received at "
                                              f"t={t:.3f} s, before the end (t={end:.3f} s)")
         raise RunFinished("completed", f"flight computer's stop{detail} received")

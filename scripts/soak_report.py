@@ -365,9 +365,10 @@ def _flushing(run_dir: Path, stall_s: float = 0.0) -> dict:
             for row in csv.DictReader(handle):
                 sizes[row["file"]].append((float(row["t"]), int(row["bytes"])))
     # the plant's loop ends the run: after its truth record stops growing the others may too
-    truth = sizes.get("truth.csv", [])
-    grew_truth = [t for (t, b), (_, b0) in zip(truth[1:], truth[:-1], strict=False) if b > b0]
-    end = grew_truth[-1] if grew_truth else float("inf")
+    # (the last growth of any plant's truth record: a restarted plant's included)
+    grew_truth = [t for name, samples in sizes.items() if name.endswith("truth.csv")
+                  for (t, b), (_, b0) in zip(samples[1:], samples[:-1], strict=True) if b > b0]
+    end = max(grew_truth) if grew_truth else float("inf")
     out = {}
     for name, samples in sizes.items():
         if not name.endswith(STEADY_RECORDS):

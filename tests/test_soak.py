@@ -301,3 +301,20 @@ def test_flushing_ends_with_the_plant_s_loop(tmp_path):
     flushing = _flushing(tmp_path)
     assert flushing["files"]["fc-restart-1/fc.csv"]["max_gap_s"] == 1.0
     assert flushing["ok"]
+
+
+def test_flushing_follows_a_restarted_plant_s_records(tmp_path):
+    """The plant killed at t = 8 s and restarted: the run goes on in ``plant-restart-1/``,
+    whose records are judged until its own loop ends."""
+    from scripts.soak_report import _flushing
+
+    rows = ["t,file,bytes"]
+    for t in range(20):
+        rows.append(f"{t},truth.csv,{100 * min(t, 8)}")
+        rows.append(f"{t},plant-restart-1/truth.csv,{100 * max(0, t - 9)}")
+        rows.append(f"{t},fc.csv,{100 * t}")
+    (tmp_path / "records.csv").write_text("\n".join(rows) + "\n")
+    flushing = _flushing(tmp_path)
+    assert flushing["files"]["plant-restart-1/truth.csv"]["growths"] == 10
+    assert flushing["files"]["fc.csv"]["growths"] == 19
+    assert flushing["ok"]
