@@ -557,13 +557,14 @@ class FrameDecoder:
                     )
             else:
                 sequence.missing, sequence.unclaimed = (), 0
-                # a corrupt frame may have overtaken a late one (``0, 2 corrupt, 1, 3``):
-                # its gap comes after up to BEHIND_WINDOW frames of the next counter
-                self._rejected_age[name] += 1
-                if self._rejected_age[name] > BEHIND_WINDOW:
-                    self._unmatched[name].clear()
             unmatched = self._unmatched[name]
-            if unmatched:
+            if unmatched:  # (nothing more on the path of a clean frame)
+                if gap == 1:
+                    # a corrupt frame may have overtaken a late one (``0, 2 corrupt, 1, 3``):
+                    # its gap comes after up to BEHIND_WINDOW frames of the next counter
+                    self._rejected_age[name] += 1
+                    if self._rejected_age[name] > BEHIND_WINDOW:
+                        unmatched.clear()
                 # damaged copies of this very frame (one bit flipped, or cut short) arrived
                 # beside it: they stand for no lost frame
                 unmatched[:] = [bad for bad in unmatched if not _damaged_copy(bad, data)]
