@@ -329,8 +329,8 @@ def run_in_guest(
         read-write).
     rw : path or list of paths, optional
         Host directories shared read-write at their own paths (results go there).  The
-        cache's ``guest`` folder is always shared too, as ``NUMBA_CACHE_DIR``, so numba
-        compiles the plant for the guest's CPU once.
+        cache's ``guest`` folder is always shared too, as ``NUMBA_CACHE_DIR`` (used only when
+        ``env`` turns numba's compiler back on: :data:`NUMBA_DISABLE_JIT`).
     timeout : float
         Seconds before qemu is killed (the result then has ``timed_out`` and code 124).
     env : dict, optional
