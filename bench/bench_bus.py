@@ -12,13 +12,21 @@ peers run at once and the measurement alternates between them in blocks
 (:data:`BLOCKS`, rotating the order), so load on the shared machine hits all three alike.
 ``rig_roundtrip_over_raw_zenoh`` divides the rig's p50 by the same-size raw p50.
 
-Where the difference goes: a third raw peer pair, ``raw_zenoh_fifo``, receives as the rig
-does (a zenoh FIFO channel drained by the main thread's blocking ``recv``, on both ends)
-instead of in zenoh's callback thread; it is measured in the same rotation.  ``split_p50_us``
-divides the rig's p50 into the bare zenoh round trip, the hand-over from zenoh's thread to
-the main thread (``raw_zenoh_fifo`` - ``raw_zenoh_frame_size``) and the rig's own Python
-work per round trip (rig - ``raw_zenoh_fifo``: encode, send, receive and decode on each
-end).
+Where the difference goes, step by step, each measured in the same rotation:
+
+* ``raw_zenoh_fifo``: a raw pair that receives as the rig does (a zenoh FIFO channel drained
+  by the main thread's blocking ``recv``, on both ends) instead of in zenoh's callback thread;
+* ``raw_zenoh_fifo_wildcard``: the same, subscribed as the rig is (``<prefix>/**`` on both
+  ends, publishers ``allowed_destination=REMOTE``: a rig subscribes to its whole rig's key
+  space so that another run's frames are counted as ``foreign``, not missed);
+* ``rig_zenoh_no_codec``: the rig's transport (``ZenohTransport`` send and ``recv`` with a
+  timeout) with pre-encoded frames and an echo that returns the bytes (no codec anywhere).
+
+``split_p50_us`` divides the rig's p50 into the bare zenoh round trip, the hand-over from
+zenoh's thread to the main thread (fifo - raw), the wildcard subscription (fifo_wildcard -
+fifo), the rig transport's Python (no_codec - fifo_wildcard) and the codec (rig - no_codec:
+encode and decode on each end).  ``codec_encode_decode_us`` shows why the codec costs more
+there than in a hot loop: one encode + decode in-process, straight after sleeps of 0 to 1 ms.
 """
 
 from __future__ import annotations
@@ -42,7 +50,7 @@ ROUND_TRIPS = 1000
 BURST = 1000
 RAW_PAYLOAD = 64
 BLOCKS = 20
-"""Blocks the side-by-side Zenoh measurement is cut into (raw 64 B, raw frame size, rig)."""
+"""Blocks the side-by-side Zenoh measurement is cut into (every pair of it in each block)."""
 RATIO_GOAL = 1.3
 """Rig round trip over the same-size raw zenoh round trip (issue 15, goal 4)."""
 SENSOR_VALUES = {"airspeed_ft_s": 190.66, "pitch_rad": 0.01, "altitude_ft": 2000.0}
@@ -61,13 +69,17 @@ class RigLink:
     """The plant end of a rig link with an echo peer (``reencode``) in its own process.
 
     :meth:`round_trip` is one measured exchange: encode, send, the echo decodes and
-    re-encodes, receive, decode.
+    re-encodes, receive, decode.  With ``codec=False`` neither end encodes nor decodes: one
+    frame encoded beforehand goes back and forth (the transport's own round trip).
     """
 
-    def __init__(self, config) -> None:
+    def __init__(self, config, codec: bool = True) -> None:
         self.catalog = Catalog.from_config(config)
         self.encoder, self.decoder = FrameEncoder(self.catalog), FrameDecoder(self.catalog)
-        self.peer = EchoPeer(config, "flight_computer", mode="reencode").__enter__()
+        self.codec = codec
+        self.frame = self.encoder.encode("sensors", SENSOR_VALUES)
+        self.peer = EchoPeer(config, "flight_computer",
+                             mode="reencode" if codec else "bytes").__enter__()
         try:
             self.transport = open_transport(config, "plant")
             warm_up(self.transport)
@@ -81,14 +93,17 @@ class RigLink:
 
     def round_trip(self) -> None:
         """One exchange; its duration goes to :attr:`round_trips` (or it counts as lost)."""
+        codec = self.codec
         t0 = now()
-        self.transport.send(self.encoder.encode("sensors", SENSOR_VALUES))
+        self.transport.send(self.encoder.encode("sensors", SENSOR_VALUES) if codec
+                            else self.frame)
         frame = self.transport.recv(1.0)
         self.sent.append(t0)
         if frame is None:
             self.lost += 1
             return
-        self.decoder.decode(frame.arbitration_id, frame.data, frame.timestamp)
+        if codec:
+            self.decoder.decode(frame.arbitration_id, frame.data, frame.timestamp)
         self.round_trips.append(now() - t0)
 
     def finish(self, label: str) -> dict:
@@ -125,8 +140,22 @@ def bench_rig(config, label: str) -> dict:
     return link.finish(label)
 
 
-HANDLERS = ("callback", "fifo")
-"""How a raw peer receives: in zenoh's callback thread, or from a FIFO channel (as the rig)."""
+HANDLERS = ("callback", "fifo", "fifo_wildcard")
+"""How a raw peer receives: in zenoh's callback thread, or from a FIFO channel (as the rig),
+subscribed to its one key or, as the rig, to the whole key space (``bench/<handler>/**``)."""
+
+
+def _declare(session, handler: str, publish: str, listen: str):
+    """Publisher on ``bench/<handler>/<publish>`` and the subscription of ``handler``'s peer
+    (``listen`` or, wildcard, every key of ``bench/<handler>``; the publisher then sends only
+    to remote sessions, as the rig's do, so that a peer never hears itself)."""
+    import zenoh
+
+    wildcard = handler.endswith("_wildcard")
+    publisher = session.declare_publisher(
+        f"bench/{handler}/{publish}", express=True,
+        **({"allowed_destination": zenoh.Locality.REMOTE} if wildcard else {}))
+    return publisher, f"bench/{handler}/{'**' if wildcard else listen}"
 
 
 def raw_echo(endpoint: str, handler: str = "callback") -> int:
@@ -135,10 +164,9 @@ def raw_echo(endpoint: str, handler: str = "callback") -> int:
 
     config = zenoh_config().zenoh.model_copy(update={"connect": [endpoint]})
     session = zenoh.open(session_config(config, "flight_computer"))
-    publisher = session.declare_publisher(f"bench/{handler}/pong", express=True)
-    if handler == "fifo":
-        subscriber = session.declare_subscriber(f"bench/{handler}/ping",
-                                                zenoh.handlers.FifoChannel(1 << 16))
+    publisher, listen = _declare(session, handler, "pong", "ping")
+    if handler != "callback":
+        subscriber = session.declare_subscriber(listen, zenoh.handlers.FifoChannel(1 << 16))
         while (payload := subscriber.recv().payload.to_bytes()) != b"quit":
             publisher.put(payload)
     else:
@@ -151,7 +179,7 @@ def raw_echo(endpoint: str, handler: str = "callback") -> int:
             else:
                 publisher.put(payload)
 
-        subscriber = session.declare_subscriber(f"bench/{handler}/ping", on_sample)
+        subscriber = session.declare_subscriber(listen, on_sample)
         try:
             done.get(timeout=60)
         except queue.Empty:
@@ -203,17 +231,16 @@ class RawPingPong:
         config = zenoh_config()
         self.handler = handler
         self.session = zenoh.open(session_config(config.zenoh, "plant"))
-        pong_key = f"bench/{handler}/pong"
-        if handler == "fifo":
+        self.publisher, listen = _declare(self.session, handler, "ping", "pong")
+        if handler != "callback":
             self.pongs = _FifoPongs(self.session.declare_subscriber(
-                pong_key, zenoh.handlers.FifoChannel(1 << 16)))
+                listen, zenoh.handlers.FifoChannel(1 << 16)))
             self.subscriber = self.pongs.subscriber
         else:
             pongs: queue.SimpleQueue = queue.SimpleQueue()
             self.pongs = pongs
-            self.subscriber = self.session.declare_subscriber(pong_key,
+            self.subscriber = self.session.declare_subscriber(listen,
                                                               lambda s: pongs.put(now()))
-        self.publisher = self.session.declare_publisher(f"bench/{handler}/ping", express=True)
         self.peer = subprocess.Popen([sys.executable, "-m", "bench.bench_bus", "--raw-echo",
                                       config.zenoh.listen[0], "--handler", handler], cwd=REPO)
         self.round_trips: dict[int, list[float]] = {}
@@ -227,7 +254,7 @@ class RawPingPong:
             except queue.Empty:
                 continue
         time.sleep(0.2)
-        if handler == "fifo":
+        if handler != "callback":
             self.pongs.drain()
         else:
             while not self.pongs.empty():
@@ -239,8 +266,8 @@ class RawPingPong:
         t0 = now()
         self.publisher.put(payload)
         try:
-            arrived = (self.pongs.wait() if self.handler == "fifo"
-                       else self.pongs.get(timeout=1.0))
+            arrived = (self.pongs.get(timeout=1.0) if self.handler == "callback"
+                       else self.pongs.wait())
             self.round_trips.setdefault(size, []).append(arrived - t0)
         except queue.Empty:
             self.lost[size] = self.lost.get(size, 0) + 1
@@ -263,43 +290,69 @@ class RawPingPong:
                 for size, samples in self.round_trips.items()}
 
 
-def bench_zenoh_side_by_side() -> tuple[dict, dict, dict, dict]:
-    """Raw zenoh (64 B and the rig frame's size; the latter also with FIFO receive) and the
-    rig over Zenoh, interleaved.
+def bench_zenoh_side_by_side() -> dict[str, dict]:
+    """Raw zenoh (64 B and the rig frame's size; the latter also with FIFO receive, plain and
+    wildcard), the rig's transport without codec and the rig over Zenoh, interleaved.
 
     Returns
     -------
-    raw_64, raw_frame_size, raw_fifo_frame_size, rig : dict
+    dict
+        ``raw_zenoh`` (64 B), ``raw_zenoh_frame_size``, ``raw_zenoh_fifo``,
+        ``raw_zenoh_fifo_wildcard``, ``rig_zenoh_no_codec``, ``rig_zenoh``.
     """
-    raw = RawPingPong()
+    raw_pairs: dict[str, RawPingPong] = {}
+    links: dict[str, RigLink] = {}
     try:
-        fifo = RawPingPong("fifo")
-    except BaseException:
-        raw.finish()
-        raise
-    try:
-        rig = RigLink(zenoh_config())
-    except BaseException:
-        raw.finish()
-        fifo.finish()
-        raise
-    size = rig.frame_bytes
-    runs = [lambda: raw.round_trip(RAW_PAYLOAD), lambda: raw.round_trip(size),
-            lambda: fifo.round_trip(size), rig.round_trip]
-    per_block = ROUND_TRIPS // BLOCKS
-    try:
+        for handler in HANDLERS:
+            raw_pairs[handler] = RawPingPong(handler)
+        links["rig_zenoh_no_codec"] = RigLink(zenoh_config(), codec=False)
+        links["rig_zenoh"] = RigLink(zenoh_config())
+        size = links["rig_zenoh"].frame_bytes
+        runs = [lambda: raw_pairs["callback"].round_trip(RAW_PAYLOAD),
+                *[lambda pair=pair: pair.round_trip(size) for pair in raw_pairs.values()],
+                *[link.round_trip for link in links.values()]]
+        per_block = ROUND_TRIPS // BLOCKS
         for block in range(BLOCKS):
             for k in range(len(runs)):
                 run = runs[(block + k) % len(runs)]
                 for _ in range(per_block):
                     run()
     finally:
+        figures = {}
         try:
-            raw_figures = raw.finish()
-            fifo_figures = fifo.finish()
+            for handler, pair in raw_pairs.items():
+                figures[handler] = pair.finish()
         finally:
-            rig_figures = rig.finish("zenoh")
-    return raw_figures[RAW_PAYLOAD], raw_figures[size], fifo_figures[size], rig_figures
+            for label, link in links.items():
+                figures[label] = link.finish("zenoh")
+    callback = figures.pop("callback")
+    return {"raw_zenoh": callback[RAW_PAYLOAD], "raw_zenoh_frame_size": callback[size],
+            **{f"raw_zenoh_{h}": figures.pop(h)[size] for h in HANDLERS[1:]}, **figures}
+
+
+IDLE_PAUSES_S = (0.0, 0.0001, 0.0002, 0.001)
+"""Sleeps before each timed encode + decode in :func:`codec_after_idle`."""
+
+
+def codec_after_idle(repeats: int = 2000) -> dict[str, float]:
+    """Median encode + decode of a ``sensors`` frame, in-process, straight after a sleep of
+    each of :data:`IDLE_PAUSES_S` (µs): what the codec costs when the CPU has just idled, as
+    it has in a ping-pong, against its cost in a hot loop."""
+    catalog = Catalog.from_config(zenoh_config())
+    encoder, decoder = FrameEncoder(catalog), FrameDecoder(catalog)
+    clock = time.perf_counter
+    out = {}
+    for pause in IDLE_PAUSES_S:
+        times = []
+        for _ in range(repeats):
+            if pause:
+                time.sleep(pause)
+            t0 = clock()
+            frame = encoder.encode("sensors", SENSOR_VALUES)
+            decoder.decode(frame.arbitration_id, frame.data, 0.0)
+            times.append(clock() - t0)
+        out[f"after_{pause * 1e6:.0f}us_idle"] = round(statistics.median(times) * 1e6, 2)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -312,29 +365,33 @@ def main(argv: list[str] | None = None) -> int:
     if args.raw_echo:
         return raw_echo(args.raw_echo, args.handler)
     started = time.monotonic()
-    raw, raw_same_size, raw_fifo, rig_zenoh = bench_zenoh_side_by_side()
+    zenoh_figures = bench_zenoh_side_by_side()
     with CanHub(port=free_port()) as hub:
         rig_can = bench_rig(can_config(hub.port), "can_hub")
-    rig_p50 = rig_zenoh["round_trip"]["p50_us"]
-    raw_p50 = raw_same_size["round_trip"]["p50_us"]
-    fifo_p50 = raw_fifo["round_trip"]["p50_us"]
+    p50 = {label: f["round_trip"]["p50_us"] for label, f in zenoh_figures.items()}
+    rig_p50, raw_p50 = p50["rig_zenoh"], p50["raw_zenoh_frame_size"]
     ratio = round(rig_p50 / raw_p50, 3)
+    steps = ["raw_zenoh_frame_size", "raw_zenoh_fifo", "raw_zenoh_fifo_wildcard",
+             "rig_zenoh_no_codec", "rig_zenoh"]
+    parts = ["raw_zenoh", "fifo_hand_over", "wildcard_subscription", "rig_transport_python",
+             "codec"]
     result = {
         "benchmark": "bus",
         "round_trips": ROUND_TRIPS,
         "side_by_side_blocks": BLOCKS,
-        "raw_zenoh": raw,
-        "raw_zenoh_frame_size": raw_same_size,
-        "raw_zenoh_fifo": raw_fifo,
-        "rig_zenoh": rig_zenoh,
+        **zenoh_figures,
         "rig_can_hub": rig_can,
         "rig_roundtrip_over_raw_zenoh": ratio,
-        "rig_roundtrip_over_raw_zenoh_64B": round(rig_p50 / raw["round_trip"]["p50_us"], 3),
+        "rig_roundtrip_over_raw_zenoh_64B": round(rig_p50 / p50["raw_zenoh"], 3),
         "rig_roundtrip_over_raw_zenoh_goal": RATIO_GOAL,
         "rig_roundtrip_over_raw_zenoh_met": ratio <= RATIO_GOAL,
-        "rig_roundtrip_over_raw_zenoh_fifo": round(rig_p50 / fifo_p50, 3),
-        "split_p50_us": {"raw_zenoh": raw_p50, "fifo_hand_over": round(fifo_p50 - raw_p50, 1),
-                         "rig_python": round(rig_p50 - fifo_p50, 1)},
+        "rig_roundtrip_over_raw_zenoh_fifo": round(rig_p50 / p50["raw_zenoh_fifo"], 3),
+        "rig_roundtrip_over_raw_zenoh_fifo_wildcard": round(
+            rig_p50 / p50["raw_zenoh_fifo_wildcard"], 3),
+        "split_p50_us": {parts[0]: raw_p50, **{
+            part: round(p50[later] - p50[earlier], 1)
+            for part, earlier, later in zip(parts[1:], steps[:-1], steps[1:], strict=True)}},
+        "codec_encode_decode_us": codec_after_idle(),
         "elapsed_s": round(time.monotonic() - started, 2),
     }
     print(json.dumps(result))

@@ -7,13 +7,16 @@ nonlinear plant as a ``NonlinearIOSystem`` over each sample interval with the co
 Prints one JSON object.  Goals: >= 1000x faster than real time, and >= 10x faster than
 python-control.  The timed run reuses the process's design (made by the warm-up run, as every
 sweep, envelope and campaign point after the first does); ``cold_wall_s`` is a first run in a
-fresh process's state, design included, for reference.
+fresh process's state, design included, for reference.  The timed run is repeated
+(``--repeats``) and its median reported: one run takes about 0.1 s, so a single stall of the
+shared VM would otherwise be the figure.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import time
 
 import control
@@ -30,6 +33,8 @@ from scripts.harness import simulate
 
 SPEED_GOAL = 1000.0
 SPEEDUP_GOAL = 10.0
+REPEATS = 7
+"""Timed harness runs; the median is the figure (each run's wall time is in the JSON)."""
 
 
 def python_control_loop(cfg, scenario, duration_s: float) -> np.ndarray:
@@ -78,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     """Measure and print the JSON figures."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds")
+    parser.add_argument("--repeats", type=int, default=REPEATS,
+                        help=f"timed runs, median reported (default {REPEATS})")
     args = parser.parse_args(argv)
     cfg = load_config(
         overrides=["controller.law.sample_time_s=0.05", "simulation.plant_step_s=0.001"]
@@ -86,9 +93,12 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     simulate(cfg, scenario, duration_s=args.duration)  # cold: numba cache load, design, trim
     cold_s = time.perf_counter() - started
-    started = time.perf_counter()
-    ours = simulate(cfg, scenario, duration_s=args.duration)
-    ours_s = time.perf_counter() - started
+    walls = []
+    for _ in range(args.repeats):  # a run takes about 0.1 s: one stall of the VM would be it
+        started = time.perf_counter()
+        ours = simulate(cfg, scenario, duration_s=args.duration)
+        walls.append(time.perf_counter() - started)
+    ours_s = statistics.median(walls)
     started = time.perf_counter()
     theirs_x = python_control_loop(cfg, scenario, args.duration)
     theirs_s = time.perf_counter() - started
@@ -98,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         "plant_step_s": 0.001,
         "sample_time_s": 0.05,
         "harness_wall_s": round(ours_s, 4),
+        "harness_wall_s_runs": [round(w, 4) for w in walls],
         "harness_speed_vs_real_time": round(args.duration / ours_s, 1),
         "goal_speed_vs_real_time": SPEED_GOAL,
         "meets_goal": args.duration / ours_s >= SPEED_GOAL,

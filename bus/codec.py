@@ -14,6 +14,14 @@ legitimate and answered) and ``replayed`` otherwise; a counter up to :data:`REPL
 Neither is applied.  A 4-bit counter cannot tell a frame 16 counts old from a fresh one:
 the window stops replays of the last few frames, not of old recordings (Zenoh
 authentication keeps those off the bus; CAN cannot).
+
+Resynchronization: after :data:`RESYNC_AFTER_S` without an accepted frame of a type (its
+sender was silent: killed and restarted, or stalled), a frame of that type that is not
+newer (and not an exact repeat of the last one) starts its sequence anew instead of being
+``replayed`` (the receiver's state machine of AUTOSAR E2E re-initializes after a timeout the
+same way).  A restarted sender's counters start again at 0, and without this its first frames
+would be rejected while they lie within the window behind the old sender's last.  A newer
+frame after a silence counts its gap as lost, as ever.
 """
 
 from __future__ import annotations
@@ -66,6 +74,10 @@ that loss is taken back (the frame was late, not lost); one that was not counted
 ``replayed``.  Gaps up to 12 still count as losses."""
 REPLAY_WINDOW = BEHIND_WINDOW
 """How many counts behind the last accepted frame a frame is rejected (``replayed``)."""
+RESYNC_AFTER_S = 1.0
+"""Silence of a frame type [s] after which its sequence starts anew (module docstring): far
+longer than a lockstep re-send's wait (``bus.lockstep.timeout_s``, 0.25 s; a re-send repeats
+the bytes, so it stays ``duplicated`` anyway) and shorter than any restart of a node."""
 
 
 def frame_crc(arbitration_id: int, data: bytes) -> int:
@@ -375,6 +387,7 @@ class FrameEncoder:
 class _Sequence:
     last: int | None = None
     data: bytes = b""  # the last accepted frame's bytes (a re-send repeats them exactly)
+    time: float = 0.0  # its timestamp
     missing: tuple = ()  # counters of the last gap (any of them may be the lost ones)
     unclaimed: int = 0  # frames of that gap counted as lost and not yet arrived late
 
@@ -388,6 +401,9 @@ class FrameDecoder:
     catalog : Catalog
     history : int
         How many readable rejection reasons to keep in :attr:`reasons`.
+    resync_after_s : float
+        Silence of a frame type after which its sequence starts anew
+        (:data:`RESYNC_AFTER_S`; timestamps are those given to :meth:`decode`).
 
     Attributes
     ----------
@@ -410,6 +426,7 @@ class FrameDecoder:
 
     catalog: Catalog
     history: int = 100
+    resync_after_s: float = RESYNC_AFTER_S
     stats: dict[str, dict[str, int]] = field(init=False)
     reasons: collections.deque = field(init=False)
 
@@ -518,6 +535,14 @@ class FrameDecoder:
                     f"frame {name!r}: counter {counter} repeated (duplicate frame)",
                     timestamp,
                 )
+            if (gap == 0 or gap >= COUNTER_MODULO - BEHIND_WINDOW) \
+                    and timestamp - sequence.time > self.resync_after_s:
+                # not newer, but after a silence of its sender (restarted?): start anew
+                self.reasons.append(f"frame {name!r}: sequence resynchronized at counter "
+                                    f"{counter} after {timestamp - sequence.time:.3f} s "
+                                    f"without one")
+                gap = 1
+                sequence.missing, sequence.unclaimed = (), 0
             if gap == 0 or gap >= COUNTER_MODULO - BEHIND_WINDOW:
                 if gap and sequence.unclaimed and counter in sequence.missing:
                     # late, not lost: take the loss back
@@ -572,6 +597,7 @@ class FrameDecoder:
             self._unmatched[name].clear()
         sequence.last = counter
         sequence.data = data
+        sequence.time = timestamp
         counters["accepted"] += 1
         if saturated:
             counters["saturated"] += 1

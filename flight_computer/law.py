@@ -31,6 +31,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from bus.fastnew import fast_constructor
 from config.controller_schema import LawSettings
 from config.errors import ConfigError
 from flight_computer.design_result import ControllerDesign
@@ -59,6 +60,8 @@ _SATURATION_SETS = tuple(
     frozenset(name for i, name in enumerate(CHANNELS) if mask >> i & 1) for mask in range(8)
 )
 _NO_START = np.zeros(0)
+_law_state = fast_constructor(LawState)
+_command = fast_constructor(Command)
 
 #: (a_prev, a_cur, b_prev, b_cur) as multiples of T for each integrator discretization.
 _INTEGRATOR_COEFFICIENTS: dict[str, tuple[float, float, float, float]] = {
@@ -262,15 +265,12 @@ class ControlLaw:
         ):  # fmt: skip
             return self._hold()
         self._start_observer = False
-        state = LawState(
-            x6=float(out[4]), x7=float(out[5]),
-            w2=out[8:10].copy() if self._observer_mode else None,
-            alpha_hat=float(out[6]), q_hat=float(out[7]),
-        )  # fmt: skip
-        self._last_good = command = Command(
-            elevator_rad=float(out[0]), flap_rad=float(out[1]), throttle=float(out[2]),
-            saturated=_SATURATION_SETS[int(out[3])], state=state,
-        )  # fmt: skip
+        # (the generated constructors: a frozen dataclass's own __init__ costs microseconds)
+        v = out.tolist()
+        state = _law_state(v[4], v[5], out[8:10].copy() if self._observer_mode else None,
+                           v[6], v[7])
+        self._last_good = command = _command(v[0], v[1], v[2], _SATURATION_SETS[int(v[3])],
+                                             state, False)
         return command
 
     def _hold(self) -> Command:

@@ -65,7 +65,7 @@ class Setpoint:
     theta_ref: float | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class LawState:
     """The controller's internal state at the sample that produced a command.
 
@@ -91,7 +91,7 @@ class LawState:
     q_hat: float
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Command:
     """The surface commands: exactly the bus's ``controls`` frame signals.
 

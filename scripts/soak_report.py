@@ -353,17 +353,29 @@ def _rss(run_dir: Path, opts) -> dict:
             "ok": bool(out) and all(p["ok"] for p in out)}
 
 
+def _poller_stall(sizes: dict[str, list]) -> float:
+    """How much longer than its usual period the poller of ``records.csv`` once went
+    without looking (its longest interval less the median one)."""
+    times = np.unique([t for samples in sizes.values() for t, _ in samples])
+    if times.size < 3:
+        return 0.0
+    intervals = np.diff(times)
+    return max(0.0, float(intervals.max() - np.median(intervals)))
+
+
 def _flushing(run_dir: Path, stall_s: float = 0.0) -> dict:
     """The longest time each steady record went without growing until the plant's loop
-    ended, against :data:`FLUSH_LIMIT_S` plus ``stall_s``, the plant's longest stall (a
-    record cannot grow while the host does not run its loop: that is timing, reported as
-    such)."""
+    ended, against :data:`FLUSH_LIMIT_S` plus the longer of ``stall_s``, the plant's longest
+    stall (a record cannot grow while the host does not run its loop: that is timing,
+    reported as such), and the poller's own longest stall (a record that grew on both sides
+    of a time nobody looked is no evidence of a record left unflushed)."""
     sizes: dict[str, list] = defaultdict(list)
     path = run_dir / "records.csv"
     if path.exists():
         with path.open(newline="") as handle:
             for row in csv.DictReader(handle):
                 sizes[row["file"]].append((float(row["t"]), int(row["bytes"])))
+    poller_stall = _poller_stall(sizes)
     # the plant's loop ends the run: after its truth record stops growing the others may too
     # (the last growth of any plant's truth record: a restarted plant's included)
     grew_truth = [t for name, samples in sizes.items() if name.endswith("truth.csv")
@@ -378,11 +390,11 @@ def _flushing(run_dir: Path, stall_s: float = 0.0) -> dict:
         gaps = np.diff(grew) if len(grew) > 1 else np.array([])
         out[name] = {"growths": len(grew), "max_gap_s": float(gaps.max()) if gaps.size
                      else None}
-    limit = FLUSH_LIMIT_S + stall_s
+    limit = FLUSH_LIMIT_S + max(stall_s, poller_stall)
     ok = bool(out) and all(v["growths"] >= 2 and (v["max_gap_s"] or 0) <= limit
                            for v in out.values())
     return {"files": out, "limit_s": limit, "flush_limit_s": FLUSH_LIMIT_S,
-            "plant_stall_s": stall_s, "ok": ok}
+            "plant_stall_s": stall_s, "poller_stall_s": poller_stall, "ok": ok}
 
 
 def _records(plant_dirs: list[Path], fc_dirs: list[Path]) -> dict:
@@ -686,7 +698,7 @@ def soak_table(report: dict) -> str:
     gaps = [v["max_gap_s"] for v in report["flushing"]["files"].values() if v["max_gap_s"]]
     lines.append(f"flushing  longest time a record did not grow: "
                  f"{max(gaps) if gaps else 0:.1f} s (limit {report['flushing']['limit_s']:.1f} s"
-                 f": {FLUSH_LIMIT_S:g} s + the plant's longest stall)")
+                 f": {FLUSH_LIMIT_S:g} s + the plant's or the poller's longest stall)")
     for p in report["process_faults"]:
         det, rec = p["detected"], p["recovered"]
         detected = "-" if det is None else f"{det['after_s'] * 1e3:.0f} ms"

@@ -5,8 +5,10 @@ Used by the cross-process tests and the benchmark, and handy to check a link by 
     python -m tests.echo_peer --config-json "$(python -c 'from config.bus_schema import BusConfig;
         print(BusConfig().model_dump_json())')" --role flight_computer
 
-Modes: ``raw`` returns the bytes untouched; ``reencode`` decodes the frame (counted in the
-decoder's stats) and answers with the same values freshly encoded, as a rig node would.
+Modes: ``raw`` returns the bytes untouched (after counting the frame in the decoder's
+stats); ``reencode`` decodes the frame and answers with the same values freshly encoded, as a
+rig node would; ``bytes`` returns the bytes without decoding them (no codec: the benchmark's
+transport-only round trip).
 A frame with id :data:`QUIT_ID` ends the peer, which then prints one JSON object on
 stdout: the decoder's ``stats``, ``echoed`` count and the monotonic ``recv_times``.
 Frames with id :data:`PING_ID` are echoed but not timed (link warm-up).
@@ -48,6 +50,10 @@ def run_echo(transport: Transport, catalog: Catalog, mode: str, idle_timeout: fl
             break
         if frame.arbitration_id != PING_ID:
             recv_times.append(frame.timestamp)
+        if mode == "bytes":
+            transport.send(frame)
+            echoed += 1
+            continue
         decoded = decoder.decode(frame.arbitration_id, frame.data, frame.timestamp)
         if mode == "reencode" and isinstance(decoded, DecodedFrame):
             transport.send(encoder.encode(decoded.name, decoded.values))
@@ -64,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config-json", default="{}", help="the BusConfig as JSON")
     parser.add_argument("--role", default="flight_computer", choices=["plant", "flight_computer",
                                                                      "monitor"])
-    parser.add_argument("--mode", default="raw", choices=["raw", "reencode"])
+    parser.add_argument("--mode", default="raw", choices=["raw", "reencode", "bytes"])
     parser.add_argument("--idle-timeout", type=seconds, default=30.0)
     args = parser.parse_args(argv)
     config = BusConfig.model_validate_json(args.config_json)

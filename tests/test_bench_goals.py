@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from scripts.cli.cmd_bench import goals_met
+from scripts.cli.cmd_bench import goals_met, steal_s
 
 
 def test_goals_from_met_mapping_and_suffixed_keys():
@@ -15,3 +15,9 @@ def test_goals_from_met_mapping_and_suffixed_keys():
 
 def test_benchmark_without_goals():
     assert goals_met({"benchmark": "sweep", "elapsed_s": 2.9}) == {}
+
+
+def test_steal_time_is_the_eighth_field_of_the_cpu_line():
+    stat = "cpu  78227 0 11031 252639 607 0 886 828 0 0\ncpu0 1 2 3 4 5 6 7 8 0 0\n"
+    assert steal_s(stat) == 8.28
+    assert steal_s("intr 1 2 3\n") is None and steal_s("cpu 1 2\n") is None

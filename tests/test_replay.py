@@ -12,17 +12,25 @@ from __future__ import annotations
 import pytest
 
 from bus.catalog import Catalog, run_tag
-from bus.codec import REPLAY_WINDOW, STAT_KEYS, DecodedFrame, FrameDecoder, FrameEncoder, encode
+from bus.codec import (
+    REPLAY_WINDOW,
+    RESYNC_AFTER_S,
+    STAT_KEYS,
+    DecodedFrame,
+    FrameDecoder,
+    FrameEncoder,
+    encode,
+)
 from config.bus_schema import BusConfig
 
 CATALOG = Catalog.from_config(BusConfig(run_id="alpha"))
 VALUES = {"elevator_rad": 0.1, "flap_rad": 0.0, "throttle": 0.3}
 
 
-def kinds(decoder: FrameDecoder, frames) -> list[str]:
+def kinds(decoder: FrameDecoder, frames, at: float = 0.0) -> list[str]:
     out = []
     for frame in frames:
-        result = decoder.decode(frame.arbitration_id, frame.data)
+        result = decoder.decode(frame.arbitration_id, frame.data, at)
         out.append("ok" if isinstance(result, DecodedFrame) else result.kind)
     return out
 
@@ -65,3 +73,19 @@ def test_frames_of_another_run_are_foreign_whatever_their_counter():
     assert "another run" in decoder.reasons[-1]
     # and they leave the sequence alone: this run's first frame is accepted
     assert kinds(decoder, [encode(CATALOG, "controls", VALUES, 0)]) == ["ok"]
+
+
+def test_a_restarted_sender_is_resynchronized_after_its_silence():
+    """Its counters start again at 0, within the window behind the old sender's last (2):
+    after RESYNC_AFTER_S of silence they start the sequence anew instead of being replays."""
+    decoder = FrameDecoder(CATALOG)
+    old = [encode(CATALOG, "controls", VALUES, c) for c in range(3)]
+    new = [encode(CATALOG, "controls", {**VALUES, "throttle": 0.5}, c) for c in range(3)]
+    assert kinds(decoder, old, at=10.0) == ["ok"] * 3
+    assert kinds(decoder, new[:1], at=10.0 + RESYNC_AFTER_S / 2) == ["replayed"]  # too soon
+    silent = 10.0 + RESYNC_AFTER_S * 1.5
+    assert kinds(decoder, [old[-1]], at=silent) == ["duplicated"]  # an exact repeat stays one
+    assert kinds(decoder, new, at=silent) == ["ok"] * 3
+    stats = decoder.stats["controls"]
+    assert stats["accepted"] == 6 and stats["lost"] == 0 and stats["replayed"] == 1
+    assert "resynchronized at counter 0" in decoder.reasons[-1]

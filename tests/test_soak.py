@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from bus.can_transport import socketcan_available
+from bus.codec import BEHIND_WINDOW
 from tests.rig_cli import run_rig
 
 FAULTS = "drop=0.01,burst=5,delay=2ms,jitter=1ms,duplicate=0.005,reorder=0.005,corrupt=0.005"
@@ -38,6 +39,7 @@ def _table(report: dict) -> str:
 def _check_accounting(report: dict) -> None:
     """Every frame accounted for, and the receiver's counts are the injector's faults."""
     frames = report["frames"]
+    restarts = sum(1 for p in report["process_faults"] if p.get("restarted_after_s") is not None)
     assert frames["unaccounted"] == 0 and frames["unmatched"] == 0, _table(report)
     for direction in frames["per_direction"].values():
         for row in direction.values():
@@ -50,9 +52,17 @@ def _check_accounting(report: dict) -> None:
             assert row["rejected"]["duplicated"] >= injected["duplicated"]
             assert row["window_sent"] + row["not_listening"] == row["sent"]
             if row["node"] is not None:  # the node's own counts are the replayed ones
-                assert row["node"]["received"] == row["replayed_final"]["received"]
-                # (the plant's decoder may reject a restarted sender's first frames as old)
-                assert abs(row["node"]["accepted"] - row["replayed_final"]["accepted"]) <= 3
+                node, replayed = row["node"], row["replayed_final"]
+                assert node["received"] == replayed["received"]
+                # the replay starts a decoder per sender process; the node keeps one and
+                # resynchronizes after the restart's silence (bus.codec.RESYNC_AFTER_S), but
+                # a restarted sender's first frame that repeats the old one's last bytes
+                # (same counter, constant payload: a heartbeat) stays ``duplicated`` there;
+                # at most BEHIND_WINDOW + 1 per restart (before it, 4 per type were ``replayed``)
+                stale = sum(node[k] - replayed[k] for k in ("replayed", "duplicated"))
+                assert replayed["accepted"] - node["accepted"] == stale
+                assert 0 <= stale <= (BEHIND_WINDOW + 1) * restarts
+                assert node["replayed"] == replayed["replayed"]
 
 
 def _check_loop(report: dict) -> None:
@@ -279,13 +289,28 @@ def test_flushing_allows_the_plant_s_longest_stall(tmp_path):
     5 s) or stalled it for 1.5 s, not on one that stalled the plant for 2.5 s."""
     from scripts.soak_report import _flushing
 
-    rows = ["t,file,bytes"] + [f"{t},truth.csv,{100 * (t if t < 10 else t + 1)}"
-                               for t in list(range(10)) + list(range(16, 20))]
+    rows = ["t,file,bytes"] + [f"{t},truth.csv,{100 * (t if t < 10 else t + 1 if t > 15 else 9)}"
+                               for t in range(20)]
     (tmp_path / "records.csv").write_text("\n".join(rows) + "\n")
     assert _flushing(tmp_path)["files"]["truth.csv"]["max_gap_s"] == 7.0
     assert not _flushing(tmp_path)["ok"]
     assert not _flushing(tmp_path, stall_s=1.5)["ok"]
     assert _flushing(tmp_path, stall_s=2.5)["ok"]
+
+
+def test_flushing_allows_the_poller_s_own_stall(tmp_path):
+    """Records that grew on both sides of 5.5 s in which the poller itself took no sample (a
+    CI soak at its end): nobody saw them stand still, so they were not left unflushed."""
+    from scripts.soak_report import _flushing
+
+    times = [*range(10), 15.5, 16, 17, 18]
+    rows = ["t,file,bytes"] + [f"{t},{name},{int(100 * t)}" for t in times
+                               for name in ("truth.csv", "fc.csv")]
+    (tmp_path / "records.csv").write_text("\n".join(rows) + "\n")
+    flushing = _flushing(tmp_path)
+    assert flushing["files"]["truth.csv"]["max_gap_s"] == 6.5
+    assert flushing["poller_stall_s"] == 5.5
+    assert flushing["ok"]
 
 
 def test_flushing_ends_with_the_plant_s_loop(tmp_path):

@@ -37,24 +37,44 @@ def discover(only: list[str] | None = None) -> list[Path]:
     return scripts
 
 
+USER_HZ = 100
+"""Clock ticks per second of ``/proc/stat`` (``USER_HZ``, 100 on Linux)."""
+
+
+def steal_s(stat: str | None = None) -> float | None:
+    """CPU time stolen from this VM by its host so far (all CPUs, seconds): the eighth field of
+    the ``cpu`` line of ``/proc/stat``; ``None`` where there is none."""
+    try:
+        text = stat if stat is not None else Path("/proc/stat").read_text()
+    except OSError:
+        return None
+    fields = text.partition("\n")[0].split()
+    if len(fields) < 9 or fields[0] != "cpu":
+        return None
+    return int(fields[8]) / USER_HZ
+
+
 def run_one(script: Path, timeout: float) -> dict:
-    """Run one benchmark as ``python -m bench.<name>``; its stdout's last line is JSON."""
-    started = time.monotonic()
+    """Run one benchmark as ``python -m bench.<name>``; its stdout's last line is JSON.  The
+    result says how much CPU time the VM's host took meanwhile (``host_steal_s``): on a shared
+    VM the figures are only as good as that."""
+    started, stolen = time.monotonic(), steal_s()
     try:
         result = subprocess.run([sys.executable, "-m", f"bench.{script.stem}"], cwd=ROOT,
                                 capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return {"ok": False, "error": f"timed out after {timeout} s"}
     elapsed = round(time.monotonic() - started, 3)
+    host = {} if stolen is None else {"host_steal_s": round(steal_s() - stolen, 2)}
     lines = result.stdout.strip().splitlines()
     if result.returncode != 0 or not lines:
-        return {"ok": False, "returncode": result.returncode, "elapsed_s": elapsed,
+        return {"ok": False, "returncode": result.returncode, "elapsed_s": elapsed, **host,
                 "error": result.stderr.strip()[-2000:]}
     try:
         figures = json.loads(lines[-1])
     except json.JSONDecodeError as exc:
-        return {"ok": False, "elapsed_s": elapsed, "error": f"not JSON: {exc}"}
-    return {"ok": True, "elapsed_s": elapsed, "figures": figures}
+        return {"ok": False, "elapsed_s": elapsed, **host, "error": f"not JSON: {exc}"}
+    return {"ok": True, "elapsed_s": elapsed, **host, "figures": figures}
 
 
 def goals_met(figures: dict) -> dict[str, bool | None]:
