@@ -21,7 +21,7 @@ from config.scenario_catalog import Scenario, controller_config
 from flight_computer.sampling import setpoint_of
 from scripts.node_processes import STATUS_FILES, read_json
 from scripts.run_ending import exit_code, run_ending
-from scripts.run_records import match_controls, read_csv
+from scripts.run_records import fc_sends, match_controls, read_csv
 
 FRAME_KEYS = ("received", "accepted", "lost", "duplicated", "corrupt", "wrong_length",
               "foreign", "replayed")
@@ -158,7 +158,7 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
     timing: dict = {"mode": mode}
     late: dict[str, int] = {}
     if mode == "realtime":
-        latency = match_controls(fc, rx)
+        latency = match_controls(fc_sends(run_dir), rx)
         ages = fc.get("sensor_age_s", np.array([]))
         stale = int(np.nansum(fc.get("stale", np.array([]))))
         timing.update(

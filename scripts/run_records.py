@@ -30,8 +30,30 @@ def read_csv(path: Path) -> dict[str, np.ndarray]:
     return columns
 
 
+COUNTER_CYCLE = 16
+"""Sends after which an alive counter repeats (4 bits)."""
+FC_SEND_COLUMNS = ("counter", "sample_mono_s", "sent_mono_s")
+"""The columns of ``fc.csv`` that :func:`match_controls` pairs receptions with."""
+
+
+def fc_sends(run_dir: Path) -> dict[str, np.ndarray]:
+    """:data:`FC_SEND_COLUMNS` of every flight computer of a run: ``fc.csv`` and those of
+    the flight computers restarted into ``fc-restart-<n>/`` (``rig soak --kill-fc``)."""
+    parts = [read_csv(path) for path in [run_dir / "fc.csv",
+                                         *sorted(run_dir.glob("fc-restart-*/fc.csv"))]]
+    parts = [p for p in parts if all(c in p for c in FC_SEND_COLUMNS)]
+    if not parts:
+        return {}
+    return {c: np.concatenate([p[c] for p in parts]) for c in FC_SEND_COLUMNS}
+
+
 def match_controls(fc: dict, rx: dict) -> dict[str, np.ndarray]:
     """Pair each plant reception with the flight computer's send of the same counter.
+
+    The send is the last one of that counter before the reception, among the last
+    :data:`COUNTER_CYCLE` sends and no longer ago than that many of the sends' median
+    intervals: an older frame cannot be told from a later one of the same counter (after a
+    flight computer died, say, the frames of the next one would pair with its last ones).
 
     Returns arrays ``sample_to_apply``, ``sample_to_rx``, ``send_to_rx`` [s] (one per
     matched reception) and ``unmatched`` (count, as a 0-d array).
@@ -43,15 +65,19 @@ def match_controls(fc: dict, rx: dict) -> dict[str, np.ndarray]:
     sent = fc["sent_mono_s"]
     order = np.argsort(sent)
     sent_sorted = sent[order]
+    cycle_s = (COUNTER_CYCLE * float(np.median(np.diff(sent_sorted))) if sent.size > 1
+               else np.inf)
     for counter, rx_s, applied_s in zip(rx["counter"], rx["rx_mono_s"], rx["applied_mono_s"],
                                         strict=True):
         last = int(np.searchsorted(sent_sorted, rx_s, side="right"))
         found = None
-        for j in range(last - 1, max(-1, last - 17), -1):
+        for j in range(last - 1, max(-1, last - COUNTER_CYCLE - 1), -1):
             row = order[j]
             if fc["counter"][row] == counter:
                 found = row
                 break
+        if found is not None and rx_s - sent[found] > cycle_s:
+            found = None
         if found is None:
             unmatched += 1
             continue

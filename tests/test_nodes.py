@@ -106,6 +106,27 @@ def test_control_latency_matches_by_counter_and_monotonic_time():
     assert int(matched["unmatched"]) == 0
 
 
+def test_control_latency_pairs_no_frame_older_than_a_counter_cycle(tmp_path):
+    """The flight computer died after its sends at 10.00..10.15 s (counters 0..3) and its
+    successor's frames came at 60 s: they pair with the successor's own sends (recorded in
+    ``fc-restart-1/fc.csv``), never with the dead one's of the same counter (before: a
+    latency of 50 s)."""
+    from scripts.run_records import fc_sends
+
+    header = "counter,sample_mono_s,sent_mono_s\n"
+    (tmp_path / "fc.csv").write_text(header + "".join(
+        f"{c},{10 + 0.05 * c},{10.0001 + 0.05 * c}\n" for c in range(4)))
+    rx = {"counter": np.array([1.0, 2.0]), "rx_mono_s": np.array([60.0004, 60.0504]),
+          "applied_mono_s": np.array([60.001, 60.051])}
+    matched = match_controls(read_csv(tmp_path / "fc.csv"), rx)
+    assert int(matched["unmatched"]) == 2 and matched["sample_to_apply"].size == 0
+    (tmp_path / "fc-restart-1").mkdir()
+    (tmp_path / "fc-restart-1" / "fc.csv").write_text(header + "1,60.0,60.0001\n2,60.05,60.0501\n")
+    matched = match_controls(fc_sends(tmp_path), rx)
+    np.testing.assert_allclose(matched["sample_to_apply"], [0.001, 0.001], atol=1e-9)
+    assert int(matched["unmatched"]) == 0
+
+
 def test_plant_alone_gives_up_with_a_verdict_and_records(tmp_path):
     from plant_sim.node import PlantNode
 
