@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bus.codec import COUNTER_MODULO
+
 
 def read_csv(path: Path) -> dict[str, np.ndarray]:
     """Numeric columns of a record (blank -> NaN); a torn last line is dropped.
@@ -30,8 +32,8 @@ def read_csv(path: Path) -> dict[str, np.ndarray]:
     return columns
 
 
-COUNTER_CYCLE = 16
-"""Sends after which an alive counter repeats (4 bits)."""
+COUNTER_CYCLE = COUNTER_MODULO
+"""Sends after which an alive counter repeats."""
 FC_SEND_COLUMNS = ("counter", "sample_mono_s", "sent_mono_s")
 """The columns of ``fc.csv`` that :func:`match_controls` pairs receptions with."""
 
