@@ -80,8 +80,9 @@ class FaultProxy:
         while not stop.is_set():
             try:
                 frame = transport.recv(POLL_S)
-            except HilrigError as exc:
-                self.errors.append(f"{source} side: {exc}")
+            except Exception as exc:  # noqa: BLE001 - a dead hub raises its library's errors
+                self._error(f"{source} side: {exc!r}" if not isinstance(exc, HilrigError)
+                            else f"{source} side: {exc}")
                 time.sleep(POLL_S)
                 continue
             if frame is None:
@@ -89,6 +90,11 @@ class FaultProxy:
             recorder.write(frame.arbitration_id, frame.data, frame.timestamp, is_rx=True)
             self.scheduler.submit(stream, frame.arbitration_id,
                                   model.decide(frame.arbitration_id, frame.data))
+
+    def _error(self, text: str) -> None:
+        """Keep an error (once while it repeats: a dead link fails every poll)."""
+        if not self.errors or self.errors[-1] != text:
+            self.errors.append(text)
 
     def status(self, final: bool = False) -> dict:
         """Counts per direction and frame id, the spec, the seed and any errors."""
@@ -111,8 +117,11 @@ class FaultProxy:
             for thread in threads:
                 thread.join(timeout=2.0)
             self.scheduler.close()
-            for transport in self.transports.values():
-                transport.close()
+            for role, transport in self.transports.items():
+                try:  # a side whose hub died may fail to close: its recording still must
+                    transport.close()
+                except Exception as exc:  # noqa: BLE001 - the library's own errors
+                    self._error(f"{role} side: closing: {exc!r}")
             for recorder in self.recorders.values():
                 recorder.close()
             self.log.close()
