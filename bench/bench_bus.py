@@ -7,9 +7,9 @@ microseconds.  Run: ``python -m bench.bench_bus`` (or ``rig bench --only bus``).
 Like with like: the raw zenoh baseline uses the rig's session settings (peer, no scouting,
 tcp/127.0.0.1, lowlatency, no qos, express publishers) and is measured twice, with a 64-byte
 payload and with the rig frame's own size on the wire (2-byte id + the 6 data bytes of
-``sensors``).  The raw and rig Zenoh round trips are measured side by side: all three echo
+``sensors``).  The raw and rig Zenoh round trips are measured side by side: all the echo
 peers run at once and the measurement alternates between them in blocks
-(:data:`BLOCKS`, rotating the order), so load on the shared machine hits all three alike.
+(:data:`BLOCKS`, rotating the order), so load on the shared machine hits them all alike.
 ``rig_roundtrip_over_raw_zenoh`` divides the rig's p50 by the same-size raw p50.
 
 Where the difference goes, step by step, each measured in the same rotation:

@@ -158,7 +158,7 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
     timing: dict = {"mode": mode}
     late: dict[str, int] = {}
     if mode == "realtime":
-        latency = match_controls(fc_sends(run_dir), rx)
+        latency = match_controls(fc_sends(run_dir, fc), rx)
         ages = fc.get("sensor_age_s", np.array([]))
         stale = int(np.nansum(fc.get("stale", np.array([]))))
         timing.update(

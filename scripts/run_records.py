@@ -38,11 +38,12 @@ FC_SEND_COLUMNS = ("counter", "sample_mono_s", "sent_mono_s")
 """The columns of ``fc.csv`` that :func:`match_controls` pairs receptions with."""
 
 
-def fc_sends(run_dir: Path) -> dict[str, np.ndarray]:
-    """:data:`FC_SEND_COLUMNS` of every flight computer of a run: ``fc.csv`` and those of
-    the flight computers restarted into ``fc-restart-<n>/`` (``rig soak --kill-fc``)."""
-    parts = [read_csv(path) for path in [run_dir / "fc.csv",
-                                         *sorted(run_dir.glob("fc-restart-*/fc.csv"))]]
+def fc_sends(run_dir: Path, fc: dict | None = None) -> dict[str, np.ndarray]:
+    """:data:`FC_SEND_COLUMNS` of every flight computer of a run: ``fc.csv`` (``fc`` if it
+    was read already) and those of the flight computers restarted into ``fc-restart-<n>/``
+    (``rig soak --kill-fc``)."""
+    first = read_csv(run_dir / "fc.csv") if fc is None else fc
+    parts = [first, *(read_csv(p) for p in sorted(run_dir.glob("fc-restart-*/fc.csv")))]
     parts = [p for p in parts if all(c in p for c in FC_SEND_COLUMNS)]
     if not parts:
         return {}
