@@ -15,8 +15,11 @@ them) in the fault log, so a soak can account for every frame.
 
 Delay and jitter keep the order of the frames of one type (a frame is never due before the one
 before it); only ``reorder`` swaps a frame with the next one of its type (it is held until that
-one has gone, or :data:`REORDER_HOLD_S`).  Bursts are limited so that the 4-bit alive counter
-still tells the gap (:data:`MAX_BURST`).
+one has gone, or :data:`REORDER_HOLD_S`; a dropped or corrupted next one does not overtake
+it).  Bursts are limited (:data:`MAX_BURST`), and so is any run of frames the receiver does
+not get in their place (dropped, corrupted or held back: :data:`MAX_UNSEEN`), so that the
+4-bit alive counter still tells every gap from a replay whatever the rates: the frame after
+such a run passes unchanged.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from bus.codec import BEHIND_WINDOW, COUNTER_MODULO
 from bus.status_file import write_json_atomic
 from bus.transport import ReceivedFrame, Transport
 from config.errors import ConfigError
@@ -41,6 +45,12 @@ MAX_BURST = 5
 """Longest burst of dropped frames: two bursts back to back (10 frames) still leave a gap the
 4-bit alive counter tells apart from a frame that is a few counts behind (late or replayed:
 the decoder's window is 3 to 4 counts)."""
+MAX_UNSEEN = COUNTER_MODULO - BEHIND_WINDOW - 2
+"""Longest run of frames of one type that do not reach the receiver in their place (dropped,
+corrupted, or held back for reordering); the next one passes.  The receiver's next accepted
+frame then jumps the counter by at most ``MAX_UNSEEN + 1``, which it counts as a gap; one
+more and the jump would look like a frame up to :data:`bus.codec.BEHIND_WINDOW` behind (a
+replay)."""
 MAX_RATE = 0.5
 """Largest probability of any one fault per frame."""
 MAX_DELAY_S = 1.0
@@ -189,7 +199,11 @@ def parse_faults(spec: str | os.PathLike | Mapping | None) -> FaultSpec:
         key, sep, value = item.partition("=")
         if not sep or not value.strip():
             raise ConfigError(f"--faults: {item!r} is not key=value (keys: {', '.join(KEYS)})")
-        values[key.strip()] = value.strip()
+        key = key.strip()
+        if key in values:
+            raise ConfigError(f"--faults: {key!r} given twice ({key}={values[key]} and "
+                              f"{key}={value.strip()}); give each key once")
+        values[key] = value.strip()
     return _checked(values, "--faults")
 
 
@@ -231,15 +245,30 @@ class FaultModel:
         self.rng = random.Random(f"{seed}/{stream}")
         self.index: dict[int, int] = defaultdict(int)
         self._burst_left: dict[int, int] = defaultdict(int)
+        self._unseen: dict[int, int] = defaultdict(int)  # the current run (MAX_UNSEEN)
+        self._last_delay = 0.0
 
     def decide(self, arbitration_id: int, data: bytes) -> Decision:
-        """The fate of the next frame of ``arbitration_id``."""
+        """The fate of the next frame of ``arbitration_id`` (the draws are made whatever
+        :data:`MAX_UNSEEN` decides, so a cut run does not shift the later decisions)."""
+        decision = self._draw(arbitration_id, data)
+        if decision.action in ("drop", "corrupt", "reorder"):
+            if self._unseen[arbitration_id] < MAX_UNSEEN:
+                self._unseen[arbitration_id] += 1
+                return decision
+            self._burst_left[arbitration_id] = 0
+            decision = Decision(decision.index, "pass", [(self._last_delay, data)])
+        self._unseen[arbitration_id] = 0
+        return decision
+
+    def _draw(self, arbitration_id: int, data: bytes) -> Decision:
         spec, rng = self.spec, self.rng
         index = self.index[arbitration_id]
         self.index[arbitration_id] = index + 1
         delay = spec.delay
         if spec.jitter:
             delay = max(0.0, delay + rng.uniform(-spec.jitter, spec.jitter))
+        self._last_delay = delay
         if self._burst_left[arbitration_id]:
             self._burst_left[arbitration_id] -= 1
             return Decision(index, "drop")
@@ -359,6 +388,13 @@ class FaultScheduler:
         now = time.monotonic()
         with self._cond:
             held = self._held.pop(key, None)
+            if held is not None and decision.action == "corrupt":
+                # only a clean frame overtakes a held one: the receiver cannot read a corrupt
+                # frame's counter, so one ahead of a held frame would stand for a frame of the
+                # gap before it, and a fault would be counted twice
+                self._push(max(now, self._last_due.get(key, 0.0)), stream, arbitration_id,
+                           held[1], False)
+                held = None
             for delay, data in decision.copies:
                 if decision.action == "reorder" and held is None:
                     token = self._push(now + REORDER_HOLD_S, stream, arbitration_id, data, True)

@@ -15,11 +15,16 @@ Frame accounting, per direction and frame type
     status file when the node ended cleanly), and inside each window::
 
         unaccounted = sent_in_window + duplicates_injected_in_window
-                      - (accepted + lost + rejected + resent_after_drop)
+                      - (accepted + lost + rejected + resent_after_drop + dropped_unseen)
 
     which must be 0 (``rejected`` = corrupt, wrong length, unknown, duplicated, out of
     order; ``resent_after_drop`` = dropped frames the sender sent again unchanged, a lockstep
-    retry, which the receiver cannot see: no gap in the alive counter).
+    retry, which the receiver cannot see: no gap in the alive counter; ``dropped_unseen`` =
+    dropped frames before the first or after the last one the receiver accepted: no frame
+    after them shows their gap).
+    A frame rejected as ``replayed`` that a duplicate or reorder fault delivered after a
+    newer one counts as ``replayed_by_faults``; only the others (``replayed_not_injected``)
+    leave the rig's note blaming an intruder in the soak's reason.
 Memory
     Each process's RSS growth from its reference sample (minute 1, or three quarters of the
     process's life when shorter: its start-up is not growth) to its last sample, against
@@ -66,6 +71,10 @@ REJECTED = ("corrupt", "wrong_length", "unknown", "foreign", "duplicated", "repl
 run tag and the freshness check count them; any other kind is added as it appears)."""
 INJECTED = {"drop": "dropped", "duplicate": "duplicated", "corrupt": "corrupted",
             "reorder": "reordered"}
+REPLAYING = ("duplicate", "reorder")
+"""Faults that deliver a frame after a newer one of its type, which the receiver may reject
+as ``replayed`` (a copy or a held frame behind the first it heard): the faults', not an
+intruder's."""
 
 
 # ------------------------------------------------------------------------ reading records
@@ -258,8 +267,8 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
                           "accepted": 0, "lost": 0, "rejected": dict.fromkeys(REJECTED, 0),
                           "injected": dict.fromkeys(INJECTED.values(), 0),
                           "injected_in_window": dict.fromkeys(INJECTED.values(), 0),
-                          "unmatched": 0, "resent_after_drop": 0, "node": None,
-                          "replayed_final": None}
+                          "unmatched": 0, "resent_after_drop": 0, "dropped_unseen": 0,
+                          "replayed_by_faults": 0, "node": None, "replayed_final": None}
         return rows[name]
 
     names = {f.frame_id: f.name for f in catalog.frames.values()}
@@ -270,6 +279,7 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
     for receiver in receivers:
         decoders: dict[int, FrameDecoder] = {}
         windows: dict[tuple[int, int], list[int]] = {}
+        accepted_span: dict[tuple[int, int], list[int]] = {}
         expected = matcher.receiver(receiver["frames"])
         mine: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
         for t, ident, data in receiver["frames"]:
@@ -290,18 +300,26 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
             if isinstance(result, DecodedFrame):
                 r["accepted"] += 1
                 mine[name]["accepted"] += 1
+                span = accepted_span.setdefault((ident, segment), [index, index])
+                span[0], span[1] = min(span[0], index), max(span[1], index)
             else:
                 r["rejected"][result.kind] = r["rejected"].get(result.kind, 0) + 1
+                if result.kind == "replayed" and faults.get((ident, index), ("",))[0] \
+                        in REPLAYING:
+                    r["replayed_by_faults"] += 1
                 mine[name][result.kind] += 1
             r["lost"] += decoder.stats.get(name, {}).get("lost", 0) - before.get("lost", 0)
-        for (ident, _segment), (first, last) in windows.items():
+        for (ident, segment), (first, last) in windows.items():
             r = row(names.get(ident, f"0x{ident:03X}"))
             r["window_sent"] += last - first + 1
+            seen_from, seen_to = accepted_span.get((ident, segment), (last + 1, first - 1))
             for (fid, index), (action, _d) in faults.items():
                 if fid == ident and first <= index <= last:
                     r["injected_in_window"][INJECTED[action]] += 1
                     if action == "drop" and matcher.resent(ident, index):
                         r["resent_after_drop"] += 1
+                    elif action == "drop" and not seen_from < index < seen_to:
+                        r["dropped_unseen"] += 1
         for decoder in decoders.values():
             for name, stats in decoder.stats.items():
                 if stats["lost"]:
@@ -320,9 +338,11 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
         r["not_listening"] = r["sent"] - r["window_sent"]
         rejected = sum(r["rejected"].values())
         r["unaccounted"] = (r["window_sent"] + r["injected_in_window"]["duplicated"]
-                            - r["accepted"] - r["lost"] - rejected - r["resent_after_drop"])
+                            - r["accepted"] - r["lost"] - rejected - r["resent_after_drop"]
+                            - r["dropped_unseen"])
         r["lost_not_injected"] = (r["lost"] - r["injected_in_window"]["dropped"]
-                                  + r["resent_after_drop"])
+                                  + r["resent_after_drop"] + r["dropped_unseen"])
+        r["replayed_not_injected"] = r["rejected"]["replayed"] - r["replayed_by_faults"]
         if r["node"] is not None:
             r["node"], r["replayed_final"] = dict(r["node"]), dict(r["replayed_final"])
     return rows
@@ -545,6 +565,21 @@ def _final_state(plant_dir: Path, summary: dict, cfg, last_s: float = 5.0) -> di
                       f"{band_v:g} ft/s, {band_th:g} rad)"}
 
 
+def _fault_replays(summary: dict, accounting: dict) -> str | None:
+    """The rig's reason, its note blaming another run or an intruder for replayed frames
+    replaced when the accounting charges every one of them to the injected faults."""
+    reason, alerts = summary.get("reason"), summary.get("frame_alerts") or {}
+    rows = [r for d in accounting.values() for r in d.values()]
+    by_faults = sum(r["replayed_by_faults"] for r in rows)
+    if not reason or not alerts.get("note") or alerts.get("foreign") \
+            or any(r["replayed_not_injected"] for r in rows) \
+            or alerts.get("replayed", 0) > by_faults:
+        return reason
+    return reason.replace(alerts["note"], f"bus: {alerts['replayed']} replayed frame(s) "
+                          f"rejected, each one the injected faults (duplicate, reorder) "
+                          f"delivered after a newer frame of its type")
+
+
 def build_report(opts, summary: dict, supervisor) -> dict:
     """The soak's report from the rig's summary and the run's records (see the module)."""
     run_dir = Path(summary["run_dir"])
@@ -589,6 +624,7 @@ def build_report(opts, summary: dict, supervisor) -> dict:
              for f, d in zip(plant_frames, plant_dirs, strict=True)], starts("fc")),
     }
     unaccounted = sum(r["unaccounted"] for d in accounting.values() for r in d.values())
+    reason = _fault_replays(summary, accounting)
     unmatched = sum(r["unmatched"] for d in accounting.values() for r in d.values())
     T = summary.get("sample_time_s") or 0.05
     h = summary.get("plant_step_s") or 0.001
@@ -615,7 +651,7 @@ def build_report(opts, summary: dict, supervisor) -> dict:
     loop_ok = final["ok"] and nodes_ok and verdict_ok
     problems = []
     if not verdict_ok or not nodes_ok:
-        problems.append(f"loop: verdict {summary.get('verdict')} ({summary.get('reason')}), "
+        problems.append(f"loop: verdict {summary.get('verdict')} ({reason}), "
                         f"expected {expected}")
     if not final["ok"]:
         problems.append(f"loop: not bounded at the end ({final['detail']})")
@@ -644,7 +680,7 @@ def build_report(opts, summary: dict, supervisor) -> dict:
                                       "site": site, "injected": injector.get("counts", {}),
                                       "errors": injector.get("errors", [])},
         "loop": {"ok": loop_ok, "final_state": final, "verdict": summary.get("verdict"),
-                 "reason": summary.get("reason"), "expected": expected,
+                 "reason": reason, "expected": expected,
                  "node_verdicts": summary.get("node_verdicts")},
         "frames": {"ok": not unaccounted and not unmatched, "unaccounted": unaccounted,
                    "unmatched": unmatched, "per_direction": accounting},

@@ -48,6 +48,7 @@ def test_a_yaml_file_gives_the_same_spec(tmp_path):
     ("explode=1", ["unknown fault 'explode'", "drop, duplicate"]),
     ("drop", ["'drop' is not key=value"]),
     ("drop=0.5,corrupt=0.5,duplicate=0.5", ["> 1"]),
+    ("drop=0.01,drop=0.02", ["'drop' given twice", "drop=0.01", "drop=0.02"]),
 ])
 def test_bad_specs_name_the_key_and_the_allowed_range(text, words):
     with pytest.raises(ConfigError) as info:

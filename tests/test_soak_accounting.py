@@ -1,0 +1,140 @@
+"""The soak's frame accounting is exact for any fault mix and seed.
+
+A generated stream of frames goes through the real fault model and scheduler into a receiver's
+recording; the soak's judge (:func:`scripts.soak_report.account_direction`, which runs the
+receiver's :class:`bus.codec.FrameDecoder` again over the recording) must account for every
+frame, charge every loss to an injected drop and every rejection to an injected fault, and
+charge every frame rejected as ``replayed`` to the fault that delivered it after a newer one
+(else the verdict would blame an intruder).  One real ``rig soak`` with the most faults
+the spec allows checks the same end to end.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from bus.catalog import Catalog
+from bus.codec import FrameEncoder
+from bus.faults import (
+    MAX_BURST,
+    MAX_RATE,
+    MAX_UNSEEN,
+    FaultLog,
+    FaultModel,
+    FaultScheduler,
+    FaultSpec,
+)
+from scripts.soak_report import _fault_rows, account_direction
+from tests.rig_cli import run_rig
+
+CATALOG = Catalog.from_config()
+STREAM = "plant->flight_computer"
+RATE = st.floats(0.0, MAX_RATE)
+PERIOD_S = 1e-4
+"""The stream's clock per frame sent: a whole stream is far shorter than the silence after
+which a decoder resynchronizes (:data:`bus.codec.RESYNC_AFTER_S`)."""
+
+
+@st.composite
+def fault_specs(draw, kinds: tuple[str, ...]) -> FaultSpec:
+    """Any spec the parser accepts with these rates: each 0 .. 0.5, their sum at most 1."""
+    rates = {k: draw(RATE) for k in kinds}
+    total = sum(rates.values())
+    if total > 1.0:
+        rates = {k: v / total for k, v in rates.items()}
+    return FaultSpec(**rates, burst=draw(st.integers(1, MAX_BURST)),
+                     jitter=draw(st.sampled_from([0.0, 0.0005])))
+
+
+def _stream(n: int) -> list:
+    """``n`` sensors frames (with a sensors_aux frame after every third), each payload one
+    count from the last: no two frames of a type have the same bytes."""
+    encoder = FrameEncoder(CATALOG)
+    frames = []
+    for i in range(n):
+        frames.append(encoder.encode("sensors", {"airspeed_ft_s": 150.0 + 0.05 * i,
+                                                 "pitch_rad": 0.0, "altitude_ft": 2000.0}))
+        if i % 3 == 0:
+            frames.append(encoder.encode("sensors_aux", {"alpha_rad": -0.5 + 3e-4 * i,
+                                                         "pitch_rate_rad_s": 0.0}))
+    return frames
+
+
+def _through_faults(spec: FaultSpec, seed: int, frames: list, directory: Path):
+    """Sent ``(t, id, data)``, received ``(t, id, data)`` and the fault log's rows.
+
+    ``t`` is the stream's own clock (one :data:`PERIOD_S` per frame sent; a frame delivered
+    is stamped with the time of the last one sent), so neither a stall of this shared host
+    nor the scheduler's lag is a silence of the sender to the decoder."""
+    log = FaultLog(directory / "faults.csv")
+    received: list = []
+    clock = [0.0]
+    scheduler = FaultScheduler(
+        lambda _s, ident, data: received.append((clock[0], ident, data)), log)
+    model = FaultModel(spec, seed, STREAM)
+    sent, listening = [], set()
+    for i, frame in enumerate(frames):
+        clock[0] = i * PERIOD_S
+        sent.append((clock[0], frame.arbitration_id, frame.data))
+        decision = model.decide(frame.arbitration_id, frame.data)
+        if frame.arbitration_id not in listening:  # the receiver hears the first one
+            listening.add(frame.arbitration_id)
+            received.append((clock[0], frame.arbitration_id, frame.data))
+            continue
+        scheduler.submit(STREAM, frame.arbitration_id, decision)
+    scheduler.close(drain_s=5.0)
+    log.close()
+    return sent, received, _fault_rows([directory / "faults.csv"], STREAM)
+
+
+def test_no_run_of_unseen_frames_is_longer_than_the_counter_tells():
+    """At the highest rates the spec allows, a frame the receiver gets in its place (passed
+    or duplicated) comes at least after every :data:`MAX_UNSEEN` others."""
+    for spec in (FaultSpec(drop=0.5, corrupt=0.5, burst=MAX_BURST),
+                 FaultSpec(drop=0.5, reorder=0.5), FaultSpec(corrupt=0.5, reorder=0.5)):
+        model = FaultModel(spec, 3, STREAM)
+        actions = [model.decide(0x120, bytes(7)).action for _ in range(20_000)]
+        runs = "".join("x" if a in ("drop", "corrupt", "reorder") else "." for a in actions)
+        assert max(len(r) for r in runs.split(".")) == MAX_UNSEEN, spec
+
+
+@pytest.mark.parametrize("kinds", [("drop", "duplicate", "corrupt"),
+                                   ("drop", "duplicate", "reorder", "corrupt")])
+@settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
+@given(data=st.data(), seed=st.integers(0, 2**31), n=st.integers(40, 400))
+def test_every_frame_is_accounted_for_under_any_fault_mix(kinds, data, seed, n):
+    spec = data.draw(fault_specs(kinds), label="spec")
+    with tempfile.TemporaryDirectory() as directory:
+        sent, received, faults = _through_faults(spec, seed, _stream(n), Path(directory))
+    rows = account_direction(CATALOG, sent, faults,
+                             [{"frames": received, "status": {}}], [])
+    for name, row in rows.items():
+        where = f"{name} under {spec} seed {seed}: {row}"
+        assert row["unmatched"] == 0, where
+        assert row["unaccounted"] == 0, where
+        assert row["lost_not_injected"] == 0, where
+        assert row["replayed_not_injected"] == 0, where
+        assert row["rejected"]["corrupt"] == row["injected_in_window"]["corrupted"], where
+
+
+def test_the_extreme_mix_of_the_spec_in_a_real_soak_is_all_accounted_for(tmp_path):
+    """The most faults of one kind and another at once, over real processes and the proxy:
+    nothing unaccounted, and no intruder blamed for what the faults did."""
+    result = run_rig("soak", "--json", "--quiet", "--duration", "10", "--seed", "3",
+                     "--faults", "drop=0.3,corrupt=0.2,duplicate=0.2",
+                     "--run-dir", str(tmp_path / "run"), check=False, timeout=300)
+    assert result.returncode in (0, 1), result.stderr[-3000:]
+    report = json.loads(result.stdout)
+    frames = report["frames"]
+    assert frames["unaccounted"] == 0 and frames["unmatched"] == 0, frames
+    for direction in frames["per_direction"].values():
+        for row in direction.values():
+            assert row["lost_not_injected"] == 0, row
+    assert "intruder" not in (report["loop"]["reason"] or ""), report["loop"]["reason"]
+    assert not any("frames" in p for p in report["problems"]), report["problems"]
