@@ -97,6 +97,9 @@ def validate_tree(
 
 
 def _read_directory(directory: Path) -> tuple[dict[str, Any], dict[str, str]]:
+    if directory.exists() and not directory.is_dir():
+        raise ConfigError(f"config directory {directory} is a file; --config expects a "
+                          f"directory of YAML files (like the package's config/)")
     if not directory.is_dir():
         raise ConfigError(f"config directory {directory} does not exist")
     tree: dict[str, Any] = {}

@@ -14,11 +14,13 @@ the campaign's fingerprint, so a directory is never resumed with another plan.
 from __future__ import annotations
 
 import csv
+import fcntl
 import hashlib
 import itertools
 import json
 import logging
 import math
+import os
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -35,6 +37,8 @@ from scripts.campaign_plan import FIGURES, NOISE_PREFIX, CampaignSpec, Plan, the
 RESULTS_FILE = "results.jsonl"
 FINGERPRINT_FILE = "campaign.json"
 TABLE_FILE = "runs.csv"
+LOCK_FILE = "campaign.lock"
+"""Locked by the campaign running in the directory; holds its PID."""
 #: Record interval of the continuous loop [s] (the sampled loop records every sample).
 CONTINUOUS_RECORD_S = 0.01
 #: Tasks kept submitted per worker thread: enough to keep every worker busy, few enough that
@@ -232,6 +236,35 @@ class ResultStore:
             yield append
 
 
+def lock_directory(directory: Path):
+    """Lock a campaign directory for this process (``fcntl.flock`` on :data:`LOCK_FILE`).
+
+    Returns
+    -------
+    file object
+        The open lock file; the lock holds until it is closed (or this process ends).
+
+    Raises
+    ------
+    HilrigError
+        Another process holds the lock (the message names the directory and its PID).
+    """
+    handle = open(directory / LOCK_FILE, "a+", encoding="utf-8")  # noqa: SIM115 - returned
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.seek(0)
+        holder = handle.read().strip() or "unknown"
+        handle.close()
+        raise HilrigError(f"{directory}: another rig campaign (PID {holder}) is running in "
+                          f"this directory; wait for it to end or choose another --run-dir"
+                          ) from None
+    handle.truncate(0)
+    handle.write(f"{os.getpid()}\n")
+    handle.flush()
+    return handle
+
+
 def claim_directory(directory: Path, stamp: str, description: dict) -> None:
     """Write the fingerprint, or check it matches the one a previous start wrote."""
     path = directory / FINGERPRINT_FILE
@@ -407,6 +440,7 @@ def run_campaign(
     plan = build_plan(spec, cfg.simulation.plant_step_s, runs, seed)
     context = make_context(spec, cfg, scenario, duration_s, plan.seed, path)
     directory = new_run_dir(f"campaign-{spec.name}", explicit=run_dir)
+    lock = lock_directory(directory)  # noqa: F841 - held until this campaign returns
     claim_directory(directory, fingerprint(spec, plan, context),
                     {"file": str(path), "runs": plan.runs, "seed": plan.seed})  # fmt: skip
     write_config(directory, cfg, {"scenario": scenario.model_dump(), "campaign": spec.model_dump()})
