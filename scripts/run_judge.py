@@ -77,6 +77,32 @@ def frame_alerts(frames: dict) -> dict:
     return {**totals, "by_frame": by_frame, "note": note}
 
 
+def stall_note(run_dir: Path, T: float) -> str:
+    """The flight computer's stalls (``fc.csv``'s skipped samples) and the plant's watchdog
+    trips (``plant_events.csv``), in a phrase for the verdict's reason (empty when none)."""
+    skipped = read_csv(run_dir / "fc.csv").get("skipped", np.array([]))
+    skipped = skipped[np.isfinite(skipped)] if skipped.size else skipped
+    events = read_csv(run_dir / "plant_events.csv")
+    kinds, details = events.get("kind", []), events.get("detail", [])
+    t, mono = events.get("t", []), events.get("mono_s", [])
+    parts = []
+    if skipped.size and skipped.sum() > 0:
+        gaps = skipped[skipped > 0]
+        parts.append(f"flight computer stalled: {int(gaps.sum())} sample(s) missed in "
+                     f"{gaps.size} gap(s), the longest {gaps.max() * T:.3f} s")
+    trips = [i for i, k in enumerate(kinds) if k == "watchdog"]
+    if trips:
+        held = [next((mono[j] - mono[i] for j in range(i + 1, len(kinds))
+                      if kinds[j] == "watchdog_clear"), None) for i in trips]
+        back = [h for h in held if h is not None]
+        first = trips[0]
+        parts.append(f"plant watchdog tripped {len(trips)} time(s) (first at t="
+                     f"{float(t[first]):.3f} s: {details[first]})"
+                     + (f", controls back after at most {max(back):.3f} s" if back else "")
+                     + ("" if len(back) == len(held) else ", not back by the end"))
+    return "; ".join(parts)
+
+
 def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: float,
               mode: str, diverged: str | None, commanded: dict | None = None) -> dict | None:
     from plant_sim.plant_factory import design_trim
@@ -210,8 +236,9 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
               "fc_rx": _frames(statuses["flight_computer"],
                                {"sensors": late.get("sensors", 0)} if late else {})}
     alerts = frame_alerts(frames)
-    if alerts["note"]:
-        reason = f"{reason}; {alerts['note']}" if reason else alerts["note"]
+    for note in (alerts["note"], stall_note(run_dir, T)):
+        if note:
+            reason = f"{reason}; {note}" if reason else note
     return {
         "run_dir": str(run_dir), "run_id": cfg.bus.run_id, "scenario": scenario.name,
         "mode": mode,
