@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -40,6 +42,20 @@ def wait_status(run_dir: Path, status: str, t_min: float, timeout: float = 90.0)
             pass
         time.sleep(0.05)
     raise AssertionError(f"{status} never reached t={t_min}")
+
+
+def pause_flight_computer(process: subprocess.Popen, run_dir: Path, stop_s: float,
+                          t_min: float = 1.5) -> tuple[str, str]:
+    """Once the flight computer reached ``t_min``, stop it (SIGSTOP) for ``stop_s`` seconds,
+    continue it (SIGCONT), and :func:`finish` the rig."""
+    try:
+        status = wait_status(run_dir, "fc_status.json", t_min=t_min)
+        os.kill(status["pid"], signal.SIGSTOP)
+        time.sleep(stop_s)
+        os.kill(status["pid"], signal.SIGCONT)
+    finally:
+        out, err = finish(process)
+    return out, err
 
 
 def finish(process: subprocess.Popen, timeout: float = 90.0) -> tuple[str, str]:

@@ -11,8 +11,6 @@ long, and the assertions are about which samples ran, not when.
 from __future__ import annotations
 
 import json
-import os
-import signal
 import time
 
 import numpy as np
@@ -20,7 +18,7 @@ import pytest
 
 from bus.runtime.clock import DeadlineClock
 from scripts.run_records import read_csv
-from tests.rig_process import events, finish, start_rig, wait_status, zenoh_sets
+from tests.rig_process import events, pause_flight_computer, start_rig, zenoh_sets
 
 STALL_S = 1.0
 
@@ -40,13 +38,7 @@ def test_wait_skipping_skips_deadlines_a_period_behind_and_counts_them():
 def test_a_stopped_flight_computer_skips_missed_samples_instead_of_replaying_them(tmp_path):
     run_dir = tmp_path / "stall"
     process = start_rig(run_dir, 6.0, zenoh_sets(), json_out=True)
-    try:
-        status = wait_status(run_dir, "fc_status.json", t_min=1.5)
-        os.kill(status["pid"], signal.SIGSTOP)
-        time.sleep(STALL_S)
-        os.kill(status["pid"], signal.SIGCONT)
-    finally:
-        out, err = finish(process)
+    out, err = pause_flight_computer(process, run_dir, STALL_S)
     summary = json.loads(out)
     assert summary["verdict"] not in ("failed", "aborted", "interrupted"), summary["reason"]
     T = summary["sample_time_s"]

@@ -4,25 +4,15 @@ watchdog trip, which the records hold (``fc.csv``, ``plant_events.csv``)."""
 from __future__ import annotations
 
 import json
-import os
-import signal
-import time
 
-from tests.rig_process import events, finish, start_rig, verdict_line, wait_status, zenoh_sets
+from tests.rig_process import events, pause_flight_computer, start_rig, verdict_line, zenoh_sets
 
 STOP_S = 3.0
 
 
 def test_a_stopped_flight_computer_is_named_in_the_verdict(tmp_path):
     run_dir = tmp_path / "stopped"
-    process = start_rig(run_dir, 8.0, zenoh_sets())
-    try:
-        status = wait_status(run_dir, "fc_status.json", t_min=1.5)
-        os.kill(status["pid"], signal.SIGSTOP)
-        time.sleep(STOP_S)
-        os.kill(status["pid"], signal.SIGCONT)
-    finally:
-        out, err = finish(process)
+    out, _err = pause_flight_computer(start_rig(run_dir, 8.0, zenoh_sets()), run_dir, STOP_S)
     summary = json.loads((run_dir / "summary.json").read_text())
     reason, line = summary["reason"], verdict_line(out)
     trips = [e for e in events(run_dir / "plant_events.csv") if e["kind"] == "watchdog"]
