@@ -45,8 +45,10 @@ def _check_accounting(report: dict) -> None:
         for row in direction.values():
             injected = row["injected_in_window"]
             assert row["unaccounted"] == 0
-            # loopback loses nothing by itself; a lockstep retry re-sends a dropped frame
-            assert row["lost"] == injected["dropped"] - row["resent_after_drop"]
+            # loopback loses nothing by itself; a lockstep retry re-sends a dropped frame; a
+            # drop after the last frame accepted shows no gap
+            assert row["lost"] == (injected["dropped"] - row["resent_after_drop"]
+                                   - row["dropped_unseen"])
             assert row["lost_not_injected"] == 0
             assert row["rejected"]["corrupt"] == injected["corrupted"]
             assert row["rejected"]["duplicated"] >= injected["duplicated"]
