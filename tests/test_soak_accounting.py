@@ -30,7 +30,8 @@ from bus.faults import (
     FaultScheduler,
     FaultSpec,
 )
-from scripts.soak_report import _fault_rows, account_direction
+from scripts.run_judge import frame_alerts
+from scripts.soak_report import _fault_replays, _fault_rows, account_direction
 from tests.rig_cli import run_rig
 
 CATALOG = Catalog.from_config()
@@ -138,3 +139,29 @@ def test_the_extreme_mix_of_the_spec_in_a_real_soak_is_all_accounted_for(tmp_pat
             assert row["lost_not_injected"] == 0, row
     assert "intruder" not in (report["loop"]["reason"] or ""), report["loop"]["reason"]
     assert not any("frames" in p for p in report["problems"]), report["problems"]
+
+
+def _held_first_frame(faults: dict) -> dict:
+    """A receiver whose first frame overtook a held one: it hears 1, 0, 2, 3."""
+    frames = _stream(4)
+    sensors = [f for f in frames if f.name == "sensors"]
+    sent = [(i * PERIOD_S, f.arbitration_id, f.data) for i, f in enumerate(sensors)]
+    received = [(4 * PERIOD_S, sensors[i].arbitration_id, sensors[i].data) for i in (1, 0, 2, 3)]
+    return account_direction(CATALOG, sent, faults, [{"frames": received, "status": {}}], [])
+
+
+def test_a_replay_the_faults_delivered_is_charged_to_them_not_to_an_intruder():
+    note = frame_alerts({"fc_rx": {"sensors": {"replayed": 1}}})["note"]
+    summary = {"reason": f"stable: settled in 2.00 s; {note}",
+               "frame_alerts": {"foreign": 0, "replayed": 1, "note": note}}
+    reordered = {"plant->flight_computer": _held_first_frame({(0x120, 0): ("reorder", "")})}
+    row = reordered["plant->flight_computer"]["sensors"]
+    assert (row["rejected"]["replayed"], row["replayed_by_faults"]) == (1, 1)
+    assert row["unaccounted"] == 0 and row["replayed_not_injected"] == 0
+    reason = _fault_replays(summary, reordered)
+    assert "intruder" not in reason and "1 replayed frame(s)" in reason
+    assert reason.startswith("stable: settled in 2.00 s; ") and "injected faults" in reason
+    # the same arrivals with no fault injected: a replay nobody sent, the note stays
+    clean = {"plant->flight_computer": _held_first_frame({})}
+    assert clean["plant->flight_computer"]["sensors"]["replayed_not_injected"] == 1
+    assert _fault_replays(summary, clean) == summary["reason"]
