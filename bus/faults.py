@@ -40,6 +40,7 @@ from bus.codec import BEHIND_WINDOW, COUNTER_MODULO
 from bus.status_file import write_json_atomic
 from bus.transport import ReceivedFrame, Transport
 from config.errors import ConfigError
+from config.yaml_io import read_yaml
 
 MAX_BURST = 5
 """Longest burst of dropped frames: two bursts back to back (10 frames) still leave a gap the
@@ -181,14 +182,7 @@ def parse_faults(spec: str | os.PathLike | Mapping | None) -> FaultSpec:
     text = str(spec)
     path = Path(text)
     if path.suffix in (".yaml", ".yml") or (path.exists() and path.is_file()):
-        import yaml
-
-        try:
-            data = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise ConfigError(f"faults file {path}: cannot read it ({exc.strerror})") from None
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"faults file {path}: not YAML ({exc})") from None
+        data = read_yaml(path)  # refuses a key given twice, naming its lines
         if data is None:
             return FaultSpec()
         if not isinstance(data, dict):

@@ -65,6 +65,9 @@ def test_a_bad_yaml_file_is_named(tmp_path):
     path.write_text("drop: 0.9\n")
     with pytest.raises(ConfigError, match=r"bad.yaml: drop=0.9 out of range"):
         parse_faults(str(path))
+    path.write_text("drop: 0.01\ndrop: 0.02\n")
+    with pytest.raises(ConfigError, match=r"bad.yaml, line 2: duplicate key 'drop'"):
+        parse_faults(str(path))
 
 
 def _decisions(seed: int, n: int = 5000, stream: str = "plant->flight_computer"):
