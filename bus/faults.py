@@ -243,8 +243,9 @@ class FaultModel:
         self._last_delay = 0.0
 
     def decide(self, arbitration_id: int, data: bytes) -> Decision:
-        """The fate of the next frame of ``arbitration_id`` (the draws are made whatever
-        :data:`MAX_UNSEEN` decides, so a cut run does not shift the later decisions)."""
+        """The fate of the next frame of ``arbitration_id``: the drawn one, or ``pass`` after
+        :data:`MAX_UNSEEN` unseen frames (the random draws are made either way, so the
+        generator's stream stays the same)."""
         decision = self._draw(arbitration_id, data)
         if decision.action in ("drop", "corrupt", "reorder"):
             if self._unseen[arbitration_id] < MAX_UNSEEN:
