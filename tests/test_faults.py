@@ -48,6 +48,7 @@ def test_a_yaml_file_gives_the_same_spec(tmp_path):
     ("explode=1", ["unknown fault 'explode'", "drop, duplicate"]),
     ("drop", ["'drop' is not key=value"]),
     ("drop=0.5,corrupt=0.5,duplicate=0.5", ["> 1"]),
+    ("drop=0.01,drop=0.02", ["'drop' given twice", "drop=0.01", "drop=0.02"]),
 ])
 def test_bad_specs_name_the_key_and_the_allowed_range(text, words):
     with pytest.raises(ConfigError) as info:
@@ -63,6 +64,9 @@ def test_a_bad_yaml_file_is_named(tmp_path):
         parse_faults(str(path))
     path.write_text("drop: 0.9\n")
     with pytest.raises(ConfigError, match=r"bad.yaml: drop=0.9 out of range"):
+        parse_faults(str(path))
+    path.write_text("drop: 0.01\ndrop: 0.02\n")
+    with pytest.raises(ConfigError, match=r"bad.yaml, line 2: duplicate key 'drop'"):
         parse_faults(str(path))
 
 
