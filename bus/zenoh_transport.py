@@ -247,6 +247,10 @@ class ZenohTransport(Transport):
         self._frame_names = dict(frame_names)
         self._locality = zenoh.Locality
         self._session = open_session(settings, role, f"{self._prefix}/**", f"{rig}/**")
+        # this run's keys declared to the session: a sample on a declared key reaches the
+        # subscriber by the key's own route, without matching the wildcard against its key
+        self._keys = {frame: self._session.declare_keyexpr(f"{self._prefix}/{frame}")
+                      for frame in sorted({*self._frame_names.values(), _WAKE_CHUNK})}
         self._publishers: dict[int, object] = {}
         self._senders: dict[int, tuple[object, bytes]] = {}  # id -> (publisher, id bytes)
         self._subscriber = self._session.declare_subscriber(
@@ -274,7 +278,7 @@ class ZenohTransport(Transport):
         if publisher is None:
             frame = self._frame_names.get(arbitration_id, f"id_{arbitration_id:03x}")
             publisher = self._session.declare_publisher(
-                f"{self._prefix}/{frame}",
+                self._keys.get(frame, f"{self._prefix}/{frame}"),
                 express=self._settings.express,
                 allowed_destination=self._locality.REMOTE,
             )
