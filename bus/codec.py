@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import collections
 import weakref
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 try:  # the Rust implementation; crccheck (a cantools dependency) is the fallback
@@ -160,8 +160,25 @@ _encoded = fast_constructor(EncodedFrame)
 _decoded = fast_constructor(DecodedFrame)
 _rejection = fast_constructor(Rejection)
 
+_CRC_TABLE = tuple(_crc8(bytes((i ^ 0xFF,))) ^ 0xFF for i in range(256))
+"""The CRC-8's register update of one byte (``register = table[register ^ byte]``), read off
+:func:`frame_crc`'s own implementation: a register starts at 0xFF and ends XORed with 0xFF."""
+
 _COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 """Catalog -> frame name -> :class:`CompiledFrame` (or ``None``)."""
+
+
+def _crc_lines(spec: FrameSpec) -> list[str]:
+    """Generated lines that leave in ``crc`` the CRC-8 of the frame held in ``word`` (its
+    bytes 1..n-1, little-endian), the identifier's bytes folded into the first update."""
+    start = _crc8(spec.frame_id.to_bytes(2, "big")) ^ 0xFF  # the register after the id
+    lines = []
+    for index in range(1, spec.length):
+        byte = f"(word >> {8 * index})" + (" & 255" if index < spec.length - 1 else "")
+        register = start if index == 1 else "crc"
+        lines.append(f"    crc = _table[{register} ^ {byte}]")
+    lines.append("    crc ^= 255")
+    return lines
 
 
 class CompiledFrame:
@@ -174,23 +191,28 @@ class CompiledFrame:
     bounds, LSB and offset of the decoded values, exactly what :meth:`Catalog.clip` and
     :class:`FrameDecoder` use) and its :class:`~bus.catalog.FrameLayout` (start bit, length
     and raw-count expression of every signal, read off the cantools message).  It fuses
-    clip, pack and CRC (encode) and unpack, scaling and the saturation test (decode) into one
-    function each, with every constant inlined.  ``tests/test_bus_fastcodec.py`` proves the
-    results bit-identical to the generic path (``Catalog.clip`` and cantools
-    ``Message.encode``/``Message.decode``).
+    clip, pack, CRC and the frame object (encode) and CRC, unpack, scaling and the saturation
+    test (check) into one function each, with every constant inlined and the CRC-8 unrolled
+    over the frame's bytes (:data:`_CRC_TABLE`): no call beyond the interpreter's own on the
+    path of a frame.  ``tests/test_bus_fastcodec.py`` proves the results bit-identical to the
+    generic path (``Catalog.clip`` and cantools ``Message.encode``/``Message.decode``).
 
     Attributes
     ----------
     encode : callable
-        ``encode(values, counter) -> (data, saturated list) | None``; ``None`` (or an
-        exception) for anything the generic path must handle, errors included.
+        ``encode(values, counter) -> EncodedFrame | None``; ``None`` (or an exception) for
+        anything the generic path must handle, errors included.
     decode : callable
         ``decode(data) -> (values, saturated list, node)`` for ``data`` of the frame's length
         whose CRC is already checked; ``node`` is the ``node`` signal's count, or 0.
+    check : callable
+        ``check(data) -> (values, saturated list, node, header) | None`` for ``data`` of the
+        frame's length: ``None`` if its CRC fails, else :attr:`decode`'s results and byte 1
+        (alive counter in bits 0..3, run tag in bits 4..7).
     source : str
     """
 
-    __slots__ = ("decode", "encode", "source")
+    __slots__ = ("check", "decode", "encode", "source")
 
     def __init__(self, spec: FrameSpec, layout: FrameLayout, run_tag: int = 0) -> None:
         fields = {name: (shift, mask) for name, shift, mask in layout.fields}
@@ -215,7 +237,7 @@ class CompiledFrame:
             "        return None",
             f"    word = (raw << {shift}) | {run_tag << RUN_TAG_START}",
         ]
-        dec = ["def decode(data):", "    word = _from_bytes(data, 'little')", "    saturated = []"]
+        unpack = []
         names = []
         for index, signal in enumerate(spec.signals):
             name = repr(signal.name)
@@ -237,32 +259,40 @@ class CompiledFrame:
                 "        return None",
                 f"    word |= raw << {shift}",
             ]
-            dec.append(f"    count = (word >> {shift}) & {mask}")
+            unpack.append(f"    count = (word >> {shift}) & {mask}")
             if signal.analog:
-                dec += [
+                unpack += [
                     f"    v{index} = count * {signal.scale!r} + {signal.offset!r}",
                     f"    if count == 0 or count == {signal.raw_max}:",
                     f"        saturated.append({name})",
                 ]
             else:
-                dec.append(f"    v{index} = count")
+                unpack.append(f"    v{index} = count")
             names.append(f"{name}: v{index}")
         enc += [
-            f"    body = (word >> {CRC_BITS}).to_bytes({spec.length - 1}, 'little')",
-            f"    return bytes((_crc8({spec.frame_id.to_bytes(2, 'big')!r} + body),)) + body, "
-            "saturated",
+            *_crc_lines(spec),
+            f"    return _make({spec.frame_id}, (word | crc).to_bytes({spec.length}, 'little'), "
+            f"{spec.name!r}, counter, _frozenset(saturated) if saturated else _empty)",
         ]
         if "node" in fields:
             shift, mask = fields["node"]
-            dec.append(f"    node = (word >> {shift}) & {mask}")
+            unpack.append(f"    node = (word >> {shift}) & {mask}")
         else:
-            dec.append("    node = 0")
-        dec.append(f"    return {{{', '.join(names)}}}, saturated, node")
-        self.source = "\n".join(enc + [""] + dec) + "\n"
-        namespace = {**layout.namespace, "_crc8": _crc8}
+            unpack.append("    node = 0")
+        values = f"{{{', '.join(names)}}}"
+        dec = ["def decode(data):", "    word = _from_bytes(data, 'little')", "    saturated = []",
+               *unpack, f"    return {values}, saturated, node"]
+        check = ["def check(data):", "    word = _from_bytes(data, 'little')",
+                 *_crc_lines(spec), "    if crc != word & 255:", "        return None",
+                 "    saturated = []", *unpack,
+                 f"    return {values}, saturated, node, (word >> 8) & 255"]
+        self.source = "\n".join(enc + [""] + dec + [""] + check) + "\n"
+        namespace = {**layout.namespace, "_table": _CRC_TABLE, "_make": _encoded,
+                     "_frozenset": frozenset, "_empty": EMPTY}
         exec(compile(self.source, f"<CompiledFrame {spec.name}>", "exec"), namespace)  # noqa: S102
         self.encode = namespace["encode"]
         self.decode = namespace["decode"]
+        self.check = namespace["check"]
 
 
 def compiled_frame(catalog: Catalog, frame_name: str) -> CompiledFrame | None:
@@ -311,9 +341,7 @@ def encode(
         except Exception:  # noqa: BLE001 - the generic path below raises the proper error
             result = None
         if result is not None:
-            data, saturated = result
-            spec = catalog.frames[frame_name]
-            return EncodedFrame(spec.frame_id, data, frame_name, counter, frozenset(saturated))
+            return result
     return _encode_generic(catalog, frame_name, values, counter)
 
 
@@ -355,7 +383,7 @@ class FrameEncoder:
     def __init__(self, catalog: Catalog) -> None:
         self.catalog = catalog
         self._counters: dict[str, int] = collections.defaultdict(int)
-        self._compiled: dict[str, tuple[CompiledFrame | None, int]] = {}
+        self._compiled: dict[str, Callable | None] = {}  # name -> CompiledFrame.encode
 
     def encode(
         self, frame_name: str, values: Mapping[str, float], counter: int | None = None
@@ -365,21 +393,17 @@ class FrameEncoder:
             counter = self._counters[frame_name]
         self._counters[frame_name] = (counter + 1) % COUNTER_MODULO
         try:
-            compiled, frame_id = self._compiled[frame_name]
+            fast = self._compiled[frame_name]
         except KeyError:
             compiled = compiled_frame(self.catalog, frame_name)  # BusError: unknown frame
-            frame_id = self.catalog.frames[frame_name].frame_id
-            self._compiled[frame_name] = (compiled, frame_id)
-        if compiled is not None:
-            stamped = counter % COUNTER_MODULO
+            fast = self._compiled[frame_name] = None if compiled is None else compiled.encode
+        if fast is not None:
             try:
-                result = compiled.encode(values, stamped)
+                result = fast(values, counter % COUNTER_MODULO)
             except Exception:  # noqa: BLE001 - encode() below raises the proper error
                 result = None
             if result is not None:
-                data, saturated = result
-                return _encoded(frame_id, data, frame_name, stamped,
-                                frozenset(saturated) if saturated else EMPTY)
+                return result
         return encode(self.catalog, frame_name, values, counter)
 
 
@@ -443,7 +467,7 @@ class FrameDecoder:
         # per arbitration id, everything decode() needs, looked up once: the frame, its
         # counters, its fast layout (None: cantools decodes), the frame id's CRC prefix,
         # (name, analog, scale, offset, top count) of every payload signal, and its
-        # CompiledFrame (None: the generic path)
+        # CompiledFrame's check (None: the generic path)
         self._entries = {
             f.frame_id: (
                 f,
@@ -451,7 +475,7 @@ class FrameDecoder:
                 self.catalog.layout(f.name),
                 f.frame_id.to_bytes(2, "big"),
                 tuple((s.name, s.analog, s.scale, s.offset, s.raw_max) for s in f.signals),
-                compiled_frame(self.catalog, f.name),
+                getattr(compiled_frame(self.catalog, f.name), "check", None),
             )
             for f in self.catalog.frames.values()
         }
@@ -488,10 +512,11 @@ class FrameDecoder:
             return self._reject(
                 UNKNOWN, "unknown", f"unknown arbitration id 0x{arbitration_id:X}", timestamp
             )
-        spec, counters, layout, id_bytes, payload, compiled = entry
+        spec, counters, layout, id_bytes, payload, check = entry
         name = spec.name
         counters["received"] += 1
-        data = bytes(data)
+        if data.__class__ is not bytes:
+            data = bytes(data)
         if len(data) != spec.length:
             return self._reject(
                 name,
@@ -500,17 +525,22 @@ class FrameDecoder:
                 timestamp,
                 data,
             )
-        crc = _crc8(id_bytes + data[1:])
-        if crc != data[0]:
-            return self._reject(
-                name,
-                "corrupt",
-                f"frame {name!r} (0x{arbitration_id:X}): CRC 0x{data[0]:02X}, "
-                f"computed 0x{crc:02X}",
-                timestamp,
-                data,
-            )
-        tag = data[1] >> 4  # bits 12..15
+        checked = check(data) if check is not None else None
+        if checked is None:  # the generic path: it also names the failed check
+            crc = _crc8(id_bytes + data[1:])
+            if crc != data[0]:
+                return self._reject(
+                    name,
+                    "corrupt",
+                    f"frame {name!r} (0x{arbitration_id:X}): CRC 0x{data[0]:02X}, "
+                    f"computed 0x{crc:02X}",
+                    timestamp,
+                    data,
+                )
+            header = data[1]
+        else:
+            values, saturated, node, header = checked
+        tag = header >> 4  # bits 12..15
         if tag != self.run_tag:
             return self._reject(
                 name,
@@ -519,10 +549,8 @@ class FrameDecoder:
                 f"{self.run_tag} (a frame of another run)",
                 timestamp,
             )
-        counter = data[1] & (COUNTER_MODULO - 1)
-        if compiled is not None:
-            values, saturated, node = compiled.decode(data)
-        else:
+        counter = header & (COUNTER_MODULO - 1)
+        if checked is None:
             values, saturated, node = self._decode_generic(name, data, layout, payload)
         sequence = self._sequences[(name, node)]
         last = sequence.last
