@@ -17,8 +17,9 @@ Where the difference goes, step by step, each measured in the same rotation:
 * ``raw_zenoh_fifo``: a raw pair that receives as the rig does (a zenoh FIFO channel drained
   by the main thread's blocking ``recv``, on both ends) instead of in zenoh's callback thread;
 * ``raw_zenoh_fifo_wildcard``: the same, subscribed as the rig is (``<prefix>/**`` on both
-  ends, publishers ``allowed_destination=REMOTE``: a rig subscribes to its whole rig's key
-  space so that another run's frames are counted as ``foreign``, not missed);
+  ends, the keys of the pair declared to each session, publishers
+  ``allowed_destination=REMOTE``: a rig subscribes to its whole rig's key space so that
+  another run's frames are counted as ``foreign``, not missed, and declares its run's keys);
 * ``rig_zenoh_no_codec``: the rig's transport (``ZenohTransport`` send and ``recv`` with a
   timeout) with pre-encoded frames and an echo that returns the bytes (no codec anywhere).
 
@@ -27,18 +28,19 @@ zenoh's thread to the main thread (fifo - raw), the wildcard subscription (fifo_
 fifo), the rig transport's Python (no_codec - fifo_wildcard) and the codec (rig - no_codec:
 encode and decode on each end).  ``codec_encode_decode_us`` shows why the codec costs more
 there than in a hot loop: one encode + decode in-process, straight after sleeps of 0 to 1 ms.
+``--output FILE`` also writes the JSON, with date, host and command (:mod:`bench.results_file`).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import queue
 import statistics
 import subprocess
 import sys
 import time
 
+from bench.results_file import add_output_option, host, publish
 from bus.can_hub import CanHub, free_port
 from bus.catalog import Catalog
 from bus.codec import FrameDecoder, FrameEncoder
@@ -52,7 +54,7 @@ RAW_PAYLOAD = 64
 BLOCKS = 20
 """Blocks the side-by-side Zenoh measurement is cut into (every pair of it in each block)."""
 RATIO_GOAL = 1.3
-"""Rig round trip over the same-size raw zenoh round trip (issue 15, goal 4)."""
+"""Goal of the rig round trip over the same-size raw zenoh round trip."""
 SENSOR_VALUES = {"airspeed_ft_s": 190.66, "pitch_rad": 0.01, "altitude_ft": 2000.0}
 
 
@@ -147,15 +149,19 @@ subscribed to its one key or, as the rig, to the whole key space (``bench/<handl
 
 def _declare(session, handler: str, publish: str, listen: str):
     """Publisher on ``bench/<handler>/<publish>`` and the subscription of ``handler``'s peer
-    (``listen`` or, wildcard, every key of ``bench/<handler>``; the publisher then sends only
-    to remote sessions, as the rig's do, so that a peer never hears itself)."""
+    (``listen`` or, wildcard, every key of ``bench/<handler>``; then, as the rig does, both
+    keys are declared to the session and the publisher sends only to remote sessions, so
+    that a peer never hears itself).  Returns the publisher, the subscription's key and the
+    declared keys (kept by the caller)."""
     import zenoh
 
     wildcard = handler.endswith("_wildcard")
+    declared = [session.declare_keyexpr(f"bench/{handler}/{key}")
+                for key in ((publish, listen) if wildcard else ())]
     publisher = session.declare_publisher(
-        f"bench/{handler}/{publish}", express=True,
+        declared[0] if declared else f"bench/{handler}/{publish}", express=True,
         **({"allowed_destination": zenoh.Locality.REMOTE} if wildcard else {}))
-    return publisher, f"bench/{handler}/{'**' if wildcard else listen}"
+    return publisher, f"bench/{handler}/{'**' if wildcard else listen}", declared
 
 
 def raw_echo(endpoint: str, handler: str = "callback") -> int:
@@ -164,7 +170,7 @@ def raw_echo(endpoint: str, handler: str = "callback") -> int:
 
     config = zenoh_config().zenoh.model_copy(update={"connect": [endpoint]})
     session = zenoh.open(session_config(config, "flight_computer"))
-    publisher, listen = _declare(session, handler, "pong", "ping")
+    publisher, listen, _declared = _declare(session, handler, "pong", "ping")
     if handler != "callback":
         subscriber = session.declare_subscriber(listen, zenoh.handlers.FifoChannel(1 << 16))
         while (payload := subscriber.recv().payload.to_bytes()) != b"quit":
@@ -231,7 +237,7 @@ class RawPingPong:
         config = zenoh_config()
         self.handler = handler
         self.session = zenoh.open(session_config(config.zenoh, "plant"))
-        self.publisher, listen = _declare(self.session, handler, "ping", "pong")
+        self.publisher, listen, self.declared = _declare(self.session, handler, "ping", "pong")
         if handler != "callback":
             self.pongs = _FifoPongs(self.session.declare_subscriber(
                 listen, zenoh.handlers.FifoChannel(1 << 16)))
@@ -361,9 +367,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--raw-echo", metavar="ENDPOINT", help=argparse.SUPPRESS)
     parser.add_argument("--handler", choices=HANDLERS, default="callback",
                         help=argparse.SUPPRESS)
+    add_output_option(parser)
     args = parser.parse_args(argv)
     if args.raw_echo:
         return raw_echo(args.raw_echo, args.handler)
+    machine = host()
     started = time.monotonic()
     zenoh_figures = bench_zenoh_side_by_side()
     with CanHub(port=free_port()) as hub:
@@ -394,7 +402,7 @@ def main(argv: list[str] | None = None) -> int:
         "codec_encode_decode_us": codec_after_idle(),
         "elapsed_s": round(time.monotonic() - started, 2),
     }
-    print(json.dumps(result))
+    publish(result, machine, "bench.bench_bus", argv, args.output)
     return 0
 
 

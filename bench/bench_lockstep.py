@@ -1,4 +1,4 @@
-"""Lockstep over Zenoh (issue 15, goal 3): speed against real time, and where a step goes.
+"""Lockstep over Zenoh: speed against real time, and where a step goes.
 
 Runs the two-process lockstep rig (``rig up --lockstep``, :func:`scripts.rig_runner.run_rig`)
 at T = 0.01 s and T = 0.05 s, ``--repeats`` times each, alternating, and reports the median
@@ -21,14 +21,14 @@ Then
 ``transport_share`` = sum of ``transport_s`` / wall time of the steps, and
 ``transport_limit_speed`` = T / median ``transport_s``: the speed lockstep would reach with
 nodes that cost nothing.  Figures are medians over the steps of a run, then over the runs.
-Run: ``python -m bench.bench_lockstep [--duration S] [--repeats N]`` (or ``rig bench --only
-lockstep``).
+Run: ``python -m bench.bench_lockstep [--duration S] [--repeats N] [--output FILE]`` (or
+``rig bench --only lockstep``); ``--output`` also writes the JSON, with date, host and
+command (:mod:`bench.results_file`).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import tempfile
@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.results_file import add_output_option, host, publish
 from bus.catalog import Catalog
 from config import load_config
 from config.errors import HilrigError
@@ -153,8 +154,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="runs per sample time")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="extra configuration override of every run (repeatable)")
+    add_output_option(parser)
     args = parser.parse_args(argv)
-    print(json.dumps(measure(args.duration, args.repeats, args.set)))
+    machine = host()
+    publish(measure(args.duration, args.repeats, args.set), machine, "bench.bench_lockstep",
+            argv, args.output)
     return 0
 
 
