@@ -4,7 +4,11 @@ Each frame is published under ``<key_prefix>/<rig_id>/<run_id>/<frame>`` with a 
 the 2-byte big-endian arbitration id followed by exactly the CAN data bytes, so a Zenoh
 recording and a CAN recording are bit-identical.  The subscriber takes the whole rig's key
 space (``<key_prefix>/<rig_id>/**``), so frames of another run that reach this session are
-counted as ``foreign`` by the decoder (their run tag) instead of passing unseen.
+counted as ``foreign`` by the decoder (their run tag) instead of passing unseen.  Every key
+of this run (one per catalog frame, and the wake key) is declared to the session
+(``declare_keyexpr``) and the publishers use the declared keys: a sample on a declared key
+reaches the subscriber by that key's route, where an undeclared one is matched against the
+wildcard sample by sample (``bench_bus`` splits what that costs).
 
 Authentication (``bus.zenoh.auth``, :func:`auth_settings`): Zenoh's own user/password
 authentication (``transport/auth/usrpwd``): the plant listens with a dictionary of allowed
