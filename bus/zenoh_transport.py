@@ -4,7 +4,11 @@ Each frame is published under ``<key_prefix>/<rig_id>/<run_id>/<frame>`` with a 
 the 2-byte big-endian arbitration id followed by exactly the CAN data bytes, so a Zenoh
 recording and a CAN recording are bit-identical.  The subscriber takes the whole rig's key
 space (``<key_prefix>/<rig_id>/**``), so frames of another run that reach this session are
-counted as ``foreign`` by the decoder (their run tag) instead of passing unseen.
+counted as ``foreign`` by the decoder (their run tag) instead of passing unseen.  Every key
+of this run (one per catalog frame, and the wake key) is declared to the session
+(``declare_keyexpr``) and the publishers use the declared keys: a sample on a declared key
+reaches the subscriber by that key's route, where an undeclared one is matched against the
+wildcard sample by sample (``bench_bus`` splits what that costs).
 
 Authentication (``bus.zenoh.auth``, :func:`auth_settings`): Zenoh's own user/password
 authentication (``transport/auth/usrpwd``): the plant listens with a dictionary of allowed
@@ -247,6 +251,10 @@ class ZenohTransport(Transport):
         self._frame_names = dict(frame_names)
         self._locality = zenoh.Locality
         self._session = open_session(settings, role, f"{self._prefix}/**", f"{rig}/**")
+        # this run's keys declared to the session: a sample on a declared key reaches the
+        # subscriber by the key's own route, without matching the wildcard against its key
+        self._keys = {frame: self._session.declare_keyexpr(f"{self._prefix}/{frame}")
+                      for frame in sorted({*self._frame_names.values(), _WAKE_CHUNK})}
         self._publishers: dict[int, object] = {}
         self._senders: dict[int, tuple[object, bytes]] = {}  # id -> (publisher, id bytes)
         self._subscriber = self._session.declare_subscriber(
@@ -274,7 +282,7 @@ class ZenohTransport(Transport):
         if publisher is None:
             frame = self._frame_names.get(arbitration_id, f"id_{arbitration_id:03x}")
             publisher = self._session.declare_publisher(
-                f"{self._prefix}/{frame}",
+                self._keys.get(frame, f"{self._prefix}/{frame}"),
                 express=self._settings.express,
                 allowed_destination=self._locality.REMOTE,
             )
