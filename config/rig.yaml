@@ -20,7 +20,8 @@ rig:
     plant_cpus: [1]           # the plant's timing thread ([] = any); real time keeps all else off
     flight_computer_cpus: [0]
     spin_s: 0.0002            # sleep until 0.2 ms before a deadline, then spin
-    poll_s: 0.0002            # while sleeping, take received frames every 0.2 ms
+    plant_wait: sleep         # one sleep per step; frames taken on waking
+    flight_computer_wait: event   # woken by each frame (sensor age from arrival)
   status_period_s: 0.5        # live status line and node status files
   start_timeout_s: 30.0       # a node waits this long for its peer
   stop_grace_s: 2.0           # plant runs past the duration waiting for the FC's stop

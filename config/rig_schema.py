@@ -72,10 +72,13 @@ class SchedulingSettings(StrictModel):
         machine lacks are dropped (and reported).
     spin_s : float
         The loops sleep until this long before a deadline, then spin on the clock.
-    poll_s : float
-        While sleeping, the loops take the frames received so far every ``poll_s`` (the
-        bound on how late a frame is noticed, and on the arrival stamp's resolution when
-        a transport stamps at reception).
+    plant_wait, flight_computer_wait : {"sleep", "event"}
+        How each node's loop waits for its next deadline.  ``sleep``: one sleep until
+        ``spin_s`` before it, the frames received meanwhile taken on waking (stamped then:
+        the plant applies controls only at step boundaries).  ``event``: blocked in the
+        transport's receive, woken by each frame (taken and stamped on arrival: the flight
+        computer's sensor age) or by the timeout.  Either way the loop wakes about once per
+        frame or period, never on a polling tick.
     """
 
     fifo: bool = True
@@ -83,7 +86,8 @@ class SchedulingSettings(StrictModel):
     plant_cpus: CpuList = Field(default_factory=lambda: [1])
     flight_computer_cpus: CpuList = Field(default_factory=lambda: [0])
     spin_s: Annotated[float, Field(ge=0, le=0.01)] = 0.0002
-    poll_s: Annotated[float, Field(gt=0, le=0.01)] = 0.0002
+    plant_wait: Literal["sleep", "event"] = "sleep"
+    flight_computer_wait: Literal["sleep", "event"] = "event"
 
 
 class RigSettings(StrictModel):

@@ -49,7 +49,7 @@ from pathlib import Path
 
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, sensor_frames
 from bus.lockstep import LockstepClient
-from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
+from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock
 from bus.runtime.node_base import NodeBase
 from bus.runtime.run_end import RunFinished
 from bus.runtime.stats import LatenessStats
@@ -294,7 +294,7 @@ class FlightComputerNode(NodeBase):
         tau_ns = round(self.tau * NS)
         status_every = max(1, round(self.cfg.rig.status_period_s / self.T))
 
-        idle = polling(lambda: self.drain(transport), self.cfg.rig.scheduling.poll_s)
+        idle = self.idle(transport, self.cfg.rig.scheduling.flight_computer_wait)
         started = time.monotonic()
         self.writer.submit(self.setpoint_log.write, {
             "t": 0.0, "k": 0, "mono_s": t0 / NS, "V_ref": self.setpoint.V_ref,

@@ -33,7 +33,7 @@ import numpy as np
 
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, sensor_frames
 from bus.lockstep import LockstepServer
-from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
+from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock
 from bus.runtime.node_base import NodeBase
 from bus.runtime.run_end import RunFinished
 from bus.runtime.signals import signal_name
@@ -254,7 +254,7 @@ class PlantNode(NodeBase):
         every = rig.sensor_every_steps
         status_every = max(1, round(rig.status_period_s / self.h))
 
-        idle = polling(lambda: self.drain(transport), rig.scheduling.poll_s)
+        idle = self.idle(transport, rig.scheduling.plant_wait)
         while True:
             deadline = clock.deadline_ns(self.k)
             lateness = clock.wait_until(deadline, idle) / NS

@@ -133,18 +133,18 @@ class DeadlineClock:
                 return k, lateness, k - first
 
 
-def polling(drain: Callable[[], object], poll_s: float) -> Callable[[float], None]:
-    """An ``idle`` for :meth:`DeadlineClock.wait_until` that polls instead of blocking.
+def sleeping(drain: Callable[[], object]) -> Callable[[float], None]:
+    """An ``idle`` for :meth:`DeadlineClock.wait_until` that sleeps the whole wait at once.
 
-    Each call runs ``drain()`` (e.g. take every frame already received, without waiting),
-    then sleeps ``min(timeout, poll_s)``.  The wake-up precision is then that of
-    :func:`time.sleep`, independent of how a transport implements a receive timeout, and
-    frames are picked up at most ``poll_s`` after their arrival.
+    Each call runs ``drain()`` (take every frame already received, without waiting), then
+    sleeps the full ``timeout``: one wake-up per period, as the bare loop of the host's floor
+    (:mod:`bus.runtime.host_floor`).  A frame that arrives meanwhile is taken when the loop
+    wakes, before its deadline; its reception stamp is that moment.  For a loop that acts on
+    frames only at its deadlines (the plant applies controls at step boundaries).
     """
 
     def idle(timeout: float) -> None:
         drain()
-        time.sleep(min(timeout, poll_s))
+        time.sleep(timeout)
 
     return idle
-

@@ -28,7 +28,7 @@ from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.errors import BusError
 from bus.recording import BusRecorder
 from bus.runtime.arguments import add_node_arguments, load_node_arguments
-from bus.runtime.clock import NS, DeadlineClock, polling
+from bus.runtime.clock import NS, DeadlineClock, sleeping
 from bus.runtime.os_scheduling import apply_scheduling, freeze_heap, lockstep_scheduling
 from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
 from bus.runtime.run_end import FAILING_VERDICTS, RunFinished, node_outcome
@@ -157,17 +157,30 @@ class NodeBase:
                 self.on_frame(frame, received.timestamp)
             received = transport.recv(0.0)
 
+    def idle(self, transport: Transport, wait: str) -> Callable[[float], object]:
+        """The ``idle`` of this node's :class:`~bus.runtime.clock.DeadlineClock` waits.
+
+        ``wait`` (``rig.scheduling.<node>_wait``): ``"event"`` blocks in the transport's
+        receive (:meth:`drain` with the time left), so the loop wakes on each frame or at
+        the timeout; ``"sleep"`` drains and sleeps the whole wait
+        (:func:`~bus.runtime.clock.sleeping`).  Neither polls: a loop at ``SCHED_FIFO``
+        that woke every fraction of a period multiplied its wake-ups (README, real time).
+        """
+        if wait == "event":
+            return lambda timeout: self.drain(transport, timeout)
+        return sleeping(lambda: self.drain(transport))
+
     def run_paced(self, transport: Transport, period_s: float,
                   duration_s: float | None = None) -> None:
         """Call :meth:`on_tick` every ``period_s`` on absolute deadlines until stopped.
 
-        Frames are taken while waiting (every ``rig.scheduling.poll_s``); lateness goes to
-        :attr:`lateness`; the status is written every ``rig.status_period_s``.
+        Frames are taken as they arrive while waiting (:meth:`idle`, ``event``); lateness
+        goes to :attr:`lateness`; the status is written every ``rig.status_period_s``.
         """
         self.period_s = period_s
         self.lateness = LatenessStats(period_s)
         clock = DeadlineClock(period_s, self.cfg.rig.scheduling.spin_s)
-        idle = polling(lambda: self.drain(transport), max(self.cfg.rig.scheduling.poll_s, 1e-3))
+        idle = self.idle(transport, "event")
         status_every = max(1, round(self.cfg.rig.status_period_s / period_s))
         end_k = None if duration_s is None else round(duration_s / period_s)
         while True:

@@ -1,9 +1,10 @@
 """OS scheduling of a node: ``SCHED_FIFO`` and CPU affinity, with clean fallbacks; the CPUs
 and priority of the other threads of a real-time run; the start-up heap frozen before the
-clock."""
+clock; the process's memory locked."""
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import os
 import threading
@@ -37,7 +38,8 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
         ``policy`` (``"SCHED_FIFO"`` or ``"SCHED_OTHER"``), ``priority``, ``affinity`` (the
         CPUs in force), ``requested``, ``scope`` (``"thread"`` or ``"process"``),
         ``notes`` (why a request was not granted), ``others_cpus`` (the other threads' CPUs
-        with ``keep_off``, else ``None``) and ``helpers`` (:func:`_raise_helpers`).
+        with ``keep_off``, else ``None``), ``helpers`` (:func:`_raise_helpers`) and
+        ``memory_locked`` (real time: :func:`lock_memory`; lockstep: ``None``).
     """
     notes: list[str] = []
     others = None if all_threads else housekeeping_cpus(keep_off)
@@ -74,10 +76,35 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
     if others is not None:
         notes += pin_threads(others, skip=threading.get_native_id())
     helpers = _raise_helpers() if policy == "SCHED_FIFO" and not all_threads else None
+    locked = None
+    if not all_threads:
+        locked, note = lock_memory()
+        notes += [note] if note else []
     return {"policy": policy, "priority": granted_priority, "affinity": affinity,
             "requested": {"fifo": fifo, "priority": priority, "cpus": list(cpus)},
             "scope": "process" if all_threads else "thread", "notes": notes,
-            "others_cpus": others, "helpers": helpers}
+            "others_cpus": others, "helpers": helpers, "memory_locked": locked}
+
+
+MCL_CURRENT, MCL_FUTURE = 1, 2
+"""``mlockall`` flags (``<sys/mman.h>`` on Linux)."""
+
+
+def lock_memory() -> tuple[bool, str]:
+    """``mlockall(MCL_CURRENT | MCL_FUTURE)``: no page of the process is paged out, and new
+    mappings are populated when made, not faulted in one page at a time inside a deadline.
+
+    Returns ``(locked, note)``; the note says why not (``RLIMIT_MEMLOCK``, no ``libc``).
+    """
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        failed = libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0
+    except (OSError, AttributeError) as exc:
+        return False, f"memory not locked ({exc})"
+    if failed:
+        err = ctypes.get_errno()
+        return False, f"memory not locked (mlockall: {os.strerror(err)}; RLIMIT_MEMLOCK)"
+    return True, ""
 
 
 HELPER_PRIORITY = 1
