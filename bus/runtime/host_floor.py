@@ -1,0 +1,210 @@
+"""The host's floor and the names of stalls.
+
+*Floor*: before its clock starts, a real-time node runs the bare sleep-then-spin loop
+(:class:`~bus.runtime.clock.DeadlineClock` with nothing else to do) for
+``rig.scheduling.floor_s`` on its own CPU with its own scheduling policy.  Its figures, in
+the node's status and in ``summary.json``, are what the host held at that moment: a run that
+misses its budgets where the floor already missed them is the host's, otherwise the rig's
+(:mod:`scripts.run_judge`).
+
+*Stalls*: :class:`StallWatch` reads the timing thread's ``/proc/thread-self/schedstat`` (time
+run, time runnable but waiting for a CPU, times scheduled) at every iteration of its loop.
+When two iterations lie a stall apart, the stall's time is split into what the thread did
+meanwhile and named after the largest part:
+
+``rt_throttling``
+    runnable but not run, at ``SCHED_FIFO``, for about the kernel's RT throttle gap
+    (``kernel.sched_rt_period_us - kernel.sched_rt_runtime_us``, :func:`rt_throttle`);
+``preempted``
+    runnable but not run otherwise (other tasks of the CPU, a higher real-time priority);
+``ran``
+    the thread itself ran (its own code: a collection, a long step; in a VM also the time
+    the hypervisor took the CPU away, which the guest counts as run);
+``blocked``
+    neither: it slept beyond its wait (the GIL or a lock another thread held, I/O).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from bus.runtime.clock import NS, DeadlineClock
+from bus.runtime.rt_privileges import cgroup_rt_runtime_us
+from bus.runtime.stats import LatenessStats
+
+SCHEDSTAT = "/proc/thread-self/schedstat"
+"""Time run [ns], time runnable and waiting [ns], times scheduled in, of the calling thread."""
+POLICIES = {getattr(os, "SCHED_OTHER", 0): "SCHED_OTHER", getattr(os, "SCHED_FIFO", 1):
+            "SCHED_FIFO", getattr(os, "SCHED_RR", 2): "SCHED_RR"}
+STALL_CAUSES = ("rt_throttling", "preempted", "ran", "blocked")
+
+
+def _read_int(path: str) -> int | None:
+    try:
+        return int(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def rt_throttle() -> dict:
+    """The kernel's real-time throttling: ``kernel.sched_rt_runtime_us`` of
+    ``sched_rt_period_us`` (``-1``: off), this cgroup's ``cpu.rt_runtime_us`` and ``gap_s``,
+    how long a CPU's real-time tasks may be stopped each period (``None``: no throttling)."""
+    runtime = _read_int("/proc/sys/kernel/sched_rt_runtime_us")
+    period = _read_int("/proc/sys/kernel/sched_rt_period_us")
+    gap = None
+    if runtime is not None and period and 0 <= runtime < period:
+        gap = (period - runtime) / 1e6
+    return {"sched_rt_runtime_us": runtime, "sched_rt_period_us": period,
+            "cgroup_rt_runtime_us": cgroup_rt_runtime_us(), "gap_s": gap}
+
+
+def throttle_text(throttle: dict) -> str:
+    """``kernel.sched_rt_runtime_us 950000 of sched_rt_period_us 1000000`` and the gap."""
+    text = (f"kernel.sched_rt_runtime_us {throttle.get('sched_rt_runtime_us')} of "
+            f"sched_rt_period_us {throttle.get('sched_rt_period_us')}")
+    if throttle.get("gap_s"):
+        text += f": real-time tasks stop up to {throttle['gap_s'] * 1e3:.0f} ms a period"
+    return text
+
+
+def current_policy() -> str:
+    """The calling thread's scheduling policy (``SCHED_FIFO``, ``SCHED_OTHER``, ...)."""
+    if not hasattr(os, "sched_getscheduler"):
+        return "unknown"
+    policy = os.sched_getscheduler(0) & ~getattr(os, "SCHED_RESET_ON_FORK", 0)
+    return POLICIES.get(policy, str(policy))
+
+
+def read_schedstat(fd: int | None) -> tuple[int, int, int] | None:
+    """``(run_ns, wait_ns, slices)`` from an open :data:`SCHEDSTAT` (``None``: unavailable)."""
+    if fd is None:
+        return None
+    try:
+        run, wait, slices = os.pread(fd, 96, 0).split()[:3]
+    except (OSError, ValueError):
+        return None
+    return int(run), int(wait), int(slices)
+
+
+def open_schedstat() -> int | None:
+    """The calling thread's :data:`SCHEDSTAT`, open (``None`` off Linux)."""
+    try:
+        return os.open(SCHEDSTAT, os.O_RDONLY)
+    except OSError:
+        return None
+
+
+def name_stall(stall_s: float, ran_s: float, waited_s: float, blocked_s: float, policy: str,
+               throttle: dict) -> str:
+    """The cause of one stall (:data:`STALL_CAUSES`, see the module) from its split [s]."""
+    parts = {"waited": waited_s, "ran": ran_s, "blocked": blocked_s}
+    largest = max(parts, key=parts.get)
+    if largest == "ran":
+        return "ran"
+    if largest == "blocked":
+        return "blocked"
+    gap = throttle.get("gap_s")
+    if policy == "SCHED_FIFO" and gap and 0.25 * gap <= stall_s <= 2.5 * gap:
+        return "rt_throttling"
+    return "preempted"
+
+
+class StallWatch:
+    """Finds and names the stalls of one loop (see the module); create it in the loop's thread.
+
+    Parameters
+    ----------
+    period_s : float
+        The loop's period: two iterations normally lie one period apart.
+    threshold_s : float
+        A gap longer than ``period_s + threshold_s`` is a stall.
+    throttle : dict, optional
+        :func:`rt_throttle` (read when not given).
+    """
+
+    def __init__(self, period_s: float, threshold_s: float, throttle: dict | None = None):
+        self.period_ns = round(period_s * NS)
+        self.threshold_ns = round(threshold_s * NS)
+        self.throttle = rt_throttle() if throttle is None else throttle
+        self.policy = current_policy()
+        self._fd = open_schedstat()
+        self._last: tuple[int, tuple[int, int, int]] | None = None
+        self._first: tuple[int, tuple[int, int, int]] | None = None
+        self.stalls: list[dict] = []
+        self.by_cause = dict.fromkeys(STALL_CAUSES, 0)
+
+    def sample(self, now_ns: int) -> dict | None:
+        """Record one iteration's start (``time.monotonic_ns``); the stall before it, if any:
+        ``length_s`` (beyond the period), ``ran_s``, ``waited_s``, ``blocked_s``, ``cause``."""
+        stat = read_schedstat(self._fd)
+        if stat is None:
+            return None
+        last, self._last = self._last, (now_ns, stat)
+        if self._first is None:
+            self._first = self._last
+        if last is None or now_ns - last[0] <= self.period_ns + self.threshold_ns:
+            return None
+        gap = now_ns - last[0]
+        ran, waited = stat[0] - last[1][0], stat[1] - last[1][1]
+        blocked = max(0, gap - ran - waited - self.period_ns)  # beyond the normal wait
+        length = (gap - self.period_ns) / NS
+        stall = {"length_s": length, "ran_s": ran / NS, "waited_s": waited / NS,
+                 "blocked_s": blocked / NS}
+        stall["cause"] = name_stall(length, ran / NS, waited / NS, blocked / NS, self.policy,
+                                    self.throttle)
+        self.by_cause[stall["cause"]] += 1
+        self.stalls.append(stall)
+        return stall
+
+    def summary(self) -> dict:
+        """Stalls (count, by cause, the longest), the throttling settings, and the thread's
+        CPU share and times scheduled per second since the first sample."""
+        thread = None
+        if self._first is not None and self._last is not None:
+            wall = (self._last[0] - self._first[0]) / NS
+            if wall > 0:
+                thread = {"cpu_share": (self._last[1][0] - self._first[1][0]) / NS / wall,
+                          "waiting_share": (self._last[1][1] - self._first[1][1]) / NS / wall,
+                          "scheduled_per_s": (self._last[1][2] - self._first[1][2]) / wall}
+        return {"count": len(self.stalls), "by_cause": dict(self.by_cause),
+                "longest_s": max((s["length_s"] for s in self.stalls), default=None),
+                "threshold_s": self.threshold_ns / NS, "policy": self.policy,
+                "throttle": self.throttle, "timing_thread": thread}
+
+    def close(self) -> None:
+        """Close the schedstat file."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+def stall_text(stall: dict, throttle: dict) -> str:
+    """One line for the event log: the stall's length, split and cause."""
+    text = (f"{stall['length_s'] * 1e3:.1f} ms: ran {stall['ran_s'] * 1e3:.1f}, waited for "
+            f"the CPU {stall['waited_s'] * 1e3:.1f}, blocked {stall['blocked_s'] * 1e3:.1f} ms"
+            f" -> {stall['cause']}")
+    if stall["cause"] == "rt_throttling":
+        text += f" ({throttle_text(throttle)})"
+    return text
+
+
+def measure_floor(period_s: float, spin_s: float, duration_s: float) -> dict:
+    """The bare sleep-then-spin loop for ``duration_s`` in the calling thread (its CPU, its
+    policy); its lateness figures (:func:`~bus.runtime.stats.lateness_summary`), ``policy``,
+    ``cpus``, ``duration_s``, the stalls it met and its thread's CPU share."""
+    stats = LatenessStats(period_s)
+    watch = StallWatch(period_s, max(2e-3, period_s))
+    clock = DeadlineClock(period_s, spin_s)
+    clock.start_ns += 2 * clock.period_ns
+    try:
+        for k in range(max(1, round(duration_s / period_s))):
+            late = clock.wait_until(clock.deadline_ns(k))
+            watch.sample(clock.deadline_ns(k) + late)
+            stats.add(late / NS, clock.missed and k > 0)
+    finally:
+        watch.close()
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    return {**stats.summary(), "duration_s": duration_s, "policy": watch.policy, "cpus": cpus,
+            "stalls": watch.summary()}
