@@ -79,6 +79,17 @@ class SchedulingSettings(StrictModel):
         transport's receive, woken by each frame (taken and stamped on arrival: the flight
         computer's sensor age) or by the timeout.  Either way the loop wakes about once per
         frame or period, never on a polling tick.
+    floor_s : float
+        Real time: each node first runs the bare sleep-then-spin loop at the plant step
+        for this long on its own CPU with its policy, the host's floor the run is judged
+        against (0: not measured).
+    stall_s : float
+        A loop iteration that starts more than this beyond its period after the one
+        before is a stall, recorded as an event and named (``bus.runtime.host_floor``).
+    fifo_fallback : bool
+        ``rig up`` measures the floor at ``SCHED_FIFO`` and at normal scheduling on the
+        plant's CPU before it starts the nodes and, if FIFO is the worse, runs them without
+        it and says so.
     """
 
     fifo: bool = True
@@ -88,6 +99,9 @@ class SchedulingSettings(StrictModel):
     spin_s: Annotated[float, Field(ge=0, le=0.01)] = 0.0002
     plant_wait: Literal["sleep", "event"] = "sleep"
     flight_computer_wait: Literal["sleep", "event"] = "event"
+    floor_s: Annotated[float, Field(ge=0, le=10)] = 0.3
+    stall_s: Annotated[float, Field(gt=0, le=10)] = 0.002
+    fifo_fallback: bool = True
 
 
 class RigSettings(StrictModel):

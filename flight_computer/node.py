@@ -288,6 +288,7 @@ class FlightComputerNode(NodeBase):
         ``skipped_samples`` in the status).
         """
         self.freeze_heap()
+        self.measure_floor()
         t0 = self._start(transport)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         clock = DeadlineClock(self.T, self.cfg.rig.scheduling.spin_s, start_ns=t0)
@@ -300,10 +301,12 @@ class FlightComputerNode(NodeBase):
             "t": 0.0, "k": 0, "mono_s": t0 / NS, "V_ref": self.setpoint.V_ref,
             "theta_ref": self.setpoint.theta_ref, "accepted": 1, "reason": "initial"})
         k = 0
+        self.watch_stalls(self.T)
         while k <= self.steps:
             k, late_ns, skipped = clock.wait_skipping(k, idle, last_k=self.steps)
             self.k = k
             deadline = clock.deadline_ns(k)
+            self.iteration(deadline + late_ns)
             jitter = late_ns / NS
             # deadlines missed: the skipped ones, plus this one if it runs late (sample 0 is
             # due at the handshake)

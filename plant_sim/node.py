@@ -237,6 +237,7 @@ class PlantNode(NodeBase):
         rig = self.cfg.rig
         copy.deepcopy(self.plant).step()  # load the compiled step before the clock starts
         self.freeze_heap()
+        self.measure_floor()
         if self.resumed is not None:  # restarted: the flight computer is already sampling
             self._t0_ns = time.monotonic_ns()
             self.event("rejoin", self.resumed)
@@ -255,9 +256,12 @@ class PlantNode(NodeBase):
         status_every = max(1, round(rig.status_period_s / self.h))
 
         idle = self.idle(transport, rig.scheduling.plant_wait)
+        self.watch_stalls(self.h)
         while True:
             deadline = clock.deadline_ns(self.k)
-            lateness = clock.wait_until(deadline, idle) / NS
+            late_ns = clock.wait_until(deadline, idle)
+            self.iteration(deadline + late_ns)
+            lateness = late_ns / NS
             missed = clock.missed and self.k > 0  # step 0 starts when the start is handled
             self.drain(transport)
             self.lateness.add(lateness, missed)

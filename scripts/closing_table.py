@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from bus.runtime.host_floor import floor_text, stalls_text
+
 
 def _ms(value) -> str:
     return "-" if value is None else f"{value * 1e3:.3f}"
@@ -15,10 +17,18 @@ def closing_table(summary: dict) -> str:
              + (f"  (expected {summary['expected_verdict']})"
                 if summary.get("expected_verdict") and not summary.get("ended_by") else ""),
              f"timing    {summary['timing_verdict']}"
-             + ("".join(f"\n          - {r}" for r in summary["timing_reasons"]))]
+             + ("".join(f"\n          - {r}" for r in summary["timing_reasons"]))
+             + (f"\n          cause {summary['timing_cause']}: {summary['timing_cause_reason']}"
+                if summary.get("timing_cause") else "")]
     timing = summary["timing"]
     if summary["mode"] == "realtime":
         step, fc = timing["plant_step"], timing["fc_sample"]
+        floor = (timing.get("host_floor") or {}).get("plant")
+        if floor:
+            lines.append(f"floor     {floor_text(floor)}")
+        for role, stalls in (timing.get("stalls") or {}).items():
+            if stalls_text(stalls):
+                lines.append(f"stalls    {role}: {stalls_text(stalls)}")
         age, lat = timing["sensor_age"], timing["control_latency"]["sample_to_apply"]
         lines += [
             "                        p50      p99    p99.9      max   count  overruns",

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bus.runtime.host_floor import against_floor, floor_text, stalls_text
 from bus.runtime.stats import distribution, lateness_summary
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario, controller_config
@@ -133,6 +134,31 @@ def _budget_reasons(cfg: RigConfig, timing: dict, tau: float) -> list[str]:
     return reasons
 
 
+def timing_cause(cfg: RigConfig, timing: dict, timing_verdict: str, floors: dict,
+                 stalls: dict) -> tuple[str | None, str]:
+    """Who missed: ``("host", why)`` when the plant's floor (its bare loop at the start,
+    :mod:`bus.runtime.host_floor`) already broke the lateness budgets, ``("rig", why)``
+    when the rig missed what the floor held, ``(None, "")`` when nothing was missed; the
+    text quotes the floor and names the stalls of each node."""
+    if timing_verdict != "budget_exceeded":
+        return None, ""
+    named = "; ".join(f"{role}: {text}" for role, text in
+                      ((r, stalls_text(s)) for r, s in stalls.items()) if text)
+    named = f"; stalls {named}" if named else ""
+    floor = floors.get("plant")
+    if not floor:
+        return "unknown", f"no host floor measured (rig.scheduling.floor_s){named}"
+    budgets = cfg.rig.budgets
+    host_missed = ((floor.get("overrun_fraction") or 0.0) > budgets.overrun_fraction
+                   or (floor.get("p99_s") or 0.0) > budgets.lateness_p99_s)
+    if host_missed:
+        return "host", f"the host could not hold 1 kHz: its floor, {floor_text(floor)}{named}"
+    within = against_floor(floor, timing["plant_step"])["met"]
+    held = "within" if within else "beyond"
+    return "rig", (f"the rig missed what the host could hold ({held} the floor's margin): "
+                   f"floor {floor_text(floor)}{named}")
+
+
 def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, exits: dict,
                   interrupted: list[str] | None = None, wall_s: float | None = None,
                   duration_s: float | None = None, failures: list[dict] | None = None) -> dict:
@@ -187,6 +213,10 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
             reasons.append("no real-time steps or samples were recorded")
         else:
             timing_verdict = "budget_exceeded" if reasons else "ok"
+        floors = {r: s.get("host_floor") for r, s in statuses.items() if s.get("host_floor")}
+        stalls = {r: s.get("stalls") for r, s in statuses.items() if s.get("stalls")}
+        timing.update(host_floor=floors, stalls=stalls)
+        cause, cause_reason = timing_cause(cfg, timing, timing_verdict, floors, stalls)
     else:
         fc_wall = statuses["flight_computer"].get("wall_s")
         sim = last_t["flight_computer"]
@@ -194,6 +224,7 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         timing["fc_wall_s"] = fc_wall
         timing["retries_used"] = statuses["flight_computer"].get("retries_used")
         reasons, timing_verdict = [], "not_applicable"
+        cause, cause_reason = None, ""
     diverged = statuses["plant"].get("reason") if statuses["plant"].get(
         "verdict") == "diverged" else None
     response = _response(cfg, scenario, truth, fc, h, mode, diverged,
@@ -222,6 +253,7 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         "ended_by": ending.as_dict() if ending is not None else None,
         "exit_code": exit_code(verdict),
         "timing_verdict": timing_verdict, "timing_reasons": reasons,
+        "timing_cause": cause, "timing_cause_reason": cause_reason,
         "interrupted": interrupted or [], "processes": exits,
         "node_verdicts": {r: {"verdict": s.get("verdict"), "reason": s.get("reason")}
                           for r, s in statuses.items()},

@@ -208,3 +208,41 @@ def measure_floor(period_s: float, spin_s: float, duration_s: float) -> dict:
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     return {**stats.summary(), "duration_s": duration_s, "policy": watch.policy, "cpus": cpus,
             "stalls": watch.summary()}
+
+
+FLOOR_MARGIN = {"overrun_margin": 1e-3, "p99_floor_s": 3e-4, "p99_ratio": 1.5}
+"""A loop holds what the host could hold when its overrun fraction is at most the floor's
+plus 0.1 percentage point and its lateness p99 at most ``max(0.3 ms, 1.5 x`` the floor's)."""
+
+
+def against_floor(floor: dict, figures: dict) -> dict:
+    """Whether lateness ``figures`` (:func:`~bus.runtime.stats.lateness_summary`) are within
+    :data:`FLOOR_MARGIN` of a ``floor``'s: ``overrun_limit``, ``p99_limit_s``,
+    ``overruns_ok``, ``p99_ok``, ``met``."""
+    overrun_limit = (floor.get("overrun_fraction") or 0.0) + FLOOR_MARGIN["overrun_margin"]
+    p99_limit = max(FLOOR_MARGIN["p99_floor_s"],
+                    FLOOR_MARGIN["p99_ratio"] * (floor.get("p99_s") or 0.0))
+    fraction, p99 = figures.get("overrun_fraction"), figures.get("p99_s")
+    ok_overruns = fraction is not None and fraction <= overrun_limit
+    ok_p99 = p99 is not None and p99 <= p99_limit
+    return {"overrun_limit": overrun_limit, "p99_limit_s": p99_limit,
+            "overruns_ok": ok_overruns, "p99_ok": ok_p99, "met": ok_overruns and ok_p99}
+
+
+def floor_text(floor: dict) -> str:
+    """``bare loop 0.3 s at start, SCHED_FIFO cpus [1]: overruns 0.00 %, p99 0.001 ms``."""
+    return (f"bare loop {floor.get('duration_s')} s at start, {floor.get('policy')} cpus "
+            f"{floor.get('cpus')}: overruns {(floor.get('overrun_fraction') or 0):.2%}, p99 "
+            f"{(floor.get('p99_s') or 0) * 1e3:.3f} ms, max {(floor.get('max_s') or 0) * 1e3:.2f}"
+            f" ms")
+
+
+def stalls_text(stalls: dict) -> str:
+    """``3 stall(s), longest 48.1 ms: rt_throttling 2, blocked 1`` (empty: none)."""
+    if not stalls or not stalls.get("count"):
+        return ""
+    causes = ", ".join(f"{c} {n}" for c, n in stalls["by_cause"].items() if n)
+    text = f"{stalls['count']} stall(s), longest {stalls['longest_s'] * 1e3:.1f} ms: {causes}"
+    if stalls["by_cause"].get("rt_throttling"):
+        text += f" ({throttle_text(stalls.get('throttle') or {})})"
+    return text

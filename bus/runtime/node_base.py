@@ -29,6 +29,7 @@ from bus.errors import BusError
 from bus.recording import BusRecorder
 from bus.runtime.arguments import add_node_arguments, load_node_arguments
 from bus.runtime.clock import NS, DeadlineClock, sleeping
+from bus.runtime.host_floor import StallWatch, measure_floor, stall_text
 from bus.runtime.os_scheduling import apply_scheduling, freeze_heap, lockstep_scheduling
 from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
 from bus.runtime.run_end import FAILING_VERDICTS, RunFinished, node_outcome
@@ -82,6 +83,8 @@ class NodeBase:
         self.mode, self.k, self.period_s = "realtime", 0, 0.0
         self.lateness: LatenessStats | None = None
         self.scheduling: dict | None = None
+        self.floor: dict | None = None
+        self.stall_watch: StallWatch | None = None
         self.transport: Transport | None = None
         self.writer = BackgroundWriter()
         period = cfg.bus.recording.flush_period_s
@@ -130,7 +133,9 @@ class NodeBase:
             "timing": timing.summary() if final and timing and self.mode == "realtime" else None,
             "frames": self.decoder.stats, "sent": sent_frames(self.transport),
             "frame_reasons": list(self.decoder.reasons)[-10:],
-            "scheduling": self.scheduling, "events": self.events[-50:], **self.status(),
+            "scheduling": self.scheduling, "host_floor": self.floor,
+            "stalls": self.stall_watch.summary() if self.stall_watch else None,
+            "events": self.events[-50:], **self.status(),
         }
 
     def write_status(self, final: bool = False) -> None:
@@ -183,8 +188,10 @@ class NodeBase:
         idle = self.idle(transport, "event")
         status_every = max(1, round(self.cfg.rig.status_period_s / period_s))
         end_k = None if duration_s is None else round(duration_s / period_s)
+        self.watch_stalls(period_s)
         while True:
             late = clock.wait_until(clock.deadline_ns(self.k), idle)
+            self.iteration(clock.deadline_ns(self.k) + late)
             self.lateness.add(late / NS, clock.missed and self.k > 0)
             self.drain(transport)
             self.on_tick(transport, time.monotonic())
@@ -195,6 +202,34 @@ class NodeBase:
             if end_k is not None and self.k >= end_k:
                 raise RunFinished("completed", f"duration {duration_s} s reached")
             self.k += 1
+
+    def measure_floor(self) -> None:
+        """Real time, before the clock starts: the host's floor on this thread's CPU with its
+        policy (:func:`bus.runtime.host_floor.measure_floor`, ``rig.scheduling.floor_s`` at
+        the plant step), in :attr:`floor` and an event."""
+        sched = self.cfg.rig.scheduling
+        if sched.floor_s <= 0:
+            return
+        self.floor = measure_floor(self.cfg.simulation.plant_step_s, sched.spin_s,
+                                   sched.floor_s)
+        f = self.floor
+        self.event("host_floor", f"bare loop {f['duration_s']} s, {f['policy']} cpus "
+                                 f"{f['cpus']}: {f['overruns']} overruns "
+                                 f"({(f['overrun_fraction'] or 0):.2%}), p99 "
+                                 f"{(f['p99_s'] or 0) * 1e3:.3f} ms, max "
+                                 f"{(f['max_s'] or 0) * 1e3:.2f} ms")
+
+    def watch_stalls(self, period_s: float) -> StallWatch:
+        """Start naming this thread's stalls (:class:`bus.runtime.host_floor.StallWatch`);
+        call :meth:`iteration` at each start of the loop."""
+        self.stall_watch = StallWatch(period_s, self.cfg.rig.scheduling.stall_s)
+        return self.stall_watch
+
+    def iteration(self, start_ns: int) -> None:
+        """One start of the watched loop (``time.monotonic_ns``): a stall becomes an event."""
+        stall = self.stall_watch.sample(start_ns)
+        if stall is not None:
+            self.event("stall", stall_text(stall, self.stall_watch.throttle))
 
     def stopped(self, at: bool = True) -> RunFinished:
         """The ending of a stop signal (``at``: with the node's time)."""
@@ -270,6 +305,8 @@ class NodeBase:
         self.writer.close()
         for log in self._logs:
             log.close()
+        if self.stall_watch is not None:
+            self.stall_watch.close()
         if self.recorder is not None:
             self.recorder.close()
         write_json_atomic(self.run_dir / f"{self.prefix}_status.json", self.report(final=True))
