@@ -58,6 +58,9 @@ def closing_table(summary: dict) -> str:
                          f"{row['duplicated']:>5}{row['corrupt']:>9}{row['late']:>6}"
                          f"{row.get('foreign', 0):>9}{row.get('replayed', 0):>10}"
                          f"{row.get('rejected', 0):>10}")
+    choice = summary.get("fifo_choice")
+    if choice and not choice["keep_fifo"]:
+        lines.append(f"sched     fell back to normal scheduling: {choice['reason']}")
     for role, sched in summary["scheduling"].items():
         if sched:
             notes = "; ".join(sched.get("notes") or [])

@@ -26,6 +26,7 @@ from pathlib import Path
 from bus.can_hub import CanHub
 from bus.errors import BusError
 from bus.ports import PortClaim, claim_ports, free_port_overrides, new_run_id
+from bus.runtime.host_floor import fifo_or_not, floor_with
 from bus.runtime.os_scheduling import leave_realtime_cpus, pin_threads
 from bus.runtime.records import CsvLog
 from bus.zenoh_transport import read_credentials
@@ -72,6 +73,8 @@ class PreparedRun:
     design_path: Path
     claim: PortClaim | None = None
     """The run's port claim (:mod:`bus.ports`), to release when the run is over."""
+    fifo_choice: dict | None = None
+    """:func:`choose_fifo`'s figures and decision (``None``: not measured)."""
 
 
 def prepare_run(opts: UpOptions) -> PreparedRun:
@@ -83,6 +86,10 @@ def prepare_run(opts: UpOptions) -> PreparedRun:
         overrides.append(f"bus.transport={opts.transport}")
     cfg, overrides, claim = isolate_run(opts.config_dir, overrides)
     try:
+        fifo_choice = None if opts.lockstep else choose_fifo(cfg)
+        if fifo_choice is not None and not fifo_choice["keep_fifo"]:
+            overrides.append("rig.scheduling.fifo=false")
+            cfg = load_config(opts.config_dir, overrides)
         scenario = load_scenario(opts.scenario, opts.config_dir)
         duration = opts.duration_s if opts.duration_s is not None else cfg.rig.duration_s
         mode = "lockstep" if opts.lockstep else "realtime"
@@ -97,7 +104,24 @@ def prepare_run(opts: UpOptions) -> PreparedRun:
     except BaseException:
         claim.release()
         raise
-    return PreparedRun(cfg, scenario, overrides, run_dir, duration, mode, design_path, claim)
+    return PreparedRun(cfg, scenario, overrides, run_dir, duration, mode, design_path, claim,
+                       fifo_choice)
+
+
+def choose_fifo(cfg: RigConfig) -> dict | None:
+    """Real time with ``rig.scheduling.fifo`` and ``fifo_fallback``: the host's floor on the
+    plant's CPUs at ``SCHED_FIFO`` and at normal scheduling, ``floor_s`` each
+    (:func:`bus.runtime.host_floor.floor_with`); ``keep_fifo`` is ``False`` when FIFO is the
+    worse (:func:`bus.runtime.host_floor.fifo_or_not`) and the nodes then run without it.
+    ``None`` when not asked."""
+    sched = cfg.rig.scheduling
+    if not (sched.fifo and sched.fifo_fallback and sched.floor_s > 0):
+        return None
+    args = (sched.priority, list(sched.plant_cpus), cfg.simulation.plant_step_s,
+            sched.spin_s, sched.floor_s)
+    fifo, other = floor_with(True, *args), floor_with(False, *args)
+    keep, reason = fifo_or_not(fifo, other)
+    return {"keep_fifo": keep, "reason": reason, "fifo_floor": fifo, "other_floor": other}
 
 
 def run_time_limit(cfg: RigConfig, duration: float, lockstep: bool) -> float:
@@ -134,6 +158,9 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     bridge: Child | None = None
     children: dict[str, Child] = {}
     log = RunnerLog(run_dir)
+    if run.fifo_choice is not None:
+        log.event("fifo_kept" if run.fifo_choice["keep_fifo"] else "fifo_fallback",
+                  run.fifo_choice["reason"])
     started = time.monotonic()
     affinity: set[int] | None = None
     try:
@@ -177,6 +204,7 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     log.event("verdict", f"{summary['verdict']}: {summary['reason']}")
     log.close()
     summary["events"]["rig"] = log.events
+    summary["fifo_choice"] = run.fifo_choice
     if bridge is not None:
         summary["telemetry"] = {"process": bridge.exit_info(),
                                 **telemetry_summary(read_json(run_dir / "telemetry_status.json"))}

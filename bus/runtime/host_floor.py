@@ -27,6 +27,7 @@ meanwhile and named after the largest part:
 from __future__ import annotations
 
 import os
+import threading
 from pathlib import Path
 
 from bus.runtime.clock import NS, DeadlineClock
@@ -246,3 +247,39 @@ def stalls_text(stalls: dict) -> str:
     if stalls["by_cause"].get("rt_throttling"):
         text += f" ({throttle_text(stalls.get('throttle') or {})})"
     return text
+
+
+def floor_with(fifo: bool, priority: int, cpus: list[int], period_s: float, spin_s: float,
+               duration_s: float) -> dict:
+    """:func:`measure_floor` in a thread of its own at ``SCHED_FIFO`` ``priority`` (or normal
+    scheduling) on ``cpus``, leaving the caller's scheduling as it is; ``notes`` say what the
+    OS refused."""
+    result: dict = {}
+
+    def run() -> None:
+        notes = []
+        try:
+            if cpus:
+                os.sched_setaffinity(0, cpus)
+            if fifo:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (OSError, AttributeError) as exc:
+            notes.append(f"scheduling refused ({exc})")
+        result.update(measure_floor(period_s, spin_s, duration_s), notes=notes)
+
+    thread = threading.Thread(target=run, name="host-floor")
+    thread.start()
+    thread.join()
+    return result
+
+
+def fifo_or_not(fifo_floor: dict, other_floor: dict) -> tuple[bool, str]:
+    """Keep ``SCHED_FIFO``? ``False`` when its floor is worse than normal scheduling's by
+    more than :data:`FLOOR_MARGIN` (:func:`against_floor`); the reason in words."""
+    worse = not against_floor(other_floor, fifo_floor)["met"]
+    if fifo_floor.get("policy") != "SCHED_FIFO":
+        return False, f"SCHED_FIFO not granted ({'; '.join(fifo_floor.get('notes') or [])})"
+    verdict = "worse than" if worse else "not worse than"
+    text = (f"SCHED_FIFO floor ({floor_text(fifo_floor)}) {verdict} normal scheduling's "
+            f"({floor_text(other_floor)})")
+    return not worse, text
