@@ -99,6 +99,15 @@ def assert_realtime_figures(summary: dict) -> None:
         assert summary["scheduling"][role]["policy"] in ("SCHED_FIFO", "SCHED_OTHER")
     assert summary["timing_verdict"] in ("ok", "budget_exceeded")
     assert (summary["timing_verdict"] == "ok") == (not summary["timing_reasons"])
+    # each node's floor (its bare loop at the start) and who missed, when something was
+    floor_s = load_config().rig.scheduling.floor_s
+    for role in ("plant", "flight_computer"):
+        floor = timing["host_floor"][role]
+        assert floor["count"] == round(floor_s / summary["plant_step_s"]), floor
+        assert floor["policy"] == summary["scheduling"][role]["policy"]
+        assert {"count", "by_cause", "throttle"} <= set(timing["stalls"][role])
+    assert (summary["timing_cause"] in ("host", "rig")) == (
+        summary["timing_verdict"] == "budget_exceeded")
 
 
 def assert_agrees_realtime(run_dir: Path, summary: dict, harness) -> None:

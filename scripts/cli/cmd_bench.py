@@ -18,8 +18,8 @@ ON_REQUEST = {"memory": 1200.0}
 timeout [s]."""
 DEFAULT_TIMEOUT_S = 300.0
 TIMEOUTS_S = {"rt_windows": 1200.0}
-"""Default timeouts [s] of benchmarks run by default that take longer (rt_windows: ten windows
-of 30 s and the runs' start-ups)."""
+"""Default timeouts [s] of benchmarks run by default that take longer (rt_windows: three rounds
+of four windows of 20 s and the runs' start-ups)."""
 
 
 def discover(only: list[str] | None = None) -> list[Path]:

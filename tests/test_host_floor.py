@@ -1,0 +1,117 @@
+"""The host's floor, the names of stalls, who missed (host or rig) and the FIFO fallback."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+from bus.runtime.host_floor import (
+    StallWatch,
+    against_floor,
+    fifo_or_not,
+    floor_with,
+    measure_floor,
+    name_stall,
+    rt_throttle,
+    stalls_text,
+)
+from config import load_config
+from scripts.run_judge import timing_cause
+
+THROTTLE = {"sched_rt_runtime_us": 950000, "sched_rt_period_us": 1000000,
+            "cgroup_rt_runtime_us": None, "gap_s": 0.05}
+
+
+def figures(fraction: float, p99_s: float, policy: str = "SCHED_FIFO") -> dict:
+    return {"overrun_fraction": fraction, "p99_s": p99_s, "max_s": p99_s, "policy": policy,
+            "duration_s": 0.3, "cpus": [1], "notes": []}
+
+
+def test_a_stall_is_named_after_what_the_thread_did_meanwhile():
+    # runnable at SCHED_FIFO for about the throttle gap: the kernel's RT throttling
+    assert name_stall(0.048, 0.001, 0.046, 0.001, "SCHED_FIFO", THROTTLE) == "rt_throttling"
+    # runnable at normal priority, or far longer than the gap: other tasks had the CPU
+    assert name_stall(0.048, 0.001, 0.046, 0.001, "SCHED_OTHER", THROTTLE) == "preempted"
+    assert name_stall(0.5, 0.001, 0.49, 0.0, "SCHED_FIFO", THROTTLE) == "preempted"
+    no_throttling = {**THROTTLE, "sched_rt_runtime_us": -1, "gap_s": None}
+    assert name_stall(0.048, 0.001, 0.046, 0.001, "SCHED_FIFO", no_throttling) == "preempted"
+    assert name_stall(0.05, 0.049, 0.001, 0.0, "SCHED_FIFO", THROTTLE) == "ran"
+    assert name_stall(0.05, 0.001, 0.001, 0.048, "SCHED_FIFO", THROTTLE) == "blocked"
+
+
+def test_a_thread_that_slept_through_its_deadline_is_a_blocked_stall():
+    watch = StallWatch(0.001, 0.002, THROTTLE)
+    try:
+        watch.sample(time.monotonic_ns())
+        time.sleep(0.05)
+        stall = watch.sample(time.monotonic_ns())
+    finally:
+        watch.close()
+    assert stall is not None and stall["length_s"] >= 0.049, stall
+    assert stall["cause"] == "blocked", stall
+    summary = watch.summary()
+    assert summary["count"] == 1 and summary["by_cause"]["blocked"] == 1
+    assert "1 stall(s)" in stalls_text(summary) and "blocked 1" in stalls_text(summary)
+
+
+def test_the_floor_is_the_bare_loop_on_the_callers_cpu_and_policy():
+    floor = measure_floor(0.001, 2e-4, 0.1)
+    assert floor["count"] == 100 and floor["duration_s"] == 0.1
+    assert floor["policy"] == "SCHED_OTHER"  # the test process's
+    assert floor["cpus"] == sorted(os.sched_getaffinity(0))
+    assert 0.0 <= floor["overrun_fraction"] <= 1.0 and "by_cause" in floor["stalls"]
+
+
+@pytest.mark.skipif(not {0} <= os.sched_getaffinity(0), reason="needs CPU 0")
+def test_a_floor_in_its_own_thread_leaves_the_callers_scheduling():
+    before = (os.sched_getscheduler(0), os.sched_getaffinity(0))
+    floor = floor_with(False, 50, [0], 0.001, 2e-4, 0.05)
+    assert floor["cpus"] == [0] and floor["policy"] == "SCHED_OTHER" and floor["count"] == 50
+    assert (os.sched_getscheduler(0), os.sched_getaffinity(0)) == before
+
+
+def test_throttling_settings_are_read_from_the_kernel():
+    throttle = rt_throttle()
+    runtime, period = throttle["sched_rt_runtime_us"], throttle["sched_rt_period_us"]
+    if runtime is None or period is None:
+        pytest.skip("no /proc/sys/kernel/sched_rt_*")
+    expected = (period - runtime) / 1e6 if 0 <= runtime < period else None
+    assert throttle["gap_s"] == expected
+
+
+def test_the_verdict_names_the_host_when_its_floor_already_missed():
+    cfg = load_config()
+    timing = {"plant_step": figures(0.05, 0.08)}
+    stalls = {"plant": {"count": 2, "by_cause": {"rt_throttling": 2, "preempted": 0, "ran": 0,
+                                                 "blocked": 0},
+                        "longest_s": 0.05, "throttle": THROTTLE}}
+    cause, why = timing_cause(cfg, timing, "budget_exceeded",
+                              {"plant": figures(0.02, 0.004)}, stalls)
+    assert cause == "host", why
+    assert "could not hold 1 kHz" in why and "p99 4.000 ms" in why
+    assert "rt_throttling 2" in why and "sched_rt_runtime_us 950000" in why
+    cause, why = timing_cause(cfg, timing, "budget_exceeded", {"plant": figures(0.0, 1e-5)},
+                              {})
+    assert cause == "rig" and "missed what the host could hold" in why, why
+    assert timing_cause(cfg, timing, "ok", {"plant": figures(0.0, 1e-5)}, {}) == (None, "")
+    assert timing_cause(cfg, timing, "budget_exceeded", {}, {})[0] == "unknown"
+
+
+def test_within_the_floor_is_its_overruns_plus_a_tenth_point_and_its_p99_times_one_and_a_half():
+    floor = figures(0.002, 0.001)
+    assert against_floor(floor, figures(0.003, 0.0015))["met"]
+    assert not against_floor(floor, figures(0.0031, 0.0015))["overruns_ok"]
+    assert not against_floor(floor, figures(0.002, 0.0016))["p99_ok"]
+    assert against_floor(figures(0.0, 0.0), figures(0.0, 0.0003))["met"]  # the 0.3 ms floor
+
+
+def test_fifo_is_kept_unless_its_floor_is_worse_than_normal_scheduling():
+    keep, why = fifo_or_not(figures(0.0, 1e-5), figures(0.02, 0.004, "SCHED_OTHER"))
+    assert keep and "not worse than" in why
+    keep, why = fifo_or_not(figures(0.05, 0.09), figures(0.0, 1e-4, "SCHED_OTHER"))
+    assert not keep and "worse than normal scheduling" in why
+    refused = {**figures(0.0, 1e-5, "SCHED_OTHER"), "notes": ["scheduling refused (EPERM)"]}
+    keep, why = fifo_or_not(refused, figures(0.0, 1e-5, "SCHED_OTHER"))
+    assert not keep and "not granted" in why
