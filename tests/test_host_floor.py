@@ -115,3 +115,39 @@ def test_fifo_is_kept_unless_its_floor_is_worse_than_normal_scheduling():
     refused = {**figures(0.0, 1e-5, "SCHED_OTHER"), "notes": ["scheduling refused (EPERM)"]}
     keep, why = fifo_or_not(refused, figures(0.0, 1e-5, "SCHED_OTHER"))
     assert not keep and "not granted" in why
+
+
+def _can_fifo() -> bool:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except (OSError, AttributeError):
+        return False
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return True
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler") or not _can_fifo()
+                    or not rt_throttle()["gap_s"] or not {1} <= os.sched_getaffinity(0),
+                    reason="needs SCHED_FIFO, the kernel's RT throttling and CPU 1")
+def test_rt_throttling_of_the_cpu_is_detected_and_named():
+    """A lower-priority FIFO spinner on the floor loop's CPU: together they want the whole
+    CPU, the kernel stops every real-time task of it for the throttle gap, and the loop's
+    stall is named after it, whatever else the shared machine does."""
+    import subprocess
+    import sys
+
+    spinner = subprocess.Popen([sys.executable, "-c", (
+        "import os, time\n"
+        "os.sched_setaffinity(0, [1])\n"
+        "os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(40))\n"
+        "end = time.monotonic() + 2.5\n"
+        "while time.monotonic() < end:\n    pass\n")])
+    try:
+        time.sleep(0.2)
+        floor = floor_with(True, 50, [1], 0.001, 2e-4, 2.0)
+    finally:
+        spinner.wait(timeout=30)
+    stalls = floor["stalls"]
+    assert floor["policy"] == "SCHED_FIFO"
+    assert stalls["by_cause"]["rt_throttling"] >= 1, stalls
+    assert "sched_rt_runtime_us" in stalls_text(stalls)
