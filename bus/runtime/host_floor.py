@@ -10,7 +10,8 @@ misses its budgets where the floor already missed them is the host's, otherwise 
 *Stalls*: :class:`StallWatch` reads the timing thread's ``/proc/thread-self/schedstat`` (time
 run, time runnable but waiting for a CPU, times scheduled) at every iteration of its loop.
 When two iterations lie a stall apart, the stall's time is split into what the thread did
-meanwhile and named after the largest part:
+meanwhile beyond what it does in an ordinary period (a running average of its run and wait
+time per iteration) and named after the largest part:
 
 ``rt_throttling``
     runnable but not run, at ``SCHED_FIFO``, for about the kernel's RT throttle gap
@@ -133,30 +134,43 @@ class StallWatch:
         self._fd = open_schedstat()
         self._last: tuple[int, tuple[int, int, int]] | None = None
         self._first: tuple[int, tuple[int, int, int]] | None = None
-        self.stalls: list[dict] = []
+        self.count = 0
+        self._usual = [0.0, 0.0]  # run, wait [ns] of an ordinary iteration (running average)
+        self.longest_s: float | None = None
         self.by_cause = dict.fromkeys(STALL_CAUSES, 0)
 
     def sample(self, now_ns: int) -> dict | None:
         """Record one iteration's start (``time.monotonic_ns``); the stall before it, if any:
-        ``length_s`` (beyond the period), ``ran_s``, ``waited_s``, ``blocked_s``, ``cause``."""
+        ``length_s`` (beyond the period), ``ran_s``, ``waited_s``, ``blocked_s``, ``cause``
+        and ``longest`` (longer than every stall before it)."""
         stat = read_schedstat(self._fd)
         if stat is None:
             return None
         last, self._last = self._last, (now_ns, stat)
         if self._first is None:
             self._first = self._last
-        if last is None or now_ns - last[0] <= self.period_ns + self.threshold_ns:
+        if last is None:
             return None
         gap = now_ns - last[0]
         ran, waited = stat[0] - last[1][0], stat[1] - last[1][1]
-        blocked = max(0, gap - ran - waited - self.period_ns)  # beyond the normal wait
-        length = (gap - self.period_ns) / NS
+        if gap <= self.period_ns + self.threshold_ns:
+            self._usual[0] += (ran - self._usual[0]) / 16
+            self._usual[1] += (waited - self._usual[1]) / 16
+            return None
+        length_ns = gap - self.period_ns
+        ran = max(0, ran - round(self._usual[0]))  # beyond an ordinary iteration's
+        waited = max(0, waited - round(self._usual[1]))
+        blocked = max(0, length_ns - ran - waited)
+        length = length_ns / NS
         stall = {"length_s": length, "ran_s": ran / NS, "waited_s": waited / NS,
                  "blocked_s": blocked / NS}
         stall["cause"] = name_stall(length, ran / NS, waited / NS, blocked / NS, self.policy,
                                     self.throttle)
         self.by_cause[stall["cause"]] += 1
-        self.stalls.append(stall)
+        self.count += 1
+        stall["longest"] = self.longest_s is None or length > self.longest_s
+        if stall["longest"]:
+            self.longest_s = length
         return stall
 
     def summary(self) -> dict:
@@ -169,8 +183,8 @@ class StallWatch:
                 thread = {"cpu_share": (self._last[1][0] - self._first[1][0]) / NS / wall,
                           "waiting_share": (self._last[1][1] - self._first[1][1]) / NS / wall,
                           "scheduled_per_s": (self._last[1][2] - self._first[1][2]) / wall}
-        return {"count": len(self.stalls), "by_cause": dict(self.by_cause),
-                "longest_s": max((s["length_s"] for s in self.stalls), default=None),
+        return {"count": self.count, "by_cause": dict(self.by_cause),
+                "longest_s": self.longest_s,
                 "threshold_s": self.threshold_ns / NS, "policy": self.policy,
                 "throttle": self.throttle, "timing_thread": thread}
 

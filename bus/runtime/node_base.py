@@ -42,6 +42,8 @@ from config.errors import HilrigError
 from config.full_config import RigConfig
 
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
+STALL_EVENTS = 20
+"""Stalls recorded as events before only the longest-so-far are (:meth:`NodeBase.iteration`)."""
 
 
 class NodeBase:
@@ -226,9 +228,11 @@ class NodeBase:
         return self.stall_watch
 
     def iteration(self, start_ns: int) -> None:
-        """One start of the watched loop (``time.monotonic_ns``): a stall becomes an event."""
+        """One start of the watched loop (``time.monotonic_ns``): a stall becomes an event,
+        the first :data:`STALL_EVENTS` and then each longer than all before it (an
+        overloaded host stalls a loop hundreds of times a second: all are counted)."""
         stall = self.stall_watch.sample(start_ns)
-        if stall is not None:
+        if stall is not None and (self.stall_watch.count <= STALL_EVENTS or stall["longest"]):
             self.event("stall", stall_text(stall, self.stall_watch.throttle))
 
     def stopped(self, at: bool = True) -> RunFinished:

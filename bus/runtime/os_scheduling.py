@@ -86,19 +86,21 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
             "others_cpus": others, "helpers": helpers, "memory_locked": locked}
 
 
-MCL_CURRENT, MCL_FUTURE = 1, 2
+MCL_CURRENT, MCL_FUTURE, MCL_ONFAULT = 1, 2, 4
 """``mlockall`` flags (``<sys/mman.h>`` on Linux)."""
 
 
 def lock_memory() -> tuple[bool, str]:
-    """``mlockall(MCL_CURRENT | MCL_FUTURE)``: no page of the process is paged out, and new
-    mappings are populated when made, not faulted in one page at a time inside a deadline.
+    """``mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT)``: no page the process touched is
+    ever paged out (a major fault inside a deadline), and nothing is populated ahead:
+    without ``MCL_ONFAULT`` every reserved mapping (thread stacks, malloc arenas) became
+    resident, a node locked 1.5 GB (``VmLck``) with 587 MB resident.
 
     Returns ``(locked, note)``; the note says why not (``RLIMIT_MEMLOCK``, no ``libc``).
     """
     try:
         libc = ctypes.CDLL(None, use_errno=True)
-        failed = libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0
+        failed = libc.mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT) != 0
     except (OSError, AttributeError) as exc:
         return False, f"memory not locked ({exc})"
     if failed:
