@@ -155,3 +155,24 @@ def test_keep_off_moves_the_other_threads_and_not_the_caller():
         assert os.sched_getaffinity(writer._thread.native_id) == others
     finally:
         writer.close()
+
+
+def test_the_receive_watchdog_gets_the_timing_threads_priority():
+    """The thread that ends the timing thread's blocking receive at its deadline must not
+    wait behind other real-time work at the lowest priority: it gets the timing thread's."""
+    import threading
+
+    from bus.transport import open_transport
+    from tests.bus_loopback import zenoh_config
+
+    with open_transport(zenoh_config(), "plant") as transport:
+        report = apply_scheduling(True, 10, [])
+        if report["policy"] != "SCHED_FIFO":
+            pytest.skip(f"SCHED_FIFO not granted here: {report['notes']}")
+        waker = transport._waker._thread.native_id
+        assert os.sched_getscheduler(waker) == os.SCHED_FIFO
+        assert os.sched_getparam(waker).sched_priority == 10
+        assert report["helpers"]["timing_helpers"] == 1
+        others = [t.native_id for t in threading.enumerate()
+                  if t.native_id not in (waker, threading.get_native_id())]
+        assert all(os.sched_getparam(tid).sched_priority == HELPER_PRIORITY for tid in others)

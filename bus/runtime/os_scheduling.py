@@ -75,7 +75,8 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
         notes.append("CPU affinity unavailable on this platform")
     if others is not None:
         notes += pin_threads(others, skip=threading.get_native_id())
-    helpers = _raise_helpers() if policy == "SCHED_FIFO" and not all_threads else None
+    helpers = (_raise_helpers(granted_priority) if policy == "SCHED_FIFO" and not all_threads
+               else None)
     locked = None
     if not all_threads:
         locked, note = lock_memory()
@@ -111,10 +112,16 @@ def lock_memory() -> tuple[bool, str]:
 
 HELPER_PRIORITY = 1
 """``SCHED_FIFO`` priority of a real-time node's other threads (the lowest)."""
+TIMING_HELPERS = ("zenoh-recv-waker",)
+"""Threads (Python names) that end the timing thread's own waits: they get its priority.
+The receive watchdog (:class:`bus.zenoh_transport._Waker`) only sleeps towards a wait's
+deadline; at the lowest priority, on a CPU busy with other real-time work, it woke a flight
+computer blocked in its receive 100 ms late (two samples skipped)."""
 
 
-def _raise_helpers() -> dict:
-    """Give the process's other threads ``SCHED_FIFO`` at :data:`HELPER_PRIORITY`.
+def _raise_helpers(timing_priority: int = HELPER_PRIORITY) -> dict:
+    """Give the process's other threads ``SCHED_FIFO`` at :data:`HELPER_PRIORITY`, and those
+    of :data:`TIMING_HELPERS` at ``timing_priority`` (the timing thread's).
 
     The timing thread waits for what they hold: the GIL (the record writer, the bus
     recorder, the receive watchdog) and the subscriber channel's lock (Zenoh's receive
@@ -128,17 +135,20 @@ def _raise_helpers() -> dict:
     except OSError as exc:
         return {"policy": None, "notes": [f"other threads not raised ({exc})"]}
     me = threading.get_native_id()
+    timing = {t.native_id for t in threading.enumerate() if t.name in TIMING_HELPERS}
     raised, refused = 0, []
     for tid in tids:
         if tid == me:
             continue
+        priority = timing_priority if tid in timing else HELPER_PRIORITY
         try:
-            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(HELPER_PRIORITY))
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
             raised += 1
         except OSError:  # ended meanwhile, or refused
             refused.append(tid)
     return {"policy": "SCHED_FIFO", "priority": HELPER_PRIORITY, "threads": raised,
-            "refused": refused}
+            "refused": refused, "timing_helpers": len(timing & set(tids)),
+            "timing_priority": timing_priority}
 
 
 def pin_threads(cpus: Sequence[int], pid: int | None = None, skip: int | None = None
