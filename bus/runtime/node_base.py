@@ -29,7 +29,7 @@ from bus.errors import BusError
 from bus.recording import BusRecorder
 from bus.runtime.arguments import add_node_arguments, load_node_arguments
 from bus.runtime.clock import NS, DeadlineClock, sleeping
-from bus.runtime.host_floor import StallWatch, measure_floor, stall_text
+from bus.runtime.host_floor import StallWatch, floor_text, measure_floor, stall_text
 from bus.runtime.os_scheduling import apply_scheduling, freeze_heap, lockstep_scheduling
 from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
 from bus.runtime.run_end import FAILING_VERDICTS, RunFinished, node_outcome
@@ -214,12 +214,7 @@ class NodeBase:
             return
         self.floor = measure_floor(self.cfg.simulation.plant_step_s, sched.spin_s,
                                    sched.floor_s)
-        f = self.floor
-        self.event("host_floor", f"bare loop {f['duration_s']} s, {f['policy']} cpus "
-                                 f"{f['cpus']}: {f['overruns']} overruns "
-                                 f"({(f['overrun_fraction'] or 0):.2%}), p99 "
-                                 f"{(f['p99_s'] or 0) * 1e3:.3f} ms, max "
-                                 f"{(f['max_s'] or 0) * 1e3:.2f} ms")
+        self.event("host_floor", floor_text(self.floor))
 
     def watch_stalls(self, period_s: float) -> StallWatch:
         """Start naming this thread's stalls (:class:`bus.runtime.host_floor.StallWatch`);
