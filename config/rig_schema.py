@@ -72,10 +72,24 @@ class SchedulingSettings(StrictModel):
         machine lacks are dropped (and reported).
     spin_s : float
         The loops sleep until this long before a deadline, then spin on the clock.
-    poll_s : float
-        While sleeping, the loops take the frames received so far every ``poll_s`` (the
-        bound on how late a frame is noticed, and on the arrival stamp's resolution when
-        a transport stamps at reception).
+    plant_wait, flight_computer_wait : {"sleep", "event"}
+        How each node's loop waits for its next deadline.  ``sleep``: one sleep until
+        ``spin_s`` before it, the frames received meanwhile taken on waking (stamped then:
+        the plant applies controls only at step boundaries).  ``event``: blocked in the
+        transport's receive, woken by each frame (taken and stamped on arrival: the flight
+        computer's sensor age) or by the timeout.  Either way the loop wakes about once per
+        frame or period, never on a polling tick.
+    floor_s : float
+        Real time: each node first runs the bare sleep-then-spin loop at the plant step
+        for this long on its own CPU with its policy, the host's floor the run is judged
+        against (0: not measured).
+    stall_s : float
+        A loop iteration that starts more than this beyond its period after the one
+        before is a stall, recorded as an event and named (``bus.runtime.host_floor``).
+    fifo_fallback : bool
+        ``rig up`` measures the floor at ``SCHED_FIFO`` and at normal scheduling on the
+        plant's CPU before it starts the nodes and, if FIFO is the worse, runs them without
+        it and says so.
     """
 
     fifo: bool = True
@@ -83,7 +97,11 @@ class SchedulingSettings(StrictModel):
     plant_cpus: CpuList = Field(default_factory=lambda: [1])
     flight_computer_cpus: CpuList = Field(default_factory=lambda: [0])
     spin_s: Annotated[float, Field(ge=0, le=0.01)] = 0.0002
-    poll_s: Annotated[float, Field(gt=0, le=0.01)] = 0.0002
+    plant_wait: Literal["sleep", "event"] = "sleep"
+    flight_computer_wait: Literal["sleep", "event"] = "event"
+    floor_s: Annotated[float, Field(ge=0, le=10)] = 0.3
+    stall_s: Annotated[float, Field(gt=0, le=10)] = 0.002
+    fifo_fallback: bool = True
 
 
 class RigSettings(StrictModel):

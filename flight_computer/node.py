@@ -49,7 +49,7 @@ from pathlib import Path
 
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, sensor_frames
 from bus.lockstep import LockstepClient
-from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
+from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock
 from bus.runtime.node_base import NodeBase
 from bus.runtime.run_end import RunFinished
 from bus.runtime.stats import LatenessStats
@@ -288,22 +288,25 @@ class FlightComputerNode(NodeBase):
         ``skipped_samples`` in the status).
         """
         self.freeze_heap()
+        self.measure_floor()
         t0 = self._start(transport)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         clock = DeadlineClock(self.T, self.cfg.rig.scheduling.spin_s, start_ns=t0)
         tau_ns = round(self.tau * NS)
         status_every = max(1, round(self.cfg.rig.status_period_s / self.T))
 
-        idle = polling(lambda: self.drain(transport), self.cfg.rig.scheduling.poll_s)
+        idle = self.idle(transport, self.cfg.rig.scheduling.flight_computer_wait)
         started = time.monotonic()
         self.writer.submit(self.setpoint_log.write, {
             "t": 0.0, "k": 0, "mono_s": t0 / NS, "V_ref": self.setpoint.V_ref,
             "theta_ref": self.setpoint.theta_ref, "accepted": 1, "reason": "initial"})
         k = 0
+        self.watch_stalls(self.T)
         while k <= self.steps:
             k, late_ns, skipped = clock.wait_skipping(k, idle, last_k=self.steps)
             self.k = k
             deadline = clock.deadline_ns(k)
+            self.iteration(deadline + late_ns)
             jitter = late_ns / NS
             # deadlines missed: the skipped ones, plus this one if it runs late (sample 0 is
             # due at the handshake)

@@ -28,7 +28,8 @@ from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.errors import BusError
 from bus.recording import BusRecorder
 from bus.runtime.arguments import add_node_arguments, load_node_arguments
-from bus.runtime.clock import NS, DeadlineClock, polling
+from bus.runtime.clock import NS, DeadlineClock, sleeping
+from bus.runtime.host_floor import StallWatch, floor_text, measure_floor, stall_text
 from bus.runtime.os_scheduling import apply_scheduling, freeze_heap, lockstep_scheduling
 from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
 from bus.runtime.run_end import FAILING_VERDICTS, RunFinished, node_outcome
@@ -41,6 +42,8 @@ from config.errors import HilrigError
 from config.full_config import RigConfig
 
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
+STALL_EVENTS = 20
+"""Stalls recorded as events before only the longest-so-far are (:meth:`NodeBase.iteration`)."""
 
 
 class NodeBase:
@@ -82,6 +85,8 @@ class NodeBase:
         self.mode, self.k, self.period_s = "realtime", 0, 0.0
         self.lateness: LatenessStats | None = None
         self.scheduling: dict | None = None
+        self.floor: dict | None = None
+        self.stall_watch: StallWatch | None = None
         self.transport: Transport | None = None
         self.writer = BackgroundWriter()
         period = cfg.bus.recording.flush_period_s
@@ -130,7 +135,9 @@ class NodeBase:
             "timing": timing.summary() if final and timing and self.mode == "realtime" else None,
             "frames": self.decoder.stats, "sent": sent_frames(self.transport),
             "frame_reasons": list(self.decoder.reasons)[-10:],
-            "scheduling": self.scheduling, "events": self.events[-50:], **self.status(),
+            "scheduling": self.scheduling, "host_floor": self.floor,
+            "stalls": self.stall_watch.summary() if self.stall_watch else None,
+            "events": self.events[-50:], **self.status(),
         }
 
     def write_status(self, final: bool = False) -> None:
@@ -157,21 +164,36 @@ class NodeBase:
                 self.on_frame(frame, received.timestamp)
             received = transport.recv(0.0)
 
+    def idle(self, transport: Transport, wait: str) -> Callable[[float], object]:
+        """The ``idle`` of this node's :class:`~bus.runtime.clock.DeadlineClock` waits.
+
+        ``wait`` (``rig.scheduling.<node>_wait``): ``"event"`` blocks in the transport's
+        receive (:meth:`drain` with the time left), so the loop wakes on each frame or at
+        the timeout; ``"sleep"`` drains and sleeps the whole wait
+        (:func:`~bus.runtime.clock.sleeping`).  Neither polls: a loop at ``SCHED_FIFO``
+        that woke every fraction of a period multiplied its wake-ups (README, real time).
+        """
+        if wait == "event":
+            return lambda timeout: self.drain(transport, timeout)
+        return sleeping(lambda: self.drain(transport))
+
     def run_paced(self, transport: Transport, period_s: float,
                   duration_s: float | None = None) -> None:
         """Call :meth:`on_tick` every ``period_s`` on absolute deadlines until stopped.
 
-        Frames are taken while waiting (every ``rig.scheduling.poll_s``); lateness goes to
-        :attr:`lateness`; the status is written every ``rig.status_period_s``.
+        Frames are taken as they arrive while waiting (:meth:`idle`, ``event``); lateness
+        goes to :attr:`lateness`; the status is written every ``rig.status_period_s``.
         """
         self.period_s = period_s
         self.lateness = LatenessStats(period_s)
         clock = DeadlineClock(period_s, self.cfg.rig.scheduling.spin_s)
-        idle = polling(lambda: self.drain(transport), max(self.cfg.rig.scheduling.poll_s, 1e-3))
+        idle = self.idle(transport, "event")
         status_every = max(1, round(self.cfg.rig.status_period_s / period_s))
         end_k = None if duration_s is None else round(duration_s / period_s)
+        self.watch_stalls(period_s)
         while True:
             late = clock.wait_until(clock.deadline_ns(self.k), idle)
+            self.iteration(clock.deadline_ns(self.k) + late)
             self.lateness.add(late / NS, clock.missed and self.k > 0)
             self.drain(transport)
             self.on_tick(transport, time.monotonic())
@@ -182,6 +204,31 @@ class NodeBase:
             if end_k is not None and self.k >= end_k:
                 raise RunFinished("completed", f"duration {duration_s} s reached")
             self.k += 1
+
+    def measure_floor(self) -> None:
+        """Real time, before the clock starts: the host's floor on this thread's CPU with its
+        policy (:func:`bus.runtime.host_floor.measure_floor`, ``rig.scheduling.floor_s`` at
+        the plant step), in :attr:`floor` and an event."""
+        sched = self.cfg.rig.scheduling
+        if sched.floor_s <= 0:
+            return
+        self.floor = measure_floor(self.cfg.simulation.plant_step_s, sched.spin_s,
+                                   sched.floor_s)
+        self.event("host_floor", floor_text(self.floor))
+
+    def watch_stalls(self, period_s: float) -> StallWatch:
+        """Start naming this thread's stalls (:class:`bus.runtime.host_floor.StallWatch`);
+        call :meth:`iteration` at each start of the loop."""
+        self.stall_watch = StallWatch(period_s, self.cfg.rig.scheduling.stall_s)
+        return self.stall_watch
+
+    def iteration(self, start_ns: int) -> None:
+        """One start of the watched loop (``time.monotonic_ns``): a stall becomes an event,
+        the first :data:`STALL_EVENTS` and then each longer than all before it (an
+        overloaded host stalls a loop hundreds of times a second: all are counted)."""
+        stall = self.stall_watch.sample(start_ns)
+        if stall is not None and (self.stall_watch.count <= STALL_EVENTS or stall["longest"]):
+            self.event("stall", stall_text(stall, self.stall_watch.throttle))
 
     def stopped(self, at: bool = True) -> RunFinished:
         """The ending of a stop signal (``at``: with the node's time)."""
@@ -257,6 +304,8 @@ class NodeBase:
         self.writer.close()
         for log in self._logs:
             log.close()
+        if self.stall_watch is not None:
+            self.stall_watch.close()
         if self.recorder is not None:
             self.recorder.close()
         write_json_atomic(self.run_dir / f"{self.prefix}_status.json", self.report(final=True))
