@@ -13,6 +13,9 @@ from pydantic import Field, model_validator
 from config.strict_model import StrictModel
 
 _ID_PATTERN = r"^[A-Za-z0-9_\-]+$"
+ID_MAX_LENGTH = 64
+"""Longest rig id, run id or key prefix: each is a chunk of every Zenoh key expression and
+of the run's names."""
 
 
 class SignalRange(StrictModel):
@@ -109,7 +112,7 @@ class ZenohSettings(StrictModel):
 
     listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"], min_length=1)
     connect: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"], min_length=1)
-    key_prefix: str = Field(default="hilrig", pattern=_ID_PATTERN)
+    key_prefix: str = Field(default="hilrig", pattern=_ID_PATTERN, max_length=ID_MAX_LENGTH)
     lowlatency: bool = True
     qos_enabled: bool = False
     express: bool = True
@@ -191,7 +194,9 @@ class BusConfig(StrictModel):
     transport : {"zenoh", "can"}
         Which transport the nodes use.
     rig_id : str
-        Rig identifier; keeps two rigs on one network apart (Zenoh key expressions).
+        Rig identifier; keeps two rigs on one network apart (Zenoh key expressions); letters,
+        digits, ``_`` and ``-``, at most :data:`ID_MAX_LENGTH` characters (so are ``run_id``
+        and ``zenoh.key_prefix``).
     run_id : str
         Run identifier (``rig up`` generates one per run): the Zenoh key expressions are
         ``<key_prefix>/<rig_id>/<run_id>/<frame>`` and every frame carries its run tag
@@ -207,8 +212,8 @@ class BusConfig(StrictModel):
     """
 
     transport: Literal["zenoh", "can"] = "zenoh"
-    rig_id: str = Field(default="rig0", pattern=_ID_PATTERN)
-    run_id: str = Field(default="run0", pattern=_ID_PATTERN)
+    rig_id: str = Field(default="rig0", pattern=_ID_PATTERN, max_length=ID_MAX_LENGTH)
+    run_id: str = Field(default="run0", pattern=_ID_PATTERN, max_length=ID_MAX_LENGTH)
     free_ports: bool = False
     converter_bits: int = Field(default=12, ge=2, le=16)
     ranges: SignalRanges = SignalRanges()

@@ -22,6 +22,8 @@ from config.full_config import RigConfig
 from config.yaml_io import parse_yaml, read_yaml
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parent
+SHOWN_CHARS = 80
+"""Longest value an error message quotes (a longer one is cut, with its length)."""
 
 
 def load_config(
@@ -63,8 +65,8 @@ def apply_overrides(
     keys: dict[str, str] = {}
     for text in overrides:
         key, value = _parse_override(text, origin)
-        _apply(tree, key, value, text, origin)
-        keys[key] = f"{origin} {text}"
+        _apply(tree, key, value, shown(text), origin)
+        keys[key] = f"{origin} {cut(text)}"
     return keys
 
 
@@ -74,7 +76,7 @@ def with_setting(cfg: RigConfig, key: str, value: Any, origin: str) -> RigConfig
     ``origin`` names where the value came from in error messages (``rig design --sample-time``).
     """
     tree = cfg.model_dump(mode="python")
-    _apply(tree, key, value, f"{key}={value!r}")
+    _apply(tree, key, value, shown(f"{key}={value!r}"))
     return validate_tree(tree, {}, {key: origin})
 
 
@@ -118,12 +120,23 @@ def _read_directory(directory: Path) -> tuple[dict[str, Any], dict[str, str]]:
     return tree, sources
 
 
+def cut(text: str, limit: int = SHOWN_CHARS) -> str:
+    """``text`` for a message: cut to ``limit`` characters, with its full length said."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def shown(value: Any) -> str:
+    """``repr(value)`` for a message (:func:`cut`)."""
+    return cut(repr(value))
+
+
 def _parse_override(text: str, origin: str) -> tuple[str, Any]:
     key, sep, raw = text.partition("=")
     key = key.strip()
     if not sep or not key or any(not part for part in key.split(".")):
-        raise ConfigError(f"{origin} {text!r}: expected dotted.key=value, e.g. aircraft.Xcg=0.15")
-    value = parse_yaml(raw, f"{origin} {text!r}") if raw.strip() else raw
+        raise ConfigError(f"{origin} {shown(text)}: expected dotted.key=value, e.g. "
+                          f"aircraft.Xcg=0.15")
+    value = parse_yaml(raw, f"{origin} {shown(text)}") if raw.strip() else raw
     return key, value
 
 
@@ -134,7 +147,7 @@ def _apply(tree: dict[str, Any], key: str, value: Any, text: str, origin: str = 
         child = node.setdefault(part, {})
         if not isinstance(child, dict):
             where = ".".join(parts[: depth + 1])
-            raise ConfigError(f"{origin} {text!r}: {where} is a value, not a section")
+            raise ConfigError(f"{origin} {text}: {where} is a value, not a section")
         node = child
     node[parts[-1]] = value
 
@@ -158,7 +171,7 @@ def _describe(
     if err["type"] == "missing":
         return f"{origin}: missing required key {key!r}"
     value = _lookup(tree, loc)
-    return f"{origin}: {key} = {value!r}: {err['msg']}"
+    return f"{origin}: {key} = {shown(value)}: {err['msg']}"
 
 
 def _origin(loc: tuple[str, ...], sources: Mapping[str, str], overrides: Mapping[str, str]) -> str:

@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
+from config.errors import ConfigError
 from config.strict_model import StrictModel
 
 CpuList = Annotated[list[Annotated[int, Field(ge=0)]], Field(strict=False)]
@@ -121,6 +122,24 @@ class RigSettings(StrictModel):
     start_timeout_s: Annotated[float, Field(gt=0)] = 30.0
     stop_grace_s: Annotated[float, Field(ge=0)] = 2.0
     runs_dir: str = "runs"
+
+
+REALTIME_MIN_STEP_S = 5e-4
+"""Shortest ``simulation.plant_step_s`` a real-time run takes [s] (the plant's real-time loop
+costs about a fifth of it per step on the build machine: README "Faults and security")."""
+
+
+def check_realtime_step(plant_step_s: float) -> None:
+    """Refuse a real-time run whose plant step is shorter than :data:`REALTIME_MIN_STEP_S`.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``simulation.plant_step_s``, its value and the minimum.
+    """
+    if plant_step_s < REALTIME_MIN_STEP_S:
+        raise ConfigError(f"simulation.plant_step_s = {plant_step_s!r} s: a real-time run needs "
+                          f">= {REALTIME_MIN_STEP_S} s (lockstep and offline runs take any step)")
 
 
 DEFAULT_SCENARIO = "perturbation"

@@ -4,6 +4,9 @@ from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field
 
+TEXT_MAX_LENGTH = 4096
+"""Longest text of any config field (a path's limit on Linux, ``PATH_MAX``)."""
+
 #: A [min, max] pair; YAML gives lists, so the tuple is validated in lax mode.
 Pair = Annotated[tuple[float, float], Field(strict=False)]
 
@@ -13,11 +16,13 @@ class StrictModel(BaseModel):
 
     ``strict=True`` keeps YAML strings from being silently coerced into numbers; integers are
     still accepted where a float is expected.  Non-finite numbers (``.nan``, ``.inf``) are
-    refused in every numeric field.
+    refused in every numeric field, and a text longer than :data:`TEXT_MAX_LENGTH` in every
+    text field.
     """
 
     model_config = ConfigDict(
-        extra="forbid", strict=True, frozen=True, validate_default=True, allow_inf_nan=False
+        extra="forbid", strict=True, frozen=True, validate_default=True, allow_inf_nan=False,
+        str_max_length=TEXT_MAX_LENGTH,
     )
 
 

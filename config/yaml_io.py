@@ -11,6 +11,7 @@ the last one silently).
 from __future__ import annotations
 
 import re
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +78,9 @@ def parse_yaml(text: str, source: str) -> Any:
         ) from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"{source}: not valid YAML: {exc}") from None
+    except ValueError:  # int() of more digits than Python converts
+        raise ConfigError(f"{source}: a number of more digits than a setting takes (at most "
+                          f"{sys.get_int_max_str_digits()} digits)") from None
 
 
 def read_yaml(path: str | Path) -> Any:

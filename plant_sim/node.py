@@ -41,6 +41,7 @@ from bus.runtime.stats import LatenessStats
 from bus.transport import Transport
 from config.errors import HilrigError
 from config.full_config import RigConfig
+from config.rig_schema import check_realtime_step
 from config.scenario_catalog import Scenario, controller_config, plant_config
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant import DivergenceBounds, Plant
@@ -233,6 +234,7 @@ class PlantNode(NodeBase):
         Leaving the divergence bounds or the model's domain raises
         :class:`~plant_sim.sampling.Diverged` (:meth:`main` makes it the verdict).
         """
+        check_realtime_step(self.h)
         self.rx_log = self.add_log("controls_rx.csv", RX_COLUMNS)
         rig = self.cfg.rig
         copy.deepcopy(self.plant).step()  # load the compiled step before the clock starts

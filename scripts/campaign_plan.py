@@ -101,6 +101,10 @@ class Dispersion(StrictModel):
         return stats.truncnorm.ppf(unit, a, b, loc=self.mean, scale=self.std)
 
 
+MAX_RUNS = 10_000_000
+"""Most runs of one campaign (the file's ``runs``, ``--runs``)."""
+
+
 class CampaignSpec(StrictModel):
     """A campaign file's ``campaign:`` section (see the module docstring)."""
 
@@ -112,7 +116,7 @@ class CampaignSpec(StrictModel):
     quantize: bool = True
     overrides: list[str] = []
     sampling: Literal["random", "lhs", "sobol", "saltelli"] = "random"
-    runs: int = Field(default=100, ge=1, le=10_000_000)
+    runs: int = Field(default=100, ge=1, le=MAX_RUNS)
     seed: int = Field(default=0, ge=0)
     second_order: bool = False
     dispersions: dict[str, Dispersion] = Field(min_length=1)
@@ -278,6 +282,8 @@ def build_plan(
         Override the file's ``runs`` and ``seed`` (``--runs``, ``--seed``).
     """
     runs = spec.runs if runs is None else int(runs)
+    if not 1 <= runs <= MAX_RUNS:
+        raise ConfigError(f"runs = {runs}: must be in [1, {MAX_RUNS}] (campaign.runs)")
     seed = spec.seed if seed is None else int(seed)
     names = tuple(spec.dispersions)
     notes: list[str] = []

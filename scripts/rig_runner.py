@@ -31,6 +31,7 @@ from bus.runtime.records import CsvLog
 from bus.zenoh_transport import read_credentials
 from config import load_config
 from config.full_config import RigConfig
+from config.rig_schema import check_realtime_step
 from config.scenario_catalog import Scenario, controller_config, load_scenario
 from flight_computer.design_store import save_design
 from flight_computer.lqr_design import design_controller
@@ -86,6 +87,8 @@ def prepare_run(opts: UpOptions) -> PreparedRun:
         scenario = load_scenario(opts.scenario, opts.config_dir)
         duration = opts.duration_s if opts.duration_s is not None else cfg.rig.duration_s
         mode = "lockstep" if opts.lockstep else "realtime"
+        if not opts.lockstep:
+            check_realtime_step(cfg.simulation.plant_step_s)
         name = f"{scenario.name}-{cfg.bus.transport}{'-lockstep' if opts.lockstep else ''}"
         run_dir = new_run_dir(name, cfg.rig.runs_dir, opts.run_dir).resolve()  # nodes: ROOT
         claim.update(run_dir=str(run_dir))

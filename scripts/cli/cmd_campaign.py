@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from bus.runtime.arguments import add_config_arguments, count, number, seconds
+from bus.runtime.arguments import add_config_arguments, number, seconds
 from config.errors import ConfigError
 from scripts.campaign import run_campaign
+from scripts.campaign_plan import MAX_RUNS
 from scripts.cli.output import print_json
 
 
@@ -24,9 +25,10 @@ def register(subparsers) -> None:
     parser.add_argument("file", help="campaign file, or an example's name (e.g. xcg_rho_noise)")
     parser.add_argument(
         "--runs",
-        type=count,
+        type=number(int, ge=1, le=MAX_RUNS),
         default=None,
-        help="number of runs (saltelli: base samples N); default: the file's",
+        help=f"number of runs (saltelli: base samples N), at most {MAX_RUNS}; default: "
+             "the file's",
     )
     parser.add_argument(
         "--duration",
