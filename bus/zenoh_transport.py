@@ -50,6 +50,9 @@ _monotonic = time.monotonic  # the transports' clock (bus.transport.now), bound 
 CHANNEL_CAPACITY = 1 << 16
 """Capacity of the subscriber's FIFO channel (frames waiting for ``recv``).  A full channel
 would block the zenoh network thread, so it is far larger than any burst the rig sends."""
+SHORT_PAYLOAD_ID = 0x800
+"""Arbitration id given to a payload too short to carry its own (beyond every 11-bit id, so
+the decoder and the receive budget count it as unknown)."""
 _WAKE_MARK = b"\xff\xff"
 """First bytes of a wake sample (no 11-bit arbitration id encodes to them)."""
 _CLOSING = 0
@@ -314,8 +317,8 @@ class ZenohTransport(Transport):
                 if woken == waited or woken == _CLOSING:
                     return None
                 continue  # a late wake of an earlier wait
-            if len(payload) < ID_BYTES:
-                continue
+            if len(payload) < ID_BYTES:  # counted (and recorded) as an unknown frame
+                return _received(SHORT_PAYLOAD_ID, payload, stamp)
             return _received((payload[0] << 8) | payload[1], payload[ID_BYTES:], stamp)
 
     def _block(self):

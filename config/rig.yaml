@@ -7,6 +7,8 @@ rig:
   watchdog:
     periods: 5                # controls older than 5 T trip the plant's watchdog
     action: trim              # hold | trim | stop
+  flood:
+    action: trim              # on a frame flood or intrusion: continue | hold | trim
   budgets:                    # a run that breaks one says so in timing_verdict
     lateness_p99_s: 0.0003    # plant-step lateness, 99th percentile
     lateness_p999_s: 0.001    # 99.9th percentile

@@ -33,6 +33,21 @@ class WatchdogSettings(StrictModel):
     action: Literal["hold", "trim", "stop"] = "trim"
 
 
+class FloodSettings(StrictModel):
+    """What the plant does once it sees a frame flood or intrusion (:mod:`bus.flood`).
+
+    Attributes
+    ----------
+    action : {"continue", "hold", "trim"}
+        ``continue`` keeps applying the controls it accepts; ``hold`` keeps the controls in
+        force and applies no further ones; ``trim`` returns to the trim controls (zero
+        deviations, trim throttle) and applies no further ones.  Either way the flood is
+        counted and the run's verdict is ``flooded`` or ``intruded``.
+    """
+
+    action: Literal["continue", "hold", "trim"] = "trim"
+
+
 class TimingBudgets(StrictModel):
     """Limits a real-time run must keep; a broken one sets ``timing_verdict`` and says why.
 
@@ -100,6 +115,7 @@ class RigSettings(StrictModel):
         The flight computer calls a sensor frame stale when older than this many sensor
         publication periods (``sensor_every_steps * simulation.plant_step_s``).
     watchdog : WatchdogSettings
+    flood : FloodSettings
     budgets : TimingBudgets
     scheduling : SchedulingSettings
     status_period_s : float
@@ -116,6 +132,7 @@ class RigSettings(StrictModel):
     sensor_every_steps: Annotated[int, Field(ge=1, le=1000)] = 1
     sensor_stale_periods: Annotated[float, Field(gt=0)] = 5.0
     watchdog: WatchdogSettings = WatchdogSettings()
+    flood: FloodSettings = FloodSettings()
     budgets: TimingBudgets = TimingBudgets()
     scheduling: SchedulingSettings = SchedulingSettings()
     status_period_s: Annotated[float, Field(gt=0, le=10)] = 0.5

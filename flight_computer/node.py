@@ -48,6 +48,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, sensor_frames
+from bus.flood import START_RESEND_S
 from bus.lockstep import LockstepClient
 from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
 from bus.runtime.node_base import NodeBase
@@ -77,7 +78,6 @@ FC_COLUMNS = (*SAMPLE_COLUMNS, *REALTIME_COLUMNS)
 then the real-time ones."""
 SETPOINT_COLUMNS = ("t", "k", "mono_s", "V_ref", "theta_ref", "accepted", "reason")
 """``setpoints.csv``: each set point and the sample it took effect at (or its refusal)."""
-START_RESEND_S = 0.2
 HOLD_AFTER_S = 1.0
 """Real time: with sensors older than this (the plant is gone or its frames are), the law is
 not stepped (its integrators would wind up on a stale measurement) and no command is sent
@@ -288,6 +288,7 @@ class FlightComputerNode(NodeBase):
         ``skipped_samples`` in the status).
         """
         self.freeze_heap()
+        self.guard_floods(self.T)
         t0 = self._start(transport)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         clock = DeadlineClock(self.T, self.cfg.rig.scheduling.spin_s, start_ns=t0)

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, sensor_frames
+from bus.flood import ARMED_PUBLISH_S
 from bus.lockstep import LockstepServer
 from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
 from bus.runtime.node_base import NodeBase
@@ -55,8 +56,6 @@ step index and (real time) the step's lateness, whether its deadline was missed
 (:mod:`bus.runtime.clock`) and its monotonic start."""
 RX_COLUMNS = ("t", "k", "counter", "rx_mono_s", "applied_mono_s", "elevator_rad", "flap_rad",
               "throttle")
-ARMED_PUBLISH_S = 0.01
-"""Period of the initial-state sensor frames while waiting for the start."""
 
 
 class PlantNode(NodeBase):
@@ -100,10 +99,10 @@ class PlantNode(NodeBase):
         self.lateness = LatenessStats(self.h)
         self._t0_ns: int | None = None
         self._pending: tuple[dict, int, float] | None = None
-        self._held: dict = {"elevator_rad": 0.0, "flap_rad": 0.0,
-                            "throttle": float(self.plant.trim_u[2])}
+        self._held: dict = self._trim_controls()
         self._last_control_mono: float | None = None
         self._watchdog_tripped = False
+        self._flooded = False  # rig.flood.action taken
         self._peer_stopped = False
         self._next_status = 0.0
         self.bus_every = max(1, round(1.0 / (cfg.telemetry.bus_rate_hz * self.h)))
@@ -175,6 +174,22 @@ class PlantNode(NodeBase):
             elif kind == SYNC_KINDS["stop"]:
                 self._peer_stopped = True
 
+    def on_flood(self, kind: str, name: str) -> None:
+        """The first flood or intrusion of a type: ``rig.flood.action`` (once per run)."""
+        super().on_flood(kind, name)
+        action = self.cfg.rig.flood.action
+        if self._flooded or action == "continue":
+            return
+        self._flooded = True
+        self._pending = None
+        if action == "trim":
+            self._held = self._trim_controls()
+            self.plant.apply(0.0, 0.0, self._held["throttle"])
+        self.event("flood_action", f"action {action}: no further controls applied")
+
+    def _trim_controls(self) -> dict:
+        return {"elevator_rad": 0.0, "flap_rad": 0.0, "throttle": float(self.plant.trim_u[2])}
+
     # ------------------------------------------------------------------ real time
     def _wait_for_start(self, transport: Transport) -> bool:
         deadline = time.monotonic() + self.cfg.rig.start_timeout_s
@@ -194,7 +209,7 @@ class PlantNode(NodeBase):
         return True
 
     def _apply_pending(self, applied_s: float) -> None:
-        if self._pending is None:
+        if self._pending is None or self._flooded:
             return
         values, counter, rx_mono = self._pending
         self._pending = None
@@ -214,16 +229,15 @@ class PlantNode(NodeBase):
             else self._t0_ns / NS
         age = now_s - since
         limit = self.cfg.rig.watchdog.periods * self.sample_time_s
-        if age <= limit or self._watchdog_tripped:
+        if age <= limit or self._watchdog_tripped or self._flooded:
             return
         self._watchdog_tripped = True
         action = self.cfg.rig.watchdog.action
         self.event("watchdog", f"controls {age * 1e3:.1f} ms old (> {limit * 1e3:.1f} ms); "
                                f"action {action}")
         if action == "trim":
-            self._held = {"elevator_rad": 0.0, "flap_rad": 0.0,
-                          "throttle": float(self.plant.trim_u[2])}
-            self.plant.apply(0.0, 0.0, float(self.plant.trim_u[2]))
+            self._held = self._trim_controls()
+            self.plant.apply(0.0, 0.0, self._held["throttle"])
         elif action == "stop":
             raise RunFinished("aborted", f"watchdog: controls {age * 1e3:.1f} ms old at "
                                        f"t={self.k * self.h:.3f} s")
@@ -235,6 +249,7 @@ class PlantNode(NodeBase):
         :class:`~plant_sim.sampling.Diverged` (:meth:`main` makes it the verdict).
         """
         check_realtime_step(self.h)
+        self.guard_floods(self.sample_time_s)
         self.rx_log = self.add_log("controls_rx.csv", RX_COLUMNS)
         rig = self.cfg.rig
         copy.deepcopy(self.plant).step()  # load the compiled step before the clock starts

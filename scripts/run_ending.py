@@ -11,7 +11,11 @@ status files and what the runner itself saw (a signal, the CAN hub dying):
   record, or a node gave up (watchdog stop, silent peer);
 * ``interrupted`` (exit code 3): the run was stopped before its end -- ``rig up`` got SIGINT
   or SIGTERM, a node was stopped by a signal, or the plant got a stop frame early; the reason
-  names the signal or the node and the simulated time reached.
+  names the signal or the node and the simulated time reached;
+* ``flooded`` / ``intruded`` (exit code 1, set by :func:`scripts.run_judge.flood_alerts`): a
+  run that reached its end while a node dropped frames beyond their schedule's budget, or of
+  a type only that node sends (:mod:`bus.flood`); the reason gives the counts per node and
+  frame type, then the response's verdict.
 """
 
 from __future__ import annotations
@@ -20,9 +24,11 @@ import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-EXIT_CODES = {"failed": 1, "aborted": 1, "error": 1, "interrupted": 3}
-"""Exit code of ``rig up`` per verdict of a run that did not reach its end (else 0; 2 stays
-for refused arguments and configurations)."""
+EXIT_CODES = {"failed": 1, "aborted": 1, "error": 1, "interrupted": 3, "flooded": 1,
+              "intruded": 1}
+"""Exit code of ``rig up`` per verdict of a run that did not reach its end or whose bus was
+flooded or intruded (:func:`scripts.run_judge.flood_alerts`) (else 0; 2 stays for refused
+arguments and configurations)."""
 LABELS = {"plant": "plant", "flight_computer": "flight computer", "hub": "CAN hub",
           "runner": "rig up"}
 """How a part is named in a reason."""

@@ -20,7 +20,7 @@ from config.full_config import RigConfig
 from config.scenario_catalog import Scenario, controller_config
 from flight_computer.sampling import setpoint_of
 from scripts.node_processes import STATUS_FILES, read_json
-from scripts.run_ending import exit_code, run_ending
+from scripts.run_ending import EXIT_CODES, exit_code, run_ending
 from scripts.run_records import fc_sends, match_controls, read_csv
 
 FRAME_KEYS = ("received", "accepted", "lost", "duplicated", "corrupt", "wrong_length",
@@ -75,6 +75,32 @@ def frame_alerts(frames: dict) -> dict:
         note = (f"bus: {totals['foreign']} foreign and {totals['replayed']} replayed frame(s) "
                 f"rejected ({where}): another run or an intruder is on the bus")
     return {**totals, "by_frame": by_frame, "note": note}
+
+
+def flood_alerts(statuses: dict) -> dict:
+    """The floods and intrusions each node counted (its status's ``flood``, :mod:`bus.flood`)
+    and the verdict they make.
+
+    Returns
+    -------
+    dict
+        ``flood``, ``intrusion`` (totals), ``by_node`` (role -> that node's counts),
+        ``verdict`` (``flooded``, ``intruded`` or ``None``) and ``note`` (empty when none).
+    """
+    by_node = {role: status["flood"] for role, status in statuses.items()
+               if (status.get("flood") or {}).get("by_frame")}
+    totals = {kind: sum(v[kind] for v in by_node.values()) for kind in ("flood", "intrusion")}
+    verdict = "flooded" if totals["flood"] else "intruded" if totals["intrusion"] else None
+    where = "; ".join(
+        f"{role}: " + ", ".join(
+            f"{name} {counts['flood']} beyond its budget of {seen['budget_hz'].get(name)}/s"
+            if counts["flood"] else f"{name} {counts['intrusion']} of a type only it sends"
+            if name != "unknown" else f"{counts['intrusion']} of unknown ids"
+            for name, counts in seen["by_frame"].items())
+        for role, seen in by_node.items())
+    note = (f"bus {verdict}: {totals['flood']} flood and {totals['intrusion']} intruding "
+            f"frame(s) dropped ({where})") if verdict else ""
+    return {**totals, "by_node": by_node, "verdict": verdict, "note": note}
 
 
 def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: float,
@@ -212,6 +238,11 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
     alerts = frame_alerts(frames)
     if alerts["note"]:
         reason = f"{reason}; {alerts['note']}" if reason else alerts["note"]
+    floods = flood_alerts(statuses)
+    if floods["verdict"] and verdict not in EXIT_CODES:  # a run that ended keeps its ending
+        verdict, reason = floods["verdict"], f"{floods['note']}; response: {verdict}: {reason}"
+    elif floods["note"]:
+        reason = f"{reason}; {floods['note']}"
     return {
         "run_dir": str(run_dir), "run_id": cfg.bus.run_id, "scenario": scenario.name,
         "mode": mode,
@@ -226,7 +257,7 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         "node_verdicts": {r: {"verdict": s.get("verdict"), "reason": s.get("reason")}
                           for r, s in statuses.items()},
         "timing": timing,
-        "frames": frames, "frame_alerts": alerts,
+        "frames": frames, "frame_alerts": alerts, "flood_alerts": floods,
         "scheduling": {r: s.get("scheduling") for r, s in statuses.items()},
         "budgets": cfg.rig.budgets.model_dump(),
         "events": {r: s.get("events", []) for r, s in statuses.items()},

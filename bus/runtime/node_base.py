@@ -26,6 +26,7 @@ from pathlib import Path
 from bus.catalog import NODES
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.errors import BusError
+from bus.flood import UNKNOWN, FloodGuard, frame_rates
 from bus.recording import BusRecorder
 from bus.runtime.arguments import add_node_arguments, load_node_arguments
 from bus.runtime.clock import NS, DeadlineClock, polling
@@ -83,6 +84,7 @@ class NodeBase:
         self.lateness: LatenessStats | None = None
         self.scheduling: dict | None = None
         self.transport: Transport | None = None
+        self.flood: FloodGuard | None = None
         self.writer = BackgroundWriter()
         period = cfg.bus.recording.flush_period_s
         self._logs: list[CsvLog] = []
@@ -130,6 +132,7 @@ class NodeBase:
             "timing": timing.summary() if final and timing and self.mode == "realtime" else None,
             "frames": self.decoder.stats, "sent": sent_frames(self.transport),
             "frame_reasons": list(self.decoder.reasons)[-10:],
+            "flood": self.flood.summary() if self.flood is not None else None,
             "scheduling": self.scheduling, "events": self.events[-50:], **self.status(),
         }
 
@@ -147,14 +150,46 @@ class NodeBase:
     def on_tick(self, transport: Transport, now_s: float) -> None:
         """One period of :meth:`run_paced` (default: nothing)."""
 
+    def on_flood(self, kind: str, name: str) -> None:
+        """The first ``flood`` or ``intrusion`` of frame type ``name`` (:mod:`bus.flood`):
+        an event (default; a node adds its own action)."""
+        counts = self.flood.counts[name]
+        self.event(kind, f"{name}: {counts[kind]} frame(s) "
+                         + ("beyond its schedule's budget "
+                            f"({self.flood.summary()['budget_hz'].get(name)}/s)"
+                            if kind == "flood" else "of a type no other node sends"))
+
+    def guard_floods(self, sample_time_s: float) -> None:
+        """Budget every received frame type by the senders' schedule from now on
+        (:class:`bus.flood.FloodGuard`; ``sample_time_s``: the flight computer's T)."""
+        ids = {f.frame_id: f.name for f in self.catalog.frames.values()}
+        self.flood = FloodGuard(ids, frame_rates(self.cfg, sample_time_s), self.role,
+                                self.period_s)
+
     def drain(self, transport: Transport, timeout: float = 0.0) -> None:
-        """Decode every frame waiting (the first within ``timeout``) into :meth:`on_frame`."""
+        """Decode the frames waiting (the first within ``timeout``) into :meth:`on_frame`.
+
+        With :meth:`guard_floods`, a frame beyond its type's budget is counted and dropped
+        undecoded, and one call takes at most ``per_call`` frames (the rest stay queued).
+        """
         received = transport.recv(timeout)
+        flood = self.flood
+        taken = 0
         while received is not None:
-            frame = self.decoder.decode(received.arbitration_id, received.data,
-                                        received.timestamp)
-            if isinstance(frame, DecodedFrame):
-                self.on_frame(frame, received.timestamp)
+            kind = None if flood is None else flood.check(received.arbitration_id,
+                                                          received.timestamp)
+            if kind is None:
+                frame = self.decoder.decode(received.arbitration_id, received.data,
+                                            received.timestamp)
+                if isinstance(frame, DecodedFrame):
+                    self.on_frame(frame, received.timestamp)
+            else:
+                name = flood.frame_ids.get(received.arbitration_id, UNKNOWN)
+                if flood.counts[name][kind] == 1:
+                    self.on_flood(kind, name)
+            taken += 1
+            if flood is not None and taken >= flood.per_call:
+                return
             received = transport.recv(0.0)
 
     def run_paced(self, transport: Transport, period_s: float,

@@ -144,7 +144,9 @@ class TelemetryNode(NodeBase):
             text = f"MAVLink 2 signing on (key from {self.key_source})"
         self.event("signing", text)
         self.statustext(text, mavlink.MAV_SEVERITY_NOTICE)
-        self.run_paced(transport, 1.0 / self.settings.tick_hz, self.duration_s)
+        self.period_s = 1.0 / self.settings.tick_hz
+        self.guard_floods(self.cfg.controller.law.sample_time_s)
+        self.run_paced(transport, self.period_s, self.duration_s)
 
     def on_tick(self, transport, now_s: float) -> None:
         """Ground-station messages in, due streams out, pending set-point frames on the bus."""
