@@ -5,9 +5,11 @@ one ``sensors`` per sensor period, the health frames at ``telemetry.bus_rate_hz`
 summed over the roles that send it (:data:`SENDERS`).  A receiver's :class:`FloodGuard` gives
 each type a token bucket refilled at :data:`FLOOD_SLACK` times that rate and holding
 :data:`FLOOD_WINDOW_S` seconds of it (a receiver or a sender that stalls that long and then
-catches up stays inside it).  A frame beyond its budget is a ``flood``; a frame of a type
-that only this role sends, or of an arbitration id no frame has, is an ``intrusion``.  Both
-are counted per frame type, whatever the payload's length, and dropped before decoding.  A
+catches up stays inside it), one for the frames the decoder accepts and one for those it
+rejects.  A frame beyond its budget is a ``flood``: counted, and not handed to the node; a
+frame of a type that only this role sends, or of an arbitration id no frame has, is an
+``intrusion``: counted and dropped before decoding.  Every payload is counted, whatever its
+length.  A
 receive call takes at most :attr:`FloodGuard.per_call` frames (what one period of the
 schedule allows, plus :data:`FLOOD_BURST`) and leaves the rest queued for the next call, so
 the work between two deadlines is bounded under any flood.
@@ -80,11 +82,19 @@ def frame_rates(cfg, sample_time_s: float) -> dict[str, float]:
 
 @dataclass
 class _Bucket:
-    name: str
     rate: float  # tokens per second
     capacity: float
     tokens: float
     last: float | None = None
+
+    def take(self, timestamp: float) -> bool:
+        if self.last is not None:
+            self.tokens = min(self.capacity, self.tokens + (timestamp - self.last) * self.rate)
+        self.last = timestamp
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        return False
 
 
 @dataclass
@@ -106,6 +116,8 @@ class FloodGuard:
     ----------
     counts : dict of str to dict of str to int
         Per frame name (and :data:`UNKNOWN`): ``flood`` and ``intrusion`` frames.
+    budget_hz : dict of str to float
+        Each received type's budget [frames/s].
     per_call : int
         Most frames one receive call takes (decoded or dropped).
     """
@@ -115,41 +127,46 @@ class FloodGuard:
     role: str
     period_s: float
     counts: dict[str, dict[str, int]] = field(init=False)
+    budget_hz: dict[str, float] = field(init=False)
     per_call: int = field(init=False)
 
     def __post_init__(self) -> None:
-        self._buckets: dict[int, _Bucket | None] = {}
-        allowed = 0.0
+        # per budgeted id: (bucket of the frames the decoder accepts, of those it rejects)
+        self._buckets: dict[int, tuple[_Bucket, _Bucket]] = {}
+        self.budget_hz = {}
         for frame_id, name in self.frame_ids.items():
             senders = SENDERS.get(name, ())
             if senders and senders != (self.role,):
                 rate = FLOOD_SLACK * self.rates[name]
                 capacity = rate * FLOOD_WINDOW_S + FLOOD_BURST
-                self._buckets[frame_id] = _Bucket(name, rate, capacity, capacity)
-                allowed += rate
-            else:
-                self._buckets[frame_id] = None  # never received from another role
-        self.per_call = FLOOD_BURST + math.ceil(allowed * self.period_s)
+                self._buckets[frame_id] = (_Bucket(rate, capacity, capacity),
+                                           _Bucket(rate, capacity, capacity))
+                self.budget_hz[name] = round(rate, 3)
+        self.per_call = FLOOD_BURST + math.ceil(sum(self.budget_hz.values()) * self.period_s)
         self.counts = {name: {"flood": 0, "intrusion": 0}
                        for name in (*self.frame_ids.values(), UNKNOWN)}
 
-    def check(self, arbitration_id: int, timestamp: float) -> str | None:
-        """``None`` if the frame is within its budget (decode it), else ``"flood"`` or
-        ``"intrusion"`` (counted; drop it)."""
-        bucket = self._buckets.get(arbitration_id, False)
-        if not bucket:
-            name = UNKNOWN if bucket is False else self.frame_ids[arbitration_id]
-            self.counts[name]["intrusion"] += 1
-            return "intrusion"
-        if bucket.last is not None:
-            bucket.tokens = min(bucket.capacity,
-                                bucket.tokens + (timestamp - bucket.last) * bucket.rate)
-        bucket.last = timestamp
-        if bucket.tokens >= 1.0:
-            bucket.tokens -= 1.0
-            return None
-        self.counts[bucket.name]["flood"] += 1
-        return "flood"
+    def name(self, arbitration_id: int) -> str:
+        """The frame name of an id (:data:`UNKNOWN` for no frame's)."""
+        return self.frame_ids.get(arbitration_id, UNKNOWN)
+
+    def intrusion(self, arbitration_id: int) -> bool:
+        """Whether a frame is an intrusion (counted; drop it undecoded)."""
+        if arbitration_id in self._buckets:
+            return False
+        self.counts[self.name(arbitration_id)]["intrusion"] += 1
+        return True
+
+    def admit(self, arbitration_id: int, timestamp: float, accepted: bool) -> bool:
+        """Whether a decoded frame is within its type's budget; else a counted flood.
+
+        The frames the decoder accepted and those it rejected (foreign, corrupt, replayed...)
+        have a budget each, so a flood of rejected frames never starves the accepted ones.
+        """
+        if self._buckets[arbitration_id][accepted].take(timestamp):
+            return True
+        self.counts[self.frame_ids[arbitration_id]]["flood"] += 1
+        return False
 
     def total(self, kind: str) -> int:
         """Frames of one kind (``flood``, ``intrusion``) over every type."""
@@ -160,5 +177,5 @@ class FloodGuard:
         return {
             "flood": self.total("flood"), "intrusion": self.total("intrusion"),
             "by_frame": {name: dict(c) for name, c in self.counts.items() if any(c.values())},
-            "budget_hz": {b.name: round(b.rate, 3) for b in self._buckets.values() if b},
+            "budget_hz": dict(self.budget_hz),
         }

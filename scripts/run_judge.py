@@ -33,7 +33,7 @@ def telemetry_summary(status: dict | None) -> dict:
     """The bridge's verdict, commands and signing counters (rejections) from its status."""
     status = status or {}
     return {key: status.get(key) for key in ("verdict", "reason", "commands", "signing",
-                                             "alerts", "rates_hz")}
+                                             "alerts", "rates_hz", "gcs_input")}
 
 
 def _frames(status: dict | None, late: dict[str, int]) -> dict:

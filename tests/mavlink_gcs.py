@@ -9,14 +9,18 @@ Steps: ``{"wait": TYPE, "timeout": S}``, ``{"active": S}`` (a HEARTBEAT with
 MAV_STATE_ACTIVE: the rig runs), ``{"count": S}`` (messages per type in a window),
 ``{"speed": M_S, "timeout": S}`` (COMMAND_LONG MAV_CMD_DO_CHANGE_SPEED, waits for
 COMMAND_ACK), ``{"replay": M_S}`` (one signed DO_CHANGE_SPEED sent twice, byte for byte),
-``{"param_set": [NAME, VALUE]}`` (waits for its PARAM_VALUE), ``{"param_list": true}``,
-``{"sleep": S}``.
+``{"param_set": [NAME, VALUE]}`` (waits for its PARAM_VALUE; ``[NAME, VALUE, TYPE]`` with
+that ``param_type``), ``{"param_list": true}``, ``{"sleep": S}``,
+``{"burst": [N, M_S], "window": S}`` (N DO_CHANGE_SPEED commands at once, speeds ``M_S + i /
+N``, then the COMMAND_ACK results counted for S seconds), ``{"garbage": N}`` (N random
+datagrams, none starting with a MAVLink magic byte, at the bridge's address).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import random
 import sys
 import time
 
@@ -94,10 +98,28 @@ def main(argv: list[str]) -> int:
             for _ in range(2):
                 link.write(buffer)
                 result["acks"].append(ack_of(pump(time.monotonic() + 3, is_ack)))
+        elif "burst" in step:
+            count, speed = step["burst"]
+            for i in range(count):
+                link.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED, 0,
+                                           0, speed + i / count, -1, 0, 0, 0, 0)
+            results: dict[str, int] = {}
+            deadline = time.monotonic() + step.get("window", 5.0)
+            while (ack := pump(deadline, is_ack)) is not None:
+                results[str(ack.result)] = results.get(str(ack.result), 0) + 1
+            result["acks"] = results
+        elif "garbage" in step:
+            rng = random.Random(3)
+            firsts = [b for b in range(256) if b not in (0xFD, 0xFE)]  # no MAVLink magic
+            bridge = next(iter(link.clients))  # the address the bridge sends from
+            for _ in range(step["garbage"]):
+                link.port.sendto(bytes([rng.choice(firsts)]) + rng.randbytes(rng.randrange(40)),
+                                 bridge)
+            result["sent"] = step["garbage"]
         elif "param_set" in step:
-            name, value = step["param_set"]
+            name, value, *kind = step["param_set"]
             link.mav.param_set_send(1, 1, name.encode(), value,
-                                    mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+                                    kind[0] if kind else mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
             reply = pump(time.monotonic() + 10, lambda m, n=name: m.get_type() == "PARAM_VALUE"
                          and m.param_id == n)
             result["value"] = None if reply is None else reply.param_value

@@ -6,7 +6,9 @@ counted per frame type in ``summary.json`` and named in the verdict's reason, an
 run was undisturbed: the plant ran to the flight computer's own stop and applied only the
 flight computer's frames, in order (:func:`tests.concurrent_rigs.assert_ran_undisturbed`).
 On the code before run ids and freshness checks, the forged stop ended the plant early and
-the forged and replayed controls were applied.
+the forged and replayed controls were applied.  Each attack also goes beyond the frames'
+schedule, or sends a type the receiver never gets, so the run's verdict is ``flooded`` or
+``intruded`` and it exits 1 (:mod:`bus.flood`).
 """
 
 from __future__ import annotations
@@ -31,7 +33,10 @@ INTRUDER = next(f"intruder{i}" for i in range(100) if run_tag(f"intruder{i}") !=
 
 def _attacked_run(tmp_path, rig_args, attacker_config, mode, *attacker_args):
     run_dir = tmp_path / "run"
-    rig = start_rig(run_dir, *rig_args, f"--set=bus.run_id={VICTIM}", duration=DURATION)
+    # the plant keeps applying what it accepts (rig.flood.action=continue), so the run shows
+    # that no forged or replayed frame was applied
+    rig = start_rig(run_dir, *rig_args, f"--set=bus.run_id={VICTIM}",
+                    "--set=rig.flood.action=continue", duration=DURATION)
     try:
         wait_listening(run_dir, rig)
         attacker = start_attacker(attacker_config, mode, *attacker_args)
@@ -41,7 +46,8 @@ def _attacked_run(tmp_path, rig_args, attacker_config, mode, *attacker_args):
             rig.kill()
     report = stop_attacker(attacker)
     print("attacker", report, "reason", summary and summary["reason"])
-    assert code == 0, err
+    # frames beyond their schedule or of a type the receiver never gets: a failing run
+    assert code == 1 and summary["verdict"] in ("flooded", "intruded"), err
     return run_dir, summary, report
 
 

@@ -41,17 +41,21 @@ def test_the_budget_follows_the_senders_schedule():
     budget = FLOOD_SLACK / T * FLOOD_WINDOW_S + FLOOD_BURST  # a full bucket of controls
     t = 100.0
     for k in range(2000):  # one controls frame per T: never a flood, however long
-        assert guard.check(0x110, t + k * T) is None
+        assert not guard.intrusion(0x110) and guard.admit(0x110, t + k * T, True)
     t += 2000 * T
-    verdicts = [guard.check(0x110, t) for _ in range(int(budget) + 50)]  # all at one instant
-    assert verdicts.count(None) == int(budget) and verdicts.count("flood") == 50
+    admitted = [guard.admit(0x110, t, True) for _ in range(int(budget) + 50)]  # one instant
+    assert admitted.count(True) == int(budget) and admitted.count(False) == 50
     assert guard.counts["controls"] == {"flood": 50, "intrusion": 0}
-    assert guard.check(0x110, t + 2 / (FLOOD_SLACK / T)) is None  # refilled at 1.5 / T
+    # rejected frames (foreign, corrupt...) have their own budget: they never starve these
+    assert all(guard.admit(0x110, t, False) for _ in range(int(budget)))
+    assert not guard.admit(0x110, t, False) and guard.counts["controls"]["flood"] == 51
+    assert guard.admit(0x110, t + 2 / (FLOOD_SLACK / T), True)  # refilled at 1.5 / T
     # only the plant sends sensors: a sensors frame at the plant is an intrusion, as is an id
     # that no frame has; neither is decoded
-    assert guard.check(0x120, t) == "intrusion" and guard.check(0x555, t) == "intrusion"
+    assert guard.intrusion(0x120) and guard.intrusion(0x555)
     assert guard.counts["sensors"]["intrusion"] == 1 and guard.counts[UNKNOWN]["intrusion"] == 1
-    assert guard.summary()["flood"] == 50 and guard.summary()["intrusion"] == 2
+    assert guard.summary()["flood"] == 51 and guard.summary()["intrusion"] == 2
+    assert guard.summary()["budget_hz"]["controls"] == FLOOD_SLACK / T
     assert guard.per_call >= FLOOD_BURST
 
 
@@ -60,10 +64,10 @@ def test_a_receiver_stall_and_its_catch_up_are_no_flood():
     h = load_config().simulation.plant_step_s
     # sensors every h, then a 2 s stall of the receiver: the 2000 frames arrive at once
     for k in range(3000):
-        assert guard.check(0x120, k * h) is None
-    assert all(guard.check(0x120, 5.0) is None for _ in range(2000))
+        assert guard.admit(0x120, k * h, True)
+    assert all(guard.admit(0x120, 5.0, True) for _ in range(2000))
     assert guard.total("flood") == 0
-    assert guard.check(0x110, 5.0) == "intrusion"  # controls: only the flight computer's own
+    assert guard.intrusion(0x110)  # controls: only the flight computer's own
 
 
 def _flooded_run(tmp_path, rig_args, attacker_config, mode, *attacker_args, env=None):

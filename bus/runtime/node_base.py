@@ -26,7 +26,7 @@ from pathlib import Path
 from bus.catalog import NODES
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.errors import BusError
-from bus.flood import UNKNOWN, FloodGuard, frame_rates
+from bus.flood import FloodGuard, frame_rates
 from bus.recording import BusRecorder
 from bus.runtime.arguments import add_node_arguments, load_node_arguments
 from bus.runtime.clock import NS, DeadlineClock, polling
@@ -156,8 +156,12 @@ class NodeBase:
         counts = self.flood.counts[name]
         self.event(kind, f"{name}: {counts[kind]} frame(s) "
                          + ("beyond its schedule's budget "
-                            f"({self.flood.summary()['budget_hz'].get(name)}/s)"
+                            f"({self.flood.budget_hz.get(name)}/s)"
                             if kind == "flood" else "of a type no other node sends"))
+
+    def _flood_seen(self, kind: str, name: str) -> None:
+        if self.flood.counts[name][kind] == 1:
+            self.on_flood(kind, name)
 
     def guard_floods(self, sample_time_s: float) -> None:
         """Budget every received frame type by the senders' schedule from now on
@@ -169,24 +173,24 @@ class NodeBase:
     def drain(self, transport: Transport, timeout: float = 0.0) -> None:
         """Decode the frames waiting (the first within ``timeout``) into :meth:`on_frame`.
 
-        With :meth:`guard_floods`, a frame beyond its type's budget is counted and dropped
-        undecoded, and one call takes at most ``per_call`` frames (the rest stay queued).
+        With :meth:`guard_floods`, an intrusion is counted and dropped undecoded, a frame
+        beyond its type's budget is counted and not handed on, and one call takes at most
+        ``per_call`` frames (the rest stay queued).
         """
         received = transport.recv(timeout)
         flood = self.flood
         taken = 0
         while received is not None:
-            kind = None if flood is None else flood.check(received.arbitration_id,
-                                                          received.timestamp)
-            if kind is None:
-                frame = self.decoder.decode(received.arbitration_id, received.data,
-                                            received.timestamp)
-                if isinstance(frame, DecodedFrame):
-                    self.on_frame(frame, received.timestamp)
+            frame_id, stamp = received.arbitration_id, received.timestamp
+            if flood is not None and flood.intrusion(frame_id):
+                self._flood_seen("intrusion", flood.name(frame_id))
             else:
-                name = flood.frame_ids.get(received.arbitration_id, UNKNOWN)
-                if flood.counts[name][kind] == 1:
-                    self.on_flood(kind, name)
+                frame = self.decoder.decode(frame_id, received.data, stamp)
+                accepted = isinstance(frame, DecodedFrame)
+                if flood is not None and not flood.admit(frame_id, stamp, accepted):
+                    self._flood_seen("flood", flood.name(frame_id))
+                elif accepted:
+                    self.on_frame(frame, stamp)
             taken += 1
             if flood is not None and taken >= flood.per_call:
                 return

@@ -4,8 +4,14 @@ Built on :class:`bus.runtime.node_base.NodeBase`: every ``1 / telemetry.tick_hz`
 bus frames (sensors, controls, truth, fc_state, fc_estimate, status, heartbeat), the ground
 station's messages, and sends each stream that is due.  A set point (``MAV_CMD_DO_CHANGE_SPEED``
 or a ``V_REF`` / ``THETA_REF`` PARAM_SET) is checked against ``telemetry.envelope`` and goes
-to the flight computer as the ``setpoint`` frame; a refusal is answered (COMMAND_ACK
-``MAV_RESULT_DENIED``, or PARAM_VALUE with the value in force) and explained by a STATUSTEXT.
+to the flight computer as the ``setpoint`` frame (only the newest accepted one waits to be
+sent); a refusal is answered (COMMAND_ACK ``MAV_RESULT_DENIED``, or PARAM_VALUE with the value
+in force) and explained by a STATUSTEXT.  A PARAM_SET whose ``param_type`` is not REAL32 is
+refused.  Commands and PARAM_SETs beyond their sender's budget
+(:class:`bus.telemetry.intake.SenderBudget`) are counted as ``rate_limited`` and answered
+(COMMAND_ACK ``MAV_RESULT_TEMPORARILY_REJECTED``, or PARAM_VALUE with the value in force);
+the ground station's datagrams are read at a bounded number per tick, garbage counted
+(:class:`bus.telemetry.intake.Intake`, ``gcs_input`` in the status).
 Records: ``telemetry_events.csv`` (commands, refusals, rejected messages, alerts),
 ``telemetry_status.json``, ``bus_telemetry.log``.
 """
@@ -18,6 +24,7 @@ import time
 from bus.catalog import NODE_STATES, NODES
 from bus.runtime.node_base import NodeBase
 from bus.telemetry import messages as msg
+from bus.telemetry.intake import Intake, SenderBudget
 from bus.telemetry.link import SigningGuard, load_key, mavlink, open_link
 from config.errors import ConfigError
 
@@ -70,7 +77,9 @@ class TelemetryNode(NodeBase):
         key, self.key_source = load_key(self.settings.signing)
         self.guard = SigningGuard(self.link.mav, key, self.settings.signing.link_id) \
             if key else None
-        self.commands = {"accepted": 0, "refused": 0, "unsupported": 0}
+        self.commands = {"accepted": 0, "refused": 0, "unsupported": 0, "rate_limited": 0}
+        self.intake = Intake(self.link, self.guard)
+        self.budget = SenderBudget()
         self.alerts: dict[str, bool] = {}
         self._next = dict.fromkeys(STREAMS, 0.0)
         self._outbox: list[tuple[dict, int]] = []
@@ -151,8 +160,8 @@ class TelemetryNode(NodeBase):
     def on_tick(self, transport, now_s: float) -> None:
         """Ground-station messages in, due streams out, pending set-point frames on the bus."""
         started = time.monotonic()
-        while (message := self.link.recv_msg()) is not None:
-            self.handle(message)
+        for message in self.intake.take():
+            self.handle(message, now_s)
         if self.guard and self.guard.last_rejected:
             self.event("rejected", self.guard.last_rejected)
             self.guard.last_rejected = None
@@ -173,9 +182,18 @@ class TelemetryNode(NodeBase):
         self._load += 0.1 * (busy - self._load)
 
     # ------------------------------------------------------------------ ground station side
-    def handle(self, message) -> None:
-        """Dispatch one MAVLink message from the ground station."""
+    def handle(self, message, now_s: float = 0.0) -> None:
+        """Dispatch one MAVLink message from the ground station (commands and PARAM_SET
+        beyond their sender's budget are counted and answered, not applied)."""
         kind = message.get_type()
+        if kind in ("COMMAND_LONG", "COMMAND_INT", "PARAM_SET") and not self.budget.allow(
+                (message.get_srcSystem(), message.get_srcComponent()), now_s):
+            self.commands["rate_limited"] += 1
+            if kind != "PARAM_SET":
+                self.ack(message.command, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
+            elif message.param_id in self.param_names():
+                self.send_param(message.param_id)  # the value in force
+            return
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self.command(message)
         elif kind == "PARAM_REQUEST_LIST":
@@ -188,7 +206,7 @@ class TelemetryNode(NodeBase):
             if name in names:
                 self.send_param(name)
         elif kind == "PARAM_SET":
-            self.param_set(message.param_id, message.param_value)
+            self.param_set(message.param_id, message.param_value, message.param_type)
 
     def command(self, message) -> None:
         """COMMAND_LONG / COMMAND_INT: DO_CHANGE_SPEED sets V_ref; anything else UNSUPPORTED."""
@@ -224,7 +242,8 @@ class TelemetryNode(NodeBase):
         else:
             current[signal] = value
             self._commanded, _ = self.catalog.quantize("setpoint", current)
-            self._outbox.append((self._commanded, self.settings.setpoint_repeats))
+            # coalesced: only the newest set point waits to be sent
+            self._outbox = [(self._commanded, self.settings.setpoint_repeats)]
             self.commands["accepted"] += 1
             self.event("setpoint", f"{signal} = {value:.6g} sent")
             return None
@@ -254,9 +273,16 @@ class TelemetryNode(NodeBase):
                                        mavlink.MAV_PARAM_TYPE_REAL32, len(names),
                                        names.index(name) if index is None else index)
 
-    def param_set(self, name: str, value: float) -> None:
-        """Apply a PARAM_SET and answer with the value in force."""
-        if name in RATE_PARAMS:
+    def param_set(self, name: str, value: float,
+                  param_type: int = mavlink.MAV_PARAM_TYPE_REAL32) -> None:
+        """Apply a PARAM_SET and answer with the value in force (every parameter is a
+        REAL32: another ``param_type`` is refused)."""
+        if name in self.param_names() and param_type != mavlink.MAV_PARAM_TYPE_REAL32:
+            self.commands["refused"] += 1
+            text = f"{name} refused: param_type {param_type}, not REAL32"
+            self.statustext(text, mavlink.MAV_SEVERITY_WARNING)
+            self.event("refused", text)
+        elif name in RATE_PARAMS:
             if 0 <= value <= self.settings.tick_hz:
                 self.rates[RATE_PARAMS[name]] = float(value)
                 self.event("param", f"{name} = {value:g} Hz")
@@ -303,6 +329,7 @@ class TelemetryNode(NodeBase):
     def status(self) -> dict:
         """The bridge's figures: commands, signing, alerts, stream rates."""
         return {"gcs": self.settings.gcs, "commands": dict(self.commands),
+                "gcs_input": self.intake.report(),
                 "signing": {"enabled": self.guard is not None, "key_source": self.key_source,
                             **(self.guard.counts if self.guard else {}),
                             "rejected": self.guard.rejected() if self.guard else 0},
@@ -310,6 +337,7 @@ class TelemetryNode(NodeBase):
                 "alerts": sorted(k for k, v in self.alerts.items() if v is True)}
 
     def close(self) -> None:
-        """Close the MAVLink link, then the records."""
+        """Close the MAVLink link (its last kernel drop count kept), then the records."""
+        self.intake.report()
         self.link.close()
         super().close()
