@@ -114,8 +114,8 @@ def send_flood(transport, frames, rate: float, stopped: list, end: float) -> Ite
         else:
             transport.send(frame)
         yield index
-        if rate > 0:
-            time.sleep(max(0.0, start + (index + 1) / rate - time.monotonic()))
+        if rate > 0 and (ahead := start + (index + 1) / rate - time.monotonic()) > 1e-3:
+            time.sleep(ahead)  # in steps of 1 ms or more: a sleep per frame overshoots
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,6 +27,11 @@ from tests.concurrent_rigs import finish, start_attacker, start_rig, stop_attack
 DURATION = 4.0
 VICTIM = "victim-run"
 ENV = "HILRIG_TEST_ZENOH_CREDENTIALS"
+COPIED_TAG_RATE = 40_000
+"""Forged ``controls`` per second (the rate of the flood that took over the rig before)."""
+NOISE_RATE = 10_000
+"""Random payloads or ids per second (the rates of those floods before).  A flood faster than
+a receiver reads fills its queue and delays the run's own frames (README)."""
 
 
 def _guard(role: str, period_s: float = 0.001) -> FloodGuard:
@@ -112,7 +117,8 @@ def test_forged_controls_with_the_copied_tag_are_a_flood_and_the_plant_trims(tmp
     else:
         rig_args = ["--transport=can", f"--set=bus.can.hub_port={port}"]
         config = can_config(port, run_id=VICTIM)
-    run_dir, code, summary, report = _flooded_run(tmp_path, rig_args, config, "flood")
+    run_dir, code, summary, report = _flooded_run(tmp_path, rig_args, config, "flood",
+                                                  f"--rate={COPIED_TAG_RATE}")
     assert report["sent"] > 1000
     plant, fc = _flood_of(summary, "plant"), _flood_of(summary, "flight_computer")
     print("plant", plant, "fc", fc)
@@ -139,7 +145,7 @@ def test_random_payloads_and_short_ones_over_zenoh_are_counted(tmp_path):
     port = free_port()
     run_dir, code, summary, report = _flooded_run(
         tmp_path, [*_zenoh_args(port), "--set=rig.flood.action=continue"],
-        zenoh_config(port, run_id=VICTIM), "noise")
+        zenoh_config(port, run_id=VICTIM), "noise", f"--rate={NOISE_RATE}")
     assert report["sent"] > 1000
     plant = _flood_of(summary, "plant")  # (a Zenoh peer linked to the plant reaches it only)
     assert plant[UNKNOWN]["intrusion"] > 0  # payloads of 0 and 1 byte: counted
@@ -153,7 +159,7 @@ def test_random_ids_on_the_can_hub_are_an_intrusion(tmp_path):
     run_dir, code, summary, report = _flooded_run(
         tmp_path, ["--transport=can", f"--set=bus.can.hub_port={hub}",
                    "--set=rig.flood.action=hold"], can_config(hub, run_id=VICTIM),
-        "random-ids")
+        "random-ids", f"--rate={NOISE_RATE}")
     assert report["sent"] > 1000
     for role in ("plant", "flight_computer"):
         assert _flood_of(summary, role)[UNKNOWN]["intrusion"] > 0
