@@ -30,8 +30,11 @@ ENV = "HILRIG_TEST_ZENOH_CREDENTIALS"
 COPIED_TAG_RATE = 40_000
 """Forged ``controls`` per second (the rate of the flood that took over the rig before)."""
 NOISE_RATE = 10_000
-"""Random payloads or ids per second (the rates of those floods before).  A flood faster than
-a receiver reads fills its queue and delays the run's own frames (README)."""
+"""Random payloads per second (the rate of that flood before)."""
+HUB_RATE = 2_000
+"""Frames per second of a flood on the CAN hub: the python-can-remote hub is one Python
+process that relays every frame to every client, and a faster flood holds up the run's own
+frames there (as a babbling node does on a real CAN bus: README)."""
 
 
 def _guard(role: str, period_s: float = 0.001) -> FloodGuard:
@@ -117,8 +120,9 @@ def test_forged_controls_with_the_copied_tag_are_a_flood_and_the_plant_trims(tmp
     else:
         rig_args = ["--transport=can", f"--set=bus.can.hub_port={port}"]
         config = can_config(port, run_id=VICTIM)
+    rate = COPIED_TAG_RATE if transport == "zenoh" else HUB_RATE
     run_dir, code, summary, report = _flooded_run(tmp_path, rig_args, config, "flood",
-                                                  f"--rate={COPIED_TAG_RATE}")
+                                                  f"--rate={rate}")
     assert report["sent"] > 1000
     plant, fc = _flood_of(summary, "plant"), _flood_of(summary, "flight_computer")
     print("plant", plant, "fc", fc)
@@ -159,7 +163,7 @@ def test_random_ids_on_the_can_hub_are_an_intrusion(tmp_path):
     run_dir, code, summary, report = _flooded_run(
         tmp_path, ["--transport=can", f"--set=bus.can.hub_port={hub}",
                    "--set=rig.flood.action=hold"], can_config(hub, run_id=VICTIM),
-        "random-ids", f"--rate={NOISE_RATE}")
+        "random-ids", f"--rate={HUB_RATE}")
     assert report["sent"] > 1000
     for role in ("plant", "flight_computer"):
         assert _flood_of(summary, role)[UNKNOWN]["intrusion"] > 0
@@ -179,9 +183,11 @@ def test_an_authenticated_rig_never_links_the_flooder(tmp_path):
                     env=env)
     try:
         wait_listening(run_dir, rig)
-        attacker = start_attacker(anonymous, "flood", env={ENV: ""})
+        attacker = start_attacker(anonymous, "flood", f"--rate={COPIED_TAG_RATE}",
+                                  env={ENV: ""})
         noise = start_attacker(anonymous.model_copy(update={"zenoh": anonymous.zenoh.model_copy(
-            update={"auth": ZenohAuth(enabled=False)})}), "noise", env={ENV: ""})
+            update={"auth": ZenohAuth(enabled=False)})}), "noise", f"--rate={NOISE_RATE}",
+            env={ENV: ""})
         code, summary, err = finish(rig)
     finally:
         if rig.poll() is None:
