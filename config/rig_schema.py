@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
+from config.errors import ConfigError
 from config.strict_model import StrictModel
 
 CpuList = Annotated[list[Annotated[int, Field(ge=0)]], Field(strict=False)]
@@ -30,6 +31,21 @@ class WatchdogSettings(StrictModel):
 
     periods: Annotated[float, Field(gt=0)] = 5.0
     action: Literal["hold", "trim", "stop"] = "trim"
+
+
+class FloodSettings(StrictModel):
+    """What the plant does once it sees a frame flood or intrusion (:mod:`bus.flood`).
+
+    Attributes
+    ----------
+    action : {"continue", "hold", "trim"}
+        ``continue`` keeps applying the controls it accepts; ``hold`` keeps the controls in
+        force and applies no further ones; ``trim`` returns to the trim controls (zero
+        deviations, trim throttle) and applies no further ones.  Either way the flood is
+        counted and the run's verdict is ``flooded`` or ``intruded``.
+    """
+
+    action: Literal["continue", "hold", "trim"] = "trim"
 
 
 class TimingBudgets(StrictModel):
@@ -117,6 +133,7 @@ class RigSettings(StrictModel):
         The flight computer calls a sensor frame stale when older than this many sensor
         publication periods (``sensor_every_steps * simulation.plant_step_s``).
     watchdog : WatchdogSettings
+    flood : FloodSettings
     budgets : TimingBudgets
     scheduling : SchedulingSettings
     status_period_s : float
@@ -133,12 +150,31 @@ class RigSettings(StrictModel):
     sensor_every_steps: Annotated[int, Field(ge=1, le=1000)] = 1
     sensor_stale_periods: Annotated[float, Field(gt=0)] = 5.0
     watchdog: WatchdogSettings = WatchdogSettings()
+    flood: FloodSettings = FloodSettings()
     budgets: TimingBudgets = TimingBudgets()
     scheduling: SchedulingSettings = SchedulingSettings()
     status_period_s: Annotated[float, Field(gt=0, le=10)] = 0.5
     start_timeout_s: Annotated[float, Field(gt=0)] = 30.0
     stop_grace_s: Annotated[float, Field(ge=0)] = 2.0
     runs_dir: str = "runs"
+
+
+REALTIME_MIN_STEP_S = 5e-4
+"""Shortest ``simulation.plant_step_s`` a real-time run takes [s] (the plant's real-time loop
+costs about a fifth of it per step on the build machine: README "Faults and security")."""
+
+
+def check_realtime_step(plant_step_s: float) -> None:
+    """Refuse a real-time run whose plant step is shorter than :data:`REALTIME_MIN_STEP_S`.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``simulation.plant_step_s``, its value and the minimum.
+    """
+    if plant_step_s < REALTIME_MIN_STEP_S:
+        raise ConfigError(f"simulation.plant_step_s = {plant_step_s!r} s: a real-time run needs "
+                          f">= {REALTIME_MIN_STEP_S} s (lockstep and offline runs take any step)")
 
 
 DEFAULT_SCENARIO = "perturbation"

@@ -26,6 +26,7 @@ from pathlib import Path
 from bus.catalog import NODES
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.errors import BusError
+from bus.flood import FloodGuard, frame_rates
 from bus.recording import BusRecorder
 from bus.runtime.arguments import add_node_arguments, load_node_arguments
 from bus.runtime.clock import NS, DeadlineClock, sleeping
@@ -88,6 +89,7 @@ class NodeBase:
         self.floor: dict | None = None
         self.stall_watch: StallWatch | None = None
         self.transport: Transport | None = None
+        self.flood: FloodGuard | None = None
         self.writer = BackgroundWriter()
         period = cfg.bus.recording.flush_period_s
         self._logs: list[CsvLog] = []
@@ -137,6 +139,7 @@ class NodeBase:
             "frame_reasons": list(self.decoder.reasons)[-10:],
             "scheduling": self.scheduling, "host_floor": self.floor,
             "stalls": self.stall_watch.summary() if self.stall_watch else None,
+            "flood": self.flood.summary() if self.flood is not None else None,
             "events": self.events[-50:], **self.status(),
         }
 
@@ -154,14 +157,50 @@ class NodeBase:
     def on_tick(self, transport: Transport, now_s: float) -> None:
         """One period of :meth:`run_paced` (default: nothing)."""
 
+    def on_flood(self, kind: str, name: str) -> None:
+        """The first ``flood`` or ``intrusion`` of frame type ``name`` (:mod:`bus.flood`):
+        an event (default; a node adds its own action)."""
+        counts = self.flood.counts[name]
+        self.event(kind, f"{name}: {counts[kind]} frame(s) "
+                         + ("beyond its schedule's budget "
+                            f"({self.flood.budget_hz.get(name)}/s)"
+                            if kind == "flood" else "of a type no other node sends"))
+
+    def _flood_seen(self, kind: str, name: str) -> None:
+        if self.flood.counts[name][kind] == 1:
+            self.on_flood(kind, name)
+
+    def guard_floods(self, sample_time_s: float) -> None:
+        """Budget every received frame type by the senders' schedule from now on
+        (:class:`bus.flood.FloodGuard`; ``sample_time_s``: the flight computer's T)."""
+        ids = {f.frame_id: f.name for f in self.catalog.frames.values()}
+        self.flood = FloodGuard(ids, frame_rates(self.cfg, sample_time_s), self.role,
+                                self.period_s)
+
     def drain(self, transport: Transport, timeout: float = 0.0) -> None:
-        """Decode every frame waiting (the first within ``timeout``) into :meth:`on_frame`."""
+        """Decode the frames waiting (the first within ``timeout``) into :meth:`on_frame`.
+
+        With :meth:`guard_floods`, an intrusion is counted and dropped undecoded, a frame
+        beyond its type's budget is counted and not handed on, and one call takes at most
+        ``per_call`` frames (the rest stay queued).
+        """
         received = transport.recv(timeout)
+        flood = self.flood
+        taken = 0
         while received is not None:
-            frame = self.decoder.decode(received.arbitration_id, received.data,
-                                        received.timestamp)
-            if isinstance(frame, DecodedFrame):
-                self.on_frame(frame, received.timestamp)
+            frame_id, stamp = received.arbitration_id, received.timestamp
+            if flood is not None and flood.intrusion(frame_id):
+                self._flood_seen("intrusion", flood.name(frame_id))
+            else:
+                frame = self.decoder.decode(frame_id, received.data, stamp)
+                accepted = isinstance(frame, DecodedFrame)
+                if flood is not None and not flood.admit(frame_id, stamp, accepted):
+                    self._flood_seen("flood", flood.name(frame_id))
+                elif accepted:
+                    self.on_frame(frame, stamp)
+            taken += 1
+            if flood is not None and taken >= flood.per_call:
+                return
             received = transport.recv(0.0)
 
     def idle(self, transport: Transport, wait: str) -> Callable[[float], object]:
