@@ -3,8 +3,8 @@
 :func:`summarize_run` computes every figure of ``summary.json`` from the run directory, so a run
 whose process was killed still gets its figures up to that moment and a verdict naming what
 happened (:mod:`scripts.run_ending`).  Control latency (sample -> plant application) is
-measured by matching each row of the plant's ``controls_rx.csv`` to the flight computer's
-``fc.csv`` row with the same alive counter sent last before the arrival
+measured by pairing each row of the plant's ``controls_rx.csv`` with the flight computer's
+``fc.csv`` row it is a copy of: same alive counter and values, sampled before the arrival
 (:func:`scripts.run_records.match_controls`); both processes stamp ``CLOCK_MONOTONIC``, which
 one host shares (on two hosts this figure needs synchronized clocks and is not meaningful).
 """

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from bus.codec import COUNTER_MODULO
+from flight_computer.signals import CHANNELS
 
 
 def read_csv(path: Path) -> dict[str, np.ndarray]:
@@ -34,7 +35,7 @@ def read_csv(path: Path) -> dict[str, np.ndarray]:
 
 COUNTER_CYCLE = COUNTER_MODULO
 """Sends after which an alive counter repeats."""
-FC_SEND_COLUMNS = ("counter", "sample_mono_s", "sent_mono_s")
+FC_SEND_COLUMNS = ("counter", "sample_mono_s", "sent_mono_s", *CHANNELS)
 """The columns of ``fc.csv`` that :func:`match_controls` pairs receptions with."""
 
 
@@ -51,40 +52,47 @@ def fc_sends(run_dir: Path, fc: dict | None = None) -> dict[str, np.ndarray]:
 
 
 def match_controls(fc: dict, rx: dict) -> dict[str, np.ndarray]:
-    """Pair each plant reception with the flight computer's send of the same counter.
+    """Pair each plant reception with the flight computer's send it is a copy of, or none.
 
-    The send is the last one of that counter before the reception, among the last
-    :data:`COUNTER_CYCLE` sends and no longer ago than that many of the sends' median
-    intervals: an older frame cannot be told from a later one of the same counter (after a
-    flight computer died, say, the frames of the next one would pair with its last ones).
+    A reception (a row of ``controls_rx.csv``) is a copy of a send (a row of ``fc.csv`` with
+    a counter) of the same alive counter and the same values (:data:`CHANNELS`, the
+    frame's decoded bytes) whose sample was taken before the reception.  The send's own stamp
+    cannot bound it: it is taken after the send returned, which can be after the plant
+    received the frame.  The plant applies each frame at most once and in the order sent,
+    so the send is newer than the one the previous reception paired with; of those, the
+    newest fits.  A send sampled longer ago than one counter cycle
+    (:data:`COUNTER_CYCLE` of the sends' median intervals) cannot be told from a later one of
+    the same counter and values: such a reception (after a flight computer died, say, whose
+    successor recorded nothing) pairs with none and counts as unmatched.
 
     Returns arrays ``sample_to_apply``, ``sample_to_rx``, ``send_to_rx`` [s] (one per
     matched reception) and ``unmatched`` (count, as a 0-d array).
     """
     out = {"sample_to_apply": [], "sample_to_rx": [], "send_to_rx": []}
     unmatched = 0
-    if not fc or not rx or "sent_mono_s" not in fc:
+    if not fc or not rx or any(c not in fc for c in FC_SEND_COLUMNS):
         return {k: np.array(v) for k, v in out.items()} | {"unmatched": np.array(0)}
-    sent = fc["sent_mono_s"]
-    order = np.argsort(sent)
-    sent_sorted = sent[order]
-    cycle_s = (COUNTER_CYCLE * float(np.median(np.diff(sent_sorted))) if sent.size > 1
-               else np.inf)
-    for counter, rx_s, applied_s in zip(rx["counter"], rx["rx_mono_s"], rx["applied_mono_s"],
-                                        strict=True):
-        last = int(np.searchsorted(sent_sorted, rx_s, side="right"))
+    rows = np.flatnonzero(~np.isnan(fc["counter"]))  # a held sample sent nothing
+    rows = rows[np.argsort(fc["sample_mono_s"][rows], kind="stable")]
+    sample, sent, counter = (fc[c][rows] for c in ("sample_mono_s", "sent_mono_s", "counter"))
+    values = np.column_stack([fc[c][rows] for c in CHANNELS])
+    rx_values = np.column_stack([rx[c] for c in CHANNELS])
+    cycle_s = COUNTER_CYCLE * float(np.median(np.diff(sample))) if sample.size > 1 else np.inf
+    first = 0  # the oldest send a reception may still pair with
+    for i, (rx_counter, rx_s, applied_s) in enumerate(
+            zip(rx["counter"], rx["rx_mono_s"], rx["applied_mono_s"], strict=True)):
         found = None
-        for j in range(last - 1, max(-1, last - COUNTER_CYCLE - 1), -1):
-            row = order[j]
-            if fc["counter"][row] == counter:
-                found = row
+        for j in range(int(np.searchsorted(sample, rx_s, side="right")) - 1, first - 1, -1):
+            if rx_s - sample[j] > cycle_s:
                 break
-        if found is not None and rx_s - sent[found] > cycle_s:
-            found = None
+            if counter[j] == rx_counter and np.array_equal(values[j], rx_values[i]):
+                found = j
+                break
         if found is None:
             unmatched += 1
             continue
-        out["sample_to_apply"].append(applied_s - fc["sample_mono_s"][found])
-        out["sample_to_rx"].append(rx_s - fc["sample_mono_s"][found])
+        first = found + 1
+        out["sample_to_apply"].append(applied_s - sample[found])
+        out["sample_to_rx"].append(rx_s - sample[found])
         out["send_to_rx"].append(rx_s - sent[found])
     return {k: np.array(v) for k, v in out.items()} | {"unmatched": np.array(unmatched)}

@@ -20,6 +20,7 @@ from config.errors import ConfigError
 from config.scenario_catalog import load_scenario
 from scripts.closing_table import closing_table
 from scripts.run_records import match_controls, read_csv
+from tests.rig_cli import REPO
 
 
 def test_deadlines_are_absolute_and_do_not_drift():
@@ -95,11 +96,16 @@ def test_read_csv_drops_a_torn_last_line(tmp_path):
     assert list(columns["saturated"]) == ["", "elevator_rad"]
 
 
+def _controls(n: int) -> dict[str, np.ndarray]:
+    """The values of ``n`` controls frames (one value of each channel per frame)."""
+    return {"elevator_rad": np.full(n, -0.01), "flap_rad": np.zeros(n), "throttle": np.full(n, 0.5)}
+
+
 def test_control_latency_matches_by_counter_and_monotonic_time():
     fc = {"counter": np.array([0.0, 1.0, 2.0]), "sample_mono_s": np.array([10.0, 10.05, 10.1]),
-          "sent_mono_s": np.array([10.0001, 10.0501, 10.1001])}
+          "sent_mono_s": np.array([10.0001, 10.0501, 10.1001]), **_controls(3)}
     rx = {"counter": np.array([0.0, 2.0]), "rx_mono_s": np.array([10.0004, 10.1004]),
-          "applied_mono_s": np.array([10.001, 10.101])}  # counter 1 lost
+          "applied_mono_s": np.array([10.001, 10.101]), **_controls(2)}  # counter 1 lost
     matched = match_controls(fc, rx)
     np.testing.assert_allclose(matched["sample_to_apply"], [0.001, 0.001], atol=1e-9)
     np.testing.assert_allclose(matched["send_to_rx"], [0.0003, 0.0003], atol=1e-9)
@@ -113,18 +119,56 @@ def test_control_latency_pairs_no_frame_older_than_a_counter_cycle(tmp_path):
     latency of 50 s)."""
     from scripts.run_records import fc_sends
 
-    header = "counter,sample_mono_s,sent_mono_s\n"
+    header, values = "counter,sample_mono_s,sent_mono_s,elevator_rad,flap_rad,throttle\n", \
+        "-0.01,0.0,0.5"
     (tmp_path / "fc.csv").write_text(header + "".join(
-        f"{c},{10 + 0.05 * c},{10.0001 + 0.05 * c}\n" for c in range(4)))
+        f"{c},{10 + 0.05 * c},{10.0001 + 0.05 * c},{values}\n" for c in range(4)))
     rx = {"counter": np.array([1.0, 2.0]), "rx_mono_s": np.array([60.0004, 60.0504]),
-          "applied_mono_s": np.array([60.001, 60.051])}
+          "applied_mono_s": np.array([60.001, 60.051]), **_controls(2)}
     matched = match_controls(read_csv(tmp_path / "fc.csv"), rx)
     assert int(matched["unmatched"]) == 2 and matched["sample_to_apply"].size == 0
     (tmp_path / "fc-restart-1").mkdir()
-    (tmp_path / "fc-restart-1" / "fc.csv").write_text(header + "1,60.0,60.0001\n2,60.05,60.0501\n")
+    (tmp_path / "fc-restart-1" / "fc.csv").write_text(
+        header + f"1,60.0,60.0001,{values}\n2,60.05,60.0501,{values}\n")
     matched = match_controls(fc_sends(tmp_path), rx)
     np.testing.assert_allclose(matched["sample_to_apply"], [0.001, 0.001], atol=1e-9)
     assert int(matched["unmatched"]) == 0
+
+
+def test_control_latency_pairs_a_reception_stamped_before_its_send_with_that_send():
+    """A recorded run (``rig up --set rig.scheduling.fifo=false``, its first 100 samples): the
+    flight computer stamps ``sent_mono_s`` after the send returned, and 9 of these receptions
+    were stamped before it.  Paired by that stamp, 2 took the send of their counter one cycle
+    earlier (p99 801 ms = 16 T) and 7 none.  Paired by counter, values and the sample before
+    the reception, every reception has its own send."""
+    from scripts.run_records import COUNTER_CYCLE, fc_sends
+
+    run = REPO / "tests" / "data" / "control_latency_fifo_off"
+    rx, fc = read_csv(run / "controls_rx.csv"), fc_sends(run)
+    matched = match_controls(fc, rx)
+    assert int(matched["unmatched"]) == 0 and matched["sample_to_apply"].size == 83
+    assert (matched["send_to_rx"] < 0).sum() == 9  # the receptions before the send's stamp
+    assert (matched["sample_to_rx"] > 0).all()
+    figures = distribution(matched["sample_to_apply"])
+    T = float(np.median(np.diff(fc["sample_mono_s"])))
+    assert figures["max_s"] < COUNTER_CYCLE * T / 2  # no pair a counter cycle away
+    assert figures["p50_s"] == pytest.approx(0.0016115, abs=1e-6)
+    assert figures["p99_s"] == pytest.approx(0.0264309, abs=1e-6)
+    assert figures["max_s"] == pytest.approx(0.0303895, abs=1e-6)
+
+
+def test_control_latency_pairs_by_values_and_in_the_order_sent():
+    """A reception pairs with the send of its counter and values, newer than the previous
+    pair's; one that is a copy of no send (other values) is unmatched."""
+    fc = {"counter": np.array([0.0, 1.0, 2.0]), "sample_mono_s": np.array([10.0, 10.05, 10.1]),
+          "sent_mono_s": np.array([10.0001, 10.0501, 10.1001]), **_controls(3)}
+    fc["elevator_rad"] = np.array([-0.01, -0.02, -0.03])
+    rx = {"counter": np.array([1.0, 1.0, 2.0]), "rx_mono_s": np.array([10.0504, 10.0505, 10.1]),
+          "applied_mono_s": np.array([10.051, 10.052, 10.101]), **_controls(3)}
+    rx["elevator_rad"] = np.array([-0.02, -0.02, -0.05])
+    matched = match_controls(fc, rx)
+    np.testing.assert_allclose(matched["sample_to_apply"], [0.001], atol=1e-9)
+    assert int(matched["unmatched"]) == 2  # a second copy of counter 1; other values
 
 
 def test_plant_alone_gives_up_with_a_verdict_and_records(tmp_path):
