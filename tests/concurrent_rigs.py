@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from config.bus_schema import BusConfig
-from scripts.run_records import read_csv
+from flight_computer.signals import CHANNELS
+from scripts.run_records import fc_sends, match_controls, read_csv
 from tests.attacker import FORGED
 from tests.rig_cli import REPO
 
@@ -78,14 +79,24 @@ def config_of(run_dir: Path) -> dict:
 
 
 def assert_ran_undisturbed(summary: dict, run_dir: Path, duration: float) -> None:
-    """The plant ran to the flight computer's own stop and applied only its frames, in order."""
+    """The plant ran to the flight computer's own stop and applied only its frames, in order,
+    to its last one.
+
+    How far the plant got does not depend on the host's speed: a stop more than a sample
+    before the end would be ``interrupted`` (the plant's rule), and the flight computer's last
+    frame, sent before its stop, is applied before the plant ends.
+    """
     plant = summary["node_verdicts"]["plant"]
     assert plant == {"verdict": "completed", "reason": "flight computer's stop received"}
-    assert summary["sim_time_s"]["plant"] >= duration - 1e-9
+    assert summary["sim_time_s"]["plant"] >= duration - summary["sample_time_s"] - 1e-9
     rx, fc = read_csv(run_dir / "controls_rx.csv"), read_csv(run_dir / "fc.csv")
     assert len(rx["counter"]) > 10
-    steps = np.diff(rx["counter"]) % 16
-    assert ((steps >= 1) & (steps <= 11)).all(), f"a control frame out of order: {steps}"
+    pairs = match_controls(fc_sends(run_dir, fc), rx)
+    assert int(pairs["unmatched"]) == 0, \
+        f"{int(pairs['unmatched'])} applied control frame(s) not the flight computer's, in order"
+    last = np.flatnonzero(~np.isnan(fc["counter"]))[-1]
+    assert [rx[c][-1] for c in ("counter", *CHANNELS)] == [
+        fc[c][last] for c in ("counter", *CHANNELS)], "the last frame applied is not the last sent"
     forged = np.isclose(rx["flap_rad"], FORGED["flap_rad"], atol=1e-3) & np.isclose(
         rx["throttle"], FORGED["throttle"], atol=1e-3)
     assert not forged.any(), "a forged control frame was applied"

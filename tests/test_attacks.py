@@ -4,7 +4,8 @@ Each test starts ``rig up`` (real time, 4 s, free ports), waits for its plant to
 starts ``python -m tests.attacker`` on the same bus and asserts that the attack was rejected,
 counted per frame type in ``summary.json`` and named in the verdict's reason, and that the
 run was undisturbed: the plant ran to the flight computer's own stop and applied only the
-flight computer's frames, in order (:func:`tests.concurrent_rigs.assert_ran_undisturbed`).
+flight computer's frames, in order, to its last
+(:func:`tests.concurrent_rigs.assert_ran_undisturbed`).
 On the code before run ids and freshness checks, the forged stop ended the plant early and
 the forged and replayed controls were applied.
 """
@@ -78,7 +79,7 @@ def test_replayed_and_forged_frames_on_the_can_hub_are_counted_not_applied(tmp_p
     assert summary["frame_alerts"]["replayed"] > 0 and "replayed" in summary["reason"]
     assert summary["node_verdicts"]["plant"] == {
         "verdict": "completed", "reason": "flight computer's stop received"}
-    assert summary["sim_time_s"]["plant"] >= DURATION - 1e-9
+    assert summary["sim_time_s"]["plant"] >= DURATION - summary["sample_time_s"] - 1e-9
 
 
 def test_forged_frames_on_the_can_hub_are_foreign(tmp_path):

@@ -43,7 +43,7 @@ def _clean(summary: dict, duration: float = FIRST_DURATION) -> None:
     assert summary["frame_alerts"]["foreign"] == 0 and summary["frame_alerts"]["replayed"] == 0
     assert summary["node_verdicts"]["plant"] == {
         "verdict": "completed", "reason": "flight computer's stop received"}
-    assert summary["sim_time_s"]["plant"] >= duration - 1e-9
+    assert summary["sim_time_s"]["plant"] >= duration - summary["sample_time_s"] - 1e-9
 
 
 def test_second_zenoh_run_on_the_same_port_is_refused_naming_port_and_run(tmp_path):

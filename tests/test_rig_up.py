@@ -87,7 +87,10 @@ def assert_realtime_figures(summary: dict) -> None:
     assert age["count"] == fc["count"] and 0.0 <= age["p50_s"] < 1.0
     assert age["stale_samples"] >= 0 and age["stale_limit_s"] > 0
     latency = timing["control_latency"]
-    assert latency["matched"] >= fc["count"] - 2
+    # every sample's frame reached the plant; a stalled plant applies only the newest of
+    # those that came meanwhile, and each one it applied pairs with its send
+    accepted = summary["frames"]["plant_rx"]["controls"]["accepted"]
+    assert accepted >= fc["count"] - 2 and 0 < latency["matched"] <= accepted
     assert latency["unmatched"] == 0
     assert 0.0 < latency["sample_to_apply"]["p50_s"] < 1.0
     assert latency["send_to_rx"]["p50_s"] > 0.0

@@ -1,0 +1,1 @@
+"""Development and CI tools (not installed: ``pyproject.toml`` installs only the product)."""
