@@ -20,7 +20,7 @@ from config.bus_schema import BusConfig
 from flight_computer.signals import CHANNELS
 from scripts.run_records import fc_sends, match_controls, read_csv
 from tests.attacker import FORGED
-from tests.rig_cli import REPO
+from tests.rig_cli import REPO, loaded_host_args
 
 RIG = Path(sys.executable).with_name("rig")
 
@@ -29,12 +29,12 @@ def start_rig(run_dir: Path, *args: str, env: dict | None = None,
               duration: float = 4.0) -> subprocess.Popen:
     """``rig up --quiet --json --run-dir RUN_DIR --duration D ARGS`` in the background."""
     command = [str(RIG), "up", "--quiet", "--json", "--run-dir", str(run_dir),
-               "--duration", str(duration), *args]
+               "--duration", str(duration), *loaded_host_args(), *args]
     return subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env={**os.environ, "MPLBACKEND": "Agg", **(env or {})})
 
 
-def wait_listening(run_dir: Path, process: subprocess.Popen, timeout: float = 120.0) -> None:
+def wait_listening(run_dir: Path, process: subprocess.Popen, timeout: float = 300.0) -> None:
     """Wait until the rig's plant has its transport open (``plant_status.json`` exists)."""
     deadline = time.monotonic() + timeout
     while not (run_dir / "plant_status.json").exists():

@@ -9,6 +9,15 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 """The checkout's root directory."""
+LOADED_HOST_SETS = ("rig.start_timeout_s=180",)
+"""Overrides of every rig a test starts: on a loaded host (a CPU hog on each core beside the
+other work) a node can take longer than the default start timeout to import, load its design
+and open its transport.  What the tests check never depends on how long that took."""
+
+
+def loaded_host_args() -> list[str]:
+    """:data:`LOADED_HOST_SETS` as ``--set`` arguments."""
+    return [arg for text in LOADED_HOST_SETS for arg in ("--set", text)]
 
 
 def rig_command() -> list[str]:

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from bus.can_hub import free_port
-from tests.rig_cli import REPO
+from tests.rig_cli import REPO, loaded_host_args
 
 
 def zenoh_sets(port: int | None = None) -> list[str]:
@@ -24,11 +24,12 @@ def start_rig(run_dir: Path, duration: float, sets: list[str], json_out: bool = 
     """``rig up --quiet --run-dir run_dir --duration duration`` in a subprocess."""
     return subprocess.Popen(
         [sys.executable, "-m", "scripts.cli", "up", "--duration", str(duration), "--quiet",
-         "--run-dir", str(run_dir), *(["--json"] if json_out else []), *sets],
+         "--run-dir", str(run_dir), *(["--json"] if json_out else []), *loaded_host_args(),
+         *sets],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def wait_status(run_dir: Path, status: str, t_min: float, timeout: float = 90.0) -> dict:
+def wait_status(run_dir: Path, status: str, t_min: float, timeout: float = 300.0) -> dict:
     """The status file ``status`` once its simulated time reached ``t_min``."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

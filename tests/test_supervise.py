@@ -20,6 +20,7 @@ from bus.ports import active_runs
 from bus.status_file import write_json_atomic
 from scripts.rig_options import UpOptions
 from scripts.supervise import EXIT_FILES, process_start_boot_s, supervise, wait_for_announcement
+from tests.rig_cli import LOADED_HOST_SETS
 from tests.test_telemetry import free_udp_port, ground_station
 
 RIG = [sys.executable, "-m", "scripts.cli", "up"]
@@ -32,7 +33,7 @@ def _start(args: list[str], log: Path) -> subprocess.Popen:
 
 def _zenoh_sets(port: int) -> list[str]:
     return [f'bus.zenoh.listen=["tcp/127.0.0.1:{port}"]',
-            f'bus.zenoh.connect=["tcp/127.0.0.1:{port}"]']
+            f'bus.zenoh.connect=["tcp/127.0.0.1:{port}"]', *LOADED_HOST_SETS]
 
 
 def _start_nodes(tmp_path: Path, roles=("plant", "flight_computer"), extra=None,

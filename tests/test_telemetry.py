@@ -28,6 +28,7 @@ from bus.can_hub import free_port
 from bus.telemetry.messages import FT
 from config import load_config
 from scripts.run_records import read_csv
+from tests.rig_cli import LOADED_HOST_SETS
 
 REPO = Path(__file__).resolve().parents[1]
 GCS = Path(__file__).with_name("mavlink_gcs.py")
@@ -46,7 +47,7 @@ def start_rig(run_dir: Path, duration: float, gcs_port: int, env: dict | None = 
     """``rig up --telemetry`` in the background; returns the process and its --set list."""
     zenoh = f'["tcp/127.0.0.1:{free_port()}"]'
     sets = [f"bus.zenoh.listen={zenoh}", f"bus.zenoh.connect={zenoh}",
-            f"telemetry.gcs=udpout:127.0.0.1:{gcs_port}"]
+            f"telemetry.gcs=udpout:127.0.0.1:{gcs_port}", *LOADED_HOST_SETS]
     rig = Path(sys.executable).with_name("rig")
     command = [str(rig), "up", "--telemetry", "--json", "--quiet", "--scenario", "probe",
                "--duration", str(duration), "--run-dir", str(run_dir)]
