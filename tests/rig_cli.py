@@ -9,10 +9,11 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 """The checkout's root directory."""
-LOADED_HOST_SETS = ("rig.start_timeout_s=180",)
+LOADED_HOST_SETS = ("rig.start_timeout_s=180", "bus.lockstep.peer_timeout_s=180")
 """Overrides of every rig a test starts: on a loaded host (a CPU hog on each core beside the
-other work) a node can take longer than the default start timeout to import, load its design
-and open its transport.  What the tests check never depends on how long that took."""
+other work) a node can take longer than the default start timeout (and in lockstep the flight
+computer longer than the plant's peer timeout) to import, load its design and open its
+transport.  What the tests check never depends on how long that took."""
 
 
 def loaded_host_args() -> list[str]:

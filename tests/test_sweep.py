@@ -9,7 +9,7 @@ import pytest
 from config import load_config
 from config.scenario_catalog import load_scenario
 from scripts.sweep import classify, measure_point, sweep
-from tests.rig_cli import run_rig
+from tests.rig_cli import LOADED_HOST_SETS, run_rig
 
 
 def test_short_sweep_finds_the_predicted_boundary_within_5_ms():
@@ -57,7 +57,7 @@ def _zenoh_ports() -> tuple[str, ...]:
     from bus.can_hub import free_port
 
     endpoint = f'["tcp/127.0.0.1:{free_port()}"]'
-    return (f"bus.zenoh.listen={endpoint}", f"bus.zenoh.connect={endpoint}")
+    return (f"bus.zenoh.listen={endpoint}", f"bus.zenoh.connect={endpoint}", *LOADED_HOST_SETS)
 
 
 @pytest.mark.parametrize("realtime", [False, True], ids=["lockstep", "realtime"])

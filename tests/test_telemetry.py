@@ -112,6 +112,7 @@ def inject_setpoint(sets: list[str], run_dir: Path, V: float, theta: float) -> d
     encoder = FrameEncoder(Catalog.from_config(cfg.bus))
     values = {"airspeed_ft_s": V, "pitch_rad": theta}
     with open_transport(cfg.bus, "telemetry") as transport:
+        assert transport.wait_connected(cfg.rig.start_timeout_s), "no link to the rig's bus"
         time.sleep(1.0)  # the client session's routes
         for _ in range(3):
             transport.send(encoder.encode("setpoint", values))
