@@ -132,8 +132,10 @@ def test_realtime_zenoh_agrees_with_harness(tmp_path, harness):
 
 @pytest.mark.slow
 def test_lockstep_zenoh_is_deterministic_and_equals_harness(tmp_path, harness):
-    first = up(tmp_path, "a", zenoh_overrides(), lockstep=True)
-    second = up(tmp_path, "b", zenoh_overrides(), lockstep=True)
+    # one run id: a fresh one's run tag (in every frame) depends on the other runs of the host
+    same = "bus.run_id=lockstep-twice"
+    first = up(tmp_path, "a", [*zenoh_overrides(), same], lockstep=True)
+    second = up(tmp_path, "b", [*zenoh_overrides(), same], lockstep=True)
     assert first["verdict"] == second["verdict"]
     assert first["verdict"] == harness.summary(load_config()).verdict
     assert first["timing"]["speed_factor"] > 0.0  # how fast is the benchmarks' (bench_lockstep)

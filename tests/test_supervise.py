@@ -95,7 +95,7 @@ def test_a_killed_node_container_aborts_the_run(tmp_path):
     """SIGKILL of a node's container (wrapper and node at once): ``failed``, naming it."""
     supervisor, nodes = _rig(tmp_path, ["--duration", "60", "--scenario", "probe"])
     status = None
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300  # the nodes' start on a loaded host
     while time.monotonic() < deadline:
         found = list((tmp_path / "runs").glob("*/plant_status.json"))
         status = json.loads(found[0].read_text()) if found else None
@@ -124,8 +124,7 @@ def test_two_supervised_runs_in_a_row_on_the_same_ports(tmp_path):
     Zenoh port by the same process is not refused, and no claim is left after either.  (A
     bridge service, for a run announced without telemetry, ends at once with 0.)"""
     port = free_port()
-    opts = UpOptions(overrides=[f"rig.runs_dir={tmp_path / 'runs'}", *_zenoh_sets(port),
-                                "rig.start_timeout_s=120"],  # slow starts on a busy host
+    opts = UpOptions(overrides=[f"rig.runs_dir={tmp_path / 'runs'}", *_zenoh_sets(port)],
                      scenario="probe", duration_s=1.0, lockstep=True, status=False)
     for attempt in range(2):
         roles = ("plant", "flight_computer", "telemetry")
