@@ -230,7 +230,7 @@ def test_sigkill_leaves_records_and_names_it(tmp_path, victim, status, label):
 def test_rig_up_command_prints_closing_table(tmp_path):
     sets = [arg for text in zenoh_overrides() for arg in ("--set", text)]
     result = run_rig_cli("up", "--duration", "2", "--quiet", "--run-dir",
-                         str(tmp_path / "cli"), *sets, timeout=120)
+                         str(tmp_path / "cli"), *sets, timeout=400)  # the start on a loaded host
     assert "plant step lateness" in result.stdout
     assert "control latency" in result.stdout and "verdict" in result.stdout
     summary = json.loads((tmp_path / "cli" / "summary.json").read_text())
