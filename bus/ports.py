@@ -6,7 +6,8 @@ plant's Zenoh endpoints, the CAN hub's port) with :func:`claim_ports`: one small
 per port in a per-user folder of the temporary directory (:data:`REGISTRY`), created
 atomically, naming the run id, its process and run directory.  A second run on a claimed
 port is refused with :class:`PortInUse` naming the port and the run holding it, before any
-process starts (a port taken by a program that is not a hilrig run makes the hub or the
+process starts; a claim whose process is gone (a run killed with SIGKILL) is stale and is
+taken over, and the run says so (:attr:`PortClaim.taken_over`) (a port taken by a program that is not a hilrig run makes the hub or the
 plant fail to start, and the run's verdict names that cause).  With ``bus.free_ports``
 (``rig up --free-ports``) the run listens on free ports instead (:func:`free_port_overrides`),
 so both rigs run isolated.
@@ -86,14 +87,31 @@ def free_port_overrides(bus: BusConfig) -> list[str]:
     return []
 
 
-def _alive(pid: int) -> bool:
+def process_start(pid: int) -> int | None:
+    """When process ``pid`` started (clock ticks after boot, ``/proc``), ``None`` if unknown."""
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def holder_alive(claim: dict) -> bool:
+    """Whether the process of a claim still runs (the same process: a pid reused by another
+    program since is not the claim's holder)."""
+    try:
+        pid = int(claim.get("pid") or 0)
+    except (TypeError, ValueError):
+        return False
+    if pid <= 0:
+        return False
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:  # another user's live process
         return True
-    return True
+    started = claim.get("pid_start")
+    return started is None or process_start(pid) in (None, started)
 
 
 def active_runs() -> list[dict]:
@@ -104,7 +122,7 @@ def active_runs() -> list[dict]:
             claim = json.loads(path.read_text())
         except (OSError, ValueError):
             continue
-        if isinstance(claim, dict) and _alive(int(claim.get("pid", 0))):
+        if isinstance(claim, dict) and holder_alive(claim):
             runs.append(claim)
     return runs
 
@@ -135,6 +153,8 @@ class PortClaim:
     run_id: str
     ports: list[BusPort]
     paths: list[Path] = field(default_factory=list)
+    taken_over: list[str] = field(default_factory=list)
+    """One line per stale claim (its process gone) this claim replaced."""
 
     def update(self, **info: object) -> None:
         """Add ``info`` (e.g. the run directory) to every claim file."""
@@ -188,7 +208,8 @@ def claim_ports(bus: BusConfig, run_id: str, **info: object) -> PortClaim:
     try:
         for port in claim.ports:
             path = REGISTRY / f"{port.host}_{port.port}.json"
-            record = {"run_id": run_id, "pid": os.getpid(), "setting": port.setting,
+            record = {"run_id": run_id, "pid": os.getpid(),
+                      "pid_start": process_start(os.getpid()), "setting": port.setting,
                       "host": port.host, "port": port.port, **info}
             for _ in range(3):
                 try:
@@ -198,9 +219,13 @@ def claim_ports(bus: BusConfig, run_id: str, **info: object) -> PortClaim:
                         holder = json.loads(path.read_text())
                     except (OSError, ValueError):
                         holder = {}
-                    if holder.get("pid") and _alive(int(holder["pid"])):
+                    if holder_alive(holder):
                         raise PortInUse(_describe(port, holder) + hint) from None
                     path.unlink(missing_ok=True)  # a dead run's claim
+                    claim.taken_over.append(
+                        f"{port.setting}: port {port.host}:{port.port}: the claim of hilrig run "
+                        f"{holder.get('run_id')} (pid {holder.get('pid')}) is stale, its "
+                        "process is gone; taken over")
                     continue
                 with os.fdopen(fd, "w") as handle:
                     json.dump(record, handle)

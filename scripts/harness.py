@@ -9,6 +9,12 @@ Per sample ``k`` (the same order the cross-process lockstep runs over the bus)::
 A/D and D/A quantization are the bus catalog's converters (``Catalog.quantize``, proven equal
 to encode -> decode), so an offline run differs from a bus run only by what the bus and the
 clock add.  This is ``rig simulate`` and the engine of scenarios, envelope and sweeps.
+
+A run holds its samples in arrays allocated once, so its memory is bounded by its length,
+which :data:`MAX_SAMPLES` limits.  A stop signal (SIGINT, SIGTERM, SIGHUP) is taken between
+two samples, never inside the compiled integrator: the run ends there, with
+``Trajectory.interrupted`` naming the signal (``keep_partial``), or raises
+:class:`~bus.runtime.signals.Interrupted`.
 """
 
 from __future__ import annotations
@@ -21,7 +27,9 @@ import numpy as np
 
 from bus.catalog import Catalog
 from bus.runtime.records import CsvLog
+from bus.runtime.signals import Interrupted, StopSignals
 from config.bus_schema import BusConfig
+from config.errors import ConfigError
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario, controller_config, plant_config
 from flight_computer.factory import build_law
@@ -45,6 +53,26 @@ from scripts.metrics import ResponseSummary, summarize
 
 _SENSOR_SIGNALS = tuple(SENSOR_SIGNALS.values())
 """The sensor signals in state order (``Trajectory.measured``'s columns)."""
+MAX_SAMPLES = 1_000_000
+"""Most samples one offline run records (``rig simulate``/``rig scenario --duration``); a
+longer run is refused before it starts (:func:`sample_count`)."""
+
+
+def sample_count(duration_s: float, period_s: float, what: str = "--duration") -> int:
+    """Samples of a run of ``duration_s`` at ``period_s``; refused above :data:`MAX_SAMPLES`.
+
+    Raises
+    ------
+    ConfigError
+        Naming the duration, the sample time and the limit.
+    """
+    steps = round(duration_s / period_s)
+    if steps + 1 > MAX_SAMPLES:
+        raise ConfigError(
+            f"{what} = {duration_s:g} s: {steps + 1} samples of {period_s:g} s, above the "
+            f"offline harness's limit MAX_SAMPLES = {MAX_SAMPLES} samples "
+            f"({(MAX_SAMPLES - 1) * period_s:g} s at this sample time)")
+    return steps
 
 
 @dataclass
@@ -81,6 +109,8 @@ class Trajectory:
     integrators: np.ndarray
     diverged: str | None = None
     options: dict = field(default_factory=dict)
+    interrupted: str | None = None
+    """The stop signal that ended the run early (``keep_partial``), else ``None``."""
 
     def control_deviation(self) -> np.ndarray:
         """Commands minus trim (throttle included), shape (N, 3)."""
@@ -119,6 +149,7 @@ def simulate(
     seed: int = 0,
     quantize: bool = True,
     law=None,
+    keep_partial: bool = False,
 ) -> Trajectory:
     """Run ``scenario`` in lockstep in this process.
 
@@ -141,6 +172,14 @@ def simulate(
         A law with ``step(measurement, setpoint) -> Command`` to run instead of the one the
         config designs (a gain-scheduled law, for instance); its settings must match the
         config's ``controller.law`` sample time and delay.
+    keep_partial : bool
+        A stop signal ends the run at the sample reached and returns it (``interrupted``
+        set); else :class:`~bus.runtime.signals.Interrupted` is raised.
+
+    Raises
+    ------
+    ConfigError
+        More than :data:`MAX_SAMPLES` samples.
     """
     ctrl_cfg = controller_config(cfg, scenario)
     law = law if law is not None else build_law(ctrl_cfg)
@@ -155,43 +194,77 @@ def simulate(
     rng = np.random.default_rng(seed)
     noise = sensor_noise or {}
     limits = DivergenceBounds.of(plant_config(cfg, scenario).simulation.divergence)
-    steps = round((duration_s or scenario.duration_s) / period)
-
-    rows = {name: [] for name in ("t", "truth", "measured", "commands", "saturated", "est", "int")}
+    steps = sample_count(duration_s or scenario.duration_s, period)
+    rows = _Rows(steps + 1, {"truth": 5, "measured": 5, "commands": 3, "saturated": 3,
+                             "est": 2, "int": 2})
     diverged = None
-    for k in range(steps + 1):
-        sensors = plant.sensors()
-        for name, sigma in noise.items():
-            sensors[name] += sigma * rng.standard_normal()
-        measured = received_sensors(catalog, sensors, settings.measurement, quantize)
-        command = law.step(measurement_of(measured, full_state), setpoint)
-        if command.held or not all(map(math.isfinite, command_signals(command).values())):
-            diverged = (f"t = {k * period:.3f} s: the control law's input or output is not "
-                        f"finite (measured {measured})")
-            break
-        applied, flags = apply_dac(catalog, command, quantize)
-        rows["t"].append(k * period)
-        rows["truth"].append(plant.x.copy())
-        rows["measured"].append([measured.get(s, np.nan) for s in _SENSOR_SIGNALS])
-        rows["commands"].append([applied[n] for n in CHANNELS])
-        rows["saturated"].append([n in flags for n in CHANNELS])
-        rows["est"].append([command.state.alpha_hat, command.state.q_hat])
-        rows["int"].append([command.state.x6, command.state.x7])
-        if k == steps:
-            break
-        try:
-            run_sample(plant, applied, period, delay, limits)
-        except Diverged as exc:
-            diverged = exc.message(None if exc.domain else (k + 1) * period, spaced=True)
-            break
+    with StopSignals() as stops:
+        for k in range(steps + 1):
+            if k and stops.received:
+                break
+            sensors = plant.sensors()
+            for name, sigma in noise.items():
+                sensors[name] += sigma * rng.standard_normal()
+            measured = received_sensors(catalog, sensors, settings.measurement, quantize)
+            command = law.step(measurement_of(measured, full_state), setpoint)
+            if command.held or not all(map(math.isfinite, command_signals(command).values())):
+                diverged = (f"t = {k * period:.3f} s: the control law's input or output is not "
+                            f"finite (measured {measured})")
+                break
+            applied, flags = apply_dac(catalog, command, quantize)
+            rows.add(k * period, truth=plant.x,
+                     measured=[measured.get(s, np.nan) for s in _SENSOR_SIGNALS],
+                     commands=[applied[n] for n in CHANNELS],
+                     saturated=[n in flags for n in CHANNELS],
+                     est=[command.state.alpha_hat, command.state.q_hat],
+                     int=[command.state.x6, command.state.x7])
+            if k == steps:
+                break
+            try:
+                run_sample(plant, applied, period, delay, limits)
+            except Diverged as exc:
+                diverged = exc.message(None if exc.domain else (k + 1) * period, spaced=True)
+                break
+    interrupted = _interruption(stops, keep_partial)
     return Trajectory(
         scenario=scenario, sample_time_s=period, trim_x=reference.x, trim_u=reference.u,
-        setpoint=(setpoint.V_ref, setpoint.theta_ref), t=np.array(rows["t"]),
-        truth=np.array(rows["truth"]), measured=np.array(rows["measured"]),
-        commands=np.array(rows["commands"]), saturated=np.array(rows["saturated"], dtype=bool),
-        estimates=np.array(rows["est"]), integrators=np.array(rows["int"]), diverged=diverged,
+        setpoint=(setpoint.V_ref, setpoint.theta_ref), t=rows.t(), truth=rows["truth"],
+        measured=rows["measured"], commands=rows["commands"],
+        saturated=rows["saturated"].astype(bool), estimates=rows["est"],
+        integrators=rows["int"], diverged=diverged, interrupted=interrupted,
         options={"linear": linear, "sensor_noise": noise, "seed": seed, "quantize": quantize},
     )  # fmt: skip
+
+
+class _Rows:
+    """A run's samples in arrays allocated once (``n`` rows; :meth:`add` fills the next)."""
+
+    def __init__(self, n: int, widths: dict[str, int]) -> None:
+        self._t = np.empty(n)
+        self._columns = {name: np.empty((n, width)) for name, width in widths.items()}
+        self.n = 0
+
+    def add(self, t: float, **values) -> None:
+        """Record one sample."""
+        self._t[self.n] = t
+        for name, value in values.items():
+            self._columns[name][self.n] = value
+        self.n += 1
+
+    def t(self) -> np.ndarray:
+        """The sample times recorded."""
+        return self._t[: self.n]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._columns[name][: self.n]
+
+
+def _interruption(stops: StopSignals, keep_partial: bool) -> str | None:
+    """The signal that ended a run (``keep_partial``), or raise it as
+    :class:`~bus.runtime.signals.Interrupted`."""
+    if stops.received and not keep_partial:
+        raise Interrupted(stops.first)
+    return stops.first
 
 
 _CATALOGS: dict[str, Catalog] = {}
@@ -225,12 +298,14 @@ def simulate_continuous(
     scenario: Scenario,
     duration_s: float | None = None,
     record_every_s: float = 0.05,
+    keep_partial: bool = False,
 ) -> Trajectory:
     """The thesis's DEC-10 reference: plant and controller integrated together, no sampling.
 
     One RK4 step of h (:func:`plant_sim.integrator.rk4`) advances the aircraft and the
     continuous controller (integrators and observer,
     :class:`~flight_computer.continuous.ContinuousController`) at once; no converters.
+    Signals and ``keep_partial`` as for :func:`simulate`; at most :data:`MAX_SAMPLES` records.
     """
     from flight_computer.continuous import ContinuousController
     from flight_computer.lqr_design import design_controller
@@ -259,34 +334,38 @@ def simulate_continuous(
     h = plant.step_s
     per_record = max(1, round(record_every_s / h))
     steps = round((duration_s or scenario.duration_s) / h)
+    sample_count(steps * h, per_record * h)
     z = np.concatenate([plant.x, controller.initial_state(measure(plant.x))])
-    rows: dict[str, list] = {name: [] for name in ("t", "x", "cmd", "sat", "est", "int")}
+    rows = _Rows(steps // per_record + 1, {"x": 5, "cmd": 3, "sat": 3, "est": 2, "int": 2})
     diverged = None
-    for i in range(steps + 1):
-        k1, cmd = rates(z)
-        if i % per_record == 0:
-            rows["t"].append(i * h)
-            rows["x"].append(z[:5].copy())
-            rows["cmd"].append([cmd.elevator_rad, cmd.flap_rad, cmd.throttle])
-            rows["sat"].append([n in cmd.saturated for n in CHANNELS])
-            rows["est"].append([cmd.state.alpha_hat, cmd.state.q_hat])
-            rows["int"].append([cmd.state.x6, cmd.state.x7])
-        if i == steps:
-            break
-        try:
-            z = rk4(lambda state: rates(state)[0], z, h, k1)
-        except ModelDomainError as exc:
-            diverged = f"model domain left at t = {i * h:.3f} s: {exc}"
-            break
-        reason = divergence(z[:5], limits)
-        if reason:
-            diverged = f"t = {(i + 1) * h:.3f} s: {reason}"
-            break
-    truth = np.array(rows["x"])
+    with StopSignals() as stops:
+        for i in range(steps + 1):
+            if i and stops.received:
+                break
+            k1, cmd = rates(z)
+            if i % per_record == 0:
+                rows.add(i * h, x=z[:5], cmd=[cmd.elevator_rad, cmd.flap_rad, cmd.throttle],
+                         sat=[n in cmd.saturated for n in CHANNELS],
+                         est=[cmd.state.alpha_hat, cmd.state.q_hat],
+                         int=[cmd.state.x6, cmd.state.x7])
+            if i == steps:
+                break
+            try:
+                z = rk4(lambda state: rates(state)[0], z, h, k1)
+            except ModelDomainError as exc:
+                diverged = f"model domain left at t = {i * h:.3f} s: {exc}"
+                break
+            reason = divergence(z[:5], limits)
+            if reason:
+                diverged = f"t = {(i + 1) * h:.3f} s: {reason}"
+                break
+    interrupted = _interruption(stops, keep_partial)
+    truth = rows["x"]
     return Trajectory(
         scenario=scenario, sample_time_s=per_record * h, trim_x=reference.x, trim_u=reference.u,
-        setpoint=(setpoint.V_ref, setpoint.theta_ref), t=np.array(rows["t"]), truth=truth,
-        measured=truth.copy(), commands=np.array(rows["cmd"]),
-        saturated=np.array(rows["sat"], dtype=bool), estimates=np.array(rows["est"]),
-        integrators=np.array(rows["int"]), diverged=diverged, options={"continuous": True},
+        setpoint=(setpoint.V_ref, setpoint.theta_ref), t=rows.t(), truth=truth,
+        measured=truth.copy(), commands=rows["cmd"],
+        saturated=rows["sat"].astype(bool), estimates=rows["est"],
+        integrators=rows["int"], diverged=diverged, interrupted=interrupted,
+        options={"continuous": True},
     )  # fmt: skip

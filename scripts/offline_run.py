@@ -26,14 +26,16 @@ def run_offline(
 
     Returns the trajectory, the summary dict and the run directory.  ``options`` go to
     :func:`scripts.harness.simulate` (``linear``, ``sensor_noise``, ``seed``, ``quantize``).
+    A stop signal ends the run at the sample reached: what was simulated is written and the
+    summary's verdict is ``interrupted``, its reason naming the signal and the time reached.
     """
-    if continuous:
-        trajectory = simulate_continuous(cfg, scenario, duration_s)
-    else:
-        trajectory = simulate(cfg, scenario, duration_s, **options)
     directory = new_run_dir(scenario.name, runs_root, run_dir)
     ctrl = controller_config(cfg, scenario)
     write_config(directory, ctrl, {"scenario": scenario.model_dump(mode="json")})
+    if continuous:
+        trajectory = simulate_continuous(cfg, scenario, duration_s, keep_partial=True)
+    else:
+        trajectory = simulate(cfg, scenario, duration_s, keep_partial=True, **options)
     trajectory.write_csv(directory)
     response = trajectory.summary(cfg)
     mode = ctrl.controller.law.measurement
@@ -50,7 +52,13 @@ def run_offline(
         **response.as_dict(),
         "expected_verdict": expected,
         "matches_expected": None if expected is None else expected == response.verdict,
+        "interrupted": trajectory.interrupted is not None,
     }
+    if trajectory.interrupted:
+        end = duration_s or scenario.duration_s
+        summary.update(verdict="interrupted", matches_expected=None, reason=(
+            f"interrupted by {trajectory.interrupted} at t={summary['duration_s']:.3f} s of "
+            f"{end:g} s; the response so far: {response.verdict} ({response.reason})"))
     write_json(directory / "summary.json", summary)
     if plots:
         title = f"{scenario.name}: {scenario.description}"

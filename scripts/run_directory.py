@@ -3,15 +3,45 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
 
-from config.errors import ConfigError
+from config.errors import ConfigError, HilrigError
 from config.full_config import RigConfig
 from scripts.jsonable import to_jsonable
 
 DEFAULT_RUNS_ROOT = Path("runs")
+
+
+class RecordsError(HilrigError):
+    """A record of the run cannot be written (a full or read-only disk): the message names the
+    cause and the path, ``no space left on device writing <path>``."""
+
+    exit_code = 1
+    """``rig``'s exit code for it: the one of a ``failed`` run (not 2, the code of refused
+    arguments and configurations)."""
+
+
+def write_failure(exc: OSError, path: str | Path) -> str:
+    """One line for an ``OSError`` of writing ``path``: ``<cause> writing <path>``."""
+    cause = exc.strerror or str(exc)
+    return f"{cause[:1].lower()}{cause[1:]} writing {exc.filename or path}"
+
+
+def disk_problem(directory: str | Path) -> str | None:
+    """Why nothing more can be written in ``directory`` (a read-only or full file system), in
+    the words of :func:`write_failure`; ``None`` if it has room."""
+    try:
+        fs = os.statvfs(directory)
+    except OSError:
+        return None
+    if fs.f_flag & os.ST_RDONLY:
+        return f"read-only file system writing {directory}"
+    if fs.f_bavail == 0 or (fs.f_favail == 0 and fs.f_files):
+        return f"no space left on device writing {directory}"
+    return None
 
 
 def new_run_dir(
@@ -43,9 +73,18 @@ def new_run_dir(
 
 
 def write_json(path: str | Path, data: Any) -> Path:
-    """Write ``data`` as indented JSON (numpy values converted)."""
+    """Write ``data`` as indented JSON (numpy values converted).
+
+    Raises
+    ------
+    RecordsError
+        The file cannot be written (:func:`write_failure` names the cause and the path).
+    """
     path = Path(path)
-    path.write_text(json.dumps(to_jsonable(data), indent=2) + "\n")
+    try:
+        path.write_text(json.dumps(to_jsonable(data), indent=2) + "\n")
+    except OSError as exc:
+        raise RecordsError(write_failure(exc, path)) from None
     return path
 
 

@@ -32,7 +32,7 @@ from bus.runtime.clock import NS, DeadlineClock, polling
 from bus.runtime.os_scheduling import apply_scheduling, freeze_heap, lockstep_scheduling
 from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
 from bus.runtime.run_end import FAILING_VERDICTS, RunFinished, node_outcome
-from bus.runtime.signals import signal_name, stop_on_signals
+from bus.runtime.signals import signal_name, stop_on_signals, watch_parent
 from bus.runtime.stats import LatenessStats
 from bus.status_file import write_json_atomic
 from bus.transport import Transport, open_transport, sent_frames
@@ -54,7 +54,8 @@ class NodeBase:
         Names the node's files (``<prefix>_status.json``, ``<prefix>_events.csv``,
         ``bus_<prefix>.log``).
     stop : threading.Event, optional
-        Set (by SIGTERM/SIGINT, :func:`bus.runtime.signals.stop_on_signals`) to end the run.
+        Set (by SIGTERM/SIGINT/SIGHUP, :func:`bus.runtime.signals.stop_on_signals`, or the
+        parent's exit, :func:`~bus.runtime.signals.watch_parent`) to end the run.
     bus : BusConfig, optional
         The bus settings the codec uses (default ``cfg.bus``; the flight computer's are its
         scenario's view of the config).
@@ -278,6 +279,7 @@ def node_main(prog: str, description: str, make_node: Callable, argv: list[str] 
         add_arguments(parser)
     args = parser.parse_args(argv)
     stop = stop_on_signals()
+    watch_parent(stop)
     try:
         cfg, scenario, duration = load_node_arguments(args)
         node = make_node(args, cfg, scenario, duration, stop)

@@ -1,16 +1,36 @@
-"""Stop signals of a node process: SIGTERM/SIGINT set an event that remembers the signal."""
+"""Stop signals: SIGTERM, SIGINT and SIGHUP (a closed terminal) all ask a process to stop.
+
+Two ways to take them:
+
+* a node process: :func:`stop_on_signals` sets an event that its loop checks at every step,
+  and :func:`watch_parent` sets it too when the process that started the node is gone;
+* the ``rig`` command and its engines: :class:`StopSignals` records every signal for a block;
+  the first raises :class:`Interrupted` at once (``raising=True``) or at the next
+  :meth:`StopSignals.check` (``raising=False``: between bounded chunks of work, never inside
+  a compiled kernel), and no later signal raises, so a second Ctrl-C during the shutdown
+  never stops what finished from being written.
+"""
 
 from __future__ import annotations
 
+import ctypes
+import os
 import signal
 import threading
+import time
 from collections.abc import Sequence
 
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+"""The signals that ask a process of the rig to stop."""
+PARENT_POLL_S = 0.2
+"""How often :func:`watch_parent` looks whether the parent process is still there [s]."""
+PARENT_DEATH_SIGNAL = signal.SIGUSR2
+"""What the kernel sends a node when the thread that started it ends (``PR_SET_PDEATHSIG``)."""
+_PR_SET_PDEATHSIG = 1
 
-def stop_on_signals(
-    signals: Sequence[int] = (signal.SIGTERM, signal.SIGINT),
-) -> threading.Event:
-    """An event set by SIGTERM or SIGINT (call from the main thread); remembers the signal.
+
+def stop_on_signals(signals: Sequence[int] = STOP_SIGNALS) -> threading.Event:
+    """An event set by SIGTERM, SIGINT or SIGHUP (call from the main thread).
 
     The returned event has an attribute ``signal_name`` (``None`` until a signal came).
     """
@@ -26,7 +46,125 @@ def stop_on_signals(
     return event
 
 
-
 def signal_name(stop: threading.Event) -> str:
     """The signal that set ``stop`` (:func:`stop_on_signals`), or ``request``."""
     return getattr(stop, "signal_name", None) or "request"
+
+
+def watch_parent(stop: threading.Event, poll_s: float = PARENT_POLL_S,
+                 grace_s: float = 30.0) -> int:
+    """Set ``stop`` when the process that started this one is gone; return its pid.
+
+    Two mechanisms, because ``PR_SET_PDEATHSIG`` fires when the parent *thread* that forked
+    this process ends, not the parent process: the kernel sends :data:`PARENT_DEATH_SIGNAL`
+    at the parent thread's death (its handler stops the node only if the parent process
+    changed), and a daemon thread checks ``os.getppid()`` every ``poll_s`` seconds (which
+    covers a parent whose forking thread ended first).  ``stop.signal_name`` becomes
+    ``parent exit (pid N)``; a process still there ``grace_s`` seconds later (its loop
+    blocked) exits with code 1.  Call from the main thread.
+    """
+    parent = os.getppid()
+    reason = f"parent exit (pid {parent})"
+
+    def gone() -> bool:
+        if os.getppid() == parent:
+            return False
+        if not stop.is_set():
+            stop.signal_name = reason  # type: ignore[attr-defined]
+            stop.set()
+        return True
+
+    signal.signal(PARENT_DEATH_SIGNAL, lambda _signum, _frame: gone())
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(PARENT_DEATH_SIGNAL), 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the thread alone
+        pass
+
+    def poll() -> None:
+        while not gone():
+            time.sleep(poll_s)
+        time.sleep(grace_s)
+        os._exit(1)
+
+    threading.Thread(target=poll, name="watch-parent", daemon=True).start()
+    gone()  # the parent may have ended before prctl took effect
+    return parent
+
+
+class Interrupted(KeyboardInterrupt):
+    """A stop signal reached the ``rig`` command (:class:`StopSignals`).
+
+    A :class:`KeyboardInterrupt`, so code that keeps partial work on Ctrl-C keeps it on
+    SIGTERM and SIGHUP too.
+
+    Attributes
+    ----------
+    signal_name : str
+        ``SIGINT``, ``SIGTERM`` or ``SIGHUP``.
+    """
+
+    def __init__(self, signal_name: str) -> None:
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+
+
+class StopSignals:
+    """Catch :data:`STOP_SIGNALS` for a ``with`` block and record them.
+
+    Parameters
+    ----------
+    raising : bool
+        The first signal raises :class:`Interrupted` where the main thread is (``True``), or
+        only at :meth:`check` (``False``).  Later signals never raise.
+
+    Attributes
+    ----------
+    received : list of str
+        The names of the signals received in the block, first first.
+    """
+
+    def __init__(self, raising: bool = False) -> None:
+        self.raising = raising
+        self.received: list[str] = []
+        self._previous: dict = {}
+
+    def _handler(self, signum, _frame) -> None:
+        self.received.append(signal.Signals(signum).name)
+        if self.raising and len(self.received) == 1:
+            raise Interrupted(self.received[0])
+
+    @property
+    def first(self) -> str | None:
+        """The first signal received, or ``None``."""
+        return self.received[0] if self.received else None
+
+    def check(self) -> None:
+        """Raise :class:`Interrupted` if a signal came (a safe point of the work)."""
+        if self.received:
+            raise Interrupted(self.received[0])
+
+    def __enter__(self) -> StopSignals:
+        """Take the signals (main thread only; a signal this process ignores stays ignored,
+        as under ``nohup`` or in a pool's worker)."""
+        if threading.current_thread() is threading.main_thread():
+            for signum in STOP_SIGNALS:
+                if signal.getsignal(signum) is not signal.SIG_IGN:
+                    self._previous[signum] = signal.signal(signum, self._handler)
+            _ACTIVE.append(self)
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        """Give the signals back; the enclosing block learns of those received (so a later
+        signal is a second one there too, and does not raise)."""
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous = {}
+        if self in _ACTIVE:
+            _ACTIVE.remove(self)
+            if _ACTIVE and self.received:
+                _ACTIVE[-1].received.extend(self.received)
+
+
+_ACTIVE: list[StopSignals] = []
+"""The :class:`StopSignals` blocks entered in the main thread, innermost last."""

@@ -8,6 +8,7 @@ from config.scenario_catalog import list_scenarios, load_scenario
 from scripts.cli.cmd_simulate import add_run_arguments, report
 from scripts.cli.output import print_json
 from scripts.offline_run import run_offline
+from scripts.run_ending import exit_code
 
 
 def register(subparsers) -> None:
@@ -44,4 +45,4 @@ def run(args) -> int:
     _, summary, directory = run_offline(cfg, scenario, duration_s=args.duration,
                                         continuous=args.continuous, run_dir=args.run_dir)
     report(summary, directory, args.json)
-    return 0
+    return exit_code(summary["verdict"])

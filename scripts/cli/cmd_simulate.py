@@ -10,6 +10,7 @@ from config.errors import ConfigError
 from config.scenario_catalog import load_scenario
 from scripts.cli.output import print_json
 from scripts.offline_run import run_offline
+from scripts.run_ending import exit_code
 
 SUMMARY_KEYS = (
     "verdict",
@@ -86,7 +87,7 @@ def parse_noise(items: list[str]) -> dict[str, float]:
 
 
 def run(args) -> int:
-    """Simulate and print the summary."""
+    """Simulate and print the summary (exit code 3 when a signal ended it early)."""
     cfg = load_from_args(args)
     scenario = load_scenario(args.scenario, args.config)
     _, summary, directory = run_offline(
@@ -95,7 +96,7 @@ def run(args) -> int:
         seed=args.seed, quantize=not args.ideal_converters,
     )  # fmt: skip
     report(summary, directory, args.json)
-    return 0
+    return exit_code(summary["verdict"])
 
 
 def report(summary: dict, directory, as_json: bool) -> None:

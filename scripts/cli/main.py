@@ -2,17 +2,30 @@
 
 Each ``cmd_*`` module exposes ``register(subparsers)``, which adds its subparser(s) and sets
 ``func`` (a callable taking the parsed ``argparse.Namespace`` and returning an exit code).
+
+Every subcommand runs under :class:`bus.runtime.signals.StopSignals`: SIGINT, SIGTERM and
+SIGHUP raise :class:`~bus.runtime.signals.Interrupted` (the engines that keep partial work
+take their own signals first), which ends the command with exit code 3 and one line; a
+file that cannot be written (a full or read-only disk) ends it with exit code 1 and one line
+naming the cause and the path.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import pkgutil
 import sys
 
 import scripts.cli
+from bus.runtime.signals import Interrupted, StopSignals
 from config.errors import HilrigError
+from scripts.run_directory import RecordsError, write_failure
+from scripts.run_ending import EXIT_CODES
+
+DISK_ERRORS = (errno.ENOSPC, errno.EROFS, errno.EDQUOT)
+"""``OSError`` numbers of a disk that takes no more records."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,17 +41,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Parse ``argv`` and run the chosen subcommand; a :class:`HilrigError` becomes exit code 2."""
+    """Parse ``argv`` and run the chosen subcommand; a :class:`HilrigError` becomes exit code 2
+    (a :class:`~scripts.run_directory.RecordsError` 1), a stop signal 3."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    try:
-        return int(args.func(args) or 0)
-    except HilrigError as exc:
-        print(f"rig {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+    with StopSignals(raising=True):
+        try:
+            return int(args.func(args) or 0)
+        except Interrupted as exc:
+            print(f"rig {args.command}: interrupted by {exc.signal_name}", file=sys.stderr)
+            return EXIT_CODES["interrupted"]
+        except RecordsError as exc:
+            print(f"rig {args.command}: error: {exc}", file=sys.stderr)
+            return exc.exit_code
+        except HilrigError as exc:
+            print(f"rig {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        except OSError as exc:
+            if exc.errno not in DISK_ERRORS:
+                raise
+            print(f"rig {args.command}: error: {write_failure(exc, exc.filename)}",
+                  file=sys.stderr)
+            return EXIT_CODES["failed"]
 
 
 if __name__ == "__main__":
