@@ -7,8 +7,9 @@ per port in a per-user folder of the temporary directory (:data:`REGISTRY`), cre
 atomically, naming the run id, its process and run directory.  A second run on a claimed
 port is refused with :class:`PortInUse` naming the port and the run holding it, before any
 process starts; a claim whose process is gone (a run killed with SIGKILL) is stale and is
-taken over, and the run says so (:attr:`PortClaim.taken_over`) (a port taken by a program that is not a hilrig run makes the hub or the
-plant fail to start, and the run's verdict names that cause).  With ``bus.free_ports``
+taken over, and the run says so (:attr:`PortClaim.taken_over`).  A port taken by a program
+that is not a hilrig run makes the hub or the plant fail to start, and the run's verdict
+names that cause.  With ``bus.free_ports``
 (``rig up --free-ports``) the run listens on free ports instead (:func:`free_port_overrides`),
 so both rigs run isolated.
 """

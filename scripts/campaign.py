@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from bus.runtime.signals import Interrupted, StopSignals
 from config.errors import ConfigError, HilrigError
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario
@@ -247,6 +248,18 @@ def claim_directory(directory: Path, stamp: str, description: dict) -> None:
 
 
 @contextmanager
+class CampaignInterrupted(Interrupted):
+    """A stop signal ended a campaign; the finished runs are kept in its directory."""
+
+    def __init__(self, signal_name: str, directory: Path, finished: int, runs: int) -> None:
+        super().__init__(signal_name)
+        self.directory, self.finished, self.runs = directory, finished, runs
+
+    def __str__(self) -> str:
+        return (f"interrupted by {self.signal_name}; {self.finished} of {self.runs} runs "
+                f"finished, kept in {self.directory} (the same --run-dir resumes)")
+
+
 def dask_client(scheduler: str | None, workers: int):
     """A Dask client: on ``scheduler`` if given, else on a local cluster of worker processes."""
     from distributed import Client, LocalCluster
@@ -310,8 +323,10 @@ def execute(
             for future in queue:
                 row = future.result()
                 future.release()
-                append(row)
-                done[row["run"]] = row
+                with StopSignals() as held:  # a row is written whole
+                    append(row)
+                    done[row["run"]] = row
+                held.check()
                 bar.update(1)
                 following = next(pending, None)
                 if following is not None:
@@ -411,7 +426,15 @@ def run_campaign(
                     {"file": str(path), "runs": plan.runs, "seed": plan.seed})  # fmt: skip
     write_config(directory, cfg, {"scenario": scenario.model_dump(), "campaign": spec.model_dump()})
     started = time.perf_counter()
-    rows, execution = execute(plan, context, directory, scheduler, workers, progress)
+    try:
+        rows, execution = execute(plan, context, directory, scheduler, workers, progress)
+    except KeyboardInterrupt as exc:  # the finished runs are in the store: mark the stop
+        name = getattr(exc, "signal_name", "SIGINT")
+        finished = len(ResultStore(directory).load())
+        write_json(directory / "summary.json", {
+            "campaign": spec.name, "file": str(path), "interrupted": True, "signal": name,
+            "runs": plan.runs, "finished_runs": finished, "files": [RESULTS_FILE]})
+        raise CampaignInterrupted(name, directory, finished, plan.runs) from None
     wall = time.perf_counter() - started
     columns = table_columns(plan, context)
     write_table(directory / TABLE_FILE, rows, columns)

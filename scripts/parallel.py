@@ -5,9 +5,10 @@ sessions, BLAS thread pools, a test runner's), and a forked copy of a threaded p
 spin or deadlock on a lock whose owner did not come along.  A forkserver forks from a clean,
 single-threaded server, so each worker starts from a known state.
 
-With ``ignore_interrupt`` the workers ignore SIGINT: a Ctrl-C (sent to the whole foreground
-process group) then reaches only the caller, which decides what to keep
-(:func:`scripts.envelope.run_points` writes the points that finished).
+With ``ignore_interrupt`` the workers ignore the stop signals (SIGINT, SIGTERM, SIGHUP): a
+Ctrl-C or a closed terminal (sent to the whole process group) then reaches only the caller,
+which decides what to keep (:func:`scripts.envelope.run_points` and
+:func:`scripts.sweep.sweep` keep the points that finished).
 """
 
 from __future__ import annotations
@@ -16,9 +17,12 @@ import multiprocessing
 import signal
 from concurrent.futures import ProcessPoolExecutor
 
+from bus.runtime.signals import STOP_SIGNALS
+
 
 def _ignore_interrupt() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
 
 
 def process_pool(workers: int, ignore_interrupt: bool = False) -> ProcessPoolExecutor:

@@ -16,7 +16,6 @@ The child processes are handled by :mod:`scripts.node_processes`; the closing ta
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -28,6 +27,7 @@ from bus.errors import BusError
 from bus.ports import PortClaim, claim_ports, free_port_overrides, new_run_id
 from bus.runtime.os_scheduling import leave_realtime_cpus, pin_threads
 from bus.runtime.records import CsvLog
+from bus.runtime.signals import StopSignals
 from bus.zenoh_transport import read_credentials
 from config import load_config
 from config.full_config import RigConfig
@@ -47,8 +47,15 @@ from scripts.node_processes import (
     wait_for_file,
 )
 from scripts.rig_options import UpOptions
-from scripts.run_directory import new_run_dir, write_config, write_json
-from scripts.run_ending import one_line
+from scripts.run_directory import (
+    RecordsError,
+    disk_problem,
+    new_run_dir,
+    write_config,
+    write_failure,
+    write_json,
+)
+from scripts.run_ending import exit_code, one_line
 from scripts.run_judge import summarize_run, telemetry_summary
 
 DESIGN_FILE = "design.json"
@@ -120,20 +127,25 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
         The content of ``summary.json`` (also written to the run directory).
     """
     stream = stream or sys.stderr
-    run = prepare_run(opts)
+    with StopSignals() as stops:  # held until the summary is written: a 2nd signal waits too
+        run = prepare_run(opts)
+        for line in run.claim.taken_over:
+            print(f"rig up: {line}", file=stream, flush=True)
+        summary = _run_prepared(run, opts, stream, stops.received)
+        return summary
+
+
+def _run_prepared(run: PreparedRun, opts: UpOptions, stream, interrupted: list[str]) -> dict:
+    """:func:`run_rig` once the run is prepared; ``interrupted``: the signals received."""
     cfg, scenario, overrides, run_dir = run.cfg, run.scenario, run.overrides, run.run_dir
     duration, mode, design_path = run.duration_s, run.mode, run.design_path
     claim = run.claim
-    interrupted: list[str] = []
-
-    def on_signal(signum, _frame):
-        interrupted.append(signal.Signals(signum).name)
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     hub = None
     bridge: Child | None = None
     children: dict[str, Child] = {}
     log = RunnerLog(run_dir)
+    for line in claim.taken_over:
+        log.event("port_claim_taken_over", line)
     started = time.monotonic()
     affinity: set[int] | None = None
     try:
@@ -166,11 +178,13 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
         if hub is not None:
             hub.stop()
         claim.release()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
         if affinity is not None:
             os.sched_setaffinity(0, affinity)
     exits = {role: child.exit_info() for role, child in children.items()}
+    broken = any(info.get("returncode") not in (0, None) for info in exits.values())
+    problem = disk_problem(run_dir) if broken or log.write_error else None
+    if problem and not any(f["part"] == "records" for f in log.failures):
+        log.fail("records", problem)
     summary = summarize_run(run_dir, cfg, scenario, mode, exits, interrupted,
                             wall_s=time.monotonic() - started, duration_s=duration,
                             failures=log.failures)
@@ -180,8 +194,21 @@ def run_rig(opts: UpOptions, stream=None) -> dict:
     if bridge is not None:
         summary["telemetry"] = {"process": bridge.exit_info(),
                                 **telemetry_summary(read_json(run_dir / "telemetry_status.json"))}
-    write_json(run_dir / "summary.json", summary)
+    save_summary(run_dir, summary, "rig up", stream)
     return summary
+
+
+def save_summary(run_dir: Path, summary: dict, who: str, stream) -> None:
+    """Write ``summary.json``; if the disk refuses it, say so in one line on ``stream``, mark
+    the run ``failed`` (naming the cause) and leave the summary to be printed."""
+    try:
+        write_json(run_dir / "summary.json", summary)
+    except RecordsError as exc:
+        print(f"{who}: {exc}; summary.json not written (printed instead)", file=stream,
+              flush=True)
+        if exit_code(summary.get("verdict", "")) == 0:
+            summary.update(verdict="failed", reason=f"records: {exc}")
+        summary["summary_written"] = False
 
 
 def _leave_plant_cpus(cfg: RigConfig, lockstep: bool, pids: list) -> set[int] | None:
@@ -241,7 +268,14 @@ class RunnerLog:
 
     def __init__(self, run_dir: Path) -> None:
         self.run_dir = Path(run_dir)
-        self._log = CsvLog(self.run_dir / RIG_EVENTS, EVENT_COLUMNS, 0.0, text=("kind", "detail"))
+        self.write_error: str | None = None
+        """The first write the disk refused (:func:`~scripts.run_directory.write_failure`);
+        the events stay in :attr:`events` (and the summary) then."""
+        try:
+            self._log = CsvLog(self.run_dir / RIG_EVENTS, EVENT_COLUMNS, 0.0,
+                               text=("kind", "detail"))
+        except OSError as exc:
+            self._log, self.write_error = None, write_failure(exc, self.run_dir / RIG_EVENTS)
         self.events: list[dict] = []
         self.failures: list[dict] = []
         """``part``, ``cause``, ``t_s`` of each part that broke (first first)."""
@@ -256,8 +290,13 @@ class RunnerLog:
         """Write one event (flushed at once)."""
         row = {"t": self.t(), "mono_s": time.monotonic(), "kind": kind, "detail": detail}
         self.events.append(row)
-        self._log.write(row)
-        self._log.flush()
+        if self._log is None:
+            return
+        try:
+            self._log.write(row)
+            self._log.flush()
+        except OSError as exc:
+            self.write_error = self.write_error or write_failure(exc, self._log.path)
 
     def fail(self, part: str, cause: str) -> None:
         """Record that ``part`` broke (and the event ``<part>_failed``)."""
@@ -267,7 +306,11 @@ class RunnerLog:
 
     def close(self) -> None:
         """Close the file."""
-        self._log.close()
+        if self._log is not None:
+            try:
+                self._log.close()
+            except OSError as exc:
+                self.write_error = self.write_error or write_failure(exc, self._log.path)
 
 
 def _start_hub(hub: CanHub, log: RunnerLog) -> CanHub | None:
@@ -333,6 +376,10 @@ def _watch(children: dict[str, Child], cfg: RigConfig, duration: float, opts: Up
             stop_all(alive)
         if not alive:
             break
+        problem = None if log.failures else disk_problem(run_dir)
+        if problem:  # the records are being lost: stop the nodes while they can still say so
+            log.fail("records", problem)
+            stop_all(alive)
         if interrupted and not forwarded:
             forwarded = True
             log.event("signal", f"rig up got {interrupted[0]}; stopping the nodes")

@@ -5,12 +5,13 @@ exits 0.  One that did not is judged here, from the processes' exit codes, the n
 status files and what the runner itself saw (a signal, the CAN hub dying):
 
 * ``failed`` (exit code 1): a part broke -- the CAN hub died or could not start, a node
-  exited non-zero (a refused configuration, a port taken, an exception); the reason names
-  the part and the cause in one line;
+  exited non-zero (a refused configuration, a port taken, an exception), the run directory
+  took no more records (``run records: no space left on device writing <path>``, or a
+  read-only file system); the reason names the part and the cause in one line;
 * ``aborted`` (exit code 1): a node was killed, or the rig stopped a node that kept no final
   record, or a node gave up (watchdog stop, silent peer);
-* ``interrupted`` (exit code 3): the run was stopped before its end -- ``rig up`` got SIGINT
-  or SIGTERM, a node was stopped by a signal, or the plant got a stop frame early; the reason
+* ``interrupted`` (exit code 3): the run was stopped before its end -- ``rig up`` got SIGINT,
+  SIGTERM or SIGHUP, a node was stopped by a signal, or the plant got a stop frame early; the reason
   names the signal or the node and the simulated time reached.
 """
 
@@ -24,7 +25,7 @@ EXIT_CODES = {"failed": 1, "aborted": 1, "error": 1, "interrupted": 3}
 """Exit code of ``rig up`` per verdict of a run that did not reach its end (else 0; 2 stays
 for refused arguments and configurations)."""
 LABELS = {"plant": "plant", "flight_computer": "flight computer", "hub": "CAN hub",
-          "runner": "rig up"}
+          "runner": "rig up", "records": "run records:"}
 """How a part is named in a reason."""
 _BROKEN = ("diverged", "aborted", "error", "failed")
 _SOURCE_LOCATION = re.compile(r"\s+at \S+\.rs:\d+\.?")

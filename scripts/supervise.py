@@ -10,8 +10,9 @@ waits for both nodes and judges the run with :func:`~scripts.run_judge.summarize
 ``rig up --node ROLE`` (the services ``plant`` and ``flight-computer``) waits for an
 announcement made after this process started, starts that node with
 :func:`~scripts.node_processes.node_command` (the run's scenario, duration, mode and ``--set``
-overrides; the flight computer with the run's ``design.json``), passes SIGTERM/SIGINT and the
-supervisor's stop request (:data:`STOP_FILE`) on to it, and writes the node's exit
+overrides; the flight computer with the run's ``design.json``), passes SIGTERM/SIGINT/SIGHUP,
+the supervisor's stop request (:data:`STOP_FILE`) and the supervisor's death (its heartbeat,
+:data:`HEARTBEAT_FILE`, silent for :data:`SILENT_S`) on to it, and writes the node's exit
 (:data:`EXIT_FILES`) into the run directory, since the supervisor cannot see the exit codes
 of processes in other containers.
 
@@ -29,13 +30,13 @@ container was killed) is a failure of that part (:mod:`scripts.run_ending`: ``fa
 from __future__ import annotations
 
 import json
-import signal
 import socket
 import sys
 import time
 from pathlib import Path
 
 from bus.can_hub import CanHub
+from bus.runtime.signals import StopSignals
 from bus.status_file import write_json_atomic
 from config import load_config
 from scripts.node_processes import (
@@ -47,8 +48,7 @@ from scripts.node_processes import (
     terminate,
 )
 from scripts.rig_options import UpOptions
-from scripts.rig_runner import prepare_run, run_time_limit
-from scripts.run_directory import write_json
+from scripts.rig_runner import prepare_run, run_time_limit, save_summary
 from scripts.run_judge import summarize_run, telemetry_summary
 
 ANNOUNCE = ".run-{rig_id}.json"
@@ -66,6 +66,20 @@ SILENT_S = 15.0
 """A running node's status older than this (wall seconds) means its container is gone."""
 STATUS_EVERY_S = 5.0
 """The supervisor's status line (container logs are not a terminal: one line each time)."""
+HEARTBEAT_FILE = "supervisor_heartbeat.json"
+"""In the run directory: rewritten by the supervisor every :data:`HEARTBEAT_S` while it
+waits for the nodes (``boot_s``: ``CLOCK_BOOTTIME``, which every container shares)."""
+HEARTBEAT_S = 1.0
+
+
+def supervisor_gone(run_dir: Path) -> str | None:
+    """Why the run's supervisor is taken for dead (its heartbeat older than :data:`SILENT_S`),
+    or ``None`` (alive, or no heartbeat yet)."""
+    beat = read_json(run_dir / HEARTBEAT_FILE)
+    if not beat:
+        return None
+    age = _boot_s() - float(beat.get("boot_s") or 0.0)
+    return f"the supervisor's heartbeat is {age:.0f} s old (killed?)" if age > SILENT_S else None
 
 
 def _boot_s() -> float:
@@ -102,11 +116,13 @@ def supervise(opts: UpOptions, stream=None) -> dict:
         Where the status line goes (default ``sys.stderr``).
     """
     stream = stream or sys.stderr
-    run = prepare_run(opts)
+    with StopSignals() as stops:  # held until the summary is written
+        return _supervise(prepare_run(opts), opts, stream, stops.received)
+
+
+def _supervise(run, opts: UpOptions, stream, interrupted: list[str]) -> dict:
+    """:func:`supervise` once the run is prepared; ``interrupted``: the signals received."""
     cfg, run_dir = run.cfg, run.run_dir
-    interrupted: list[str] = []
-    previous = {s: signal.signal(s, lambda n, _f: interrupted.append(signal.Signals(n).name))
-                for s in (signal.SIGINT, signal.SIGTERM)}
     announce = announce_path(cfg)
     hub = None
     started = time.monotonic()
@@ -130,8 +146,6 @@ def supervise(opts: UpOptions, stream=None) -> dict:
         if hub is not None:
             hub.stop()
         run.claim.release()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
     bridge = exits.pop(BRIDGE, None)
     failures = [{"part": role, "cause": info["lost"], "t_s": info.get("t_s", 0.0)}
                 for role, info in exits.items() if info.get("lost")]
@@ -141,7 +155,7 @@ def supervise(opts: UpOptions, stream=None) -> dict:
     if bridge is not None:  # as rig up --telemetry reports it
         status = read_json(run_dir / ROLE_FILES[BRIDGE][1])
         summary["telemetry"] = {"process": bridge, **telemetry_summary(status)}
-    write_json(run_dir / "summary.json", summary)
+    save_summary(run_dir, summary, "rig", stream)
     return summary
 
 
@@ -162,6 +176,7 @@ def _wait_for_nodes(run, opts: UpOptions, stream, interrupted: list[str],
     start_by = time.monotonic() + 2 * rig.start_timeout_s
     grace_by = asked_at = None
     next_status = time.monotonic() + STATUS_EVERY_S
+    next_beat = 0.0
     while True:
         now = time.monotonic()
         give_up = asked_at is not None and now > asked_at + rig.stop_grace_s + SILENT_S + 10.0
@@ -192,6 +207,9 @@ def _wait_for_nodes(run, opts: UpOptions, stream, interrupted: list[str],
         if opts.status and now >= next_status:
             print(status_line(run_dir), file=stream, flush=True)
             next_status = now + STATUS_EVERY_S
+        if now >= next_beat:
+            write_json_atomic(run_dir / HEARTBEAT_FILE, {"boot_s": _boot_s()})
+            next_beat = now + HEARTBEAT_S
         time.sleep(0.1)
 
 
@@ -248,42 +266,44 @@ def run_node(role: str, opts: UpOptions, stream=None) -> int:
     """
     stream = stream or sys.stderr
     since = process_start_boot_s()
-    stop: list[str] = []
-    previous = {s: signal.signal(s, lambda n, _f: stop.append(signal.Signals(n).name))
-                for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        path = announce_path(load_config(opts.config_dir, opts.overrides))
-        print(f"rig: {role} waiting for the supervisor's run ({path})", file=stream, flush=True)
-        info = wait_for_announcement(path, since, stop)
-        if info is None:
-            return 0
-        run_dir = Path(info["run_dir"])
-        if role == BRIDGE and not info.get("telemetry"):
-            print(f"rig: the run {run_dir} has no telemetry; {role} ends", file=stream,
-                  flush=True)
-            return 0
-        node_opts = UpOptions(config_dir=info.get("config_dir"), scenario=info["scenario"],
-                              lockstep=info["mode"] == "lockstep")
-        duration = info["telemetry_duration_s"] if role == BRIDGE else info["duration_s"]
-        command = node_command(role, node_opts, [*info["overrides"], *opts.overrides],
-                               run_dir, duration, Path(info["design"]))
-        child = spawn(role, command, run_dir)
-        print(f"rig: {role} started (pid {child.process.pid}) in {run_dir}", file=stream,
+    with StopSignals() as stops:
+        return _run_node(role, opts, stream, since, stops.received)
+
+
+def _run_node(role: str, opts: UpOptions, stream, since: float, stop: list[str]) -> int:
+    """:func:`run_node` with the signals received in ``stop``."""
+    path = announce_path(load_config(opts.config_dir, opts.overrides))
+    print(f"rig: {role} waiting for the supervisor's run ({path})", file=stream, flush=True)
+    info = wait_for_announcement(path, since, stop)
+    if info is None:
+        return 0
+    run_dir = Path(info["run_dir"])
+    if role == BRIDGE and not info.get("telemetry"):
+        print(f"rig: the run {run_dir} has no telemetry; {role} ends", file=stream,
               flush=True)
-        try:
-            while child.process.poll() is None:
-                if stop or (run_dir / STOP_FILE).exists():
-                    terminate(child, timeout=30.0)
-                    break
-                time.sleep(0.1)
-        finally:
-            terminate(child)
-            child.stderr_file.close()
-        exit_info = child.exit_info()
-        write_json_atomic(run_dir / ROLE_FILES[role][0], exit_info)
-        print(f"rig: {role} ended: {json.dumps(exit_info)}", file=stream, flush=True)
-        code = child.process.returncode
-        return 128 - code if code < 0 else code
+        return 0
+    node_opts = UpOptions(config_dir=info.get("config_dir"), scenario=info["scenario"],
+                          lockstep=info["mode"] == "lockstep")
+    duration = info["telemetry_duration_s"] if role == BRIDGE else info["duration_s"]
+    command = node_command(role, node_opts, [*info["overrides"], *opts.overrides],
+                           run_dir, duration, Path(info["design"]))
+    child = spawn(role, command, run_dir)
+    print(f"rig: {role} started (pid {child.process.pid}) in {run_dir}", file=stream,
+          flush=True)
+    try:
+        while child.process.poll() is None:
+            gone = supervisor_gone(run_dir)
+            if stop or gone or (run_dir / STOP_FILE).exists():
+                if gone:
+                    print(f"rig: {role}: {gone}; stopping the node", file=stream, flush=True)
+                terminate(child, timeout=30.0)
+                break
+            time.sleep(0.1)
     finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
+        terminate(child)
+        child.stderr_file.close()
+    exit_info = child.exit_info()
+    write_json_atomic(run_dir / ROLE_FILES[role][0], exit_info)
+    print(f"rig: {role} ended: {json.dumps(exit_info)}", file=stream, flush=True)
+    code = child.process.returncode
+    return 128 - code if code < 0 else code

@@ -197,13 +197,15 @@ def sweep(
 
     Returns the ``rig sweep --json`` document: ``critical_T_measured``,
     ``critical_T_predicted``, ``configuration``, ``rows`` (every point, sorted by T), the
-    bracket ``[T_stable, T_unstable]`` the measurement ends with, and ``failed`` (the T of the
-    points whose run failed).
+    bracket ``[T_stable, T_unstable]`` the measurement ends with, ``failed`` (the T of the
+    points whose run failed) and ``interrupted``: the stop signal that ended the sweep early
+    (the points that finished are kept), else ``None``.
     """
     periods = usable_periods(cfg, periods)
     bar = tqdm(total=len(periods), desc="sweep", unit="T", disable=not progress, leave=False)
     points: list[SweepPoint] = []
-    with process_pool(workers) as pool:
+    bracket, interrupted = None, None
+    with process_pool(workers, ignore_interrupt=True) as pool:
 
         def run(batch):
             jobs = [(cfg, scenario, float(T), duration_s, runner) for T in batch]
@@ -211,20 +213,26 @@ def sweep(
                 points.append(point)
                 bar.update(1)
 
-        run(periods)
-        bracket = _first_bracket(sorted(points, key=lambda p: p.T))
-        while bracket and bracket[1] - bracket[0] > 2 * tolerance_s:
-            low, high = bracket
-            inner = _on_plant_steps(cfg, np.linspace(low, high, workers + 2)[1:-1], low, high)
-            if not inner:
-                break
-            bar.total += len(inner)
-            run(inner)
-            ordered = sorted(points, key=lambda p: p.T)
-            candidates = [p for p in ordered if low <= p.T <= high]
-            bracket = _first_bracket(candidates) or bracket
-            if bracket == (low, high):
-                break
+        try:
+            run(periods)
+            bracket = _first_bracket(sorted(points, key=lambda p: p.T))
+            while bracket and bracket[1] - bracket[0] > 2 * tolerance_s:
+                low, high = bracket
+                inner = _on_plant_steps(cfg, np.linspace(low, high, workers + 2)[1:-1], low,
+                                        high)
+                if not inner:
+                    break
+                bar.total += len(inner)
+                run(inner)
+                ordered = sorted(points, key=lambda p: p.T)
+                candidates = [p for p in ordered if low <= p.T <= high]
+                bracket = _first_bracket(candidates) or bracket
+                if bracket == (low, high):
+                    break
+        except KeyboardInterrupt as exc:  # the running points finish, the queued ones not
+            interrupted = getattr(exc, "signal_name", "SIGINT")
+            pool.shutdown(wait=False, cancel_futures=True)
+            bracket = _first_bracket(sorted(points, key=lambda p: p.T))
     bar.close()
     prediction = predict_critical_T(cfg)
     rows = sorted(points, key=lambda p: p.T)
@@ -241,6 +249,7 @@ def sweep(
         },
         "rows": [p.as_dict() for p in rows],
         "failed": [p.T for p in rows if p.verdict == FAILED],
+        "interrupted": interrupted,
     }
 
 

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from bus.runtime.arguments import add_config_arguments, count, number, seconds
 from config.errors import ConfigError
-from scripts.campaign import run_campaign
+from scripts.campaign import CampaignInterrupted, run_campaign
 from scripts.cli.output import print_json
+from scripts.run_ending import EXIT_CODES
 
 
 def register(subparsers) -> None:
@@ -60,19 +62,24 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the campaign, print its summary."""
+    """Run the campaign, print its summary (exit code 3 when a signal stopped it: the runs
+    that finished are kept, and the same ``--run-dir`` resumes)."""
     for name, value, low in (("--runs", args.runs, 1), ("--workers", args.workers, 1),
                              ("--seed", args.seed, 0)):  # fmt: skip
         if value is not None and value < low:
             raise ConfigError(f"{name} = {value}: must be >= {low}")
     if args.duration is not None and not 0 < args.duration <= 3600:
         raise ConfigError(f"--duration = {args.duration}: must be in (0, 3600] s")
-    result = run_campaign(
-        args.file, args.config, tuple(args.overrides), runs=args.runs, duration_s=args.duration,
-        seed=args.seed, run_dir=args.run_dir, scheduler=args.scheduler, workers=args.workers,
-        loop=args.loop,
-        progress=not (args.no_progress or args.json),
-    )  # fmt: skip
+    try:
+        result = run_campaign(
+            args.file, args.config, tuple(args.overrides), runs=args.runs,
+            duration_s=args.duration, seed=args.seed, run_dir=args.run_dir,
+            scheduler=args.scheduler, workers=args.workers, loop=args.loop,
+            progress=not (args.no_progress or args.json),
+        )  # fmt: skip
+    except CampaignInterrupted as exc:
+        print(f"rig campaign: {exc}", file=sys.stderr)
+        return EXIT_CODES["interrupted"]
     if args.json:
         print_json(result)
         return 0

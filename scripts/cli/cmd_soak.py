@@ -7,7 +7,7 @@ judges it: the loop's verdict, every frame accounted for, the timing budgets, ea
 memory growth, complete and flushed records, each process fault recovered (or, for the hub,
 the run ended ``failed`` naming it).  Prints the table (or
 ``--json``: the report), writes ``soak.json`` into the run directory; exit code 0 when the
-soak passes, 1 when it fails, 2 for bad options.
+soak passes, 1 when it fails, 3 when it was interrupted (a signal), 2 for bad options.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from __future__ import annotations
 from bus.faults import parse_faults
 from bus.runtime.arguments import add_config_arguments, count, number
 from scripts.cli.output import print_json
+from scripts.run_ending import EXIT_CODES
 from scripts.soak import TRANSPORTS, SoakOptions, run_soak
 from scripts.soak_report import soak_table
 
@@ -86,4 +87,6 @@ def run(args) -> int:
         print_json(report)
     else:
         print(soak_table(report))
+    if (report.get("rig_summary") or {}).get("verdict") == "interrupted":
+        return EXIT_CODES["interrupted"]
     return 0 if report["verdict"] == "pass" else 1

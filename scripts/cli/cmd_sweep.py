@@ -10,6 +10,7 @@ from config.scenario_catalog import load_scenario
 from scripts.cli.output import print_json
 from scripts.plots import plot_sweep
 from scripts.run_directory import new_run_dir, write_config, write_json
+from scripts.run_ending import EXIT_CODES
 from scripts.sweep import FAILED, grid, in_process_run, sweep, usable_periods
 
 
@@ -60,7 +61,8 @@ def register(subparsers) -> None:
 def run(args) -> int:
     """Sweep, write CSV/PNG/JSON into the run directory, print the result.
 
-    Exit code 1 when a point failed (the others are still judged and written).
+    Exit code 1 when a point failed (the others are still judged and written), 3 when a
+    signal ended the sweep early (the points that finished are written).
     """
     cfg = load_from_args(args)
     scenario = load_scenario(args.scenario, args.config)
@@ -92,15 +94,21 @@ def run(args) -> int:
     result["configuration"]["harness"] = mode
     write_config(directory, cfg)
     write_json(directory / "sweep.json", result)
-    write_rows(directory / "sweep.csv", result["rows"])
-    plot_sweep(directory / "sweep.png", result)
+    if result["rows"]:
+        write_rows(directory / "sweep.csv", result["rows"])
+        plot_sweep(directory / "sweep.png", result)
     result["run_dir"] = str(directory)
     failed = [row for row in result["rows"] if row["verdict"] == FAILED]
     for row in failed:
         print(f"rig sweep: point T = {row['T']} s failed: {row['note']}", file=sys.stderr)
+    code = 1 if failed else 0
+    if result["interrupted"]:
+        code = EXIT_CODES["interrupted"]
+        print(f"rig sweep: interrupted by {result['interrupted']}; {len(result['rows'])} "
+              f"points finished, written to {directory}", file=sys.stderr)
     if args.json:
         print_json(result)
-        return 1 if failed else 0
+        return code
     print(f"{'T [s]':>8} {'growth [1/s]':>13} {'predicted':>10} {'f_pred [Hz]':>11}  verdict")
     for row in result["rows"]:
         growth = "—" if row["growth_rate"] is None else f"{row['growth_rate']:.4f}"
@@ -115,7 +123,7 @@ def run(args) -> int:
     )
     print(f"critical T predicted: {predicted if predicted is None else round(predicted, 4)} s")
     print(f"run directory: {directory}", file=sys.stdout)
-    return 1 if failed else 0
+    return code
 
 
 def write_rows(path, rows: list[dict]) -> None:

@@ -2,8 +2,8 @@
 
 It joins the rig's bus (``bus.*`` as for the nodes), streams to ``telemetry.gcs`` (default
 ``udpout:127.0.0.1:14550``, where MAVProxy and QGroundControl listen) and takes set points and
-parameters from the ground station until Ctrl-C or ``--duration`` seconds.  Prints the final
-report (``--json``: as JSON).
+parameters from the ground station until Ctrl-C (or SIGTERM, SIGHUP: exit code 3) or
+``--duration`` seconds.  Prints the final report (``--json``: as JSON).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from pathlib import Path
 
 from bus.runtime.arguments import add_config_arguments, load_from_args, seconds
 from scripts.cli.output import print_json
+from scripts.run_ending import EXIT_CODES
 
 
 def register(subparsers) -> None:
@@ -45,4 +46,6 @@ def run(args) -> int:
     else:
         print(f"telemetry {report['verdict']}: {report['reason']}  (records in {run_dir})\n"
               f"commands {report['commands']}  signing {report['signing']}")
+    if report["verdict"] == "stopped":
+        return EXIT_CODES["interrupted"]
     return 1 if report["verdict"] in ("aborted", "error") else 0
