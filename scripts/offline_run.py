@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from bus.runtime.signals import StopSignals
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario, controller_config
 from scripts.harness import Trajectory, simulate, simulate_continuous
@@ -32,10 +33,11 @@ def run_offline(
     directory = new_run_dir(scenario.name, runs_root, run_dir)
     ctrl = controller_config(cfg, scenario)
     write_config(directory, ctrl, {"scenario": scenario.model_dump(mode="json")})
-    if continuous:
-        trajectory = simulate_continuous(cfg, scenario, duration_s, keep_partial=True)
-    else:
-        trajectory = simulate(cfg, scenario, duration_s, keep_partial=True, **options)
+    with StopSignals():  # a signal while the run is set up ends it at its first sample
+        if continuous:
+            trajectory = simulate_continuous(cfg, scenario, duration_s, keep_partial=True)
+        else:
+            trajectory = simulate(cfg, scenario, duration_s, keep_partial=True, **options)
     trajectory.write_csv(directory)
     response = trajectory.summary(cfg)
     mode = ctrl.controller.law.measurement

@@ -121,13 +121,15 @@ class StopSignals:
     Attributes
     ----------
     received : list of str
-        The names of the signals received in the block, first first.
+        The names of the signals received in the block, first first (with those already
+        pending in an enclosing non-raising block).
     """
 
     def __init__(self, raising: bool = False) -> None:
         self.raising = raising
         self.received: list[str] = []
         self._previous: dict = {}
+        self._inherited = 0
 
     def _handler(self, signum, _frame) -> None:
         self.received.append(signal.Signals(signum).name)
@@ -148,6 +150,10 @@ class StopSignals:
         """Take the signals (main thread only; a signal this process ignores stays ignored,
         as under ``nohup`` or in a pool's worker)."""
         if threading.current_thread() is threading.main_thread():
+            outer = _ACTIVE[-1] if _ACTIVE else None
+            if outer is not None and not outer.raising:  # a stop already pending there
+                self.received = list(outer.received)
+            self._inherited = len(self.received)
             for signum in STOP_SIGNALS:
                 if signal.getsignal(signum) is not signal.SIG_IGN:
                     self._previous[signum] = signal.signal(signum, self._handler)
@@ -162,8 +168,8 @@ class StopSignals:
         self._previous = {}
         if self in _ACTIVE:
             _ACTIVE.remove(self)
-            if _ACTIVE and self.received:
-                _ACTIVE[-1].received.extend(self.received)
+            if _ACTIVE and len(self.received) > self._inherited:
+                _ACTIVE[-1].received.extend(self.received[self._inherited:])
 
 
 _ACTIVE: list[StopSignals] = []

@@ -48,24 +48,34 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    with StopSignals(raising=True):
-        try:
-            return int(args.func(args) or 0)
-        except Interrupted as exc:
-            print(f"rig {args.command}: interrupted by {exc.signal_name}", file=sys.stderr)
-            return EXIT_CODES["interrupted"]
-        except RecordsError as exc:
-            print(f"rig {args.command}: error: {exc}", file=sys.stderr)
-            return exc.exit_code
-        except HilrigError as exc:
-            print(f"rig {args.command}: error: {exc}", file=sys.stderr)
-            return 2
-        except OSError as exc:
-            if exc.errno not in DISK_ERRORS:
-                raise
-            print(f"rig {args.command}: error: {write_failure(exc, exc.filename)}",
-                  file=sys.stderr)
-            return EXIT_CODES["failed"]
+    stops = StopSignals(raising=True).__enter__()
+    try:
+        return _run(args)
+    finally:
+        stops.raising = False  # a signal from here on is a second one: never raises
+        if argv is not None:  # called in a process that goes on (not the console script)
+            stops.__exit__()
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The subcommand's exit code, with its errors and an interruption as one line."""
+    try:
+        return int(args.func(args) or 0)
+    except Interrupted as exc:
+        print(f"rig {args.command}: interrupted by {exc.signal_name}", file=sys.stderr)
+        return EXIT_CODES["interrupted"]
+    except RecordsError as exc:
+        print(f"rig {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except HilrigError as exc:
+        print(f"rig {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if exc.errno not in DISK_ERRORS:
+            raise
+        print(f"rig {args.command}: error: {write_failure(exc, exc.filename)}",
+              file=sys.stderr)
+        return EXIT_CODES["failed"]
 
 
 if __name__ == "__main__":
