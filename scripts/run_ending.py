@@ -116,7 +116,9 @@ def run_ending(exits: dict, statuses: dict, last_t: dict, run_dir: Path,
     -------
     Ending or None
         In this order: a part the runner saw break; a node killed; a node that exited
-        non-zero; a node's own verdict diverged/aborted/error/failed; a signal to ``rig up``;
+        non-zero; a node's own verdict diverged/aborted/error/failed (not ``aborted`` of a
+        node the runner stopped after a signal: it lost its stopped peer); a signal to
+        ``rig up``;
         a node stopped early (a signal or an early stop frame); a node the runner stopped
         without a final record; a run that ended before ``end_s``.
     """
@@ -140,6 +142,8 @@ def run_ending(exits: dict, statuses: dict, last_t: dict, run_dir: Path,
                           f"at t={t:.3f} s: {cause}", role, cause, t)
     for role in roles:
         status = statuses.get(role) or {}
+        if status.get("verdict") == "aborted" and interrupted and exits[role].get("by_runner"):
+            continue  # it lost its peer, which the runner stopped on the signal
         if status.get("verdict") in _BROKEN:
             cause = one_line(status.get("reason", ""))
             return Ending(status["verdict"], f"{role}: {cause}", role, cause,

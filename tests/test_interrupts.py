@@ -101,7 +101,8 @@ def _telemetry(run):
 
 
 def _cases() -> dict:
-    """name -> (arguments after ``rig`` with ``{run}``, work started?, check of the disk)."""
+    """name -> (arguments after ``rig`` with ``{run}``, work started?, check of the disk), for
+    every name of :data:`NAMES`."""
     zenoh = zenoh_sets()
     return {
         "up": (["up", "--duration", "60", "--quiet", "--run-dir", "{run}", *zenoh],
@@ -128,7 +129,8 @@ def _cases() -> dict:
     }
 
 
-CASES = _cases()
+NAMES = ("up", "up-lockstep", "simulate", "scenario", "sweep", "envelope", "soak", "campaign",
+         "telemetry")
 
 
 def _plant_side(arguments: list[str]):
@@ -144,9 +146,9 @@ def _plant_side(arguments: list[str]):
 
 
 @pytest.mark.parametrize("signame", SIGNALS)
-@pytest.mark.parametrize("name", list(CASES))
+@pytest.mark.parametrize("name", NAMES)
 def test_signal_in_the_middle_keeps_what_finished_and_exits_3(name, signame, tmp_path):
-    arguments, started, check = CASES[name]
+    arguments, started, check = _cases()[name]  # free ports picked now, not at collection
     run = tmp_path / "run"
     peer = _plant_side(arguments) if name == "telemetry" else None
     command = [*rig_command(), *(a.replace("{run}", str(run)) for a in arguments)]
