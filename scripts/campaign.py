@@ -247,7 +247,6 @@ def claim_directory(directory: Path, stamp: str, description: dict) -> None:
     path.write_text(json.dumps({"fingerprint": stamp, **description}, indent=2) + "\n")
 
 
-@contextmanager
 class CampaignInterrupted(Interrupted):
     """A stop signal ended a campaign; the finished runs are kept in its directory."""
 
@@ -260,6 +259,7 @@ class CampaignInterrupted(Interrupted):
                 f"finished, kept in {self.directory} (the same --run-dir resumes)")
 
 
+@contextmanager
 def dask_client(scheduler: str | None, workers: int):
     """A Dask client: on ``scheduler`` if given, else on a local cluster of worker processes."""
     from distributed import Client, LocalCluster
