@@ -27,6 +27,7 @@ rig:
     floor_s: 0.3              # each node's bare loop at start: the host's floor
     stall_s: 0.002            # an iteration this late beyond its period is a named stall
     fifo_fallback: true       # rig up: no SCHED_FIFO if its floor is worse than without
+    cpu_latency_qos: true     # hold /dev/cpu_dma_latency at 0: idle CPUs poll, no late wake-ups
   status_period_s: 0.5        # live status line and node status files
   start_timeout_s: 30.0       # a node waits this long for its peer
   stop_grace_s: 2.0           # plant runs past the duration waiting for the FC's stop

@@ -106,6 +106,11 @@ class SchedulingSettings(StrictModel):
         ``rig up`` measures the floor at ``SCHED_FIFO`` and at normal scheduling on the
         plant's CPU before it starts the nodes and, if FIFO is the worse, runs them without
         it and says so.
+    cpu_latency_qos : bool
+        Real time: each node holds the kernel's CPU wake-up latency request
+        (``/dev/cpu_dma_latency``) at 0 for its run, so that idle CPUs poll instead of
+        halting (a halted virtual CPU woke a sleeping loop 5-8 ms late: ``host_wakeup``
+        stalls).  Idle CPUs then keep the host's cores busy; ``false`` lets them halt.
     """
 
     fifo: bool = True
@@ -118,6 +123,7 @@ class SchedulingSettings(StrictModel):
     floor_s: Annotated[float, Field(ge=0, le=10)] = 0.3
     stall_s: Annotated[float, Field(gt=0, le=10)] = 0.002
     fifo_fallback: bool = True
+    cpu_latency_qos: bool = True
 
 
 class RigSettings(StrictModel):

@@ -307,7 +307,7 @@ class FlightComputerNode(NodeBase):
             k, late_ns, skipped = clock.wait_skipping(k, idle, last_k=self.steps)
             self.k = k
             deadline = clock.deadline_ns(k)
-            self.iteration(deadline + late_ns)
+            host_stall = self.iteration(deadline + late_ns)
             jitter = late_ns / NS
             # deadlines missed: the skipped ones, plus this one if it runs late (sample 0 is
             # due at the handshake)
@@ -316,7 +316,7 @@ class FlightComputerNode(NodeBase):
                 self._skipped(k, skipped)
             self.drain(transport)
             sample_s = deadline / NS + jitter
-            self.lateness.add(jitter, missed)
+            self.lateness.add(jitter, missed, host_stall)
             values, age = self._newest(sample_s)
             self.ages.append(age)
             self._check_age(age)

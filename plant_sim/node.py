@@ -277,11 +277,11 @@ class PlantNode(NodeBase):
         while True:
             deadline = clock.deadline_ns(self.k)
             late_ns = clock.wait_until(deadline, idle)
-            self.iteration(deadline + late_ns)
+            host_stall = self.iteration(deadline + late_ns)
             lateness = late_ns / NS
             missed = clock.missed and self.k > 0  # step 0 starts when the start is handled
             self.drain(transport)
-            self.lateness.add(lateness, missed)
+            self.lateness.add(lateness, missed, host_stall)
             self._apply_pending(time.monotonic())
             self._watchdog(time.monotonic())
             if self.k % every == 0:

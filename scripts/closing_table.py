@@ -64,6 +64,7 @@ def closing_table(summary: dict) -> str:
     for role, sched in summary["scheduling"].items():
         if sched:
             notes = "; ".join(sched.get("notes") or [])
+            held = " cpu-latency=0us" if sched.get("cpu_latency_held") else ""
             lines.append(f"sched {role:<16} {sched.get('policy')} "
-                         f"cpus={sched.get('affinity')} {notes}".rstrip())
+                         f"cpus={sched.get('affinity')}{held} {notes}".rstrip())
     return "\n".join(lines)

@@ -187,11 +187,13 @@ def _budget_reasons(cfg: RigConfig, timing: dict, tau: float) -> list[str]:
 
 
 def timing_cause(cfg: RigConfig, timing: dict, timing_verdict: str, floors: dict,
-                 stalls: dict) -> tuple[str | None, str]:
+                 stalls: dict, plant_timing: dict | None = None) -> tuple[str | None, str]:
     """Who missed: ``("host", why)`` when the plant's floor (its bare loop at the start,
-    :mod:`bus.runtime.host_floor`) already broke the lateness budgets, ``("rig", why)``
-    when the rig missed what the floor held, ``(None, "")`` when nothing was missed; the
-    text quotes the floor and names the stalls of each node."""
+    :mod:`bus.runtime.host_floor`) already broke the lateness budgets, or when the plant's
+    steps without those a host stall made late (``plant_timing["without_host"]``, the
+    node's own :meth:`~bus.runtime.stats.LatenessStats.summary`) held the floor's margin;
+    ``("rig", why)`` when the rig missed what the floor held; ``(None, "")`` when nothing was
+    missed.  The text quotes the floor and names the stalls of each node."""
     if timing_verdict != "budget_exceeded":
         return None, ""
     named = "; ".join(f"{role}: {text}" for role, text in
@@ -205,6 +207,13 @@ def timing_cause(cfg: RigConfig, timing: dict, timing_verdict: str, floors: dict
                    or (floor.get("p99_s") or 0.0) > budgets.lateness_p99_s)
     if host_missed:
         return "host", f"the host could not hold 1 kHz: its floor, {floor_text(floor)}{named}"
+    rest = (plant_timing or {}).get("without_host")
+    if rest and against_floor(floor, rest)["met"]:
+        return "host", (f"the host's wake-ups came late: {plant_timing['host_stall_steps']} "
+                        f"plant steps followed stalls on an idle CPU (host_wakeup); without "
+                        f"them overruns {rest['overrun_fraction']:.3%}, p99 "
+                        f"{rest['p99_s'] * 1e3:.3f} ms, within the floor's margin: floor "
+                        f"{floor_text(floor)}{named}")
     within = against_floor(floor, timing["plant_step"])["met"]
     held = "within" if within else "beyond"
     return "rig", (f"the rig missed what the host could hold ({held} the floor's margin): "
@@ -268,7 +277,8 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         floors = {r: s.get("host_floor") for r, s in statuses.items() if s.get("host_floor")}
         stalls = {r: s.get("stalls") for r, s in statuses.items() if s.get("stalls")}
         timing.update(host_floor=floors, stalls=stalls)
-        cause, cause_reason = timing_cause(cfg, timing, timing_verdict, floors, stalls)
+        cause, cause_reason = timing_cause(cfg, timing, timing_verdict, floors, stalls,
+                                           (statuses.get("plant") or {}).get("timing"))
     else:
         fc_wall = statuses["flight_computer"].get("wall_s")
         sim = last_t["flight_computer"]

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import os
+import threading
 import time
 
 import pytest
 
 from bus.runtime.host_floor import (
+    CpuIdle,
     StallWatch,
     against_floor,
     fifo_or_not,
@@ -17,6 +19,7 @@ from bus.runtime.host_floor import (
     rt_throttle,
     stalls_text,
 )
+from bus.runtime.stats import LatenessStats
 from config import load_config
 from scripts.run_judge import timing_cause
 
@@ -39,6 +42,92 @@ def test_a_stall_is_named_after_what_the_thread_did_meanwhile():
     assert name_stall(0.048, 0.001, 0.046, 0.001, "SCHED_FIFO", no_throttling) == "preempted"
     assert name_stall(0.05, 0.049, 0.001, 0.0, "SCHED_FIFO", THROTTLE) == "ran"
     assert name_stall(0.05, 0.001, 0.001, 0.048, "SCHED_FIFO", THROTTLE) == "blocked"
+
+
+def test_a_sleep_on_an_idle_cpu_with_nothing_of_the_process_running_is_the_hosts():
+    # the timing thread slept, its CPU sat idle and no other thread of the node ran
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, 0.0059, 0.0002) \
+        == "host_wakeup"
+    # another thread of the process ran meanwhile (the GIL's holder): the rig's
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, 0.0059, 0.004) \
+        == "blocked"
+    # the CPU was busy (I/O wait or another process), or its idle time is unknown
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, 0.001, 0.0) == "blocked"
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, None, 0.0) == "blocked"
+
+
+def test_a_stall_while_another_thread_of_the_process_runs_is_never_the_hosts():
+    cpus = sorted(os.sched_getaffinity(0))
+    result: dict = {}
+    stop = threading.Event()
+
+    def busy():
+        while not stop.is_set():
+            sum(range(1000))
+
+    def watched():
+        os.sched_setaffinity(0, {cpus[0]})
+        watch = StallWatch(0.001, 0.002, THROTTLE)
+        try:
+            watch.sample(time.monotonic_ns())
+            time.sleep(0.05)
+            result["stall"] = watch.sample(time.monotonic_ns())
+        finally:
+            watch.close()
+
+    spinner = threading.Thread(target=busy)
+    spinner.start()
+    try:
+        thread = threading.Thread(target=watched)
+        thread.start()
+        thread.join()
+    finally:
+        stop.set()
+        spinner.join()
+    stall = result["stall"]
+    assert stall["others_ran_s"] > 0.25 * stall["blocked_s"], stall
+    assert stall["cause"] == "blocked", stall
+
+
+def test_a_cpus_idle_time_is_read_and_grows():
+    idle = CpuIdle(sorted(os.sched_getaffinity(0))[0])
+    try:
+        first = idle.read()
+        if first is None:
+            pytest.skip("no cpuidle driver on this kernel (/sys/devices/system/cpu/cpu*/cpuidle)")
+        time.sleep(0.05)
+        assert idle.read() >= first
+    finally:
+        idle.close()
+
+
+def test_steps_a_host_stall_made_late_are_flagged_until_one_is_on_time():
+    stats = LatenessStats(0.001)
+    for _ in range(996):
+        stats.add(0.0, False)
+    stats.add(0.006, True, host_stall=True)  # after a host_wakeup stall, and its catch-up
+    stats.add(0.003, True)
+    stats.add(0.0, False)
+    stats.add(0.004, True)  # a later overrun of the rig's own
+    summary = stats.summary()
+    assert summary["overruns"] == 3 and summary["host_stall_steps"] == 2
+    rest = summary["without_host"]
+    assert rest["count"] == 998 and rest["overruns"] == 1 and rest["max_s"] == 0.004
+    assert "without_host" not in LatenessStats(0.001).summary()
+
+
+def test_the_verdict_names_the_host_when_only_its_stalls_broke_the_floor():
+    cfg = load_config()
+    timing = {"plant_step": figures(0.00103, 1e-6)}  # 0.103 % over a floor of 0 %
+    floor = {"plant": figures(0.0, 1e-6)}
+    plant = {"host_stall_steps": 25, "without_host": figures(0.0002, 1e-6)}
+    cause, why = timing_cause(cfg, timing, "budget_exceeded", floor, {}, plant)
+    assert cause == "host" and "25 plant steps" in why and "host_wakeup" in why, why
+    plant = {"host_stall_steps": 5, "without_host": figures(0.0009, 1e-6)}
+    cause, why = timing_cause(cfg, timing, "budget_exceeded", floor, {}, plant)
+    assert cause == "host", why
+    plant = {"host_stall_steps": 2, "without_host": figures(0.0011, 1e-6)}  # still beyond
+    assert timing_cause(cfg, timing, "budget_exceeded", floor, {}, plant)[0] == "rig"
 
 
 def test_a_thread_that_slept_through_its_deadline_is_a_blocked_stall():

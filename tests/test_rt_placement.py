@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -176,3 +178,23 @@ def test_the_receive_watchdog_gets_the_timing_threads_priority():
         others = [t.native_id for t in threading.enumerate()
                   if t.native_id not in (waker, threading.get_native_id())]
         assert all(os.sched_getparam(tid).sched_priority == HELPER_PRIORITY for tid in others)
+
+
+def test_a_real_time_node_holds_the_cpu_wake_up_latency_at_zero_while_it_lives():
+    """An idle virtual CPU that halts wakes a sleeping loop late (``host_wakeup`` stalls):
+    with ``latency_qos`` the process holds ``/dev/cpu_dma_latency`` at 0, which the kernel
+    keeps exactly as long as the file is open.  Run in a child: the request is the process's."""
+    if not os.access("/dev/cpu_dma_latency", os.W_OK):
+        pytest.skip("/dev/cpu_dma_latency not writable here (needs root)")
+    code = ("import json, os, struct, sys\n"
+            "from bus.runtime.os_scheduling import apply_scheduling\n"
+            "plain = apply_scheduling(False, 1, [])['cpu_latency_held']\n"
+            "held = apply_scheduling(False, 1, [], latency_qos=True)['cpu_latency_held']\n"
+            "fd = os.open('/dev/cpu_dma_latency', os.O_RDONLY)\n"
+            "value = struct.unpack('i', os.read(fd, 4))[0]\n"
+            "print(json.dumps([plain, held, value]))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=Path(__file__).resolve().parents[1]).stdout
+    plain, held, value = json.loads(out)
+    assert plain is None and held is True
+    assert value == 0  # the kernel's aggregate request while the child holds it

@@ -21,14 +21,28 @@ time per iteration) and named after the largest part:
 ``ran``
     the thread itself ran (its own code: a collection, a long step; in a VM also the time
     the hypervisor took the CPU away, which the guest counts as run);
+``host_wakeup``
+    neither, while the thread's CPU sat idle for most of the stall (its ``cpuidle``
+    residency, :class:`CpuIdle`) and no other thread of the process ran: the thread slept,
+    nothing of the rig held it, and its wake-up came late (a real-time loop never sleeps
+    past its deadline by itself).
+    The host's, not the rig's: in a VM the hypervisor did not run the halted virtual CPU in
+    time (``perf sched timehist`` shows the timer firing milliseconds late on an
+    idle CPU, in the bare loop as in the rig); on bare metal, a deep idle state;
 ``blocked``
-    neither: it slept beyond its wait (the GIL or a lock another thread held, I/O).
+    neither, with the CPU busy: it slept beyond its wait on something of the process (the
+    GIL or a lock another thread held, I/O).
+
+The steps made late by a ``host_wakeup`` stall (until the loop is on time again) are
+flagged, and the loop's figures without them (:meth:`LatenessStats.summary`
+``without_host``) tell the judge whether the rest of the run held the floor.
 """
 
 from __future__ import annotations
 
 import os
 import threading
+import time
 from pathlib import Path
 
 from bus.runtime.clock import NS, DeadlineClock
@@ -39,7 +53,9 @@ SCHEDSTAT = "/proc/thread-self/schedstat"
 """Time run [ns], time runnable and waiting [ns], times scheduled in, of the calling thread."""
 POLICIES = {getattr(os, "SCHED_OTHER", 0): "SCHED_OTHER", getattr(os, "SCHED_FIFO", 1):
             "SCHED_FIFO", getattr(os, "SCHED_RR", 2): "SCHED_RR"}
-STALL_CAUSES = ("rt_throttling", "preempted", "ran", "blocked")
+STALL_CAUSES = ("rt_throttling", "preempted", "ran", "host_wakeup", "blocked")
+HOST_CAUSES = ("host_wakeup",)
+"""Stall causes that are the host's alone (no thread of the rig ran or waited)."""
 
 
 def _read_int(path: str) -> int | None:
@@ -98,15 +114,64 @@ def open_schedstat() -> int | None:
         return None
 
 
+class CpuIdle:
+    """Time one CPU spent idle, from its ``cpuidle`` states
+    (``/sys/devices/system/cpu/cpuN/cpuidle/state*/time``, microseconds), read with one
+    ``pread`` per state (about 1.5 us each).  :meth:`read` is ``None`` where the kernel has
+    no cpuidle driver."""
+
+    def __init__(self, cpu: int) -> None:
+        self.cpu = cpu
+        self._fds: list[int] = []
+        for state in sorted(Path(f"/sys/devices/system/cpu/cpu{cpu}/cpuidle").glob("state*")):
+            try:
+                self._fds.append(os.open(state / "time", os.O_RDONLY))
+            except OSError:
+                pass
+
+    @classmethod
+    def of_this_thread(cls) -> CpuIdle | None:
+        """The idle time of the one CPU the calling thread is pinned to (``None``: not
+        pinned to one CPU, or no cpuidle)."""
+        cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set()
+        if len(cpus) != 1:
+            return None
+        idle = cls(next(iter(cpus)))
+        if idle.read() is None:
+            idle.close()
+            return None
+        return idle
+
+    def read(self) -> int | None:
+        """Idle time so far [ns] (``None``: unavailable)."""
+        if not self._fds:
+            return None
+        try:
+            return 1000 * sum(int(os.pread(fd, 32, 0)) for fd in self._fds)
+        except (OSError, ValueError):
+            return None
+
+    def close(self) -> None:
+        """Close the state files."""
+        for fd in self._fds:
+            os.close(fd)
+        self._fds = []
+
+
 def name_stall(stall_s: float, ran_s: float, waited_s: float, blocked_s: float, policy: str,
-               throttle: dict) -> str:
-    """The cause of one stall (:data:`STALL_CAUSES`, see the module) from its split [s]."""
+               throttle: dict, idle_s: float | None = None,
+               others_ran_s: float | None = None) -> str:
+    """The cause of one stall (:data:`STALL_CAUSES`, see the module) from its split [s];
+    ``idle_s``: how long the thread's CPU sat idle meanwhile, ``others_ran_s``: how long the
+    process's other threads ran (``None``: unknown)."""
     parts = {"waited": waited_s, "ran": ran_s, "blocked": blocked_s}
     largest = max(parts, key=parts.get)
     if largest == "ran":
         return "ran"
     if largest == "blocked":
-        return "blocked"
+        host = (idle_s is not None and others_ran_s is not None
+                and idle_s >= 0.5 * blocked_s and others_ran_s <= 0.25 * blocked_s)
+        return "host_wakeup" if host else "blocked"
     gap = throttle.get("gap_s")
     if policy == "SCHED_FIFO" and gap and 0.25 * gap <= stall_s <= 2.5 * gap:
         return "rt_throttling"
@@ -132,40 +197,47 @@ class StallWatch:
         self.throttle = rt_throttle() if throttle is None else throttle
         self.policy = current_policy()
         self._fd = open_schedstat()
-        self._last: tuple[int, tuple[int, int, int]] | None = None
-        self._first: tuple[int, tuple[int, int, int]] | None = None
+        self._idle = CpuIdle.of_this_thread()
+        self._last: tuple | None = None  # (now, schedstat, CPU idle, process CPU time) [ns]
+        self._first: tuple | None = None
         self.count = 0
-        self._usual = [0.0, 0.0]  # run, wait [ns] of an ordinary iteration (running average)
+        self._usual = [0.0, 0.0, 0.0, 0.0]  # run, wait, CPU idle, others' run [ns] ordinarily
         self.longest_s: float | None = None
         self.by_cause = dict.fromkeys(STALL_CAUSES, 0)
 
     def sample(self, now_ns: int) -> dict | None:
         """Record one iteration's start (``time.monotonic_ns``); the stall before it, if any:
-        ``length_s`` (beyond the period), ``ran_s``, ``waited_s``, ``blocked_s``, ``cause``
-        and ``longest`` (longer than every stall before it)."""
+        ``length_s`` (beyond the period), ``ran_s``, ``waited_s``, ``blocked_s``, ``idle_s``
+        (the CPU idle meanwhile, ``None``: unknown), ``cause`` and ``longest`` (longer than
+        every stall before it)."""
         stat = read_schedstat(self._fd)
         if stat is None:
             return None
-        last, self._last = self._last, (now_ns, stat)
+        idle_now = self._idle.read() if self._idle is not None else None
+        last, self._last = self._last, (now_ns, stat, idle_now, time.process_time_ns())
         if self._first is None:
             self._first = self._last
         if last is None:
             return None
         gap = now_ns - last[0]
         ran, waited = stat[0] - last[1][0], stat[1] - last[1][1]
+        idle = None if idle_now is None or last[2] is None else idle_now - last[2]
+        others = self._last[3] - last[3] - ran  # the process's other threads
         if gap <= self.period_ns + self.threshold_ns:
-            self._usual[0] += (ran - self._usual[0]) / 16
-            self._usual[1] += (waited - self._usual[1]) / 16
+            for i, value in enumerate((ran, waited, idle or 0, others)):
+                self._usual[i] += (value - self._usual[i]) / 16
             return None
         length_ns = gap - self.period_ns
         ran = max(0, ran - round(self._usual[0]))  # beyond an ordinary iteration's
         waited = max(0, waited - round(self._usual[1]))
         blocked = max(0, length_ns - ran - waited)
+        idle_s = None if idle is None else max(0, idle - round(self._usual[2])) / NS
+        others_s = max(0, others - round(self._usual[3])) / NS
         length = length_ns / NS
         stall = {"length_s": length, "ran_s": ran / NS, "waited_s": waited / NS,
-                 "blocked_s": blocked / NS}
+                 "blocked_s": blocked / NS, "idle_s": idle_s, "others_ran_s": others_s}
         stall["cause"] = name_stall(length, ran / NS, waited / NS, blocked / NS, self.policy,
-                                    self.throttle)
+                                    self.throttle, idle_s, others_s)
         self.by_cause[stall["cause"]] += 1
         self.count += 1
         stall["longest"] = self.longest_s is None or length > self.longest_s
@@ -186,6 +258,8 @@ class StallWatch:
         return {"count": self.count, "by_cause": dict(self.by_cause),
                 "longest_s": self.longest_s,
                 "threshold_s": self.threshold_ns / NS, "policy": self.policy,
+                "cpu_idle_known": self._idle is not None or (
+                    self._first is not None and self._first[2] is not None),
                 "throttle": self.throttle, "timing_thread": thread}
 
     def close(self) -> None:
@@ -193,13 +267,19 @@ class StallWatch:
         if self._fd is not None:
             os.close(self._fd)
             self._fd = None
+        if self._idle is not None:
+            self._idle.close()
+            self._idle = None
 
 
 def stall_text(stall: dict, throttle: dict) -> str:
     """One line for the event log: the stall's length, split and cause."""
     text = (f"{stall['length_s'] * 1e3:.1f} ms: ran {stall['ran_s'] * 1e3:.1f}, waited for "
-            f"the CPU {stall['waited_s'] * 1e3:.1f}, blocked {stall['blocked_s'] * 1e3:.1f} ms"
-            f" -> {stall['cause']}")
+            f"the CPU {stall['waited_s'] * 1e3:.1f}, blocked {stall['blocked_s'] * 1e3:.1f} ms")
+    if stall.get("idle_s") is not None:
+        text += (f" (its CPU idle {stall['idle_s'] * 1e3:.1f} ms, the process's other threads"
+                 f" ran {stall['others_ran_s'] * 1e3:.1f} ms)")
+    text += f" -> {stall['cause']}"
     if stall["cause"] == "rt_throttling":
         text += f" ({throttle_text(throttle)})"
     return text

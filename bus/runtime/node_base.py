@@ -30,7 +30,7 @@ from bus.flood import FloodGuard, frame_rates
 from bus.recording import BusRecorder
 from bus.runtime.arguments import add_node_arguments, load_node_arguments
 from bus.runtime.clock import NS, DeadlineClock, sleeping
-from bus.runtime.host_floor import StallWatch, floor_text, measure_floor, stall_text
+from bus.runtime.host_floor import HOST_CAUSES, StallWatch, floor_text, measure_floor, stall_text
 from bus.runtime.os_scheduling import apply_scheduling, freeze_heap, lockstep_scheduling
 from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
 from bus.runtime.run_end import FAILING_VERDICTS, RunFinished, node_outcome
@@ -262,13 +262,18 @@ class NodeBase:
         self.stall_watch = StallWatch(period_s, self.cfg.rig.scheduling.stall_s)
         return self.stall_watch
 
-    def iteration(self, start_ns: int) -> None:
+    def iteration(self, start_ns: int) -> bool:
         """One start of the watched loop (``time.monotonic_ns``): a stall becomes an event,
         the first :data:`STALL_EVENTS` and then each longer than all before it (an
-        overloaded host stalls a loop hundreds of times a second: all are counted)."""
+        overloaded host stalls a loop hundreds of times a second: all are counted).
+        Returns whether a stall that was the host's alone came before this start (for
+        :meth:`LatenessStats.add`'s ``host_stall``)."""
         stall = self.stall_watch.sample(start_ns)
-        if stall is not None and (self.stall_watch.count <= STALL_EVENTS or stall["longest"]):
+        if stall is None:
+            return False
+        if self.stall_watch.count <= STALL_EVENTS or stall["longest"]:
             self.event("stall", stall_text(stall, self.stall_watch.throttle))
+        return stall["cause"] in HOST_CAUSES
 
     def stopped(self, at: bool = True) -> RunFinished:
         """The ending of a stop signal (``at``: with the node's time)."""
@@ -277,12 +282,13 @@ class NodeBase:
 
     def schedule(self, cpus, lockstep: bool) -> None:
         """Ask for the node's OS scheduling on ``cpus`` (lockstep: affinity only, the whole
-        process; real time: ``rig.scheduling.fifo``/``priority`` for this thread, and every
-        other thread off the plant's CPUs)."""
+        process; real time: ``rig.scheduling.fifo``/``priority`` for this thread, every
+        other thread off the plant's CPUs, and ``rig.scheduling.cpu_latency_qos``)."""
         sched = self.cfg.rig.scheduling
         self.scheduling = (lockstep_scheduling(cpus) if lockstep
                            else apply_scheduling(sched.fifo, sched.priority, cpus,
-                                                 keep_off=sched.plant_cpus))
+                                                 keep_off=sched.plant_cpus,
+                                                 latency_qos=sched.cpu_latency_qos))
 
     def freeze_heap(self) -> None:
         """Real time, before the clock starts: freeze the start-up heap

@@ -7,6 +7,7 @@ from __future__ import annotations
 import ctypes
 import gc
 import os
+import struct
 import threading
 from collections.abc import Sequence
 
@@ -14,7 +15,8 @@ from bus.runtime.rt_privileges import fifo_refusal_cause
 
 
 def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
-                     all_threads: bool = False, keep_off: Sequence[int] = ()) -> dict:
+                     all_threads: bool = False, keep_off: Sequence[int] = (),
+                     latency_qos: bool = False) -> dict:
     """Ask for ``SCHED_FIFO`` and CPU affinity for the calling thread; fall back cleanly.
 
     Parameters
@@ -31,6 +33,8 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
     keep_off : sequence of int
         Real time: CPUs every *other* thread of the process leaves (the plant's,
         :func:`housekeeping_cpus`); the threads they start later inherit that.
+    latency_qos : bool
+        Real time: hold every CPU's wake-up latency at 0 (:func:`hold_cpu_latency`).
 
     Returns
     -------
@@ -39,7 +43,9 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
         CPUs in force), ``requested``, ``scope`` (``"thread"`` or ``"process"``),
         ``notes`` (why a request was not granted), ``others_cpus`` (the other threads' CPUs
         with ``keep_off``, else ``None``), ``helpers`` (:func:`_raise_helpers`) and
-        ``memory_locked`` (real time: :func:`lock_memory`; lockstep: ``None``).
+        ``memory_locked`` (real time: :func:`lock_memory`; lockstep: ``None``) and
+        ``cpu_latency_held`` (real time with ``latency_qos``: :func:`hold_cpu_latency`;
+        else ``None``).
     """
     notes: list[str] = []
     others = None if all_threads else housekeeping_cpus(keep_off)
@@ -78,13 +84,18 @@ def apply_scheduling(fifo: bool, priority: int, cpus: Sequence[int],
     helpers = (_raise_helpers(granted_priority) if policy == "SCHED_FIFO" and not all_threads
                else None)
     locked = None
+    latency = None
     if not all_threads:
         locked, note = lock_memory()
         notes += [note] if note else []
+        if latency_qos:
+            latency, note = hold_cpu_latency()
+            notes += [note] if note else []
     return {"policy": policy, "priority": granted_priority, "affinity": affinity,
             "requested": {"fifo": fifo, "priority": priority, "cpus": list(cpus)},
             "scope": "process" if all_threads else "thread", "notes": notes,
-            "others_cpus": others, "helpers": helpers, "memory_locked": locked}
+            "others_cpus": others, "helpers": helpers, "memory_locked": locked,
+            "cpu_latency_held": latency}
 
 
 MCL_CURRENT, MCL_FUTURE, MCL_ONFAULT = 1, 2, 4
@@ -107,6 +118,36 @@ def lock_memory() -> tuple[bool, str]:
     if failed:
         err = ctypes.get_errno()
         return False, f"memory not locked (mlockall: {os.strerror(err)}; RLIMIT_MEMLOCK)"
+    return True, ""
+
+
+CPU_LATENCY_QOS = "/dev/cpu_dma_latency"
+"""The kernel's CPU wake-up latency request (PM QoS): while a process holds it open with a
+value written, no CPU enters an idle state slower to leave than that."""
+_held_latency: list[int] = []  # the open request (released when the process exits)
+
+
+def hold_cpu_latency(max_us: int = 0) -> tuple[bool, str]:
+    """Ask that no CPU idles in a state slower than ``max_us`` to leave, for as long as the
+    process lives (``cyclictest`` does the same).  At 0 an idle CPU polls instead of
+    halting: in a VM a halted virtual CPU waits for the hypervisor to run it again, which
+    can wake a sleeping loop milliseconds late (``host_wakeup`` stalls,
+    :mod:`bus.runtime.host_floor`).  The price is that idle CPUs keep the host's cores busy.
+
+    Returns ``(held, note)``; the note says why not (no such device, permission).
+    """
+    if _held_latency:
+        return True, ""
+    try:
+        fd = os.open(CPU_LATENCY_QOS, os.O_WRONLY)
+    except OSError as exc:
+        return False, f"CPU latency not held ({CPU_LATENCY_QOS}: {exc.strerror})"
+    try:
+        os.write(fd, struct.pack("i", max_us))
+    except OSError as exc:
+        os.close(fd)
+        return False, f"CPU latency not held (writing {CPU_LATENCY_QOS}: {exc.strerror})"
+    _held_latency.append(fd)
     return True, ""
 
 

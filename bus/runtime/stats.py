@@ -80,14 +80,24 @@ class LatenessStats:
         # a 1 kHz loop would otherwise grow by 2.4 MB a minute (the soak's memory bound)
         self._values = array.array("d")
         self._missed = array.array("i")
+        self._host = array.array("b")  # 1: late because of a host stall
+        self._in_host_stall = False
         self.overruns = 0
         self.max_s = 0.0
 
-    def add(self, lateness_s: float, missed: bool | int) -> None:
+    def add(self, lateness_s: float, missed: bool | int, host_stall: bool = False) -> None:
         """Record one iteration's lateness [s] and the deadlines it missed (a flag, or a
-        count when skipped deadlines are attributed to it: :meth:`DeadlineClock.wait_skipping`)."""
+        count when skipped deadlines are attributed to it: :meth:`DeadlineClock.wait_skipping`).
+
+        ``host_stall``: the iteration came after a stall that was the host's alone
+        (:data:`bus.runtime.host_floor.HOST_CAUSES`); it and the missed iterations that follow
+        until one is on time are flagged as the host's."""
         self._values.append(lateness_s)
         self._missed.append(int(missed))
+        if host_stall:
+            self._in_host_stall = True
+        self._in_host_stall = self._in_host_stall and bool(missed)
+        self._host.append(self._in_host_stall)
         self.overruns += missed
         if lateness_s > self.max_s:
             self.max_s = lateness_s
@@ -98,7 +108,15 @@ class LatenessStats:
         return len(self._values)
 
     def summary(self) -> dict:
-        """:func:`lateness_summary` of everything recorded."""
-        return lateness_summary(np.asarray(self._values), self.period_s,
-                                np.asarray(self._missed))
+        """:func:`lateness_summary` of everything recorded, with ``host_stall_steps`` (the
+        iterations flagged as a host stall's) and, when there are any, ``without_host``: the
+        same figures without them."""
+        values, missed = np.asarray(self._values), np.asarray(self._missed)
+        figures = lateness_summary(values, self.period_s, missed)
+        host = np.asarray(self._host, dtype=bool)
+        figures["host_stall_steps"] = int(host.sum())
+        if host.any():
+            figures["without_host"] = lateness_summary(values[~host], self.period_s,
+                                                       missed[~host])
+        return figures
 
