@@ -14,7 +14,7 @@ peers run at once and the measurement alternates between them in blocks
 
 Where the difference goes, step by step, each measured in the same rotation:
 
-* ``raw_zenoh_fifo``: a raw pair that receives as the rig does (a zenoh FIFO channel drained
+* ``raw_zenoh_fifo``: a raw pair that receives as the rig does (a zenoh ring channel drained
   by the main thread's blocking ``recv``, on both ends) instead of in zenoh's callback thread;
 * ``raw_zenoh_fifo_wildcard``: the same, subscribed as the rig is (``<prefix>/**`` on both
   ends, the keys of the pair declared to each session, publishers
@@ -143,7 +143,7 @@ def bench_rig(config, label: str) -> dict:
 
 
 HANDLERS = ("callback", "fifo", "fifo_wildcard")
-"""How a raw peer receives: in zenoh's callback thread, or from a FIFO channel (as the rig),
+"""How a raw peer receives: in zenoh's callback thread, or from a ring channel (as the rig),
 subscribed to its one key or, as the rig, to the whole key space (``bench/<handler>/**``)."""
 
 
@@ -172,7 +172,7 @@ def raw_echo(endpoint: str, handler: str = "callback") -> int:
     session = zenoh.open(session_config(config, "flight_computer"))
     publisher, listen, _declared = _declare(session, handler, "pong", "ping")
     if handler != "callback":
-        subscriber = session.declare_subscriber(listen, zenoh.handlers.FifoChannel(1 << 16))
+        subscriber = session.declare_subscriber(listen, zenoh.handlers.RingChannel(1 << 16))
         while (payload := subscriber.recv().payload.to_bytes()) != b"quit":
             publisher.put(payload)
     else:
@@ -228,7 +228,7 @@ class RawPingPong:
     With ``handler="callback"`` the pong's arrival is stamped in the subscriber callback
     (the earliest moment Python sees it) and the echo answers in its callback, so this
     baseline carries no receive-side Python work at all.  With ``"fifo"`` both ends take
-    the samples out of a FIFO channel in their main thread, as the rig's transport does.
+    the samples out of a ring channel in their main thread, as the rig's transport does.
     """
 
     def __init__(self, handler: str = "callback") -> None:
@@ -240,7 +240,7 @@ class RawPingPong:
         self.publisher, listen, self.declared = _declare(self.session, handler, "ping", "pong")
         if handler != "callback":
             self.pongs = _FifoPongs(self.session.declare_subscriber(
-                listen, zenoh.handlers.FifoChannel(1 << 16)))
+                listen, zenoh.handlers.RingChannel(1 << 16)))
             self.subscriber = self.pongs.subscriber
         else:
             pongs: queue.SimpleQueue = queue.SimpleQueue()

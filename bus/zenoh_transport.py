@@ -16,8 +16,9 @@ users, the other roles present ``user:password`` read from a file or an environm
 variable; a peer without them is never linked.  With ``access_control`` the plant's session
 also denies every message of a peer outside this run's key space (Zenoh ACL rules).
 
-Receive path: the subscriber feeds a zenoh FIFO channel (``zenoh.handlers.FifoChannel``),
-which the zenoh network thread fills without the GIL, and :meth:`ZenohTransport.recv`
+Receive path: the subscriber feeds a zenoh ring channel (``zenoh.handlers.RingChannel``,
+:data:`CHANNEL_CAPACITY`: a flood the node cannot drain drops the oldest frames and holds
+nothing up), which the zenoh network thread fills without the GIL, and :meth:`ZenohTransport.recv`
 takes samples straight out of it (``try_recv``, else a blocking ``recv`` with the GIL
 released).  There is no Python callback thread and no second queue, so a frame reaches the
 caller with one thread hop, as in a bare zenoh ping-pong.  zenoh-python's channel ``recv``
@@ -52,8 +53,10 @@ if TYPE_CHECKING:
 ID_BYTES = 2
 _monotonic = time.monotonic  # the transports' clock (bus.transport.now), bound for the hot path
 CHANNEL_CAPACITY = 1 << 16
-"""Capacity of the subscriber's FIFO channel (frames waiting for ``recv``).  A full channel
-would block the zenoh network thread, so it is far larger than any burst the rig sends."""
+"""Capacity of the subscriber's ring channel (frames waiting for ``recv``), far larger than
+any burst the rig sends.  Beyond it the oldest frames are dropped: a FIFO channel would
+instead block zenoh's receive thread when full, and the node's own sends waited behind it
+(under a flood the plant's loop stood still for seconds)."""
 SHORT_PAYLOAD_ID = 0x800
 """Arbitration id given to a payload too short to carry its own (beyond every 11-bit id, so
 the decoder and the receive budget count it as unknown)."""
@@ -262,7 +265,7 @@ class ZenohTransport(Transport):
         self._senders: dict[int, tuple[object, bytes]] = {}  # id -> (publisher, id bytes)
         self._subscriber = self._session.declare_subscriber(
             f"{rig}/**",
-            zenoh.handlers.FifoChannel(CHANNEL_CAPACITY),
+            zenoh.handlers.RingChannel(CHANNEL_CAPACITY),
             allowed_origin=zenoh.Locality.ANY,
         )
         self._wake_key = f"{self._prefix}/{_WAKE_CHUNK}"
