@@ -7,7 +7,8 @@ measured in the same run, on the same CPU: ``--windows`` rounds of four windows 
 * **bare FIFO** / **bare normal**: a sleep-then-spin loop at the plant's step h
   (:func:`bus.runtime.host_floor.floor_with`, ``rig.scheduling.spin_s``) in its own
   process on ``plant_cpus``, at ``SCHED_FIFO`` ``rig.scheduling.priority`` / at normal
-  scheduling, doing nothing else;
+  scheduling, with ``rig.scheduling.cpu_latency_qos`` as the nodes hold it, doing nothing
+  else;
 * **rig FIFO** / **rig normal**: a default ``rig up`` of ``--window-s`` simulated seconds
   (both nodes, the supervisor and its status line; only free ports are chosen) with
   ``rig.scheduling.fifo`` true / false and no automatic fallback, whose plant-step
@@ -37,6 +38,7 @@ import time
 from pathlib import Path
 
 from bus.runtime.host_floor import FLOOR_MARGIN, against_floor, floor_with, rt_throttle
+from bus.runtime.os_scheduling import hold_cpu_latency
 from config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,6 +53,8 @@ def bare_loop(duration_s: float, overrides: list[str] = ()) -> dict:
     """The bare loop for ``duration_s`` with the plant's CPUs and policy; its figures."""
     cfg = load_config(None, list(overrides))
     sched = cfg.rig.scheduling
+    if sched.cpu_latency_qos:  # as the rig's nodes do (this process lives for one window)
+        hold_cpu_latency()
     floor = floor_with(sched.fifo, sched.priority, list(sched.plant_cpus),
                        cfg.simulation.plant_step_s, sched.spin_s, duration_s)
     return {**_figures(floor), "policy": floor["policy"], "cpus": floor["cpus"],
