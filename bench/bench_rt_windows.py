@@ -65,7 +65,7 @@ def _figures(step: dict) -> dict:
     return {key: step.get(key) for key in FIGURES}
 
 
-def _bare_window(duration_s: float, overrides: list[str]) -> dict:
+def bare_window(duration_s: float, overrides: list[str]) -> dict:
     """The bare loop in its own process (as a node is): its JSON line."""
     sets = [arg for text in overrides for arg in ("--set", text)]
     result = subprocess.run([sys.executable, "-m", "bench.bench_rt_windows", "--bare",
@@ -135,7 +135,7 @@ def measure(windows: int, window_s: float, overrides: list[str] = (),
         for index in range(windows):
             row: dict = {"round": index}
             for policy, setting in POLICIES.items():
-                row[f"bare_{policy}"] = _bare_window(window_s, [*overrides, setting])
+                row[f"bare_{policy}"] = bare_window(window_s, [*overrides, setting])
                 row[f"rig_{policy}"] = _rig_window(
                     Path(tmp), f"rig{index}-{policy}", window_s,
                     [*overrides, setting, "rig.scheduling.fifo_fallback=false"])
