@@ -51,9 +51,15 @@ def test_a_sleep_on_an_idle_cpu_with_nothing_of_the_process_running_is_the_hosts
     # another thread of the process ran meanwhile (the GIL's holder): the rig's
     assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, 0.0059, 0.004) \
         == "blocked"
-    # the CPU was busy (I/O wait or another process), or its idle time is unknown
-    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, 0.001, 0.0) == "blocked"
-    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, None, 0.0) == "blocked"
+    # at normal priority with the CPU busy (another process ran first), or its idle time
+    # unknown: not shown to be the host's
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_OTHER", THROTTLE, 0.001, 0.0) == "blocked"
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_OTHER", THROTTLE, None, 0.0) == "blocked"
+    # at SCHED_FIFO no normal task delays a due wake-up: a late one is the host's
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, 0.001, 0.0) \
+        == "host_wakeup"
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_OTHER", THROTTLE, 0.0059, 0.0) \
+        == "host_wakeup"
 
 
 def test_a_stall_while_another_thread_of_the_process_runs_is_never_the_hosts():

@@ -22,10 +22,11 @@ time per iteration) and named after the largest part:
     the thread itself ran (its own code: a collection, a long step; in a VM also the time
     the hypervisor took the CPU away, which the guest counts as run);
 ``host_wakeup``
-    neither, while the thread's CPU sat idle for most of the stall (its ``cpuidle``
-    residency, :class:`CpuIdle`) and no other thread of the process ran: the thread slept,
-    nothing of the rig held it, and its wake-up came late (a real-time loop never sleeps
-    past its deadline by itself).
+    neither, while no other thread of the process ran (so none held the GIL or a lock it
+    waited for), and either the thread is ``SCHED_FIFO`` (no normal task delays its due
+    wake-up) or its CPU sat idle for most of the stall (its ``cpuidle`` residency,
+    :class:`CpuIdle`): the thread slept and its wake-up came late (a real-time loop never
+    sleeps past its deadline by itself).
     The host's, not the rig's: in a VM the hypervisor did not run the halted virtual CPU in
     time (``perf sched timehist`` shows the timer firing milliseconds late on an
     idle CPU, in the bare loop as in the rig); on bare metal, a deep idle state;
@@ -169,8 +170,11 @@ def name_stall(stall_s: float, ran_s: float, waited_s: float, blocked_s: float, 
     if largest == "ran":
         return "ran"
     if largest == "blocked":
-        host = (idle_s is not None and others_ran_s is not None
-                and idle_s >= 0.5 * blocked_s and others_ran_s <= 0.25 * blocked_s)
+        alone = others_ran_s is not None and others_ran_s <= 0.25 * blocked_s
+        # at SCHED_FIFO nothing of a normal priority delays a due wake-up; otherwise the
+        # CPU must have sat idle meanwhile
+        host = alone and (policy == "SCHED_FIFO"
+                          or (idle_s is not None and idle_s >= 0.5 * blocked_s))
         return "host_wakeup" if host else "blocked"
     gap = throttle.get("gap_s")
     if policy == "SCHED_FIFO" and gap and 0.25 * gap <= stall_s <= 2.5 * gap:
