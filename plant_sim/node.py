@@ -44,11 +44,12 @@ from config.errors import HilrigError
 from config.full_config import RigConfig
 from config.rig_schema import check_realtime_step
 from config.scenario_catalog import Scenario, controller_config, plant_config
+from plant_sim.errors import Diverged
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant import DivergenceBounds, Plant
 from plant_sim.plant_factory import build_plant
 from plant_sim.sampling import TRUTH_COLUMNS as SAMPLE_COLUMNS
-from plant_sim.sampling import Diverged, check_bounds, run_sample, step, truth_row
+from plant_sim.sampling import check_bounds, run_sample, step, truth_row
 
 TRUTH_COLUMNS = (*SAMPLE_COLUMNS, "k", "lateness_s", "overrun", "mono_s")
 """Truth record: every run's columns (:data:`plant_sim.sampling.TRUTH_COLUMNS`), then the
@@ -246,7 +247,7 @@ class PlantNode(NodeBase):
         """Wait for the start, then step on absolute deadlines until stopped (see module).
 
         Leaving the divergence bounds or the model's domain raises
-        :class:`~plant_sim.sampling.Diverged` (:meth:`main` makes it the verdict).
+        :class:`~plant_sim.errors.Diverged` (:meth:`main` makes it the verdict).
         """
         check_realtime_step(self.h)
         self.guard_floods(self.sample_time_s)

@@ -2,7 +2,7 @@
 
 The in-process harness, the two-process lockstep and the real-time node all drive the
 aircraft through these functions; leaving the divergence bounds or the model's domain is one
-exception, :class:`Diverged`.  ``truth.csv``'s columns of every run are
+exception, :class:`~plant_sim.errors.Diverged`.  ``truth.csv``'s columns of every run are
 :data:`TRUTH_COLUMNS`, a row :func:`truth_row`.
 """
 
@@ -10,38 +10,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from plant_sim.errors import ModelDomainError
+from plant_sim.errors import Diverged, ModelDomainError
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant import DivergenceBounds, Plant, divergence
 
 TRUTH_COLUMNS = ("t", *STATE_NAMES, "elevator_dev", "flap_dev", "throttle")
 """``truth.csv``'s columns of every run (the plant node adds its step and timing columns)."""
-
-
-class Diverged(Exception):
-    """The aircraft left the divergence bounds, or the model's domain (``domain``).
-
-    Parameters
-    ----------
-    detail : str
-        What left where (the state, its value and range; or the domain error).
-    t_s : float
-        The plant's time when it was found [s].
-    domain : bool
-        The model's domain was left (the integration could not go on).
-    """
-
-    def __init__(self, detail: str, t_s: float, domain: bool = False) -> None:
-        super().__init__(detail)
-        self.detail, self.t_s, self.domain = detail, t_s, domain
-
-    def message(self, t_s: float | None = None, spaced: bool = False) -> str:
-        """The run's reason: ``t=...: detail`` (at ``t_s``, default the plant's time;
-        ``spaced``: ``t = ...``, the offline runs' spelling)."""
-        equals = " = " if spaced else "="
-        when = f"t{equals}{self.t_s if t_s is None else t_s:.3f} s"
-        return f"model domain left at {when}: {self.detail}" if self.domain else \
-            f"{when}: {self.detail}"
 
 
 def apply_controls(plant: Plant, controls: Mapping[str, float]) -> None:

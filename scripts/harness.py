@@ -43,12 +43,12 @@ from flight_computer.sampling import (
     setpoint_of,
 )
 from flight_computer.signals import CHANNELS, Measurement
-from plant_sim.errors import ModelDomainError
+from plant_sim.errors import Diverged, ModelDomainError
 from plant_sim.integrator import rk4
 from plant_sim.linear_plant import LinearPlant
 from plant_sim.plant import SENSOR_SIGNALS, DivergenceBounds, Plant, divergence
 from plant_sim.plant_factory import build_plant, design_trim
-from plant_sim.sampling import TRUTH_COLUMNS, Diverged, run_sample, truth_row
+from plant_sim.sampling import TRUTH_COLUMNS, run_sample, truth_row
 from scripts.metrics import ResponseSummary, summarize
 
 _SENSOR_SIGNALS = tuple(SENSOR_SIGNALS.values())
