@@ -18,10 +18,12 @@ from config.errors import ConfigError
 from config.full_config import RigConfig
 from config.loader import DEFAULT_CONFIG_DIR, apply_overrides, validate_tree
 from config.strict_model import StrictModel
+from config.verdicts import RESPONSE
 from config.yaml_io import read_yaml
 
 FULL_STATE_SUFFIX = "-full-state"
-Verdict = Literal["stable", "oscillatory", "diverged", "saturated"]
+ResponseVerdict = Literal[tuple(v.value for v in RESPONSE)]
+"""A response's verdict (:data:`config.verdicts.RESPONSE`)."""
 
 
 class StateOffset(StrictModel):
@@ -58,7 +60,7 @@ class Scenario(StrictModel):
     equilibrium: FlightCondition | None = None
     plant_overrides: list[str] = []
     overrides: list[str] = []
-    expected_verdict: dict[str, Verdict] = {}
+    expected_verdict: dict[str, ResponseVerdict] = {}
 
 
 def scenario_directory(config_dir: str | Path | None = None) -> Path:

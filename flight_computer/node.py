@@ -58,6 +58,7 @@ from bus.transport import Transport
 from config.errors import ConfigError, HilrigError
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario, controller_config
+from config.verdicts import Verdict
 from flight_computer.design_store import DESIGN_HINT, law_from_document, read_design
 from flight_computer.sampling import (
     SAMPLE_COLUMNS,
@@ -197,17 +198,17 @@ class FlightComputerNode(NodeBase):
         deadline = time.monotonic() + self.cfg.rig.start_timeout_s
         while len(self._latest) < len(self.frames):
             if self.stop.is_set():
-                raise RunFinished("stopped", "stopped before the plant was heard")
+                raise RunFinished(Verdict.STOPPED, "stopped before the plant was heard")
             if time.monotonic() > deadline:
-                raise RunFinished("aborted", f"no sensor frames from the plant within "
-                                           f"{self.cfg.rig.start_timeout_s} s")
+                raise RunFinished(Verdict.ABORTED, f"no sensor frames from the plant within "
+                                                 f"{self.cfg.rig.start_timeout_s} s")
             self.drain(transport, 0.05)
         start = {"step": 0, "kind": SYNC_KINDS["start"], "node": NODES["flight_computer"]}
         while self._running_at is None:
             if self.stop.is_set():
-                raise RunFinished("stopped", "stopped during the start handshake")
+                raise RunFinished(Verdict.STOPPED, "stopped during the start handshake")
             if time.monotonic() > deadline:
-                raise RunFinished("aborted", "the plant did not start")
+                raise RunFinished(Verdict.ABORTED, "the plant did not start")
             transport.send(self.encoder.encode("sync", start))
             resend = time.monotonic() + START_RESEND_S
             while self._running_at is None and time.monotonic() < resend:
@@ -233,8 +234,8 @@ class FlightComputerNode(NodeBase):
                                             f"(> {self.stale_limit_s * 1e3:.1f} ms)")
             silence = self.cfg.bus.lockstep.peer_timeout_s
             if age > silence:
-                raise RunFinished("aborted", f"plant silent for {age:.1f} s (> {silence} s) at "
-                                           f"t={self.k * self.T:.3f} s")
+                raise RunFinished(Verdict.ABORTED, f"plant silent for {age:.1f} s "
+                                                 f"(> {silence} s) at t={self.k * self.T:.3f} s")
         elif self._stale:
             self._stale = False
             self.event("sensors_fresh", f"sensor age back to {age * 1e3:.1f} ms")
@@ -358,7 +359,7 @@ class FlightComputerNode(NodeBase):
             self._end_sample(status_every, skipped)
             k += 1
         self.wall_s = time.monotonic() - started
-        raise RunFinished("completed", f"{self.steps + 1} samples")
+        raise RunFinished(Verdict.COMPLETED, f"{self.steps + 1} samples")
 
     def _end_sample(self, status_every: int, skipped: int) -> None:
         """After a sample (run or held): the status file when due, the stop signal."""
@@ -408,7 +409,7 @@ class FlightComputerNode(NodeBase):
         client.stop()
         if self.stop.is_set():
             raise self.stopped()
-        raise RunFinished("completed", f"{self.steps + 1} samples")
+        raise RunFinished(Verdict.COMPLETED, f"{self.steps + 1} samples")
 
     # ------------------------------------------------------------------ entry
     def main(self, transport: Transport, lockstep: bool) -> None:

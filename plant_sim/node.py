@@ -44,6 +44,7 @@ from config.errors import HilrigError
 from config.full_config import RigConfig
 from config.rig_schema import check_realtime_step
 from config.scenario_catalog import Scenario, controller_config, plant_config
+from config.verdicts import Verdict
 from plant_sim.errors import Diverged
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant import DivergenceBounds, Plant
@@ -240,8 +241,8 @@ class PlantNode(NodeBase):
             self._held = self._trim_controls()
             self.plant.apply(0.0, 0.0, self._held["throttle"])
         elif action == "stop":
-            raise RunFinished("aborted", f"watchdog: controls {age * 1e3:.1f} ms old at "
-                                       f"t={self.k * self.h:.3f} s")
+            raise RunFinished(Verdict.ABORTED, f"watchdog: controls {age * 1e3:.1f} ms old at "
+                                             f"t={self.k * self.h:.3f} s")
 
     def run_realtime(self, transport: Transport) -> None:
         """Wait for the start, then step on absolute deadlines until stopped (see module).
@@ -261,9 +262,10 @@ class PlantNode(NodeBase):
             self.event("rejoin", self.resumed)
         if not self._wait_for_start(transport):
             if not self.stop.is_set():
-                raise RunFinished("aborted", f"no start from the flight computer within "
-                                           f"{rig.start_timeout_s} s")
-            raise RunFinished("stopped", f"stopped ({signal_name(self.stop)}) before the start")
+                raise RunFinished(Verdict.ABORTED, f"no start from the flight computer within "
+                                                 f"{rig.start_timeout_s} s")
+            raise RunFinished(Verdict.STOPPED,
+                              f"stopped ({signal_name(self.stop)}) before the start")
         self._heartbeat(transport, "running")
         self.event("start", "flight computer's start received")
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
@@ -300,8 +302,8 @@ class PlantNode(NodeBase):
             if self._peer_stopped:
                 self._stop_received(self.k * self.h)
             if end_k is not None and self.k >= end_k:
-                raise RunFinished("completed", "duration reached without the flight "
-                                             "computer's stop")
+                raise RunFinished(Verdict.COMPLETED, "duration reached without the flight "
+                                                   "computer's stop")
             step(self.plant)
             self.k += 1
 
@@ -313,9 +315,9 @@ class PlantNode(NodeBase):
         T = self.sample_time_s
         end = None if self.duration_s is None else round(self.duration_s / T) * T
         if end is not None and self.resumed is None and t < end - T + 1e-9:
-            raise RunFinished("interrupted", f"flight computer's stop{detail} received at "
-                                             f"t={t:.3f} s, before the end (t={end:.3f} s)")
-        raise RunFinished("completed", f"flight computer's stop{detail} received")
+            raise RunFinished(Verdict.INTERRUPTED, f"flight computer's stop{detail} received at "
+                                                   f"t={t:.3f} s, before the end (t={end:.3f} s)")
+        raise RunFinished(Verdict.COMPLETED, f"flight computer's stop{detail} received")
 
     # ------------------------------------------------------------------ lockstep
     def run_lockstep(self, transport: Transport) -> None:
@@ -346,7 +348,7 @@ class PlantNode(NodeBase):
             except Diverged as exc:
                 if not exc.domain:
                     after_answer(k)  # the row of the sample that ended outside the bounds
-                raise RunFinished("diverged", exc.message(
+                raise RunFinished(Verdict.DIVERGED, exc.message(
                     k * period if exc.domain else (k + 1) * period)) from None
             return self.plant.sensors()
 
@@ -378,4 +380,4 @@ class PlantNode(NodeBase):
         try:
             self.run_realtime(transport)
         except Diverged as exc:
-            raise RunFinished("diverged", exc.message(self.k * self.h)) from None
+            raise RunFinished(Verdict.DIVERGED, exc.message(self.k * self.h)) from None

@@ -33,6 +33,7 @@ from bus.runtime.signals import Interrupted, StopSignals
 from config.errors import ConfigError, HilrigError
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario
+from config.verdicts import Verdict
 from scripts.campaign_plan import FIGURES, NOISE_PREFIX, CampaignSpec, Plan, theta_column
 
 RESULTS_FILE = "results.jsonl"
@@ -159,7 +160,7 @@ def run_one(
             )  # fmt: skip
         summary = trajectory.summary(context.cfg)
     except HilrigError as exc:
-        return {**row, **{f: math.nan for f in FIGURES}, "verdict": "failed",
+        return {**row, **{f: math.nan for f in FIGURES}, "verdict": Verdict.FAILED.value,
                 **{theta_column(t): math.nan for t in context.probe_times_s},
                 "reason": f"{type(exc).__name__}: {exc}".replace("\n", " ")}  # fmt: skip
     theta = trajectory.truth[:, 2] - trajectory.trim_x[2]

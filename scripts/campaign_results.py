@@ -21,11 +21,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
+from config.verdicts import RESPONSE, Verdict  # noqa: E402
 from scripts.campaign_plan import FIGURES, NOISE_PREFIX, Plan  # noqa: E402
 
-VERDICTS = ("stable", "oscillatory", "saturated", "diverged", "failed")
-VERDICT_COLOURS = {"stable": "tab:green", "oscillatory": "tab:orange", "saturated": "tab:purple",
-                   "diverged": "tab:red", "failed": "black"}  # fmt: skip
+VERDICTS = tuple(v.value for v in (*RESPONSE, Verdict.FAILED))
+"""A run's verdicts: its response's, or ``failed`` (the run raised)."""
+VERDICT_COLOURS = dict(zip(VERDICTS, ("tab:green", "tab:orange", "tab:purple", "tab:red",
+                                      "black"), strict=True))
 PERCENTILES = (5, 50, 95)
 CONFIDENCE = 0.95
 SOBOL_RESAMPLES = 200

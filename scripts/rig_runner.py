@@ -34,6 +34,7 @@ from config import load_config
 from config.full_config import RigConfig
 from config.rig_schema import check_realtime_step
 from config.scenario_catalog import Scenario, controller_config, load_scenario
+from config.verdicts import exit_code
 from flight_computer.design_store import save_design
 from flight_computer.lqr_design import design_controller
 from scripts.node_processes import (
@@ -57,7 +58,7 @@ from scripts.run_directory import (
     write_failure,
     write_json,
 )
-from scripts.run_ending import exit_code, one_line
+from scripts.run_ending import one_line
 from scripts.run_judge import summarize_run, telemetry_summary
 
 DESIGN_FILE = "design.json"

@@ -17,6 +17,8 @@ status files and what the runner itself saw (a signal, the CAN hub dying):
   run that reached its end while a node dropped frames beyond their schedule's budget, or of
   a type only that node sends (:mod:`bus.flood`); the reason gives the counts per node and
   frame type, then the response's verdict.
+
+The verdicts and their exit codes are :class:`config.verdicts.Verdict`'s.
 """
 
 from __future__ import annotations
@@ -25,15 +27,11 @@ import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-EXIT_CODES = {"failed": 1, "aborted": 1, "error": 1, "interrupted": 3, "flooded": 1,
-              "intruded": 1}
-"""Exit code of ``rig up`` per verdict of a run that did not reach its end or whose bus was
-flooded or intruded (:func:`scripts.run_judge.flood_alerts`) (else 0; 2 stays for refused
-arguments and configurations)."""
+from config.verdicts import ENDS_THE_RUN, NODE_BROKE, Verdict, exit_code
+
 LABELS = {"plant": "plant", "flight_computer": "flight computer", "hub": "CAN hub",
           "runner": "rig up", "records": "run records:"}
 """How a part is named in a reason."""
-_BROKEN = ("diverged", "aborted", "error", "failed")
 _SOURCE_LOCATION = re.compile(r"\s+at \S+\.rs:\d+\.?")
 
 
@@ -66,9 +64,13 @@ class Ending:
         return asdict(self)
 
 
-def exit_code(verdict: str) -> int:
-    """``rig up``'s exit code for a run verdict (:data:`EXIT_CODES`, else 0)."""
-    return EXIT_CODES.get(verdict, 0)
+def _exited_as_judged(info: dict, status: dict) -> bool:
+    """Whether a node's exit code is the one of the verdict its final record names, a verdict
+    of its own making (``aborted``, ``interrupted``): the node ended as it says, it did not
+    break."""
+    verdict = status.get("verdict")
+    return bool(status.get("final")) and verdict not in NODE_BROKE \
+        and info.get("returncode") == exit_code(verdict)
 
 
 def one_line(text: str, limit: int = 400) -> str:
@@ -93,7 +95,7 @@ def signal_ending(signal_name: str, t_s: float, end_s: float | None) -> Ending:
     """``rig up`` itself got ``signal_name`` at simulated time ``t_s``."""
     of = f" of {end_s:.3f} s" if end_s is not None else ""
     cause = f"interrupted by {signal_name}"
-    return Ending("interrupted", f"rig up {cause} at t={t_s:.3f} s{of}", "runner", cause, t_s)
+    return Ending(Verdict.INTERRUPTED, f"rig up {cause} at t={t_s:.3f} s{of}", "runner", cause, t_s)
 
 
 def run_ending(exits: dict, statuses: dict, last_t: dict, run_dir: Path,
@@ -122,56 +124,58 @@ def run_ending(exits: dict, statuses: dict, last_t: dict, run_dir: Path,
     -------
     Ending or None
         In this order: a part the runner saw break; a node killed; a node that exited
-        non-zero; a node's own verdict diverged/aborted/error/failed (not ``aborted`` of a
-        node the runner stopped after a signal: it lost its stopped peer); a signal to
-        ``rig up``;
-        a node stopped early (a signal or an early stop frame); a node the runner stopped
-        without a final record; a run that ended before ``end_s``.
+        non-zero (other than with the code of the verdict it gave itself); a node's own
+        verdict diverged/aborted/error/failed (not ``aborted`` of a node the runner stopped
+        after a signal: it lost its stopped peer); a signal to ``rig up``; a node stopped
+        early (a signal or an early stop frame); a node the runner stopped without a final
+        record; a run that ended before ``end_s``.
     """
     t_run = max([float(v) for v in last_t.values()] or [0.0])
     if failures:
         first = failures[0]
         label = LABELS.get(first["part"], first["part"])
-        return Ending("failed", f"{label} {first['cause']}", first["part"], first["cause"],
+        return Ending(Verdict.FAILED, f"{label} {first['cause']}", first["part"], first["cause"],
                       first.get("t_s", t_run))
     roles = [r for r in ("plant", "flight_computer") if r in exits]
     for role in roles:
         info, t = exits[role], last_t.get(role, 0.0)
         if info.get("signal") and not info.get("by_runner"):
             cause = f"process died (signal {-info['returncode']}, {info['signal']})"
-            return Ending("aborted", f"{LABELS[role]} {cause} at t={t:.3f} s", role, cause, t)
+            return Ending(Verdict.ABORTED, f"{LABELS[role]} {cause} at t={t:.3f} s", role, cause, t)
     for role in roles:
         info, t = exits[role], last_t.get(role, 0.0)
-        if info.get("returncode") not in (0, None) and not info.get("signal"):
+        if info.get("returncode") not in (0, None) and not info.get("signal") \
+                and not _exited_as_judged(info, statuses.get(role) or {}):
             cause = node_cause(run_dir, role, statuses.get(role) or {})
-            return Ending("failed", f"{LABELS[role]} failed (exit code {info['returncode']}) "
+            return Ending(Verdict.FAILED, f"{LABELS[role]} failed (exit code {info['returncode']}) "
                           f"at t={t:.3f} s: {cause}", role, cause, t)
     for role in roles:
         status = statuses.get(role) or {}
-        if status.get("verdict") == "aborted" and interrupted and exits[role].get("by_runner"):
+        if status.get("verdict") == Verdict.ABORTED and interrupted \
+                and exits[role].get("by_runner"):
             continue  # it lost its peer, which the runner stopped on the signal
-        if status.get("verdict") in _BROKEN:
+        if status.get("verdict") in ENDS_THE_RUN:
             cause = one_line(status.get("reason", ""))
             return Ending(status["verdict"], f"{role}: {cause}", role, cause,
                           last_t.get(role, 0.0))
     if interrupted:
         return signal_ending(interrupted[0], t_run, end_s)
-    for verdict in ("stopped", "interrupted"):
+    for verdict in (Verdict.STOPPED, Verdict.INTERRUPTED):
         for role in roles:
             status = statuses.get(role) or {}
             if status.get("verdict") == verdict and not exits[role].get("by_runner"):
                 cause = one_line(status.get("reason", ""))
-                how = "stopped early" if verdict == "stopped" else "interrupted"
-                return Ending("interrupted", f"{LABELS[role]} {how}: {cause}", role, cause,
+                how = "stopped early" if verdict == Verdict.STOPPED else "interrupted"
+                return Ending(Verdict.INTERRUPTED, f"{LABELS[role]} {how}: {cause}", role, cause,
                               last_t.get(role, 0.0))
     for role in roles:
         info, t = exits[role], last_t.get(role, 0.0)
         if info.get("signal") and not (statuses.get(role) or {}).get("final"):
             cause = f"process ended by {info['signal']} without a final record"
-            return Ending("aborted", f"{LABELS[role]} {cause} at t={t:.3f} s", role, cause, t)
+            return Ending(Verdict.ABORTED, f"{LABELS[role]} {cause} at t={t:.3f} s", role, cause, t)
     fc_t = last_t.get("flight_computer", 0.0)
     if end_s is not None and sample_time_s and "flight_computer" in exits \
             and fc_t < end_s - sample_time_s + 1e-9:
         cause = f"the run ended at t={fc_t:.3f} s, before its end (t={end_s:.3f} s)"
-        return Ending("interrupted", cause, "flight_computer", cause, fc_t)
+        return Ending(Verdict.INTERRUPTED, cause, "flight_computer", cause, fc_t)
     return None

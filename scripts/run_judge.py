@@ -19,9 +19,10 @@ from bus.runtime.host_floor import against_floor, floor_text, stalls_text
 from bus.runtime.stats import distribution, lateness_summary
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario, controller_config
+from config.verdicts import Verdict, exit_code
 from flight_computer.sampling import setpoint_of
 from scripts.node_processes import STATUS_FILES, read_json
-from scripts.run_ending import EXIT_CODES, exit_code, run_ending
+from scripts.run_ending import run_ending
 from scripts.run_records import fc_sends, match_controls, read_csv
 
 FRAME_KEYS = ("received", "accepted", "lost", "duplicated", "corrupt", "wrong_length",
@@ -117,7 +118,8 @@ def flood_alerts(statuses: dict) -> dict:
     by_node = {role: status["flood"] for role, status in statuses.items()
                if (status.get("flood") or {}).get("by_frame")}
     totals = {kind: sum(v[kind] for v in by_node.values()) for kind in ("flood", "intrusion")}
-    verdict = "flooded" if totals["flood"] else "intruded" if totals["intrusion"] else None
+    verdict = Verdict.FLOODED if totals["flood"] else \
+        Verdict.INTRUDED if totals["intrusion"] else None
     where = "; ".join(
         f"{role}: " + ", ".join(
             f"{name} {counts['flood']} beyond its budget of {seen['budget_hz'].get(name)}/s"
@@ -288,11 +290,11 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         reasons, timing_verdict = [], "not_applicable"
         cause, cause_reason = None, ""
     diverged = statuses["plant"].get("reason") if statuses["plant"].get(
-        "verdict") == "diverged" else None
+        "verdict") == Verdict.DIVERGED else None
     response = _response(cfg, scenario, truth, fc, h, mode, diverged,
                          read_csv(run_dir / "setpoints.csv"))
     verdict, reason = (response["verdict"], response["reason"]) if response else (
-        "aborted", "no closed-loop samples recorded")
+        Verdict.ABORTED, "no closed-loop samples recorded")
     end_s = round(duration_s / T) * T if duration_s is not None else None
     ending = run_ending(exits, statuses, last_t, run_dir, failures, interrupted, end_s, T)
     if ending is not None:
@@ -307,7 +309,7 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         if note:
             reason = f"{reason}; {note}" if reason else note
     floods = flood_alerts(statuses)
-    if floods["verdict"] and verdict not in EXIT_CODES:  # a run that ended keeps its ending
+    if floods["verdict"] and exit_code(verdict) == 0:  # a run that ended keeps its ending
         verdict, reason = floods["verdict"], f"{floods['note']}; response: {verdict}: {reason}"
     elif floods["note"]:
         reason = f"{reason}; {floods['note']}"

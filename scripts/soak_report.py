@@ -48,6 +48,7 @@ import numpy as np
 from bus.catalog import Catalog
 from bus.codec import DecodedFrame, FrameDecoder
 from config import load_config
+from config.verdicts import ENDED_EARLY, NODE_BROKE, Verdict
 from scripts.run_records import read_csv
 
 LOOKAHEAD = 400
@@ -57,7 +58,7 @@ MATCH_SLACK_S = 0.001
 frame before it goes on the wire, the proxy when it takes it)."""
 FLUSH_LIMIT_S = 5.0
 """A record that went longer without growing while its node ran was not flushed as it went."""
-BAD_VERDICTS = ("diverged", "aborted", "error", "failed", "interrupted")
+BAD_VERDICTS = ENDED_EARLY | {Verdict.DIVERGED}
 """Node verdicts that fail the soak's loop check."""
 BOUNDED_FACTOR = 10.0
 """The soak's loop criterion: within this many settle bands of the set point at the end."""
@@ -426,7 +427,7 @@ def _records(plant_dirs: list[Path], fc_dirs: list[Path]) -> dict:
         ok = recorded == expected
         # a node ended by an error (a lost CAN hub) during step k: k is in its status, the
         # step's row may not have been written
-        broken = step and status.get("verdict") in ("failed", "error")
+        broken = step and status.get("verdict") in NODE_BROKE
         if broken and expected is not None:
             ok = recorded in (expected - 1, expected)
         checks.append({"what": what, "recorded": recorded, "expected": expected,

@@ -23,6 +23,7 @@ from config.errors import ConfigError, HilrigError
 from config.full_config import RigConfig, check_sample_time
 from config.loader import with_setting
 from config.scenario_catalog import Scenario
+from config.verdicts import Verdict
 from flight_computer.analysis import closed_loop_matrix, configuration, predict_critical_T
 from flight_computer.factory import build_law
 from scripts.harness import simulate
@@ -55,9 +56,6 @@ class SweepPoint:
 
 class PointFailed(HilrigError):
     """A sweep point's run did not produce a response to judge (the message says why)."""
-
-
-FAILED = "failed"
 
 
 def with_sample_time(cfg: RigConfig, period: float) -> RigConfig:
@@ -99,8 +97,9 @@ def measure_point(
         trajectory = runner(point_cfg, scenario, duration_s)
     except (HilrigError, OSError) as exc:
         return SweepPoint(
-            T=float(period), growth_rate=None, verdict=FAILED, predicted_growth_rate=rate,
-            predicted_spectral_radius=rho, predicted_frequency_hz=frequency,
+            T=float(period), growth_rate=None, verdict=Verdict.FAILED.value,
+            predicted_growth_rate=rate, predicted_spectral_radius=rho,
+            predicted_frequency_hz=frequency,
             first_saturation_s=None, note=f"{type(exc).__name__}: {exc}",
         )  # fmt: skip
     end = growth_window_end(trajectory)
@@ -248,13 +247,13 @@ def sweep(
             "duration_s": duration_s,
         },
         "rows": [p.as_dict() for p in rows],
-        "failed": [p.T for p in rows if p.verdict == FAILED],
+        "failed": [p.T for p in rows if p.verdict == Verdict.FAILED],
         "interrupted": interrupted,
     }
 
 
 def _first_bracket(points: Sequence[SweepPoint]) -> tuple[float, float] | None:
-    points = [p for p in points if p.verdict != FAILED]
+    points = [p for p in points if p.verdict != Verdict.FAILED]
     for before, after in zip(points, points[1:], strict=False):
         if not _unstable(before) and _unstable(after):
             return (before.T, after.T)

@@ -18,6 +18,7 @@ import numpy as np
 
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario
+from config.verdicts import ENDED_EARLY
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant_factory import design_trim
 from scripts.rig_options import UpOptions
@@ -26,8 +27,6 @@ from scripts.run_records import read_csv
 from scripts.sweep import PointFailed
 
 _CHANNELS = ("elevator_rad", "flap_rad", "throttle")
-#: Verdicts of a bus run that did not give a response to judge (not the loop's doing).
-RUN_FAILURES = ("aborted", "error", "failed", "interrupted")
 
 
 @dataclass(frozen=True)
@@ -48,10 +47,11 @@ def read_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, summary: dict) -
     Raises
     ------
     PointFailed
-        The run failed (:data:`RUN_FAILURES`) or left no samples in ``truth.csv``/``fc.csv``.
+        The run ended early (:data:`config.verdicts.ENDED_EARLY`: no response to judge, not
+        the loop's doing) or left no samples in ``truth.csv``/``fc.csv``.
     """
     verdict = summary.get("verdict")
-    if verdict in RUN_FAILURES:
+    if verdict in ENDED_EARLY:
         raise PointFailed(f"run {verdict}: {summary.get('reason') or 'no reason given'} "
                           f"(records in {run_dir})")
     truth = read_csv(run_dir / "truth.csv")

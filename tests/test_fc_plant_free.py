@@ -39,7 +39,8 @@ def test_node_runs_a_stored_design_to_its_end(tmp_path):
     result = _run("--run-dir", str(tmp_path / "run"), "--design", str(design), "--duration",
                   "1", "--set", "rig.start_timeout_s=0.3",
                   "--set", 'bus.zenoh.connect=["tcp/127.0.0.1:9"]')
-    assert result.returncode == 0, result.stderr
+    # a node that gave up exits with its verdict's code (config.verdicts), as rig up would
+    assert result.returncode == 1, result.stderr
     report = json.loads(result.stdout.splitlines()[0])
     assert report["verdict"] == "aborted" and "no sensor frames" in report["reason"]
 

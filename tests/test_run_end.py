@@ -9,7 +9,7 @@ import signal
 
 import pytest
 
-from scripts.run_ending import EXIT_CODES
+from config.verdicts import EXIT_CODES
 from scripts.run_records import read_csv
 from tests.rig_process import events, finish, start_rig, verdict_line, wait_status, zenoh_sets
 
@@ -71,7 +71,8 @@ def test_a_node_stopped_early_interrupts_the_run_and_is_named(tmp_path):
 
 
 def test_run_ending_names_the_first_cause_and_gives_the_exit_code(tmp_path):
-    from scripts.run_ending import exit_code, run_ending
+    from config.verdicts import exit_code
+    from scripts.run_ending import run_ending
 
     done = {"returncode": 0, "signal": None, "by_runner": False}
     by_rig = {"returncode": 0, "signal": None, "by_runner": True}

@@ -33,7 +33,7 @@ from bus.runtime.clock import NS, DeadlineClock, sleeping
 from bus.runtime.host_floor import HOST_CAUSES, StallWatch, floor_text, measure_floor, stall_text
 from bus.runtime.os_scheduling import apply_scheduling, freeze_heap, lockstep_scheduling
 from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
-from bus.runtime.run_end import FAILING_VERDICTS, RunFinished, node_outcome
+from bus.runtime.run_end import RunFinished, node_outcome
 from bus.runtime.signals import signal_name, stop_on_signals, watch_parent
 from bus.runtime.stats import LatenessStats
 from bus.status_file import write_json_atomic
@@ -41,6 +41,7 @@ from bus.transport import Transport, open_transport, sent_frames
 from config.bus_schema import BusConfig
 from config.errors import HilrigError
 from config.full_config import RigConfig
+from config.verdicts import EXIT_REFUSED, Verdict, exit_code
 
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
 STALL_EVENTS = 20
@@ -83,7 +84,7 @@ class NodeBase:
         self.encoder = FrameEncoder(self.catalog)
         self.decoder = FrameDecoder(self.catalog)
         self.events: list[dict] = []
-        self.verdict, self.reason = "completed", ""
+        self.verdict, self.reason = Verdict.COMPLETED.value, ""
         self.mode, self.k, self.period_s = "realtime", 0, 0.0
         self.lateness: LatenessStats | None = None
         self.scheduling: dict | None = None
@@ -242,7 +243,7 @@ class NodeBase:
             if self.stop.is_set():
                 raise self.stopped()
             if end_k is not None and self.k >= end_k:
-                raise RunFinished("completed", f"duration {duration_s} s reached")
+                raise RunFinished(Verdict.COMPLETED, f"duration {duration_s} s reached")
             self.k += 1
 
     def measure_floor(self) -> None:
@@ -278,7 +279,7 @@ class NodeBase:
     def stopped(self, at: bool = True) -> RunFinished:
         """The ending of a stop signal (``at``: with the node's time)."""
         where = f" at t={self.time_s():.3f} s" if at else ""
-        return RunFinished("stopped", f"stopped by {signal_name(self.stop)}{where}")
+        return RunFinished(Verdict.STOPPED, f"stopped by {signal_name(self.stop)}{where}")
 
     def schedule(self, cpus, lockstep: bool) -> None:
         """Ask for the node's OS scheduling on ``cpus`` (lockstep: affinity only, the whole
@@ -361,10 +362,10 @@ def node_main(prog: str, description: str, make_node: Callable, argv: list[str] 
               add_arguments: Callable | None = None) -> int:
     """The shared ``main`` of ``python -m plant_sim`` and ``python -m flight_computer``.
 
-    Parses the node arguments (``config.rig_schema.add_node_arguments`` plus
+    Parses the node arguments (:func:`bus.runtime.arguments.add_node_arguments` plus
     ``add_arguments(parser)``), builds the node with ``make_node(args, cfg, scenario,
-    duration_s, stop)``, runs it, prints its final report as one JSON line and returns 0 (or
-    1 for a :data:`FAILING_VERDICTS` verdict, 2 for a refused configuration).
+    duration_s, stop)``, runs it, prints its final report as one JSON line and returns its
+    verdict's exit code (:class:`config.verdicts.Verdict`; 2 for a refused configuration).
     """
     parser = argparse.ArgumentParser(prog=f"python -m {prog}", description=description,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -379,7 +380,7 @@ def node_main(prog: str, description: str, make_node: Callable, argv: list[str] 
         node = make_node(args, cfg, scenario, duration, stop)
     except HilrigError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_REFUSED
     report = node.run(lockstep=args.lockstep)
     print(json.dumps({k: report[k] for k in ("role", "verdict", "reason", "t", "k")}))
-    return 1 if report["verdict"] in FAILING_VERDICTS else 0
+    return exit_code(report["verdict"])

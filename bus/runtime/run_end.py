@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from config.errors import HilrigError
+from config.verdicts import Verdict
 
 
 class RunFinished(Exception):
@@ -13,11 +14,6 @@ class RunFinished(Exception):
     def __init__(self, verdict: str, reason: str) -> None:
         super().__init__(reason)
         self.verdict, self.reason = verdict, reason
-
-
-FAILING_VERDICTS = ("error", "failed")
-"""Node verdicts of a run that broke: ``error`` (a :class:`~config.errors.HilrigError`: the
-project refused or lost something and said why), ``failed`` (any other exception)."""
 
 
 def failure_cause(exc: BaseException) -> str:
@@ -35,21 +31,22 @@ def failure_cause(exc: BaseException) -> str:
 def node_outcome(exc: BaseException) -> tuple[str, str]:
     """A node's ``(verdict, reason)`` for the exception that ended its run.
 
-    :class:`RunFinished` carries its own; a :class:`~config.errors.PeerSilentError` is
-    ``aborted``; another :class:`~config.errors.HilrigError` is ``error``; anything else is
-    ``failed`` with :func:`failure_cause` (its traceback goes to stderr), never
-    ``completed``.
+    :class:`RunFinished` carries its own; a :class:`~bus.errors.PeerSilentError` is
+    ``aborted``; another :class:`~config.errors.HilrigError` is ``error`` (the project
+    refused or lost something and said why); anything else is ``failed`` with
+    :func:`failure_cause` (its traceback goes to stderr), never ``completed``
+    (:class:`config.verdicts.Verdict`).
     """
     from bus.errors import PeerSilentError
 
     if isinstance(exc, RunFinished):
         return exc.verdict, exc.reason
     if isinstance(exc, PeerSilentError):
-        return "aborted", str(exc)
+        return Verdict.ABORTED.value, str(exc)
     if isinstance(exc, HilrigError):
-        return "error", str(exc)
+        return Verdict.ERROR.value, str(exc)
     import traceback
 
     traceback.print_exception(exc, file=sys.stderr)
-    return "failed", failure_cause(exc)
+    return Verdict.FAILED.value, failure_cause(exc)
 

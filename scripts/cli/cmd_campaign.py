@@ -7,10 +7,10 @@ import sys
 
 from bus.runtime.arguments import add_config_arguments, number, seconds
 from config.errors import ConfigError
+from config.verdicts import Verdict
 from scripts.campaign import CampaignInterrupted, run_campaign
 from scripts.campaign_plan import MAX_RUNS
 from scripts.cli.output import print_json
-from scripts.run_ending import EXIT_CODES
 
 
 def register(subparsers) -> None:
@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         )  # fmt: skip
     except CampaignInterrupted as exc:
         print(f"rig campaign: {exc}", file=sys.stderr)
-        return EXIT_CODES["interrupted"]
+        return Verdict.INTERRUPTED.exit_code
     if args.json:
         print_json(result)
         return 0

@@ -17,17 +17,15 @@ import numpy as np
 from bus.runtime.arguments import add_config_arguments, load_from_args, number, seconds
 from bus.runtime.records import CsvLog
 from config.envelope_schema import AxisName
+from config.verdicts import Verdict
 from scripts import envelope as env
 from scripts.cli.output import print_json
 from scripts.run_directory import new_run_dir, write_config, write_json
-from scripts.run_ending import EXIT_CODES
 
 AXES: tuple[str, ...] = AxisName.__args__  # type: ignore[attr-defined]
 COLOURS = {"ok": "tab:green", "sluggish": "tab:olive", "oscillatory": "tab:orange",
            "saturated": "tab:purple", "unstable": "tab:red", "untrimmed": "tab:gray",
            env.NOT_RUN: "lightgray"}  # fmt: skip
-#: Exit code of an interrupted envelope: the one of an interrupted ``rig up``.
-EXIT_INTERRUPTED = EXIT_CODES["interrupted"]
 CSV_COLUMNS = ("controller", "axis", *AXES, "class", "flags", "settling_time_s",
                "saturation_time_s", "spectral_radius", "min_damping", "peak_elevator",
                "peak_flap", "peak_throttle", "reason")  # fmt: skip
@@ -123,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"== {controller} ==")
             print(_grid_table(result) if args.grid else _sweep_table(cfg, result))
         print(f"wrote {directory}", file=sys.stdout)
-    return EXIT_INTERRUPTED if interrupted else 0
+    return Verdict.INTERRUPTED.exit_code if interrupted else 0
 
 
 def _rows(results: dict, grid: bool):

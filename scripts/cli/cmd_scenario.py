@@ -5,10 +5,10 @@ from __future__ import annotations
 from bus.runtime.arguments import add_config_arguments, load_from_args
 from config.errors import ConfigError
 from config.scenario_catalog import list_scenarios, load_scenario
+from config.verdicts import exit_code
 from scripts.cli.cmd_simulate import add_run_arguments, report
 from scripts.cli.output import print_json
 from scripts.offline_run import run_offline
-from scripts.run_ending import exit_code
 
 
 def register(subparsers) -> None:

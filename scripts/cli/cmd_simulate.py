@@ -8,9 +8,9 @@ import sys
 from bus.runtime.arguments import add_config_arguments, load_from_args, number, seconds
 from config.errors import ConfigError
 from config.scenario_catalog import load_scenario
+from config.verdicts import exit_code
 from scripts.cli.output import print_json
 from scripts.offline_run import run_offline
-from scripts.run_ending import exit_code
 
 SUMMARY_KEYS = (
     "verdict",

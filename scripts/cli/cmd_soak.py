@@ -14,8 +14,8 @@ from __future__ import annotations
 
 from bus.faults import parse_faults
 from bus.runtime.arguments import add_config_arguments, count, number
+from config.verdicts import Verdict
 from scripts.cli.output import print_json
-from scripts.run_ending import EXIT_CODES
 from scripts.soak import TRANSPORTS, SoakOptions, run_soak
 from scripts.soak_report import soak_table
 
@@ -88,5 +88,5 @@ def run(args) -> int:
     else:
         print(soak_table(report))
     if (report.get("rig_summary") or {}).get("verdict") == "interrupted":
-        return EXIT_CODES["interrupted"]
+        return Verdict.INTERRUPTED.exit_code
     return 0 if report["verdict"] == "pass" else 1

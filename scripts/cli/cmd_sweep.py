@@ -7,11 +7,11 @@ import sys
 from bus.runtime.arguments import add_config_arguments, load_from_args, number, seconds
 from bus.runtime.records import CsvLog
 from config.scenario_catalog import load_scenario
+from config.verdicts import Verdict
 from scripts.cli.output import print_json
 from scripts.plots import plot_sweep
 from scripts.run_directory import new_run_dir, write_config, write_json
-from scripts.run_ending import EXIT_CODES
-from scripts.sweep import FAILED, grid, in_process_run, sweep, usable_periods
+from scripts.sweep import grid, in_process_run, sweep, usable_periods
 
 
 def register(subparsers) -> None:
@@ -98,12 +98,12 @@ def run(args) -> int:
         write_rows(directory / "sweep.csv", result["rows"])
         plot_sweep(directory / "sweep.png", result)
     result["run_dir"] = str(directory)
-    failed = [row for row in result["rows"] if row["verdict"] == FAILED]
+    failed = [row for row in result["rows"] if row["verdict"] == Verdict.FAILED]
     for row in failed:
         print(f"rig sweep: point T = {row['T']} s failed: {row['note']}", file=sys.stderr)
     code = 1 if failed else 0
     if result["interrupted"]:
-        code = EXIT_CODES["interrupted"]
+        code = Verdict.INTERRUPTED.exit_code
         print(f"rig sweep: interrupted by {result['interrupted']}; {len(result['rows'])} "
               f"points finished, written to {directory}", file=sys.stderr)
     if args.json:

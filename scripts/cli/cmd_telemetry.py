@@ -11,8 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from bus.runtime.arguments import add_config_arguments, load_from_args, seconds
+from config.verdicts import Verdict
 from scripts.cli.output import print_json
-from scripts.run_ending import EXIT_CODES
 
 
 def register(subparsers) -> None:
@@ -46,6 +46,11 @@ def run(args) -> int:
     else:
         print(f"telemetry {report['verdict']}: {report['reason']}  (records in {run_dir})\n"
               f"commands {report['commands']}  signing {report['signing']}")
-    if report["verdict"] == "stopped":
-        return EXIT_CODES["interrupted"]
-    return 1 if report["verdict"] in ("aborted", "error") else 0
+    return command_verdict(report["verdict"]).exit_code
+
+
+def command_verdict(node_verdict: str) -> Verdict:
+    """The command's verdict for the bridge's: a bridge stopped by a signal is the user's
+    run of ``rig telemetry`` interrupted (a node stopped by ``rig up`` is not)."""
+    verdict = Verdict(node_verdict)
+    return Verdict.INTERRUPTED if verdict is Verdict.STOPPED else verdict

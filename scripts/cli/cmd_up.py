@@ -17,12 +17,12 @@ node (or, ``telemetry``, the MAVLink bridge) of the announced run (:mod:`scripts
 from __future__ import annotations
 
 from bus.runtime.arguments import add_config_arguments, seconds
+from config.verdicts import exit_code
 from scripts.cli.output import print_json
 from scripts.closing_table import closing_table
 from scripts.node_processes import MODULES
 from scripts.rig_options import UpOptions
 from scripts.rig_runner import run_rig
-from scripts.run_ending import exit_code
 
 
 def register(subparsers) -> None:

@@ -21,8 +21,8 @@ import sys
 import scripts.cli
 from bus.runtime.signals import Interrupted, StopSignals
 from config.errors import HilrigError
+from config.verdicts import EXIT_REFUSED, Verdict
 from scripts.run_directory import RecordsError, write_failure
-from scripts.run_ending import EXIT_CODES
 
 DISK_ERRORS = (errno.ENOSPC, errno.EROFS, errno.EDQUOT)
 """``OSError`` numbers of a disk that takes no more records."""
@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
-        return 2
+        return EXIT_REFUSED
     stops = StopSignals(raising=True).__enter__()
     try:
         return _run(args)
@@ -63,19 +63,19 @@ def _run(args: argparse.Namespace) -> int:
         return int(args.func(args) or 0)
     except Interrupted as exc:
         print(f"rig {args.command}: interrupted by {exc.signal_name}", file=sys.stderr)
-        return EXIT_CODES["interrupted"]
+        return Verdict.INTERRUPTED.exit_code
     except RecordsError as exc:
         print(f"rig {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except HilrigError as exc:
         print(f"rig {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_REFUSED
     except OSError as exc:
         if exc.errno not in DISK_ERRORS:
             raise
         print(f"rig {args.command}: error: {write_failure(exc, exc.filename)}",
               file=sys.stderr)
-        return EXIT_CODES["failed"]
+        return Verdict.FAILED.exit_code
 
 
 if __name__ == "__main__":
