@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from bus.can_hub import free_port
+from bus.ports import free_port
 from scripts.rig_options import UpOptions
 from scripts.rig_runner import run_rig
 

@@ -16,13 +16,7 @@ import sys
 import time
 
 from bus.errors import BusError
-
-
-def free_port(host: str = "127.0.0.1") -> int:
-    """A TCP port that was free on ``host`` a moment ago."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind((host, 0))
-        return sock.getsockname()[1]
+from bus.ports import free_port
 
 
 def wait_for_port(host: str, port: int, timeout: float) -> bool:

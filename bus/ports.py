@@ -19,12 +19,12 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import socket
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bus.can_hub import free_port
 from bus.catalog import RUN_TAG_BITS, run_tag
 from bus.errors import BusError
 from config.bus_schema import BusConfig
@@ -52,6 +52,13 @@ class BusPort:
     setting: str
     host: str
     port: int
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free on ``host`` a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind((host, 0))
+        return sock.getsockname()[1]
 
 
 def tcp_endpoint(endpoint: str) -> tuple[str, int] | None:

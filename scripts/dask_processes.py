@@ -12,7 +12,8 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from bus.can_hub import free_port, wait_for_port
+from bus.can_hub import wait_for_port
+from bus.ports import free_port
 from config.errors import ConfigError
 
 HOST = "127.0.0.1"

@@ -29,9 +29,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bus.can_hub import CanHub, free_port
+from bus.can_hub import CanHub
 from bus.can_transport import socketcan_available
 from bus.faults import FAULT_ENV, FaultPlan, FaultSpec
+from bus.ports import free_port
 from config.errors import ConfigError
 from scripts.node_processes import ROOT, node_command
 from scripts.rig_options import UpOptions

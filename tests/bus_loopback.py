@@ -10,8 +10,8 @@ import subprocess
 import sys
 import time
 
-from bus.can_hub import free_port
 from bus.errors import BusError
+from bus.ports import free_port
 from bus.transport import FrameLike, ReceivedFrame, Transport, now
 from config.bus_schema import BusConfig, CanSettings, ZenohSettings
 from tests.echo_peer import PING_ID, QUIT_ID

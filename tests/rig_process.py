@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from bus.can_hub import free_port
+from bus.ports import free_port
 from tests.rig_cli import REPO, loaded_host_args
 
 

@@ -14,8 +14,8 @@ schedule, or sends a type the receiver never gets, so the run's verdict is ``flo
 
 from __future__ import annotations
 
-from bus.can_hub import free_port
 from bus.catalog import run_tag
+from bus.ports import free_port
 from scripts.run_records import read_csv
 from tests.bus_loopback import can_config, zenoh_config
 from tests.concurrent_rigs import (

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import pytest
 
-from bus.can_hub import CanHub, free_port
+from bus.can_hub import CanHub
 from bus.can_transport import CanTransport, socketcan_available
 from bus.catalog import Catalog
 from bus.codec import FrameDecoder, FrameEncoder
 from bus.errors import BusError
+from bus.ports import free_port
 from bus.recording import BusRecorder, read_log
 from bus.transport import open_transport
 from bus.zenoh_transport import key_expression, session_config

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import pytest
 
-from bus.can_hub import free_port
+from bus.ports import free_port
 from bus.runtime.rt_privileges import has_capability
 from tests.test_telemetry import free_udp_port
 

@@ -15,7 +15,7 @@ import socket
 
 import pytest
 
-from bus.can_hub import free_port
+from bus.ports import free_port
 from tests.rig_process import events, finish, start_rig, verdict_line, wait_status, zenoh_sets
 
 

@@ -15,9 +15,9 @@ import secrets
 
 import pytest
 
-from bus.can_hub import free_port
 from bus.catalog import Catalog
 from bus.flood import FLOOD_BURST, FLOOD_SLACK, FLOOD_WINDOW_S, UNKNOWN, FloodGuard, frame_rates
+from bus.ports import free_port
 from config import load_config
 from config.bus_schema import ZenohAuth
 from scripts.run_records import read_csv

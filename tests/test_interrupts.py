@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from bus.can_hub import free_port
+from bus.ports import free_port
 from tests.rig_cli import REPO, rig_command
 from tests.rig_process import zenoh_sets
 

@@ -7,7 +7,7 @@ early, and the second CAN hub "started" on the first one's port and both runs sh
 
 from __future__ import annotations
 
-from bus.can_hub import free_port
+from bus.ports import free_port
 from scripts.run_records import read_csv
 from tests.concurrent_rigs import config_of, finish, start_rig, wait_listening
 

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bus.can_hub import free_port
+from bus.ports import free_port
 from bus.recording import read_log
 from config import load_config
 from config.scenario_catalog import load_scenario

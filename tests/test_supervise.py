@@ -15,8 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from bus.can_hub import free_port
-from bus.ports import active_runs
+from bus.ports import active_runs, free_port
 from bus.status_file import write_json_atomic
 from scripts.rig_options import UpOptions
 from scripts.supervise import EXIT_FILES, process_start_boot_s, supervise, wait_for_announcement

@@ -54,7 +54,7 @@ def test_rig_sweep_json_contract(tmp_path):
 
 
 def _zenoh_ports() -> tuple[str, ...]:
-    from bus.can_hub import free_port
+    from bus.ports import free_port
 
     endpoint = f'["tcp/127.0.0.1:{free_port()}"]'
     return (f"bus.zenoh.listen={endpoint}", f"bus.zenoh.connect={endpoint}", *LOADED_HOST_SETS)

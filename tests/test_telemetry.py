@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bus.can_hub import free_port
+from bus.ports import free_port
 from bus.telemetry.messages import FT
 from config import load_config
 from scripts.run_records import read_csv

@@ -13,9 +13,9 @@ import secrets
 
 import pytest
 
-from bus.can_hub import free_port
 from bus.catalog import run_tag
 from bus.errors import BusError
+from bus.ports import free_port
 from bus.zenoh_transport import read_credentials
 from config.bus_schema import ZenohAuth
 from scripts.run_records import read_csv
