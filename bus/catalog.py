@@ -42,6 +42,8 @@ from config.bus_schema import BusConfig, SignalRange
 
 COUNTER_BITS = 4
 """Width of every frame's alive counter."""
+COUNTER_CYCLE = 1 << COUNTER_BITS
+"""Frames after which an alive counter repeats (it counts modulo this)."""
 CRC_BITS = 8
 """Width of every frame's CRC-8."""
 RUN_TAG_BITS = 4
@@ -55,10 +57,10 @@ MAX_DATA_BYTES = 8
 
 NODES = {"plant": 0, "flight_computer": 1, "monitor": 2}
 """Node numbers carried by ``sync``, ``heartbeat`` and ``status`` frames."""
-SYNC_KINDS = {"start": 0, "request": 1, "reply": 2, "stop": 3}
-"""Meaning of the ``sync`` frame's ``kind`` signal."""
-NODE_STATES = {"init": 0, "running": 1, "stopped": 2, "fault": 3}
-"""Meaning of the ``heartbeat`` frame's ``state`` signal."""
+SYNC_KINDS = {"start": 0, "reply": 2, "stop": 3}
+"""Meaning of the ``sync`` frame's ``kind`` signal (the kinds that are sent)."""
+NODE_STATES = {"init": 0, "running": 1}
+"""Meaning of the ``heartbeat`` frame's ``state`` signal (the states that are sent)."""
 
 
 def run_tag(run_id: str) -> int:
@@ -91,7 +93,7 @@ _FRAMES: dict[str, tuple[int, tuple[_Field, ...], str]] = {
         0x100,
         (
             _Field("step", bits=32, comment="lockstep step index k"),
-            _Field("kind", bits=2, comment="0 start, 1 request, 2 reply, 3 stop"),
+            _Field("kind", bits=2, comment="0 start, 2 reply, 3 stop"),
             _NODE,
         ),
         "Lockstep start and stop (a step's request and reply are the controls and sensors "

@@ -8,7 +8,7 @@ type with a readable reason, and arbitrary bytes never raise.
 
 Freshness: with ``gap = (counter - last accepted counter) mod 16``, a gap of 0 is a
 ``duplicated`` frame when its bytes equal the last accepted frame's (a lockstep re-send,
-legitimate and answered) and ``replayed`` otherwise; a counter up to :data:`REPLAY_WINDOW`
+legitimate and answered) and ``replayed`` otherwise; a counter up to :data:`BEHIND_WINDOW`
 (3) behind the last accepted one (gap 13..15) is ``out_of_order`` if it was counted as lost
 (a late frame) and ``replayed`` otherwise; any other gap is newer (gap - 1 frames lost).
 Neither is applied.  A 4-bit counter cannot tell a frame 16 counts old from a fresh one:
@@ -39,7 +39,7 @@ except ImportError:  # pragma: no cover - depends on the environment
     _crc8 = Crc8SaeJ1850.calc
 
 from bus.catalog import (
-    COUNTER_BITS,
+    COUNTER_CYCLE,
     CRC_BITS,
     RUN_TAG_BITS,
     RUN_TAG_START,
@@ -50,7 +50,6 @@ from bus.catalog import (
 from bus.errors import BusError
 from bus.fastnew import EMPTY, fast_constructor
 
-COUNTER_MODULO = 1 << COUNTER_BITS
 UNKNOWN = "unknown"
 """Key of :attr:`FrameDecoder.stats` under which frames with unknown identifiers are counted."""
 STAT_KEYS = (
@@ -72,8 +71,6 @@ BEHIND_WINDOW = 3
 it is rejected as ``out_of_order`` (never applied); if the gap it fills was counted as lost,
 that loss is taken back (the frame was late, not lost); one that was not counted as lost is
 ``replayed``.  Gaps up to 12 still count as losses."""
-REPLAY_WINDOW = BEHIND_WINDOW
-"""How many counts behind the last accepted frame a frame is rejected (``replayed``)."""
 RESYNC_AFTER_S = 1.0
 """Silence of a frame type [s] after which its sequence starts anew (module docstring): far
 longer than a lockstep re-send's wait (``bus.lockstep.timeout_s``, 0.25 s; a re-send repeats
@@ -218,7 +215,7 @@ class CompiledFrame:
         fields = {name: (shift, mask) for name, shift, mask in layout.fields}
         header_ok = (
             fields.get("crc") == (0, (1 << CRC_BITS) - 1)
-            and fields.get("counter") == (CRC_BITS, COUNTER_MODULO - 1)
+            and fields.get("counter") == (CRC_BITS, COUNTER_CYCLE - 1)
             and fields.get("run") == (RUN_TAG_START, (1 << RUN_TAG_BITS) - 1)
             and len(fields) == len(spec.signals) + 3
             and all(s.name in fields for s in spec.signals)
@@ -335,7 +332,7 @@ def encode(
     """
     compiled = compiled_frame(catalog, frame_name)
     if compiled is not None:
-        counter %= COUNTER_MODULO
+        counter %= COUNTER_CYCLE
         try:
             result = compiled.encode(values, counter)
         except Exception:  # noqa: BLE001 - the generic path below raises the proper error
@@ -351,7 +348,7 @@ def _encode_generic(
     """:func:`encode` through :meth:`Catalog.clip` and the layout or cantools."""
     spec = catalog.frame(frame_name)
     clipped, saturated = catalog.clip(frame_name, values)
-    counter %= COUNTER_MODULO
+    counter %= COUNTER_CYCLE
     clipped["crc"] = 0
     clipped["counter"] = counter
     clipped["run"] = catalog.run_tag
@@ -391,7 +388,7 @@ class FrameEncoder:
         """Encode a frame with the next alive counter of its type (or ``counter`` if given)."""
         if counter is None:
             counter = self._counters[frame_name]
-        self._counters[frame_name] = (counter + 1) % COUNTER_MODULO
+        self._counters[frame_name] = (counter + 1) % COUNTER_CYCLE
         try:
             fast = self._compiled[frame_name]
         except KeyError:
@@ -399,7 +396,7 @@ class FrameEncoder:
             fast = self._compiled[frame_name] = None if compiled is None else compiled.encode
         if fast is not None:
             try:
-                result = fast(values, counter % COUNTER_MODULO)
+                result = fast(values, counter % COUNTER_CYCLE)
             except Exception:  # noqa: BLE001 - encode() below raises the proper error
                 result = None
             if result is not None:
@@ -549,13 +546,13 @@ class FrameDecoder:
                 f"{self.run_tag} (a frame of another run)",
                 timestamp,
             )
-        counter = header & (COUNTER_MODULO - 1)
+        counter = header & (COUNTER_CYCLE - 1)
         if checked is None:
             values, saturated, node = self._decode_generic(name, data, layout, payload)
         sequence = self._sequences[(name, node)]
         last = sequence.last
         if last is not None:
-            gap = (counter - last) % COUNTER_MODULO
+            gap = (counter - last) % COUNTER_CYCLE
             if gap == 0 and data == sequence.data:
                 return self._reject(
                     name,
@@ -563,7 +560,7 @@ class FrameDecoder:
                     f"frame {name!r}: counter {counter} repeated (duplicate frame)",
                     timestamp,
                 )
-            if (gap == 0 or gap >= COUNTER_MODULO - BEHIND_WINDOW) \
+            if (gap == 0 or gap >= COUNTER_CYCLE - BEHIND_WINDOW) \
                     and timestamp - sequence.time > self.resync_after_s:
                 # not newer, but after a silence of its sender (restarted?): start anew
                 self.reasons.append(f"frame {name!r}: sequence resynchronized at counter "
@@ -571,7 +568,7 @@ class FrameDecoder:
                                     f"without one")
                 gap = 1
                 sequence.missing, sequence.unclaimed = (), 0
-            if gap == 0 or gap >= COUNTER_MODULO - BEHIND_WINDOW:
+            if gap == 0 or gap >= COUNTER_CYCLE - BEHIND_WINDOW:
                 if gap and sequence.unclaimed and counter in sequence.missing:
                     # late, not lost: take the loss back
                     sequence.missing = tuple(c for c in sequence.missing if c != counter)
@@ -599,7 +596,7 @@ class FrameDecoder:
                 missing = gap - 1 - filled
                 # which of the gap's counters were the corrupt ones is unknown (their CRC
                 # failed): a late frame with any of them may claim one of the losses
-                sequence.missing = tuple((counter - 1 - i) % COUNTER_MODULO
+                sequence.missing = tuple((counter - 1 - i) % COUNTER_CYCLE
                                          for i in range(gap - 1))
                 sequence.unclaimed = missing
                 if missing:

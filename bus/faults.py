@@ -36,7 +36,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from bus.codec import BEHIND_WINDOW, COUNTER_MODULO
+from bus.catalog import COUNTER_CYCLE
+from bus.codec import BEHIND_WINDOW
 from bus.status_file import write_json_atomic
 from bus.transport import ReceivedFrame, Transport
 from config.errors import ConfigError
@@ -46,7 +47,7 @@ MAX_BURST = 5
 """Longest burst of dropped frames: two bursts back to back (10 frames) still leave a gap the
 4-bit alive counter tells apart from a frame that is a few counts behind (late or replayed:
 the decoder's window is 3 to 4 counts)."""
-MAX_UNSEEN = COUNTER_MODULO - BEHIND_WINDOW - 2
+MAX_UNSEEN = COUNTER_CYCLE - BEHIND_WINDOW - 2
 """Longest run of frames of one type that do not reach the receiver in their place (dropped,
 corrupted, or held back for reordering); the next one passes.  The receiver's next accepted
 frame then jumps the counter by at most ``MAX_UNSEEN + 1``, which it counts as a gap; one

@@ -32,14 +32,13 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable, Mapping, Sequence
 
-from bus.catalog import COUNTER_BITS, NODES, SYNC_KINDS, Catalog
+from bus.catalog import COUNTER_CYCLE, NODES, SYNC_KINDS, Catalog
 from bus.codec import DecodedFrame, EncodedFrame, FrameDecoder, FrameEncoder, Rejection
 from bus.errors import BusError, PeerSilentError
 from bus.transport import Transport, now
 
 _POLL_S = 0.05
 _KIND_NAMES = {v: k for k, v in SYNC_KINDS.items()}
-_MODULO = 1 << COUNTER_BITS
 
 
 class _Endpoint:
@@ -165,7 +164,8 @@ class LockstepClient(_Endpoint):
                 elif header_seen and frame.name in self.sensor_frames:
                     parts[frame.name] = frame
                     if len(parts) == len(self.sensor_frames):
-                        self._expected = {n: (f.counter + 1) % _MODULO for n, f in parts.items()}
+                        self._expected = {n: (f.counter + 1) % COUNTER_CYCLE
+                                          for n, f in parts.items()}
                         self._next_step = 0
                         return self._merge(parts)
         raise self._silent("start", 0, 0)
@@ -232,7 +232,7 @@ class LockstepClient(_Endpoint):
                     parts[frame.name] = frame
                     if len(parts) == len(names):
                         for name in names:
-                            expected[name] = (expected[name] + 1) % _MODULO
+                            expected[name] = (expected[name] + 1) % COUNTER_CYCLE
                         self._next_step = k + 1
                         if len(names) == 1:
                             return frame.values
@@ -344,7 +344,7 @@ class LockstepServer(_Endpoint):
                             f"alive counter {frame.counter}, expected {expected}: a request "
                             f"was skipped (steps must follow one another)"
                         )
-                    expected = (frame.counter + 1) % _MODULO
+                    expected = (frame.counter + 1) % COUNTER_CYCLE
                     cached = self._answer(on_controls(answered, frame.values))
                     answered += 1
                     self.steps += 1

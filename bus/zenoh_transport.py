@@ -33,6 +33,7 @@ origin, so a session never receives its own frames but does receive its wake sam
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import stat
@@ -217,7 +218,8 @@ def session_config(settings: ZenohSettings, role: str):
 
 
 def key_expression(key_prefix: str, rig_id: str, run_id: str, frame: str) -> str:
-    """Key expression of one frame: ``<key_prefix>/<rig_id>/<run_id>/<frame>``."""
+    """Key expression of one frame: ``<key_prefix>/<rig_id>/<run_id>/<frame>`` (every key a
+    :class:`ZenohTransport` declares and publishes on)."""
     return f"{key_prefix}/{rig_id}/{run_id}/{frame}"
 
 
@@ -253,13 +255,13 @@ class ZenohTransport(Transport):
         zenoh = _zenoh()
         self._settings = settings
         rig = f"{settings.key_prefix}/{rig_id}"
-        self._prefix = f"{rig}/{run_id}"
+        self._key = functools.partial(key_expression, settings.key_prefix, rig_id, run_id)
         self._frame_names = dict(frame_names)
         self._locality = zenoh.Locality
-        self._session = open_session(settings, role, f"{self._prefix}/**", f"{rig}/**")
+        self._session = open_session(settings, role, self._key("**"), f"{rig}/**")
         # this run's keys declared to the session: a sample on a declared key reaches the
         # subscriber by the key's own route, without matching the wildcard against its key
-        self._keys = {frame: self._session.declare_keyexpr(f"{self._prefix}/{frame}")
+        self._keys = {frame: self._session.declare_keyexpr(self._key(frame))
                       for frame in sorted({*self._frame_names.values(), _WAKE_CHUNK})}
         self._publishers: dict[int, object] = {}
         self._senders: dict[int, tuple[object, bytes]] = {}  # id -> (publisher, id bytes)
@@ -268,7 +270,7 @@ class ZenohTransport(Transport):
             zenoh.handlers.RingChannel(CHANNEL_CAPACITY),
             allowed_origin=zenoh.Locality.ANY,
         )
-        self._wake_key = f"{self._prefix}/{_WAKE_CHUNK}"
+        self._wake_key = self._key(_WAKE_CHUNK)
         self._generation = 0
         self._waker = _Waker(self._session, self._wake_key, zenoh.Locality.SESSION_LOCAL)
 
@@ -288,7 +290,7 @@ class ZenohTransport(Transport):
         if publisher is None:
             frame = self._frame_names.get(arbitration_id, f"id_{arbitration_id:03x}")
             publisher = self._session.declare_publisher(
-                self._keys.get(frame, f"{self._prefix}/{frame}"),
+                self._keys.get(frame, self._key(frame)),
                 express=self._settings.express,
                 allowed_destination=self._locality.REMOTE,
             )

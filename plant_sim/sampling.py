@@ -18,11 +18,6 @@ TRUTH_COLUMNS = ("t", *STATE_NAMES, "elevator_dev", "flap_dev", "throttle")
 """``truth.csv``'s columns of every run (the plant node adds its step and timing columns)."""
 
 
-def apply_controls(plant: Plant, controls: Mapping[str, float]) -> None:
-    """Hold a ``controls`` frame's values (elevator and flap deviations, throttle)."""
-    plant.apply(controls["elevator_rad"], controls["flap_rad"], controls["throttle"])
-
-
 def check_bounds(plant: Plant, bounds: DivergenceBounds) -> None:
     """Raise :class:`Diverged` if the state is outside ``simulation.divergence``."""
     reason = divergence(plant.x, bounds)

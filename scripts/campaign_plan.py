@@ -35,8 +35,6 @@ from config.strict_model import StrictModel
 from plant_sim.parameters import PARAMETER_NAMES
 from plant_sim.plant import SENSOR_SIGNALS
 
-SAMPLINGS = ("random", "lhs", "sobol", "saltelli")
-DISTRIBUTIONS = ("uniform", "normal", "truncnormal")
 NOISE_PREFIX = "sensor_noise."
 #: Dispersable quantities that are not model parameters: name -> (low, high, rounding).
 #: Rounding "integer" rounds to whole numbers, "plant_step" to multiples of

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bus.codec import COUNTER_MODULO
+from bus.catalog import COUNTER_CYCLE
 from flight_computer.signals import CHANNELS
 
 
@@ -33,8 +33,6 @@ def read_csv(path: Path) -> dict[str, np.ndarray]:
     return columns
 
 
-COUNTER_CYCLE = COUNTER_MODULO
-"""Sends after which an alive counter repeats."""
 FC_SEND_COLUMNS = ("counter", "sample_mono_s", "sent_mono_s", *CHANNELS)
 """The columns of ``fc.csv`` that :func:`match_controls` pairs receptions with."""
 
@@ -61,9 +59,9 @@ def match_controls(fc: dict, rx: dict) -> dict[str, np.ndarray]:
     received the frame.  The plant applies each frame at most once and in the order sent,
     so the send is newer than the one the previous reception paired with; of those, the
     newest fits.  A send sampled longer ago than one counter cycle
-    (:data:`COUNTER_CYCLE` of the sends' median intervals) cannot be told from a later one of
-    the same counter and values: such a reception (after a flight computer died, say, whose
-    successor recorded nothing) pairs with none and counts as unmatched.
+    (:data:`bus.catalog.COUNTER_CYCLE` of the sends' median intervals) cannot be told from a
+    later one of the same counter and values: such a reception (after a flight computer
+    died, say, whose successor recorded nothing) pairs with none and counts as unmatched.
 
     Returns arrays ``sample_to_apply``, ``sample_to_rx``, ``send_to_rx`` [s] (one per
     matched reception) and ``unmatched`` (count, as a 0-d array).

@@ -141,7 +141,8 @@ def test_control_latency_pairs_a_reception_stamped_before_its_send_with_that_sen
     were stamped before it.  Paired by that stamp, 2 took the send of their counter one cycle
     earlier (p99 801 ms = 16 T) and 7 none.  Paired by counter, values and the sample before
     the reception, every reception has its own send."""
-    from scripts.run_records import COUNTER_CYCLE, fc_sends
+    from bus.catalog import COUNTER_CYCLE
+    from scripts.run_records import fc_sends
 
     run = REPO / "tests" / "data" / "control_latency_fifo_off"
     rx, fc = read_csv(run / "controls_rx.csv"), fc_sends(run)

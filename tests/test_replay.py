@@ -1,7 +1,7 @@
 """Freshness and run checks of the decoder: replayed, duplicated and foreign frames.
 
 A frame whose alive counter is not newer than the last accepted one (up to
-``REPLAY_WINDOW`` counts behind, across the 15 -> 0 wrap) is ``replayed``; an exact repeat of
+``BEHIND_WINDOW`` counts behind, across the 15 -> 0 wrap) is ``replayed``; an exact repeat of
 the last accepted frame (a lockstep re-send) stays ``duplicated``; a frame with another run's
 tag is ``foreign``.  None of them is accepted.  On the code before, every one of these was
 accepted (counted as lost frames at most).
@@ -13,7 +13,7 @@ import pytest
 
 from bus.catalog import Catalog, run_tag
 from bus.codec import (
-    REPLAY_WINDOW,
+    BEHIND_WINDOW,
     RESYNC_AFTER_S,
     STAT_KEYS,
     DecodedFrame,
@@ -42,22 +42,22 @@ def test_frames_behind_the_last_accepted_are_replayed_across_the_wrap(start):
     assert kinds(decoder, sent) == ["ok"] * 6
     last = start + 5
     replays = [encode(CATALOG, "controls", {**VALUES, "elevator_rad": -0.4}, last - back)
-               for back in range(0, REPLAY_WINDOW + 1)]
-    assert kinds(decoder, replays) == ["replayed"] * (REPLAY_WINDOW + 1)
+               for back in range(0, BEHIND_WINDOW + 1)]
+    assert kinds(decoder, replays) == ["replayed"] * (BEHIND_WINDOW + 1)
     # the sender goes on: its next frames are fresh again
     assert kinds(decoder, [encode(CATALOG, "controls", VALUES, last + 1)]) == ["ok"]
     stats = decoder.stats["controls"]
-    assert stats == {**dict.fromkeys(STAT_KEYS, 0), "received": 8 + REPLAY_WINDOW, "accepted": 7,
-                     "replayed": REPLAY_WINDOW + 1}
+    assert stats == {**dict.fromkeys(STAT_KEYS, 0), "received": 8 + BEHIND_WINDOW, "accepted": 7,
+                     "replayed": BEHIND_WINDOW + 1}
     assert "replayed frame" in decoder.reasons[-1]
 
 
 def test_an_exact_resend_is_a_duplicate_and_a_gap_beyond_the_window_is_loss():
     decoder = FrameDecoder(CATALOG)
     first = encode(CATALOG, "controls", VALUES, 3)
-    jump = encode(CATALOG, "controls", VALUES, 3 + 15 - REPLAY_WINDOW)  # newest still fresh
+    jump = encode(CATALOG, "controls", VALUES, 3 + 15 - BEHIND_WINDOW)  # newest still fresh
     assert kinds(decoder, [first, first, jump]) == ["ok", "duplicated", "ok"]
-    assert decoder.stats["controls"]["lost"] == 14 - REPLAY_WINDOW
+    assert decoder.stats["controls"]["lost"] == 14 - BEHIND_WINDOW
     assert decoder.stats["controls"]["duplicated"] == 1
 
 
