@@ -1,4 +1,4 @@
-"""Memory of the nodes over a long real-time run (issue 15 goal 6): one JSON object on stdout.
+"""Memory of the nodes over a long real-time run: one JSON object on stdout.
 
 Runs ``rig soak`` (:func:`scripts.soak.run_soak`) over Zenoh for ``--duration`` seconds
 (default 600: 10 minutes), without faults and without the fault proxy (the nodes linked

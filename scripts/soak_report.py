@@ -113,7 +113,7 @@ def count_rows(path: Path) -> int:
 
 def tail_rows(path: Path, last_s: float, block: int = 1 << 22) -> dict[str, np.ndarray]:
     """The numeric columns of a record's rows within ``last_s`` of its last ``t`` (read
-    from the end: :func:`scripts.rig_runner.read_csv` of the whole record, when the tail read
+    from the end: :func:`scripts.run_records.read_csv` of the whole record, when the tail read
     does not reach back that far)."""
     if not path.exists():
         return {}

@@ -7,8 +7,8 @@ brings up ``vcan0``.  It sees the host's root file system read-only over 9p (a t
 top takes the writes, which vanish with the guest), so the host's Python and ``.venv`` run
 unchanged; one directory (``--rw``) is shared read-write at its own path for results.  The
 command runs in the host's current directory, its exit code and output come back through a
-third share, and qemu is killed after ``--timeout`` seconds.  See ENVIRONMENT.md "A real vcan0
-anyway" for the measured recipe.
+third share, and qemu is killed after ``--timeout`` seconds.  The recipe (kernel, modules and
+their order, the 9p shares, qemu's options) is this module's constants and init script.
 
 Usage::
 

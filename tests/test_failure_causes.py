@@ -1,4 +1,4 @@
-"""Issue 10, defect 5: a failure names the failing part and its cause in the closing table's
+"""A failure names the failing part and its cause in the closing table's
 verdict line, and every event log says what happened (never ``completed``).
 
 Real ``rig up`` subprocesses: the Zenoh port taken by a plain listener, the CAN hub killed

@@ -1,4 +1,4 @@
-"""Issue 10, defect 10: a stalled flight computer skips the samples it missed.
+"""A stalled flight computer skips the samples it missed.
 
 A real flight-computer process is stopped with SIGSTOP for about 1 s and resumed with
 SIGCONT.  A real-time controller must not replay the missed samples back to back: they are

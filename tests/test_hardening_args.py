@@ -1,4 +1,4 @@
-"""Issue 10, defects 7, 8 and 9: numbers, arguments, directories and Ctrl-C.
+"""Hardened input: numbers, arguments, directories and Ctrl-C.
 
 Float notation and non-finite settings, duplicate YAML keys, range-checked options (one
 helper), the sample time on the plant-step grid in every harness, every subcommand from any
@@ -50,7 +50,7 @@ def _refused(capsys, *argv: str) -> str:
     return err
 
 
-# --------------------------------------------------------------------- defect 7: numbers
+# ------------------------------------------------------------------------------ numbers
 @pytest.mark.parametrize("text", ["5e-3", "5E-3", "5.0e-3", "5e-03", "+5e-3", ".005", "0.005"])
 def test_every_float_notation_is_a_float(text):
     assert load_config(overrides=[f"aircraft.rho={text}"]).aircraft.rho == 0.005
@@ -220,7 +220,7 @@ def test_the_sweep_refines_on_plant_steps():
     assert all(abs(T / 0.005 - round(T / 0.005)) < 1e-9 for T in times), times
 
 
-# ------------------------------------------------------------- defect 8: any directory
+# ------------------------------------------------------------------------ any directory
 FROM_ANYWHERE = {
     "trim": ["trim", "--json"],
     "linearize": ["linearize", "--json"],
@@ -240,7 +240,7 @@ def test_every_subcommand_runs_from_any_directory(tmp_path):
     assert (tmp_path / "runs").is_dir()  # simulate wrote its run below the working directory
 
 
-# ------------------------------------------------------------------ defect 9: smaller
+# ------------------------------------------------------------------------------ smaller
 def test_scenario_list_without_a_catalog_says_so(tmp_path):
     config = _config_copy(tmp_path)
     shutil.rmtree(config / "scenarios")

@@ -1,5 +1,4 @@
-"""Issue 10, defects 1, 6 and 9 (saturation time): records that load, sweeps that survive a
-failed point.
+"""Records that load, sweeps that survive a failed point, the saturation time.
 
 Every command that writes records runs as the installed ``rig`` console script in a
 subprocess, from a scratch directory, with free ports; every CSV it wrote must load with

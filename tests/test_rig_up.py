@@ -80,7 +80,7 @@ def assert_realtime_figures(summary: dict) -> None:
     assert 0 <= step["overruns"] <= step["count"]
     assert 0.0 <= step["overrun_fraction"] <= 1.0
     fc = timing["fc_sample"]
-    # every planned sample ran, or was skipped after a stall of a period or more (issue 10)
+    # every planned sample ran, or was skipped after a stall of a period or more
     assert fc["count"] + fc["skipped_samples"] == round(DURATION / summary["sample_time_s"]) + 1
     assert 0.0 <= fc["p99_s"] < 5.0
     age = timing["sensor_age"]
@@ -225,7 +225,7 @@ def test_sigkill_leaves_records_and_names_it(tmp_path, victim, status, label):
     assert summary["recorded_until_s"][victim] >= killed_at - 1.0
     # the records are complete up to the kill: rows are contiguous from t = 0
     assert truth["k"][0] == 0 and np.all(np.diff(truth["k"]) == 1)
-    # (the flight computer skips the samples a stall made it miss, issue 10: its k jumps by
+    # (the flight computer skips the samples a stall made it miss: its k jumps by
     # exactly 1 + the recorded skip; no row is missing)
     assert fc["k"][0] == 0 and np.all(np.diff(fc["k"]) == 1 + fc["skipped"][1:])
     assert summary["timing"]["plant_step"]["count"] == len(truth["t"])
@@ -256,7 +256,7 @@ def test_sigterm_stops_cleanly_with_final_records(tmp_path):
     finally:
         if process.poll() is None:
             process.kill()
-    # issue 10 (defect 4): a run stopped before its end is "interrupted" and exits 3
+    # a run stopped before its end is "interrupted" and exits 3
     assert process.returncode == 3, err
     summary = json.loads(out)
     assert summary["interrupted"] == ["SIGTERM"]

@@ -1,6 +1,6 @@
 """The plant's CPU belongs to the plant's timing thread alone, a node's start-up heap is
 frozen before its clock starts, and the rows of every step reach the record writer in
-batches (issue 15, goal 5).
+batches.
 
 The placement test runs a real ``rig up`` and reads every thread's ``Cpus_allowed_list`` from
 ``/proc`` while it runs: both nodes' threads (their Zenoh runtime's included) and the

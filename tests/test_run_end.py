@@ -1,4 +1,4 @@
-"""Issue 10, defect 4: a run that ends before its duration is ``interrupted``, exits 3, and
+"""A run that ends before its duration is ``interrupted``, exits 3, and
 keeps its records.  Real ``rig up`` subprocesses, real signals."""
 
 from __future__ import annotations

@@ -167,7 +167,7 @@ def _raise_helpers(timing_priority: int = HELPER_PRIORITY) -> dict:
     The timing thread waits for what they hold: the GIL (the record writer, the bus
     recorder, the receive watchdog) and the subscriber channel's lock (Zenoh's receive
     thread, while it queues a frame).  As ordinary threads on a busy CPU, one preempted
-    while holding either kept the timing thread waiting for 0.5-8 ms (traced 2026-12-15);
+    while holding either kept the timing thread waiting for 0.5-8 ms (traced on a shared VM);
     at the lowest real-time priority only a real-time thread (the flight computer's) can
     preempt them.
     """
@@ -248,8 +248,8 @@ def freeze_heap() -> int:
 
     Call it when a node's start-up objects exist (modules, config, model, transport) and
     before its clock starts: a full collection then walks only what the loop allocated
-    since, not the ~140 000 start-up objects (a 53 ms pause in a plant step, measured
-    2026-12-15); the young collections stay as they are.  Returns the objects frozen.
+    since, not the ~140 000 start-up objects (a 53 ms pause in a plant step was measured
+    without it); the young collections stay as they are.  Returns the objects frozen.
     """
     gc.collect()
     gc.freeze()
