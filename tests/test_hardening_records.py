@@ -1,5 +1,4 @@
-"""Issue 10, defects 1, 6 and 9 (saturation time): records that load, sweeps that survive a
-failed point.
+"""Records that load, sweeps that survive a failed point, the saturation time.
 
 Every command that writes records runs as the installed ``rig`` console script in a
 subprocess, from a scratch directory, with free ports; every CSV it wrote must load with
@@ -15,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bus.can_hub import free_port
+from bus.ports import free_port
 from config import load_config
 from config.scenario_catalog import load_scenario
 from scripts.metrics import summarize
