@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from bus.can_hub import CanHub, free_port
@@ -10,7 +12,7 @@ from bus.catalog import Catalog
 from bus.codec import FrameDecoder, FrameEncoder
 from bus.errors import BusError
 from bus.recording import BusRecorder, read_log
-from bus.transport import open_transport
+from bus.transport import ROLES, open_transport
 from bus.zenoh_transport import key_expression, session_config
 from config.bus_schema import BusConfig, CanSettings
 from tests.bus_loopback import EchoPeer, FaultyTransport, can_config, warm_up, zenoh_config
@@ -133,8 +135,31 @@ def test_socketcan_needs_the_kernel():
         transport.send(sample_frames(1)[0])
 
 
-def test_zenoh_settings_are_peer_with_multicast_scouting_off():
+SCOUTING_KEYS = ("mode", "scouting/multicast/enabled", "scouting/gossip/enabled")
+
+
+def test_zenoh_settings_are_peer_with_multicast_scouting_off(monkeypatch):
+    """Every role's session, opened by the transport as a node opens it, has multicast
+    scouting (and gossip) off, read back from the config the transport hands to zenoh."""
+    import zenoh
+
+    opened: list[dict] = []
+    open_session = zenoh.open
+
+    def recording_open(conf):
+        opened.append({key: json.loads(conf.get_json(key)) for key in SCOUTING_KEYS})
+        return open_session(conf)
+
+    monkeypatch.setattr(zenoh, "open", recording_open)
     config = zenoh_config()
+    with open_transport(config, "plant"):  # the others connect to the plant
+        for role in ROLES[1:]:
+            open_transport(config, role).close()
+    assert len(opened) == len(ROLES) == 4
+    for role, settings in zip(ROLES, opened, strict=True):
+        assert settings["scouting/multicast/enabled"] is False, (role, settings)
+        assert settings["scouting/gossip/enabled"] is False, (role, settings)
+        assert settings["mode"] == ("client" if role == "telemetry" else "peer"), role
     for role in ("plant", "flight_computer"):
         text = str(session_config(config.zenoh, role))
         assert '"mode":"peer"' in text.replace(" ", "")

@@ -23,7 +23,102 @@ from scripts.run_records import match_controls, read_csv
 from tests.rig_cli import REPO
 
 
-def test_deadlines_are_absolute_and_do_not_drift():
+class ControlledClock:
+    """A stand-in for :mod:`time` in :mod:`bus.runtime.clock`: a monotonic clock that moves
+    only when it is read (``read_ns`` a read), slept on (every sleep wakes ``wake_ns`` late,
+    as a loaded host's do) or worked on (:meth:`work`)."""
+
+    def __init__(self, start_ns: int = 10**12, read_ns: int = 1_000, wake_ns: int = 150_000):
+        self.now_ns, self.read_ns, self.wake_ns = start_ns, read_ns, wake_ns
+
+    def monotonic_ns(self) -> int:
+        self.now_ns += self.read_ns
+        return self.now_ns
+
+    def sleep(self, seconds: float) -> None:
+        self.now_ns += max(0, round(seconds * 1e9)) + self.wake_ns
+
+    def work(self, ns: int) -> None:
+        self.now_ns += ns
+
+
+PERIOD_NS = 2_000_000
+WORK_NS = 300_000
+"""Each iteration's own work: less than a period."""
+STALL_AT, STALL_NS = 100, 7_100_000
+"""Iteration 100's work runs 3.7 periods long (a stall)."""
+CATCH_UP = range(STALL_AT + 1, STALL_AT + 5)
+"""The plant's iterations after the stall that run late, back to back, until its loop is
+back on its deadlines (5.4, 3.7, 2.0 and 0.3 ms late); the flight computer skips them."""
+
+
+def paced_loop(clock: DeadlineClock, host: ControlledClock, periods: int) -> dict[int, int]:
+    """The plant's loop (``wait_until(deadline_ns(k))``, then the step): ``{k: start}``."""
+    starts = {}
+    for k in range(1, periods + 1):
+        clock.wait_until(clock.deadline_ns(k))
+        starts[k] = host.now_ns
+        host.work(WORK_NS + (STALL_NS if k == STALL_AT else 0))
+    return starts
+
+
+def skipping_loop(clock: DeadlineClock, host: ControlledClock, periods: int) -> dict[int, int]:
+    """The flight computer's loop (``wait_skipping``, then the sample): ``{k: start}``."""
+    starts, k = {}, 1
+    while k <= periods:
+        k, _late, _skipped = clock.wait_skipping(k)
+        starts[k] = host.now_ns
+        host.work(WORK_NS + (STALL_NS if len(starts) == STALL_AT else 0))
+        k += 1
+    return starts
+
+
+def drifting_loop(host: ControlledClock, periods: int) -> dict[int, int]:
+    """The loop the rule forbids: each deadline is "now" plus a period, so every iteration's
+    work and every late wake-up push all later deadlines back."""
+    starts, deadline = {}, host.monotonic_ns() + PERIOD_NS
+    for k in range(1, periods + 1):
+        while host.monotonic_ns() < deadline:
+            host.sleep((deadline - host.now_ns) / 1e9)
+        starts[k] = host.now_ns
+        host.work(WORK_NS + (STALL_NS if k == STALL_AT else 0))
+        deadline = host.monotonic_ns() + PERIOD_NS
+    return starts
+
+
+def assert_on_the_grid(starts: dict[int, int], start_ns: int, late_ns: int) -> None:
+    """Iteration ``k`` starts at ``start + k T`` (never before, at most ``late_ns`` after),
+    except in the catch-up right after the stall (:data:`CATCH_UP`)."""
+    for k, started in starts.items():
+        deadline = start_ns + k * PERIOD_NS
+        assert started >= deadline, f"iteration {k} started {deadline - started} ns early"
+        if k not in CATCH_UP:
+            assert started - deadline <= late_ns, \
+                f"iteration {k} started {started - deadline} ns after start + k T"
+
+
+def test_deadlines_are_absolute_and_do_not_drift(monkeypatch):
+    """The nodes' loops on the real :class:`DeadlineClock`, on a controlled clock whose sleeps
+    all wake late and whose iterations work and stall, stay on ``start + k T`` for 1000
+    periods; a loop that adds its period to "now" fails the same check."""
+    import bus.runtime.clock as clock_module
+
+    bound = ControlledClock().wake_ns + 10 * ControlledClock().read_ns  # one late wake-up
+    for loop in (paced_loop, skipping_loop):
+        for spin_s in (0.0, 0.0005):  # sleep to the deadline, or sleep then spin
+            host = ControlledClock()
+            monkeypatch.setattr(clock_module, "time", host)
+            clock = DeadlineClock(PERIOD_NS / 1e9, spin_s=spin_s)
+            starts = loop(clock, host, 1000)
+            assert clock.deadline_ns(1000) == clock.start_ns + 1000 * PERIOD_NS
+            assert max(starts) == 1000
+            assert_on_the_grid(starts, clock.start_ns, bound)
+    host = ControlledClock()
+    start_ns = host.now_ns
+    with pytest.raises(AssertionError, match="after start"):
+        assert_on_the_grid(drifting_loop(host, 1000), start_ns, bound)
+    monkeypatch.undo()
+    # and on the real clock: a stall does not move the later deadlines
     clock = DeadlineClock(0.002, spin_s=0.0005)
     for k in range(1, 40):
         clock.wait_until(clock.deadline_ns(k))
@@ -75,12 +170,12 @@ def test_scheduling_falls_back_and_says_which():
     assert report["affinity"] is None or 999 not in report["affinity"]
 
 
-def test_rig_settings_refuse_bad_values_with_the_key():
+def test_rig_settings_refuse_bad_values_with_the_key(cfg):
     with pytest.raises(ConfigError, match="rig.watchdog.action"):
         load_config(overrides=["rig.watchdog.action=explode"])
     with pytest.raises(ConfigError, match="rig.sensor_every_steps"):
         load_config(overrides=["rig.sensor_every_steps=0"])
-    assert load_config().rig.runs_dir == "runs"
+    assert cfg.rig.runs_dir == "runs"
 
 
 def test_sensor_frames_follow_the_measurement_mode():
