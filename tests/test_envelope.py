@@ -13,11 +13,6 @@ from scripts import envelope as env
 from scripts.cli.main import main
 
 
-@pytest.fixture(scope="module")
-def cfg():
-    return load_config()
-
-
 def test_defaults_validate_and_yaml_matches_schema(cfg):
     from config.envelope_schema import EnvelopeConfig
 

@@ -20,7 +20,6 @@ from bus.runtime.host_floor import (
     stalls_text,
 )
 from bus.runtime.stats import LatenessStats
-from config import load_config
 from scripts.run_judge import timing_cause
 
 THROTTLE = {"sched_rt_runtime_us": 950000, "sched_rt_period_us": 1000000,
@@ -116,8 +115,7 @@ def test_steps_a_host_stall_made_late_are_flagged_until_one_is_on_time():
     assert "without_host" not in LatenessStats(0.001).summary()
 
 
-def test_the_verdict_names_the_host_when_only_its_stalls_broke_the_floor():
-    cfg = load_config()
+def test_the_verdict_names_the_host_when_only_its_stalls_broke_the_floor(cfg):
     timing = {"plant_step": figures(0.00103, 1e-6)}  # 0.103 % over a floor of 0 %
     floor = {"plant": figures(0.0, 1e-6)}
     plant = {"host_stall_steps": 25, "without_host": figures(0.0002, 1e-6)}
@@ -170,8 +168,7 @@ def test_throttling_settings_are_read_from_the_kernel():
     assert throttle["gap_s"] == expected
 
 
-def test_the_verdict_names_the_host_when_its_floor_already_missed():
-    cfg = load_config()
+def test_the_verdict_names_the_host_when_its_floor_already_missed(cfg):
     timing = {"plant_step": figures(0.05, 0.08)}
     stalls = {"plant": {"count": 2, "by_cause": {"rt_throttling": 2, "preempted": 0, "ran": 0,
                                                  "blocked": 0},

@@ -5,18 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from config import load_config
 from flight_computer.errors import DesignError
 from flight_computer.factory import build_law
 from flight_computer.scheduling import GainSchedule, ScheduledLaw, law_at
 from flight_computer.signals import Measurement, Setpoint
 from plant_sim.trim import trim
 from scripts import envelope as env
-
-
-@pytest.fixture(scope="module")
-def cfg():
-    return load_config()
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from config import load_config
 from config.scenario_catalog import load_scenario
 from flight_computer.lqr_design import design_controller
 from flight_computer.sensitivity import (
@@ -27,11 +26,6 @@ SMALL = {"V": 3.0, "theta": -0.01}
 #: per cent (measured: at most 4.2 %, in q for rho); 10 % leaves margin without hiding a wrong
 #: sign or a missing forcing term (those are errors of 60 % and more).
 TOLERANCE = 0.10
-
-
-@pytest.fixture(scope="module")
-def cfg():
-    return load_config()
 
 
 def _small(name: str):

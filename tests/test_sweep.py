@@ -12,8 +12,8 @@ from scripts.sweep import classify, measure_point, sweep
 from tests.rig_cli import LOADED_HOST_SETS, run_rig
 
 
-def test_short_sweep_finds_the_predicted_boundary_within_5_ms():
-    result = sweep(load_config(), load_scenario("probe"), [0.07, 0.08, 0.09], 20.0,
+def test_short_sweep_finds_the_predicted_boundary_within_5_ms(cfg):
+    result = sweep(cfg, load_scenario("probe"), [0.07, 0.08, 0.09], 20.0,
                    workers=2, progress=False)
     assert result["critical_T_predicted"] == pytest.approx(0.0772, abs=0.001)
     assert result["critical_T_measured"] is not None
@@ -30,8 +30,8 @@ def test_full_state_loop_has_no_boundary_in_the_range():
     assert point.verdict == "stable" and point.predicted_growth_rate < 0
 
 
-def test_unstable_point_grows_at_about_the_predicted_rate():
-    point = measure_point(load_config(), load_scenario("probe"), 0.09, 15.0)
+def test_unstable_point_grows_at_about_the_predicted_rate(cfg):
+    point = measure_point(cfg, load_scenario("probe"), 0.09, 15.0)
     assert point.verdict == "unstable"
     assert point.growth_rate > 0.5 and point.predicted_growth_rate > 0.5
     assert 2.5 < point.predicted_frequency_hz < 4.0
