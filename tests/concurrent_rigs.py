@@ -1,8 +1,8 @@
 """Helpers for tests that run ``rig up`` processes side by side (and attack them).
 
-Every rig is the installed ``rig`` console script in its own process, started in the
-background; the tests wait for the plant to listen (its status file) before they start a
-second rig or an attacker.
+Every rig is started in the background by :func:`tests.rig_cli.start_up` (``--json``); the
+tests wait for the plant to listen (:func:`tests.rig_cli.wait_listening`) before they start
+a second rig or an attacker.
 """
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -20,35 +19,14 @@ from config.bus_schema import BusConfig
 from flight_computer.signals import CHANNELS
 from scripts.run_records import fc_sends, match_controls, read_csv
 from tests.attacker import FORGED
-from tests.rig_cli import REPO, loaded_host_args
-
-RIG = Path(sys.executable).with_name("rig")
+from tests.rig_cli import REPO, finish
 
 
-def start_rig(run_dir: Path, *args: str, env: dict | None = None,
-              duration: float = 4.0) -> subprocess.Popen:
-    """``rig up --quiet --json --run-dir RUN_DIR --duration D ARGS`` in the background."""
-    command = [str(RIG), "up", "--quiet", "--json", "--run-dir", str(run_dir),
-               "--duration", str(duration), *loaded_host_args(), *args]
-    return subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env={**os.environ, "MPLBACKEND": "Agg", **(env or {})})
-
-
-def wait_listening(run_dir: Path, process: subprocess.Popen, timeout: float = 300.0) -> None:
-    """Wait until the rig's plant has its transport open (``plant_status.json`` exists)."""
-    deadline = time.monotonic() + timeout
-    while not (run_dir / "plant_status.json").exists():
-        if process.poll() is not None:
-            raise AssertionError(f"rig up ended before its plant listened:\n"
-                                 f"{process.stderr.read()}")
-        if time.monotonic() > deadline:
-            raise AssertionError(f"no plant status in {run_dir} within {timeout} s")
-        time.sleep(0.05)
-
-
-def finish(process: subprocess.Popen, timeout: float = 300.0) -> tuple[int, dict | None, str]:
-    """Wait for a rig; return its exit code, its ``--json`` summary (if any) and stderr."""
-    out, err = process.communicate(timeout=timeout)
+def finish_json(process: subprocess.Popen, timeout: float = 300.0
+                ) -> tuple[int, dict | None, str]:
+    """Wait for a ``rig up --json`` (:func:`~tests.rig_cli.finish`); return its exit code,
+    its summary (if any) and stderr."""
+    out, err = finish(process, timeout)
     try:
         summary = json.loads(out) if out.strip() else None
     except ValueError:

@@ -20,12 +20,11 @@ from scripts.run_records import read_csv
 from tests.bus_loopback import can_config, zenoh_config
 from tests.concurrent_rigs import (
     assert_ran_undisturbed,
-    finish,
+    finish_json,
     start_attacker,
-    start_rig,
     stop_attacker,
-    wait_listening,
 )
+from tests.rig_cli import start_up, wait_listening
 
 DURATION = 4.0
 VICTIM = "victim-run"
@@ -36,12 +35,12 @@ def _attacked_run(tmp_path, rig_args, attacker_config, mode, *attacker_args):
     run_dir = tmp_path / "run"
     # the plant keeps applying what it accepts (rig.flood.action=continue), so the run shows
     # that no forged or replayed frame was applied
-    rig = start_rig(run_dir, *rig_args, f"--set=bus.run_id={VICTIM}",
-                    "--set=rig.flood.action=continue", duration=DURATION)
+    rig = start_up(run_dir, DURATION, *rig_args, f"--set=bus.run_id={VICTIM}",
+                   "--set=rig.flood.action=continue", json_out=True)
     try:
         wait_listening(run_dir, rig)
         attacker = start_attacker(attacker_config, mode, *attacker_args)
-        code, summary, err = finish(rig)
+        code, summary, err = finish_json(rig)
     finally:
         if rig.poll() is None:
             rig.kill()

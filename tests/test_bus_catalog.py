@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 
@@ -18,8 +17,8 @@ from bus.codec import STAT_KEYS, DecodedFrame, FrameDecoder, FrameEncoder, Rejec
 from bus.errors import BusError
 from bus.recording import BusRecorder, read_log
 from config.bus_schema import BusConfig
+from tests.rig_cli import REPO, run_rig
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CATALOG = Catalog.from_config()
 ANALOG_FRAMES = ["sensors", "sensors_aux", "controls", "setpoint"]
 
@@ -29,7 +28,7 @@ def mid_values(catalog: Catalog, frame: str) -> dict[str, float]:
 
 
 def test_default_config_is_valid_and_matches_yaml():
-    with open(os.path.join(REPO, "config", "bus.yaml")) as handle:
+    with open(REPO / "config" / "bus.yaml") as handle:
         section = yaml.safe_load(handle)["bus"]
     assert BusConfig.model_validate(section) == BusConfig()
 
@@ -191,8 +190,7 @@ def test_counters_are_tracked_per_sender_node():
 
 
 def _rig(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "scripts.cli", *args], cwd=REPO,
-                          capture_output=True, text=True, timeout=60)
+    return run_rig(*args, check=False, timeout=60)
 
 
 def test_rig_bus_dbc_loads_in_cantools_and_a_recording_decodes(tmp_path):

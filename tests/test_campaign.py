@@ -6,7 +6,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -28,9 +27,8 @@ from scripts.campaign import (
 from scripts.campaign_plan import build_plan, load_campaign, resolve_campaign_path
 from scripts.campaign_results import sobol_indices
 from scripts.dask_processes import dask_processes
-from tests.rig_cli import REPO
+from tests.rig_cli import REPO, run_rig, start_rig
 
-BIN = Path(sys.executable).parent
 #: Dispersions of the resume / cluster campaign: a plant parameter, sensor noise (seeded per
 #: run) and a converter setting (rounded), so every kind of override crosses process borders.
 MIXED = {
@@ -186,11 +184,9 @@ def test_cluster_table_equals_local_table(mixed_file, local_reference, dask_clus
 def test_interrupted_campaign_resumes_and_equals_an_uninterrupted_run(
     mixed_file, local_reference, tmp_path
 ):
-    rig = [str(BIN / "rig"), "campaign", str(mixed_file), "--run-dir", str(tmp_path)]
-    env = {**os.environ, "MPLBACKEND": "Agg"}
-    process = subprocess.Popen([*rig, "--workers", "1", "--no-progress"], env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                               start_new_session=True)  # fmt: skip
+    campaign = ("campaign", str(mixed_file), "--run-dir", str(tmp_path))
+    process = start_rig(*campaign, "--workers", "1", "--no-progress", text=False,
+                        stdout=subprocess.DEVNULL, start_new_session=True)
     results = tmp_path / "results.jsonl"
     deadline = time.monotonic() + 240
     try:
@@ -207,8 +203,7 @@ def test_interrupted_campaign_resumes_and_equals_an_uninterrupted_run(
     print(f"interrupted after {finished} of {MIXED_RUNS} runs")
     assert 3 <= finished < MIXED_RUNS
     assert not (tmp_path / TABLE_FILE).exists()
-    again = subprocess.run([*rig, "--json"], env=env, capture_output=True, text=True,
-                           timeout=300, cwd=REPO)  # fmt: skip
+    again = run_rig(*campaign, "--json", check=False, timeout=300)
     assert again.returncode == 0, again.stderr[-2000:]
     summary = json.loads(again.stdout)
     assert summary["execution"]["resumed_runs"] == finished

@@ -6,15 +6,13 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import yaml
 
 from scripts.campaign import LOCK_FILE, RESULTS_FILE, lock_directory
-
-RIG = Path(sys.executable).parent / "rig"
+from tests.rig_cli import run_rig, start_rig
 
 
 def _campaign(directory: Path) -> Path:
@@ -28,10 +26,9 @@ def _campaign(directory: Path) -> Path:
 
 def test_a_second_campaign_on_a_running_campaigns_directory_is_refused(tmp_path):
     file, run_dir = _campaign(tmp_path), tmp_path / "campaign"
-    command = [str(RIG), "campaign", str(file), "--run-dir", str(run_dir), "--workers", "1",
-               "--no-progress"]
-    first = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                             text=True)
+    command = ("campaign", str(file), "--run-dir", str(run_dir), "--workers", "1",
+               "--no-progress")
+    first = start_rig(*command, stdout=subprocess.DEVNULL)
     try:
         lock = run_dir / LOCK_FILE
         deadline = time.monotonic() + 180
@@ -39,7 +36,7 @@ def test_a_second_campaign_on_a_running_campaigns_directory_is_refused(tmp_path)
             assert first.poll() is None, first.stderr.read()
             assert time.monotonic() < deadline, "the first campaign never locked its directory"
             time.sleep(0.2)
-        second = subprocess.run(command, capture_output=True, text=True, timeout=180)
+        second = run_rig(*command, check=False, timeout=180)
         assert second.returncode == 2, second.stderr
         message = second.stderr.strip()
         assert len(message.splitlines()) == 1 and "Traceback" not in message, message

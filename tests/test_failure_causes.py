@@ -1,5 +1,5 @@
-"""Issue 10, defect 5: a failure names the failing part and its cause in the closing table's
-verdict line, and every event log says what happened (never ``completed``).
+"""A failure names the failing part and its cause in the closing table's verdict line, and
+every event log says what happened (never ``completed``).
 
 Real ``rig up`` subprocesses: the Zenoh port taken by a plain listener, the CAN hub killed
 mid-run by its PID, the CAN hub's port taken by another program.
@@ -16,7 +16,8 @@ import socket
 import pytest
 
 from bus.can_hub import free_port
-from tests.rig_process import events, finish, start_rig, verdict_line, wait_status, zenoh_sets
+from tests.rig_cli import finish, start_up, wait_status, zenoh_sets
+from tests.rig_process import events, verdict_line
 
 
 @pytest.fixture
@@ -36,7 +37,7 @@ def kinds(path) -> list[str]:
 @pytest.mark.slow
 def test_zenoh_port_taken_names_the_plant_and_the_cause(tmp_path, listener):
     run_dir = tmp_path / "zenoh-taken"
-    process = start_rig(run_dir, 3.0, zenoh_sets(listener))
+    process = start_up(run_dir, 3.0, *zenoh_sets(listener))
     out, err = finish(process)
     assert process.returncode == 1, err
     line = verdict_line(out)
@@ -57,8 +58,8 @@ def test_zenoh_port_taken_names_the_plant_and_the_cause(tmp_path, listener):
 @pytest.mark.slow
 def test_killed_can_hub_is_named_and_the_nodes_say_they_failed(tmp_path):
     run_dir = tmp_path / "hub-killed"
-    process = start_rig(run_dir, 20.0, ["--set", "bus.transport=can",
-                                        "--set", f"bus.can.hub_port={free_port()}"])
+    process = start_up(run_dir, 20.0, "--set", "bus.transport=can",
+                       "--set", f"bus.can.hub_port={free_port()}")
     try:
         wait_status(run_dir, "fc_status.json", t_min=1.5)
         started = next(e for e in events(run_dir / "rig_events.csv")
@@ -90,8 +91,8 @@ def test_killed_can_hub_is_named_and_the_nodes_say_they_failed(tmp_path):
 @pytest.mark.slow
 def test_hub_port_taken_by_another_program_is_not_mistaken_for_the_hub(tmp_path, listener):
     run_dir = tmp_path / "hub-taken"
-    process = start_rig(run_dir, 3.0, ["--set", "bus.transport=can",
-                                       "--set", f"bus.can.hub_port={listener}"])
+    process = start_up(run_dir, 3.0, "--set", "bus.transport=can",
+                       "--set", f"bus.can.hub_port={listener}")
     out, err = finish(process)
     assert process.returncode == 1, err
     line = verdict_line(out)

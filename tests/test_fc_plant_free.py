@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -19,14 +18,13 @@ from config import load_config
 from config.errors import ConfigError
 from config.scenario_catalog import controller_config, load_scenario
 from flight_computer.signals import Measurement, Setpoint
-from tests.rig_cli import REPO
+from tests.rig_cli import run_node
 
 
 def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     """``python -m flight_computer ARGS`` (that it never imports the plant model is
     ``tests/test_layers.py``'s)."""
-    return subprocess.run([sys.executable, "-m", "flight_computer", *args], cwd=REPO,
-                          capture_output=True, text=True, timeout=timeout)
+    return run_node("flight_computer", *args, timeout=timeout)
 
 
 def test_node_runs_a_stored_design_to_its_end(tmp_path):
@@ -75,12 +73,12 @@ def test_stored_design_gives_the_same_law_bit_for_bit(tmp_path):
                                                               b.throttle)
 
 
-def test_a_design_for_other_settings_is_refused_with_the_keys(tmp_path):
+def test_a_design_for_other_settings_is_refused_with_the_keys(tmp_path, cfg):
     from flight_computer.design_store import law_from_document, read_design, save_design
     from flight_computer.lqr_design import design_controller
 
     scenario = load_scenario("perturbation")
-    ctrl = controller_config(load_config(), scenario)
+    ctrl = controller_config(cfg, scenario)
     save_design(tmp_path / "d.json", ctrl, design_controller(ctrl))
     other = controller_config(load_config(overrides=["controller.law.sample_time_s=0.02",
                                                      "aircraft.Cla=4.7"]), scenario)

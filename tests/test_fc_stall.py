@@ -1,4 +1,4 @@
-"""Issue 10, defect 10: a stalled flight computer skips the samples it missed.
+"""A stalled flight computer skips the samples it missed.
 
 A real flight-computer process is stopped with SIGSTOP for about 1 s and resumed with
 SIGCONT.  A real-time controller must not replay the missed samples back to back: they are
@@ -18,7 +18,8 @@ import pytest
 
 from bus.runtime.clock import DeadlineClock
 from scripts.run_records import read_csv
-from tests.rig_process import events, pause_flight_computer, start_rig, zenoh_sets
+from tests.rig_cli import start_up, zenoh_sets
+from tests.rig_process import events, pause_flight_computer
 
 STALL_S = 1.0
 
@@ -37,7 +38,7 @@ def test_wait_skipping_skips_deadlines_a_period_behind_and_counts_them():
 @pytest.mark.slow
 def test_a_stopped_flight_computer_skips_missed_samples_instead_of_replaying_them(tmp_path):
     run_dir = tmp_path / "stall"
-    process = start_rig(run_dir, 6.0, zenoh_sets(), json_out=True)
+    process = start_up(run_dir, 6.0, *zenoh_sets(), json_out=True)
     out, err = pause_flight_computer(process, run_dir, STALL_S)
     summary = json.loads(out)
     assert summary["verdict"] not in ("failed", "aborted", "interrupted"), summary["reason"]

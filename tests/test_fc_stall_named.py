@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import json
 
-from tests.rig_process import events, pause_flight_computer, start_rig, verdict_line, zenoh_sets
+from tests.rig_cli import start_up, zenoh_sets
+from tests.rig_process import events, pause_flight_computer, verdict_line
 
 STOP_S = 3.0
 
 
 def test_a_stopped_flight_computer_is_named_in_the_verdict(tmp_path):
     run_dir = tmp_path / "stopped"
-    out, _err = pause_flight_computer(start_rig(run_dir, 8.0, zenoh_sets()), run_dir, STOP_S)
+    out, _err = pause_flight_computer(start_up(run_dir, 8.0, *zenoh_sets()), run_dir, STOP_S)
     summary = json.loads((run_dir / "summary.json").read_text())
     reason, line = summary["reason"], verdict_line(out)
     trips = [e for e in events(run_dir / "plant_events.csv") if e["kind"] == "watchdog"]

@@ -18,11 +18,11 @@ import pytest
 from bus.can_hub import free_port
 from bus.catalog import Catalog
 from bus.flood import FLOOD_BURST, FLOOD_SLACK, FLOOD_WINDOW_S, UNKNOWN, FloodGuard, frame_rates
-from config import load_config
 from config.bus_schema import ZenohAuth
 from scripts.run_records import read_csv
 from tests.bus_loopback import can_config, zenoh_config
-from tests.concurrent_rigs import finish, start_attacker, start_rig, stop_attacker, wait_listening
+from tests.concurrent_rigs import finish_json, start_attacker, stop_attacker
+from tests.rig_cli import start_up, wait_listening
 
 DURATION = 4.0
 VICTIM = "victim-run"
@@ -37,15 +37,14 @@ process that relays every frame to every client, and a faster flood holds up the
 frames there (as a babbling node does on a real CAN bus: README)."""
 
 
-def _guard(role: str, period_s: float = 0.001) -> FloodGuard:
-    cfg = load_config()
+def _guard(cfg, role: str, period_s: float = 0.001) -> FloodGuard:
     ids = {f.frame_id: f.name for f in Catalog.from_config(cfg.bus).frames.values()}
     return FloodGuard(ids, frame_rates(cfg, cfg.controller.law.sample_time_s), role, period_s)
 
 
-def test_the_budget_follows_the_senders_schedule():
-    guard = _guard("plant")
-    T = load_config().controller.law.sample_time_s
+def test_the_budget_follows_the_senders_schedule(cfg):
+    guard = _guard(cfg, "plant")
+    T = cfg.controller.law.sample_time_s
     budget = FLOOD_SLACK / T * FLOOD_WINDOW_S + FLOOD_BURST  # a full bucket of controls
     t = 100.0
     for k in range(2000):  # one controls frame per T: never a flood, however long
@@ -67,9 +66,9 @@ def test_the_budget_follows_the_senders_schedule():
     assert guard.per_call >= FLOOD_BURST
 
 
-def test_a_receiver_stall_and_its_catch_up_are_no_flood():
-    guard = _guard("flight_computer", period_s=0.05)
-    h = load_config().simulation.plant_step_s
+def test_a_receiver_stall_and_its_catch_up_are_no_flood(cfg):
+    guard = _guard(cfg, "flight_computer", period_s=0.05)
+    h = cfg.simulation.plant_step_s
     # sensors every h, then a 2 s stall of the receiver: the 2000 frames arrive at once
     for k in range(3000):
         assert guard.admit(0x120, k * h, True)
@@ -80,12 +79,12 @@ def test_a_receiver_stall_and_its_catch_up_are_no_flood():
 
 def _flooded_run(tmp_path, rig_args, attacker_config, mode, *attacker_args, env=None):
     run_dir = tmp_path / "run"
-    rig = start_rig(run_dir, *rig_args, f"--set=bus.run_id={VICTIM}", duration=DURATION,
-                    env=env)
+    rig = start_up(run_dir, DURATION, *rig_args, f"--set=bus.run_id={VICTIM}", json_out=True,
+                   env=env)
     try:
         wait_listening(run_dir, rig)
         attacker = start_attacker(attacker_config, mode, *attacker_args, env=env)
-        code, summary, err = finish(rig)
+        code, summary, err = finish_json(rig)
     finally:
         if rig.poll() is None:
             rig.kill()
@@ -179,8 +178,8 @@ def test_an_authenticated_rig_never_links_the_flooder(tmp_path):
     rig_args = [*_zenoh_args(port), "--set=bus.zenoh.auth.enabled=true",
                 f"--set=bus.zenoh.auth.credentials_env={ENV}"]
     run_dir = tmp_path / "run"
-    rig = start_rig(run_dir, *rig_args, f"--set=bus.run_id={VICTIM}", duration=DURATION,
-                    env=env)
+    rig = start_up(run_dir, DURATION, *rig_args, f"--set=bus.run_id={VICTIM}", json_out=True,
+                   env=env)
     try:
         wait_listening(run_dir, rig)
         attacker = start_attacker(anonymous, "flood", f"--rate={COPIED_TAG_RATE}",
@@ -188,7 +187,7 @@ def test_an_authenticated_rig_never_links_the_flooder(tmp_path):
         noise = start_attacker(anonymous.model_copy(update={"zenoh": anonymous.zenoh.model_copy(
             update={"auth": ZenohAuth(enabled=False)})}), "noise", f"--rate={NOISE_RATE}",
             env={ENV: ""})
-        code, summary, err = finish(rig)
+        code, summary, err = finish_json(rig)
     finally:
         if rig.poll() is None:
             rig.kill()

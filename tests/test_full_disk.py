@@ -12,8 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.rig_cli import run_rig
-from tests.rig_process import zenoh_sets
+from tests.rig_cli import run_rig, zenoh_sets
 
 
 def _mount(path: Path, options: str) -> None:

@@ -1,4 +1,4 @@
-"""Issue 10, defects 7, 8 and 9: numbers, arguments, directories and Ctrl-C.
+"""What the ``rig`` command accepts: numbers, arguments, directories and Ctrl-C.
 
 Float notation and non-finite settings, duplicate YAML keys, range-checked options (one
 helper), the sample time on the plant-step grid in every harness, every subcommand from any
@@ -13,8 +13,6 @@ import os
 import re
 import shutil
 import signal
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -26,7 +24,7 @@ from config.errors import ConfigError
 from config.loader import DEFAULT_CONFIG_DIR
 from config.scenario_catalog import load_scenario
 from scripts.cli.main import build_parser, main
-from tests.rig_cli import rig_command, run_rig
+from tests.rig_cli import run_node, run_rig, start_rig
 from tests.test_hardening_records import assert_loads_as_numbers
 
 BAD_SAMPLE_TIME = "controller.law.sample_time_s=0.0155"
@@ -50,7 +48,7 @@ def _refused(capsys, *argv: str) -> str:
     return err
 
 
-# --------------------------------------------------------------------- defect 7: numbers
+# ----------------------------------------------------------------------------- numbers
 @pytest.mark.parametrize("text", ["5e-3", "5E-3", "5.0e-3", "5e-03", "+5e-3", ".005", "0.005"])
 def test_every_float_notation_is_a_float(text):
     assert load_config(overrides=[f"aircraft.rho={text}"]).aircraft.rho == 0.005
@@ -79,8 +77,8 @@ def _numeric_settings(tree, prefix=()):
             yield ".".join(path), list(value)
 
 
-def test_non_finite_values_are_refused_for_every_numeric_setting():
-    settings = list(_numeric_settings(load_config().model_dump(mode="python")))
+def test_non_finite_values_are_refused_for_every_numeric_setting(cfg):
+    settings = list(_numeric_settings(cfg.model_dump(mode="python")))
     assert len(settings) > 100
     accepted = []
     for i, (key, value) in enumerate(settings):
@@ -178,9 +176,8 @@ def test_numeric_options_are_range_checked_by_the_parser(capsys, command, option
 
 
 def test_a_node_process_refuses_a_zero_duration(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "plant_sim", "--run-dir", str(tmp_path / "n"),
-                             "--duration", "0"], capture_output=True, text=True, cwd=tmp_path,
-                            timeout=120)
+    result = run_node("plant_sim", "--run-dir", str(tmp_path / "n"), "--duration", "0",
+                      cwd=tmp_path)
     assert result.returncode == 2 and "argument --duration: must be" in result.stderr
     assert not (tmp_path / "n").exists()
 
@@ -220,7 +217,7 @@ def test_the_sweep_refines_on_plant_steps():
     assert all(abs(T / 0.005 - round(T / 0.005)) < 1e-9 for T in times), times
 
 
-# ------------------------------------------------------------- defect 8: any directory
+# ----------------------------------------------------------------------- any directory
 FROM_ANYWHERE = {
     "trim": ["trim", "--json"],
     "linearize": ["linearize", "--json"],
@@ -240,7 +237,7 @@ def test_every_subcommand_runs_from_any_directory(tmp_path):
     assert (tmp_path / "runs").is_dir()  # simulate wrote its run below the working directory
 
 
-# ------------------------------------------------------------------ defect 9: smaller
+# ------------------------------------------------- scenario catalog, run dirs, Ctrl-C
 def test_scenario_list_without_a_catalog_says_so(tmp_path):
     config = _config_copy(tmp_path)
     shutil.rmtree(config / "scenarios")
@@ -299,10 +296,9 @@ def test_ctrl_c_on_envelope_writes_what_finished(tmp_path):
     400 points (a point takes tens of ms once the design is made), so that the run is still
     going when the signal lands."""
     run_dir = tmp_path / "env"
-    process = subprocess.Popen(
-        [*rig_command(), "envelope", "--axes", "V,rho", "--points", "200", "--duration", "4",
-         "--workers", "2", "--run-dir", str(run_dir)], cwd=tmp_path, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, start_new_session=True, env={**os.environ, "MPLBACKEND": "Agg"},
+    process = start_rig(
+        "envelope", "--axes", "V,rho", "--points", "200", "--duration", "4", "--workers", "2",
+        "--run-dir", str(run_dir), cwd=tmp_path, text=False, start_new_session=True,
         # a terminal's foreground job takes SIGINT; a test run started in the background
         # (nohup, CI) hands its children SIGINT ignored, and Python would keep it so
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))

@@ -1,5 +1,5 @@
-"""Issue 10, defects 1, 6 and 9 (saturation time): records that load, sweeps that survive a
-failed point.
+"""Records that load as numbers, bus sweeps that survive a failed point, and a saturation
+time that never exceeds the run.
 
 Every command that writes records runs as the installed ``rig`` console script in a
 subprocess, from a scratch directory, with free ports; every CSV it wrote must load with
@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 from bus.can_hub import free_port
-from config import load_config
 from config.scenario_catalog import load_scenario
 from scripts.metrics import summarize
 from scripts.sweep import measure_point
@@ -95,7 +94,7 @@ def test_every_record_written_by_any_command_loads_as_numbers(tmp_path):
     assert "controls_rx.csv" in loaded["up"]  # real time records each reception
 
 
-def test_a_bus_sweep_keeps_a_failed_point_and_goes_on(tmp_path):
+def test_a_bus_sweep_keeps_a_failed_point_and_goes_on(tmp_path, cfg):
     """The plant process of the T = 0.05 s point cannot create its record (its truth.csv is a
     link into a directory that does not exist), so it fails at start like a plant whose port
     is taken; the sweep records the point as failed with the cause and runs T = 0.06 s (in
@@ -114,7 +113,7 @@ def test_a_bus_sweep_keeps_a_failed_point_and_goes_on(tmp_path):
     rows = {row["T"]: row for row in report["rows"]}
     assert rows[0.05]["verdict"] == "failed" and rows[0.05]["growth_rate"] is None
     assert "plant" in rows[0.05]["note"], rows[0.05]
-    offline = measure_point(load_config(), load_scenario("probe"), 0.06, 2.0)
+    offline = measure_point(cfg, load_scenario("probe"), 0.06, 2.0)
     assert rows[0.06]["verdict"] == offline.verdict != "failed", rows[0.06]
     assert rows[0.06]["growth_rate"] == offline.growth_rate  # lockstep: the same run
     assert report["failed"] == [0.05]
@@ -127,13 +126,13 @@ def test_a_bus_sweep_keeps_a_failed_point_and_goes_on(tmp_path):
 
 
 @pytest.mark.parametrize("saturated_samples", [1, 5, 11])
-def test_saturation_time_never_exceeds_the_run(saturated_samples):
+def test_saturation_time_never_exceeds_the_run(saturated_samples, cfg):
     """11 samples 0.1 s apart span 1 s; a flag holds until the next sample."""
     t = np.arange(11) * 0.1
     states = np.tile([0.0, 190.66, 0.0, 0.0, 2000.0], (len(t), 1))
     saturated = np.zeros((len(t), 3), dtype=bool)
     saturated[:saturated_samples, 0] = True
-    criteria = load_config().simulation.response
+    criteria = cfg.simulation.response
     summary = summarize(t, states, (states[0, 1], states[0, 2]), np.zeros((len(t), 3)),
                         saturated, criteria)
     held = min(saturated_samples, len(t) - 1) * 0.1

@@ -9,9 +9,7 @@ exit code, the error output and the files left on disk.
 from __future__ import annotations
 
 import json
-import os
 import signal
-import subprocess
 import threading
 import time
 from pathlib import Path
@@ -19,8 +17,7 @@ from pathlib import Path
 import pytest
 
 from bus.can_hub import free_port
-from tests.rig_cli import REPO, rig_command
-from tests.rig_process import zenoh_sets
+from tests.rig_cli import start_rig, zenoh_sets
 
 SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 START_TIMEOUT_S = 240.0
@@ -151,10 +148,7 @@ def test_signal_in_the_middle_keeps_what_finished_and_exits_3(name, signame, tmp
     arguments, started, check = _cases()[name]  # free ports picked now, not at collection
     run = tmp_path / "run"
     peer = _plant_side(arguments) if name == "telemetry" else None
-    command = [*rig_command(), *(a.replace("{run}", str(run)) for a in arguments)]
-    process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True,
-                               env={**os.environ, "MPLBACKEND": "Agg"})
+    process = start_rig(*(a.replace("{run}", str(run)) for a in arguments))
     err: list[str] = []
     reader = threading.Thread(target=lambda: err.extend(iter(process.stderr.readline, "")),
                               daemon=True)

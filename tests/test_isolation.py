@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from bus.can_hub import free_port
 from scripts.run_records import read_csv
-from tests.concurrent_rigs import config_of, finish, start_rig, wait_listening
+from tests.concurrent_rigs import config_of, finish_json
+from tests.rig_cli import start_up, wait_listening
 
 DURATION = 3.0
 FIRST_DURATION = 8.0
@@ -27,12 +28,12 @@ def _first_and_second(tmp_path, args: list[str], first_duration: float = FIRST_D
     """Start run A, and once its plant listens, run B with the same arguments to its end;
     B's result comes with whether A was still running then."""
     first_dir, second_dir = tmp_path / "first", tmp_path / "second"
-    first = start_rig(first_dir, *args, duration=first_duration)
+    first = start_up(first_dir, first_duration, *args, json_out=True)
     try:
         wait_listening(first_dir, first)
-        second = start_rig(second_dir, *args, duration=DURATION)
-        second_result = (*finish(second), first.poll() is None)
-        first_result = finish(first)
+        second = start_up(second_dir, DURATION, *args, json_out=True)
+        second_result = (*finish_json(second), first.poll() is None)
+        first_result = finish_json(first)
     finally:
         if first.poll() is None:
             first.kill()

@@ -20,8 +20,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,13 +27,12 @@ import pytest
 
 from bus.can_hub import free_port
 from bus.recording import read_log
-from config import load_config
 from config.scenario_catalog import load_scenario
 from scripts.harness import simulate
 from scripts.rig_options import UpOptions
 from scripts.rig_runner import run_rig
 from scripts.run_records import read_csv
-from tests.rig_cli import LOADED_HOST_SETS, REPO
+from tests.rig_cli import LOADED_HOST_SETS, start_up, wait_status, zenoh_endpoint_sets, zenoh_sets
 from tests.rig_cli import run_rig as run_rig_cli
 
 DURATION = 3.0
@@ -43,8 +40,7 @@ STATES = ("alpha", "V", "theta", "q", "H")
 
 
 def zenoh_overrides() -> list[str]:
-    endpoint = f'["tcp/127.0.0.1:{free_port()}"]'
-    return [f"bus.zenoh.listen={endpoint}", f"bus.zenoh.connect={endpoint}", *LOADED_HOST_SETS]
+    return [*zenoh_endpoint_sets(), *LOADED_HOST_SETS]
 
 
 def can_overrides() -> list[str]:
@@ -58,8 +54,7 @@ def up(tmp_path: Path, name: str, overrides: list[str], lockstep: bool = False,
 
 
 @pytest.fixture(scope="module")
-def harness():
-    cfg = load_config()
+def harness(cfg):
     return simulate(cfg, load_scenario("perturbation"), DURATION)
 
 
@@ -69,7 +64,7 @@ def truth_at_samples(run_dir: Path, t: np.ndarray, step_s: float) -> np.ndarray:
     return np.column_stack([truth[name][index] for name in STATES])
 
 
-def assert_realtime_figures(summary: dict) -> None:
+def assert_realtime_figures(summary: dict, cfg) -> None:
     """Every timing figure of a real-time run is present and physically sane."""
     timing = summary["timing"]
     step = timing["plant_step"]
@@ -80,7 +75,7 @@ def assert_realtime_figures(summary: dict) -> None:
     assert 0 <= step["overruns"] <= step["count"]
     assert 0.0 <= step["overrun_fraction"] <= 1.0
     fc = timing["fc_sample"]
-    # every planned sample ran, or was skipped after a stall of a period or more (issue 10)
+    # every planned sample ran, or was skipped after a stall of a period or more
     assert fc["count"] + fc["skipped_samples"] == round(DURATION / summary["sample_time_s"]) + 1
     assert 0.0 <= fc["p99_s"] < 5.0
     age = timing["sensor_age"]
@@ -103,7 +98,7 @@ def assert_realtime_figures(summary: dict) -> None:
     assert summary["timing_verdict"] in ("ok", "budget_exceeded")
     assert (summary["timing_verdict"] == "ok") == (not summary["timing_reasons"])
     # each node's floor (its bare loop at the start) and who missed, when something was
-    floor_s = load_config().rig.scheduling.floor_s
+    floor_s = cfg.rig.scheduling.floor_s
     for role in ("plant", "flight_computer"):
         floor = timing["host_floor"][role]
         assert floor["count"] == round(floor_s / summary["plant_step_s"]), floor
@@ -126,11 +121,11 @@ def frame_payloads(path: Path) -> list[tuple[int, bytes, bool]]:
 
 
 @pytest.mark.slow
-def test_realtime_zenoh_agrees_with_harness(tmp_path, harness):
+def test_realtime_zenoh_agrees_with_harness(tmp_path, harness, cfg):
     summary = up(tmp_path, "rt", zenoh_overrides())
     assert summary["verdict"] not in ("aborted", "error"), summary["reason"]
     assert summary["mode"] == "realtime" and summary["transport"] == "zenoh"
-    assert_realtime_figures(summary)
+    assert_realtime_figures(summary, cfg)
     assert_agrees_realtime(tmp_path / "rt", summary, harness)
     on_disk = json.loads((tmp_path / "rt" / "summary.json").read_text())
     assert on_disk["timing"]["plant_step"]["count"] == summary["timing"]["plant_step"]["count"]
@@ -140,13 +135,13 @@ def test_realtime_zenoh_agrees_with_harness(tmp_path, harness):
 
 
 @pytest.mark.slow
-def test_lockstep_zenoh_is_deterministic_and_equals_harness(tmp_path, harness):
+def test_lockstep_zenoh_is_deterministic_and_equals_harness(tmp_path, harness, cfg):
     # one run id: a fresh one's run tag (in every frame) depends on the other runs of the host
     same = "bus.run_id=lockstep-twice"
     first = up(tmp_path, "a", [*zenoh_overrides(), same], lockstep=True)
     second = up(tmp_path, "b", [*zenoh_overrides(), same], lockstep=True)
     assert first["verdict"] == second["verdict"]
-    assert first["verdict"] == harness.summary(load_config()).verdict
+    assert first["verdict"] == harness.summary(cfg).verdict
     assert first["timing"]["speed_factor"] > 0.0  # how fast is the benchmarks' (bench_lockstep)
     for name in ("truth.csv", "fc.csv"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
@@ -162,14 +157,14 @@ def test_lockstep_zenoh_is_deterministic_and_equals_harness(tmp_path, harness):
 
 
 @pytest.mark.slow
-def test_can_hub_realtime_and_lockstep(tmp_path, harness):
+def test_can_hub_realtime_and_lockstep(tmp_path, harness, cfg):
     realtime = up(tmp_path, "rt", can_overrides())
     assert realtime["transport"] == "can"
     assert realtime["verdict"] not in ("aborted", "error"), realtime["reason"]
-    assert_realtime_figures(realtime)
+    assert_realtime_figures(realtime, cfg)
     assert_agrees_realtime(tmp_path / "rt", realtime, harness)
     lockstep = up(tmp_path, "ls", can_overrides(), lockstep=True)
-    assert lockstep["verdict"] == harness.summary(load_config()).verdict
+    assert lockstep["verdict"] == harness.summary(cfg).verdict
     fc = read_csv(tmp_path / "ls" / "fc.csv")
     np.testing.assert_array_equal(
         np.column_stack([fc["elevator_rad"], fc["flap_rad"], fc["throttle"]]), harness.commands)
@@ -177,25 +172,7 @@ def test_can_hub_realtime_and_lockstep(tmp_path, harness):
 
 def _start_rig(tmp_path: Path, name: str, duration: float) -> tuple[subprocess.Popen, Path]:
     run_dir = tmp_path / name
-    sets = [arg for text in zenoh_overrides() for arg in ("--set", text)]
-    process = subprocess.Popen(
-        [sys.executable, "-m", "scripts.cli", "up", "--duration", str(duration), "--json",
-         "--quiet", "--run-dir", str(run_dir), *sets],
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    return process, run_dir
-
-
-def _wait_running(run_dir: Path, status: str, t_min: float, timeout: float = 300.0) -> dict:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            data = json.loads((run_dir / status).read_text())
-            if data.get("t", 0.0) >= t_min:
-                return data
-        except (OSError, ValueError):
-            pass
-        time.sleep(0.05)
-    raise AssertionError(f"{status} never reached t={t_min}")
+    return start_up(run_dir, duration, *zenoh_sets(), json_out=True), run_dir
 
 
 @pytest.mark.slow
@@ -206,7 +183,7 @@ def _wait_running(run_dir: Path, status: str, t_min: float, timeout: float = 300
 def test_sigkill_leaves_records_and_names_it(tmp_path, victim, status, label):
     process, run_dir = _start_rig(tmp_path, victim, duration=20.0)
     try:
-        data = _wait_running(run_dir, status, t_min=1.5)
+        data = wait_status(run_dir, status, t_min=1.5)
         os.kill(data["pid"], signal.SIGKILL)
         out, err = process.communicate(timeout=60)
     finally:
@@ -225,7 +202,7 @@ def test_sigkill_leaves_records_and_names_it(tmp_path, victim, status, label):
     assert summary["recorded_until_s"][victim] >= killed_at - 1.0
     # the records are complete up to the kill: rows are contiguous from t = 0
     assert truth["k"][0] == 0 and np.all(np.diff(truth["k"]) == 1)
-    # (the flight computer skips the samples a stall made it miss, issue 10: its k jumps by
+    # (the flight computer skips the samples a stall made it miss: its k jumps by
     # exactly 1 + the recorded skip; no row is missing)
     assert fc["k"][0] == 0 and np.all(np.diff(fc["k"]) == 1 + fc["skipped"][1:])
     assert summary["timing"]["plant_step"]["count"] == len(truth["t"])
@@ -237,9 +214,8 @@ def test_sigkill_leaves_records_and_names_it(tmp_path, victim, status, label):
 
 @pytest.mark.slow
 def test_rig_up_command_prints_closing_table(tmp_path):
-    sets = [arg for text in zenoh_overrides() for arg in ("--set", text)]
-    result = run_rig_cli("up", "--duration", "2", "--quiet", "--run-dir",
-                         str(tmp_path / "cli"), *sets, timeout=400)  # the start on a loaded host
+    result = run_rig_cli("up", "--duration", "2", "--quiet", "--run-dir", str(tmp_path / "cli"),
+                         *zenoh_sets(), timeout=400)  # the start on a loaded host
     assert "plant step lateness" in result.stdout
     assert "control latency" in result.stdout and "verdict" in result.stdout
     summary = json.loads((tmp_path / "cli" / "summary.json").read_text())
@@ -250,13 +226,13 @@ def test_rig_up_command_prints_closing_table(tmp_path):
 def test_sigterm_stops_cleanly_with_final_records(tmp_path):
     process, run_dir = _start_rig(tmp_path, "term", duration=20.0)
     try:
-        _wait_running(run_dir, "fc_status.json", t_min=1.0)
+        wait_status(run_dir, "fc_status.json", t_min=1.0)
         process.send_signal(signal.SIGTERM)
         out, err = process.communicate(timeout=60)
     finally:
         if process.poll() is None:
             process.kill()
-    # issue 10 (defect 4): a run stopped before its end is "interrupted" and exits 3
+    # a run stopped before its end is "interrupted" and exits 3
     assert process.returncode == 3, err
     summary = json.loads(out)
     assert summary["interrupted"] == ["SIGTERM"]

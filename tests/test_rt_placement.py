@@ -1,6 +1,6 @@
 """The plant's CPU belongs to the plant's timing thread alone, a node's start-up heap is
 frozen before its clock starts, and the rows of every step reach the record writer in
-batches (issue 15, goal 5).
+batches.
 
 The placement test runs a real ``rig up`` and reads every thread's ``Cpus_allowed_list`` from
 ``/proc`` while it runs: both nodes' threads (their Zenoh runtime's included) and the
@@ -25,7 +25,7 @@ from bus.runtime.os_scheduling import (
 )
 from bus.runtime.records import BackgroundWriter
 from bus.status_file import write_json_atomic
-from tests.rig_process import finish, start_rig, wait_status, zenoh_sets
+from tests.rig_cli import finish, start_up, wait_status, zenoh_sets
 
 PLANT_CPU = 1
 
@@ -78,8 +78,8 @@ def test_a_thread_that_left_the_plant_cpu_can_still_take_it():
 @needs_two_cpus
 def test_only_the_plant_timing_thread_runs_on_the_plant_cpu_and_the_heap_is_frozen(tmp_path):
     run_dir = tmp_path / "run"
-    rig = start_rig(run_dir, 4.0, [*zenoh_sets(), "--set",
-                                   f"rig.scheduling.plant_cpus=[{PLANT_CPU}]"])
+    rig = start_up(run_dir, 4.0, *zenoh_sets(), "--set",
+                   f"rig.scheduling.plant_cpus=[{PLANT_CPU}]")
     try:
         plant = wait_status(run_dir, "plant_status.json", 1.0)
         fc = wait_status(run_dir, "fc_status.json", 1.0)

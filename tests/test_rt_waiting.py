@@ -12,7 +12,7 @@ import json
 import time
 from pathlib import Path
 
-from tests.rig_process import finish, start_rig, wait_status, zenoh_sets
+from tests.rig_cli import finish, start_up, wait_status, zenoh_sets
 
 
 def voluntary_switches(pid: int) -> int:
@@ -23,7 +23,7 @@ def voluntary_switches(pid: int) -> int:
 
 def test_timing_threads_wake_once_per_frame_or_step_and_lock_memory(tmp_path):
     run_dir = tmp_path / "run"
-    rig = start_rig(run_dir, 5.0, zenoh_sets())
+    rig = start_up(run_dir, 5.0, *zenoh_sets())
     try:
         plant = wait_status(run_dir, "plant_status.json", 1.0)
         fc = wait_status(run_dir, "fc_status.json", 1.0)

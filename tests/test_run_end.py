@@ -1,5 +1,5 @@
-"""Issue 10, defect 4: a run that ends before its duration is ``interrupted``, exits 3, and
-keeps its records.  Real ``rig up`` subprocesses, real signals."""
+"""A run that ends before its duration is ``interrupted``, exits 3, and keeps its
+records.  Real ``rig up`` subprocesses, real signals."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ import pytest
 
 from scripts.run_ending import EXIT_CODES
 from scripts.run_records import read_csv
-from tests.rig_process import events, finish, start_rig, verdict_line, wait_status, zenoh_sets
+from tests.rig_cli import finish, start_up, wait_status, zenoh_sets
+from tests.rig_process import events, verdict_line
 
 DURATION = 15.0
 
@@ -28,7 +29,7 @@ def assert_records_kept(run_dir, summary: dict, role: str = "plant") -> None:
 @pytest.mark.slow
 def test_ctrl_c_interrupts_with_the_signal_and_time_reached(tmp_path):
     run_dir = tmp_path / "sigint"
-    process = start_rig(run_dir, DURATION, zenoh_sets())
+    process = start_up(run_dir, DURATION, *zenoh_sets())
     reached = wait_status(run_dir, "fc_status.json", t_min=3.0)["t"]
     process.send_signal(signal.SIGINT)
     out, err = finish(process)
@@ -50,7 +51,7 @@ def test_ctrl_c_interrupts_with_the_signal_and_time_reached(tmp_path):
 @pytest.mark.slow
 def test_a_node_stopped_early_interrupts_the_run_and_is_named(tmp_path):
     run_dir = tmp_path / "fc-term"
-    process = start_rig(run_dir, DURATION, zenoh_sets(), json_out=True)
+    process = start_up(run_dir, DURATION, *zenoh_sets(), json_out=True)
     status = wait_status(run_dir, "fc_status.json", t_min=2.0)
     os.kill(status["pid"], signal.SIGTERM)  # the flight computer alone, by its PID
     out, err = finish(process)

@@ -215,7 +215,7 @@ def test_a_hub_kill_needs_the_can_hub(tmp_path):
     assert "--kill-hub" in result.stderr and "--transport can" in result.stderr
 
 
-# The two CI soaks (issue 14 item 5): at least 5 minutes each, on Zenoh with seeded transport
+# The two CI soaks: at least 5 minutes each, on Zenoh with seeded transport
 # faults and on the CAN hub with a flight-computer kill.  They run in the default suite (and
 # .ci/run); their tables close the pytest output (tests/conftest.py).  The plant publishes its
 # sensors every 10 steps (100 Hz, 5 frames per sample of T = 0.05 s): at 1 kHz each frame

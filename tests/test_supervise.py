@@ -8,7 +8,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -20,20 +19,17 @@ from bus.ports import active_runs
 from bus.status_file import write_json_atomic
 from scripts.rig_options import UpOptions
 from scripts.supervise import EXIT_FILES, process_start_boot_s, supervise, wait_for_announcement
-from tests.rig_cli import LOADED_HOST_SETS
+from tests.rig_cli import LOADED_HOST_SETS, start_rig, zenoh_endpoint_sets
 from tests.test_telemetry import free_udp_port, ground_station
-
-RIG = [sys.executable, "-m", "scripts.cli", "up"]
 
 
 def _start(args: list[str], log: Path) -> subprocess.Popen:
-    return subprocess.Popen([*RIG, *args], stdout=subprocess.PIPE, stderr=log.open("w"),
-                            stdin=subprocess.DEVNULL, text=True)
+    """``rig up ARGS`` in the background, its stderr in ``log``."""
+    return start_rig("up", *args, stderr=log.open("w"), stdin=subprocess.DEVNULL)
 
 
 def _zenoh_sets(port: int) -> list[str]:
-    return [f'bus.zenoh.listen=["tcp/127.0.0.1:{port}"]',
-            f'bus.zenoh.connect=["tcp/127.0.0.1:{port}"]', *LOADED_HOST_SETS]
+    return [*zenoh_endpoint_sets(port), *LOADED_HOST_SETS]
 
 
 def _start_nodes(tmp_path: Path, roles=("plant", "flight_computer"), extra=None,

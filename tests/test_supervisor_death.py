@@ -6,11 +6,10 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 
-from tests.rig_process import events, finish, start_rig, wait_status, zenoh_sets
+from tests.rig_cli import finish, start_up, wait_status, zenoh_sets
+from tests.rig_process import events
 
 NODE_EXIT_S = 60.0
 """Longest wait for the orphaned nodes to end (their parent watch polls every 0.2 s)."""
@@ -35,7 +34,7 @@ def _node_pids(run_dir) -> dict[str, int]:
 
 def test_sigkill_of_rig_up_ends_its_nodes_and_frees_its_ports(tmp_path):
     sets = zenoh_sets()
-    first = start_rig(tmp_path / "killed", 60.0, sets)
+    first = start_up(tmp_path / "killed", 60.0, *sets)
     try:
         wait_status(tmp_path / "killed", "fc_status.json", 0.5)
         pids = _node_pids(tmp_path / "killed")
@@ -53,7 +52,7 @@ def test_sigkill_of_rig_up_ends_its_nodes_and_frees_its_ports(tmp_path):
     for prefix in ("plant", "fc"):  # each node ended on its own terms, naming why
         status = json.loads((tmp_path / "killed" / f"{prefix}_status.json").read_text())
         assert status["final"] and "parent exit" in status["reason"], status
-    second = start_rig(tmp_path / "next", 1.0, sets)  # the same ports, the dead run's claim
+    second = start_up(tmp_path / "next", 1.0, *sets)  # the same ports, the dead run's claim
     out, err = finish(second)
     assert second.returncode == 0, err
     assert "is stale, its process is gone; taken over" in err, err
@@ -61,7 +60,7 @@ def test_sigkill_of_rig_up_ends_its_nodes_and_frees_its_ports(tmp_path):
 
 
 def test_two_sigints_during_the_shutdown_still_write_the_summary(tmp_path):
-    rig = start_rig(tmp_path, 60.0, zenoh_sets(), json_out=True)
+    rig = start_up(tmp_path, 60.0, *zenoh_sets(), json_out=True)
     try:
         wait_status(tmp_path, "fc_status.json", 0.5)
         rig.send_signal(signal.SIGINT)
@@ -77,12 +76,8 @@ def test_two_sigints_during_the_shutdown_still_write_the_summary(tmp_path):
 
 
 def test_sighup_to_the_process_group_ends_every_node_with_its_end_event(tmp_path):
-    command = [sys.executable, "-m", "scripts.cli", "up", "--duration", "60", "--quiet",
-               "--run-dir", str(tmp_path), *zenoh_sets()]
-    from tests.rig_cli import REPO
-
-    rig = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                           text=True, start_new_session=True)  # its own group, as a terminal's
+    rig = start_up(tmp_path, 60.0, *zenoh_sets(),
+                   start_new_session=True)  # its own group, as a terminal's
     try:
         wait_status(tmp_path, "fc_status.json", 0.5)
         os.killpg(rig.pid, signal.SIGHUP)  # the terminal closed

@@ -14,7 +14,6 @@ Two short ``rig up --telemetry`` runs (free Zenoh and UDP ports):
 from __future__ import annotations
 
 import json
-import os
 import socket
 import subprocess
 import sys
@@ -24,13 +23,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bus.can_hub import free_port
 from bus.telemetry.messages import FT
 from config import load_config
 from scripts.run_records import read_csv
-from tests.rig_cli import LOADED_HOST_SETS
+from tests.rig_cli import LOADED_HOST_SETS, start_up, zenoh_endpoint_sets
 
-REPO = Path(__file__).resolve().parents[1]
 GCS = Path(__file__).with_name("mavlink_gcs.py")
 KEY_PASSPHRASE = "hilrig-test-passphrase"
 TRIM_V = 190.66
@@ -43,19 +40,14 @@ def free_udp_port() -> int:
         return sock.getsockname()[1]
 
 
-def start_rig(run_dir: Path, duration: float, gcs_port: int, env: dict | None = None):
-    """``rig up --telemetry`` in the background; returns the process and its --set list."""
-    zenoh = f'["tcp/127.0.0.1:{free_port()}"]'
-    sets = [f"bus.zenoh.listen={zenoh}", f"bus.zenoh.connect={zenoh}",
-            f"telemetry.gcs=udpout:127.0.0.1:{gcs_port}", *LOADED_HOST_SETS]
-    rig = Path(sys.executable).with_name("rig")
-    command = [str(rig), "up", "--telemetry", "--json", "--quiet", "--scenario", "probe",
-               "--duration", str(duration), "--run-dir", str(run_dir)]
-    for text in sets:
-        command += ["--set", text]
-    process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, text=True,
-                               stderr=subprocess.DEVNULL, env={**os.environ, **(env or {})})
-    return process, sets
+def start_telemetry_rig(run_dir: Path, duration: float, gcs_port: int, env: dict | None = None):
+    """``rig up --telemetry`` in the background; returns the process and the settings it runs
+    with (the loaded host's and its own ``--set`` texts)."""
+    sets = [*zenoh_endpoint_sets(), f"telemetry.gcs=udpout:127.0.0.1:{gcs_port}"]
+    process = start_up(run_dir, duration, "--telemetry", "--scenario", "probe",
+                       *(arg for text in sets for arg in ("--set", text)), json_out=True,
+                       env=env, stderr=subprocess.DEVNULL)
+    return process, [*LOADED_HOST_SETS, *sets]
 
 
 def ground_station(port: int, plan: list, key: str | None = None, timeout: float = 120,
@@ -69,7 +61,7 @@ def ground_station(port: int, plan: list, key: str | None = None, timeout: float
     return json.loads(done.stdout)
 
 
-def finish(process: subprocess.Popen, run_dir: Path) -> dict:
+def summary_at_end(process: subprocess.Popen, run_dir: Path) -> dict:
     """Wait for the rig; its summary."""
     out, _ = process.communicate(timeout=180)
     assert process.returncode == 0, out
@@ -87,7 +79,7 @@ def unsigned_run(tmp_path_factory):
     """One rig run driven by a pymavlink ground station (see the module)."""
     run_dir = tmp_path_factory.mktemp("tlm") / "run"
     port = free_udp_port()
-    process, sets = start_rig(run_dir, 26.0, port)
+    process, sets = start_telemetry_rig(run_dir, 26.0, port)
     try:
         gcs = ground_station(port, [
             {"wait": "HEARTBEAT", "timeout": 60}, {"active": 60}, {"sleep": 0.5},
@@ -96,7 +88,7 @@ def unsigned_run(tmp_path_factory):
             {"speed": 100.0}, {"sleep": 1.0}])
         bus_refused = inject_setpoint(sets, run_dir, 260.0, 0.0)
     finally:
-        summary = finish(process, run_dir)
+        summary = summary_at_end(process, run_dir)
     return {"gcs": gcs, "summary": summary, "run_dir": run_dir, "bus_refused": bus_refused}
 
 
@@ -121,9 +113,9 @@ def inject_setpoint(sets: list[str], run_dir: Path, V: float, theta: float) -> d
     return values
 
 
-def test_streams_arrive_at_their_rates(unsigned_run):
+def test_streams_arrive_at_their_rates(unsigned_run, cfg):
     step = next(s for s in unsigned_run["gcs"]["steps"] if "count" in s["step"])
-    rates = load_config().telemetry.rates.model_dump()
+    rates = cfg.telemetry.rates.model_dump()
     window = step["window_s"]
     per_message = {"named_value_float": 8}  # NAMED_VALUE_FLOAT: one per name per period
     for name, rate in rates.items():
@@ -213,7 +205,8 @@ def test_signed_bridge_with_mavproxy_rejects_unsigned_wrong_and_replayed(tmp_pat
 
     port = free_udp_port()
     run_dir = tmp_path / "run"
-    process, _ = start_rig(run_dir, 24.0, port, env={"HILRIG_MAVLINK_KEY": KEY_PASSPHRASE})
+    process, _ = start_telemetry_rig(run_dir, 24.0, port,
+                                     env={"HILRIG_MAVLINK_KEY": KEY_PASSPHRASE})
     workdir = tmp_path / "mavproxy"
     workdir.mkdir()
     try:
@@ -234,7 +227,7 @@ def test_signed_bridge_with_mavproxy_rejects_unsigned_wrong_and_replayed(tmp_pat
         replay = ground_station(port, [{"wait": "HEARTBEAT"}, {"replay": 60.0}],
                                 key=sha256_hex(KEY_PASSPHRASE))
     finally:
-        summary = finish(process, run_dir)
+        summary = summary_at_end(process, run_dir)
     out = (workdir / "mavproxy.out").read_text()
     print(out[-1500:])
     assert "DO_CHANGE_SPEED: ACCEPTED" in out

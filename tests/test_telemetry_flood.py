@@ -16,7 +16,13 @@ from bus.telemetry.intake import COMMAND_BURST
 from bus.telemetry.link import mavlink
 from bus.telemetry.messages import FT
 from scripts.run_records import read_csv
-from tests.test_telemetry import TRIM_V, finish, free_udp_port, ground_station, start_rig
+from tests.test_telemetry import (
+    TRIM_V,
+    free_udp_port,
+    ground_station,
+    start_telemetry_rig,
+    summary_at_end,
+)
 
 BURST = 300
 GARBAGE = 20_000
@@ -27,7 +33,7 @@ def flooded_bridge(tmp_path_factory):
     """One rig run whose bridge is flooded (see the module)."""
     run_dir = tmp_path_factory.mktemp("tlm-flood") / "run"
     port = free_udp_port()
-    process, _ = start_rig(run_dir, 24.0, port)
+    process, _ = start_telemetry_rig(run_dir, 24.0, port)
     try:
         gcs = ground_station(port, [
             {"wait": "HEARTBEAT", "timeout": 60}, {"active": 60}, {"sleep": 1.0},
@@ -37,7 +43,7 @@ def flooded_bridge(tmp_path_factory):
             {"param_set": ["V_REF", (TRIM_V + 2.0) * FT, mavlink.MAV_PARAM_TYPE_INT8]},
             {"sleep": 2.0}])
     finally:
-        summary = finish(process, run_dir)
+        summary = summary_at_end(process, run_dir)
     return {"gcs": gcs, "summary": summary, "run_dir": run_dir}
 
 

@@ -36,7 +36,7 @@ LOCKSTEP_FRAMES = 10_000
 FAULTS = "drop=0.002,burst=2,duplicate=0.005,reorder=0.005,corrupt=0.002"
 """Every kind of transport fault but delay and jitter (a lockstep step waits for each frame
 anyway).  In lockstep a dropped or corrupted frame costs a retry timeout (a burst drops the
-retries too), so drops and corruption are rarer than in the issue's real-time spec."""
+retries too), so drops and corruption are rarer than in the real-time soaks' fault mix."""
 SEED = 14
 SOCKETCAN = ["--transport", "socketcan", "--channel", "vcan0"]
 SLOW_GUEST = [  # the guest starts Python processes in minutes when loaded: wait for them

@@ -22,13 +22,11 @@ from scripts.run_records import read_csv
 from tests.bus_loopback import zenoh_config
 from tests.concurrent_rigs import (
     assert_ran_undisturbed,
-    finish,
+    finish_json,
     start_attacker,
-    start_rig,
     stop_attacker,
-    wait_listening,
 )
-from tests.rig_cli import run_rig
+from tests.rig_cli import run_rig, start_up, wait_listening
 
 DURATION = 4.0
 VICTIM = "victim-run"
@@ -60,10 +58,10 @@ def test_intruders_never_reach_an_authenticated_rig(tmp_path):
     endpoint = f'["tcp/127.0.0.1:{port}"]'
     env = {ENV: f"hil:{secrets.token_hex(8)}"}
     run_dir = tmp_path / "run"
-    rig = start_rig(run_dir, f"--set=bus.zenoh.listen={endpoint}",
-                    f"--set=bus.zenoh.connect={endpoint}", f"--set=bus.run_id={VICTIM}",
-                    "--set=bus.zenoh.auth.enabled=true",
-                    f"--set=bus.zenoh.auth.credentials_env={ENV}", env=env, duration=DURATION)
+    rig = start_up(run_dir, DURATION, f"--set=bus.zenoh.listen={endpoint}",
+                   f"--set=bus.zenoh.connect={endpoint}", f"--set=bus.run_id={VICTIM}",
+                   "--set=bus.zenoh.auth.enabled=true",
+                   f"--set=bus.zenoh.auth.credentials_env={ENV}", json_out=True, env=env)
     try:
         wait_listening(run_dir, rig)
         anonymous = zenoh_config(port, run_id=VICTIM)
@@ -73,7 +71,7 @@ def test_intruders_never_reach_an_authenticated_rig(tmp_path):
                 "auth": ZenohAuth(enabled=True, credentials_env=ENV)})})
         intruders = [start_attacker(anonymous, "forge", env={ENV: ""}),
                      start_attacker(authenticated, "forge", env=env)]
-        code, summary, err = finish(rig)
+        code, summary, err = finish_json(rig)
     finally:
         if rig.poll() is None:
             rig.kill()
