@@ -19,7 +19,7 @@ from bus.ports import active_runs
 from bus.status_file import write_json_atomic
 from scripts.rig_options import UpOptions
 from scripts.supervise import EXIT_FILES, process_start_boot_s, supervise, wait_for_announcement
-from tests.rig_cli import LOADED_HOST_SETS, start_rig, zenoh_endpoint_sets
+from tests.rig_cli import LOADED_HOST_SETS, STATUS_WAIT_S, start_rig, zenoh_endpoint_sets
 from tests.test_telemetry import free_udp_port, ground_station
 
 
@@ -91,7 +91,7 @@ def test_a_killed_node_container_aborts_the_run(tmp_path):
     """SIGKILL of a node's container (wrapper and node at once): ``failed``, naming it."""
     supervisor, nodes = _rig(tmp_path, ["--duration", "60", "--scenario", "probe"])
     status = None
-    deadline = time.monotonic() + 300  # the nodes' start on a loaded host
+    deadline = time.monotonic() + STATUS_WAIT_S  # the nodes' start on a loaded host
     while time.monotonic() < deadline:
         found = list((tmp_path / "runs").glob("*/plant_status.json"))
         status = json.loads(found[0].read_text()) if found else None
