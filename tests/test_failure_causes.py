@@ -100,7 +100,8 @@ def test_hub_port_taken_by_another_program_is_not_mistaken_for_the_hub(tmp_path,
     assert line == (f"verdict   failed: CAN hub did not start: CAN hub port 127.0.0.1:{listener} "
                     f"is taken by another program (Address already in use); stop it or choose "
                     f"another bus.can.hub_port"), line
-    log = events(run_dir / "rig_events.csv")
+    # the scheduling choice made before anything starts, then the hub's failure and the verdict
+    log = [e for e in events(run_dir / "rig_events.csv") if not e["kind"].startswith("fifo_")]
     assert [e["kind"] for e in log] == ["hub_failed", "verdict"]
     assert "taken by another program" in log[0]["detail"]
     assert not (run_dir / "plant_events.csv").exists()  # no node joined a foreign server

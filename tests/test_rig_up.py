@@ -193,7 +193,8 @@ def test_sigkill_leaves_records_and_names_it(tmp_path, victim, status, label):
     summary = json.loads(out)
     assert summary["verdict"] == "aborted"
     assert summary["reason"].startswith(label), summary["reason"]
-    killed_at = float(summary["reason"].rsplit("t=", 1)[1].split()[0])
+    # "<label> at t=<s> s", then perhaps what followed (the plant's watchdog, at its own t=)
+    killed_at = float(summary["reason"][len(label):].split(" at t=", 1)[1].split()[0])
     assert killed_at >= data["t"]
     truth = read_csv(run_dir / "truth.csv")
     fc = read_csv(run_dir / "fc.csv")
