@@ -1,14 +1,14 @@
 # One image for every service of docker-compose.yml (plant, flight-computer, telemetry, rig).
 #
 # The project is installed into a virtual environment (/opt/hilrig) from wheels built from
-# this checkout on the host (scripts/docker_image.sh puts the dependencies' wheels in
+# this checkout on the host (tools/docker_image.sh puts the dependencies' wheels in
 # docker/wheels/deps/ and the project's in docker/wheels/hilrig/), so the build needs no
 # network; the dependencies' layer stays cached while they do not change.  Without those
 # wheels (a fresh clone built by `docker compose up`) pip installs the checkout and its
 # dependencies from the package index instead.
 #
 # BASE_IMAGE: any image with Python 3.11 and its venv module: python:3.11-slim (default, for
-# hosts with an image registry) or a local Debian bookworm base (scripts/docker_base.sh).
+# hosts with an image registry) or a local Debian bookworm base (tools/docker_base.sh).
 ARG BASE_IMAGE=python:3.11-slim
 
 FROM ${BASE_IMAGE} AS install

@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 from scripts.campaign import run_campaign
-from scripts.dask_processes import dask_processes
+from tools.dask_processes import dask_processes
 
 CAMPAIGN = "xcg_rho_noise"
 

@@ -26,8 +26,8 @@ from scripts.campaign import (
 )
 from scripts.campaign_plan import build_plan, load_campaign, resolve_campaign_path
 from scripts.campaign_results import sobol_indices
-from scripts.dask_processes import dask_processes
 from tests.rig_cli import REPO, run_rig, start_rig
+from tools.dask_processes import dask_processes
 
 #: Dispersions of the resume / cluster campaign: a plant parameter, sensor noise (seeded per
 #: run) and a converter setting (rounded), so every kind of override crosses process borders.

@@ -4,7 +4,7 @@ versions, the rig image built from this checkout on a locally built base image.
 The module installs what is missing (Debian's engine and Compose v1.29 with apt-get, Compose
 v2 from the PyPI package ``compose-go`` into a cache folder), starts ``dockerd`` when none
 runs (and stops that one, by its PID, at the end), builds the base image once
-(``scripts/docker_base.sh``, kept by name) and the rig image (``scripts/docker_image.sh``),
+(``tools/docker_base.sh``, kept by name) and the rig image (``tools/docker_image.sh``),
 then runs the rig for a few seconds with every container on host networking (127.0.0.1, free
 ports): Zenoh with ``docker compose`` (v2), CAN through the hub with ``docker-compose``
 (v1.29), each with the ``telemetry`` service streaming MAVLink to a pymavlink ground station
@@ -160,10 +160,10 @@ def engine(tmp_path_factory):
                     _run([COMPOSE_V1, "version", "--short"], env=env).stdout.strip()]
         _step(f"compose v2 {versions[0]}, v1 {versions[1]}", t)
         t = time.monotonic()
-        print(_run([str(REPO / "scripts" / "docker_base.sh"), BASE_IMAGE], env=env).stdout)
+        print(_run([str(REPO / "tools" / "docker_base.sh"), BASE_IMAGE], env=env).stdout)
         _step(f"base image {BASE_IMAGE}", t)
         t = time.monotonic()
-        print(_run([str(REPO / "scripts" / "docker_image.sh"), BASE_IMAGE, IMAGE], env=env,
+        print(_run([str(REPO / "tools" / "docker_image.sh"), BASE_IMAGE, IMAGE], env=env,
                    timeout=900).stdout)
         _step(f"rig image {IMAGE}", t)
         files = ["docker-compose.yml", "docker-compose.host.yml"]

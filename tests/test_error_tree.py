@@ -19,8 +19,6 @@ from tests.test_layers import PACKAGES
 ROOTS = {"config/errors.py": {"HilrigError"}, "bus/runtime/run_end.py": {"RunFinished"}}
 """Exception classes allowed on a built-in base: the tree's root, and one that is no error
 (a node's run ends by raising its verdict)."""
-STANDARD_LIBRARY_ONLY = {"scripts/vcan_guest.py"}
-"""Modules that run under any ``python3`` without hilrig installed (their docstring says so)."""
 
 
 def _bare_errors() -> list[str]:
@@ -29,8 +27,6 @@ def _bare_errors() -> list[str]:
     for package in PACKAGES:
         for path in sorted((REPO / package).rglob("*.py")):
             name = path.relative_to(REPO).as_posix()
-            if name in STANDARD_LIBRARY_ONLY:
-                continue
             for node in ast.walk(ast.parse(path.read_text(), name)):
                 if not isinstance(node, ast.ClassDef) or not node.bases:
                     continue

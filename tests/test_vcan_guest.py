@@ -1,6 +1,6 @@
 """SocketCAN on a real ``vcan0``, in a throwaway qemu guest.
 
-This host's kernel has no AF_CAN, so :mod:`scripts.vcan_guest` boots Debian's kernel under qemu
+This host's kernel has no AF_CAN, so :mod:`tools.vcan_guest` boots Debian's kernel under qemu
 and runs, with the host's ``.venv`` over the read-only root share: the tests marked
 ``socketcan`` (they skip on this host), a lockstep ``rig soak`` over ``socketcan``/``vcan0``
 with seeded faults (injected in the sending transports) exchanging at least 10^4 frames each
@@ -24,9 +24,9 @@ from pathlib import Path
 
 import pytest
 
-from scripts import vcan_guest
-from scripts.vcan_guest import GuestUnavailable
 from tests import reports
+from tools import vcan_guest
+from tools.vcan_guest import GuestUnavailable
 
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = sys.executable  # the host's .venv, seen by the guest over the read-only root share

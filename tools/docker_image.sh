@@ -2,8 +2,8 @@
 # Build the rig image (Dockerfile) from this checkout, with no network inside the build:
 # the project and every dependency are built or fetched as wheels on the host first
 # (docker/wheels/deps, docker/wheels/hilrig), then installed into the image's venv from there.
-# Usage: scripts/docker_image.sh [BASE_IMAGE] [TAG]
-#   BASE_IMAGE  default python:3.11-slim; hilrig-base:bookworm from scripts/docker_base.sh
+# Usage: tools/docker_image.sh [BASE_IMAGE] [TAG]
+#   BASE_IMAGE  default python:3.11-slim; hilrig-base:bookworm from tools/docker_base.sh
 #   TAG         default hilrig:latest (the image docker-compose.yml runs)
 # PYTHON (default: the checkout's .venv/bin/python, else python3.11) must be Python 3.11,
 # the image's Python, so the compiled wheels match it.

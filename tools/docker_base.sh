@@ -2,7 +2,7 @@
 # Build a local Debian bookworm base image with Python 3.11 and venv, without an image registry:
 #   debootstrap --variant=minbase --include=python3,python3-venv bookworm DIR
 #   tar -C DIR -c . | docker import - NAME
-# Usage: scripts/docker_base.sh [NAME]          (default hilrig-base:bookworm)
+# Usage: tools/docker_base.sh [NAME]          (default hilrig-base:bookworm)
 # An image of that name that already exists is kept (remove it to rebuild).
 # Needs root, debootstrap (apt-get install debootstrap) and a running Docker engine.
 set -eu

@@ -12,7 +12,7 @@ their order, the 9p shares, qemu's options) is this module's constants and init 
 
 Usage::
 
-    python -m scripts.vcan_guest [--rw DIR] [--timeout S] [--json] -- CMD [ARG...]
+    python -m tools.vcan_guest [--rw DIR] [--timeout S] [--json] -- CMD [ARG...]
 
 Exit code: the command's, 124 on timeout, 125 when the guest cannot be provisioned or started
 (the reason is printed).  Standard library only, so any ``python3`` on the host runs it.
@@ -427,8 +427,8 @@ def _float(path: Path) -> float | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m scripts.vcan_guest [options] -- CMD...``; returns the command's exit code."""
-    parser = argparse.ArgumentParser(prog="python -m scripts.vcan_guest", description=__doc__,
+    """``python -m tools.vcan_guest [options] -- CMD...``; returns the command's exit code."""
+    parser = argparse.ArgumentParser(prog="python -m tools.vcan_guest", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rw", metavar="DIR", type=Path, action="append", default=[],
                         help="host directory shared read-write at its own path (results; "
