@@ -1,6 +1,7 @@
 """Every shell block the docs mark as an example runs, and prints what the page shows.
 
-A block opens with ```` ```sh example ````.  Each ``$ `` line is one command, run with bash in
+A block is a ```` ```sh ```` fence right after a line ``<!-- example -->`` (invisible on the
+rendered page).  Each ``$ `` line is one command, run with bash in
 a fresh directory with the venv's ``bin`` first on PATH; the lines below it, up to the next
 ``$`` line, are its expected output (stdout and stderr together).  ``...`` alone on a line
 stands for any number of lines, inside a line for any text.  A command exits 0 unless its line
@@ -20,7 +21,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
-FENCE = re.compile(r"^```sh example\n(.*?)^```$", re.MULTILINE | re.DOTALL)
+FENCE = re.compile(r"^<!-- example -->\n```sh\n(.*?)^```$", re.MULTILINE | re.DOTALL)
 EXIT = re.compile(r"#\s*exits\s+(\d+)\s*$")
 TIMEOUT_S = 300
 
