@@ -4,7 +4,11 @@ Each frame is published under ``<key_prefix>/<rig_id>/<run_id>/<frame>`` with a 
 the 2-byte big-endian arbitration id followed by exactly the CAN data bytes, so a Zenoh
 recording and a CAN recording are bit-identical.  The subscriber takes the whole rig's key
 space (``<key_prefix>/<rig_id>/**``), so frames of another run that reach this session are
-counted as ``foreign`` by the decoder (their run tag) instead of passing unseen.
+counted as ``foreign`` by the decoder (their run tag) instead of passing unseen.  Every key
+of this run (one per catalog frame, and the wake key) is declared to the session
+(``declare_keyexpr``) and the publishers use the declared keys: a sample on a declared key
+reaches the subscriber by that key's route, where an undeclared one is matched against the
+wildcard sample by sample (``bench_bus`` splits what that costs).
 
 Authentication (``bus.zenoh.auth``, :func:`auth_settings`): Zenoh's own user/password
 authentication (``transport/auth/usrpwd``): the plant listens with a dictionary of allowed
@@ -12,8 +16,9 @@ users, the other roles present ``user:password`` read from a file or an environm
 variable; a peer without them is never linked.  With ``access_control`` the plant's session
 also denies every message of a peer outside this run's key space (Zenoh ACL rules).
 
-Receive path: the subscriber feeds a zenoh FIFO channel (``zenoh.handlers.FifoChannel``),
-which the zenoh network thread fills without the GIL, and :meth:`ZenohTransport.recv`
+Receive path: the subscriber feeds a zenoh ring channel (``zenoh.handlers.RingChannel``,
+:data:`CHANNEL_CAPACITY`: a flood the node cannot drain drops the oldest frames and holds
+nothing up), which the zenoh network thread fills without the GIL, and :meth:`ZenohTransport.recv`
 takes samples straight out of it (``try_recv``, else a blocking ``recv`` with the GIL
 released).  There is no Python callback thread and no second queue, so a frame reaches the
 caller with one thread hop, as in a bare zenoh ping-pong.  zenoh-python's channel ``recv``
@@ -48,8 +53,13 @@ if TYPE_CHECKING:
 ID_BYTES = 2
 _monotonic = time.monotonic  # the transports' clock (bus.transport.now), bound for the hot path
 CHANNEL_CAPACITY = 1 << 16
-"""Capacity of the subscriber's FIFO channel (frames waiting for ``recv``).  A full channel
-would block the zenoh network thread, so it is far larger than any burst the rig sends."""
+"""Capacity of the subscriber's ring channel (frames waiting for ``recv``), far larger than
+any burst the rig sends.  Beyond it the oldest frames are dropped: a FIFO channel would
+instead block zenoh's receive thread when full, and the node's own sends waited behind it
+(under a flood the plant's loop stood still for seconds)."""
+SHORT_PAYLOAD_ID = 0x800
+"""Arbitration id given to a payload too short to carry its own (beyond every 11-bit id, so
+the decoder and the receive budget count it as unknown)."""
 _WAKE_MARK = b"\xff\xff"
 """First bytes of a wake sample (no 11-bit arbitration id encodes to them)."""
 _CLOSING = 0
@@ -247,11 +257,15 @@ class ZenohTransport(Transport):
         self._frame_names = dict(frame_names)
         self._locality = zenoh.Locality
         self._session = open_session(settings, role, f"{self._prefix}/**", f"{rig}/**")
+        # this run's keys declared to the session: a sample on a declared key reaches the
+        # subscriber by the key's own route, without matching the wildcard against its key
+        self._keys = {frame: self._session.declare_keyexpr(f"{self._prefix}/{frame}")
+                      for frame in sorted({*self._frame_names.values(), _WAKE_CHUNK})}
         self._publishers: dict[int, object] = {}
         self._senders: dict[int, tuple[object, bytes]] = {}  # id -> (publisher, id bytes)
         self._subscriber = self._session.declare_subscriber(
             f"{rig}/**",
-            zenoh.handlers.FifoChannel(CHANNEL_CAPACITY),
+            zenoh.handlers.RingChannel(CHANNEL_CAPACITY),
             allowed_origin=zenoh.Locality.ANY,
         )
         self._wake_key = f"{self._prefix}/{_WAKE_CHUNK}"
@@ -274,7 +288,7 @@ class ZenohTransport(Transport):
         if publisher is None:
             frame = self._frame_names.get(arbitration_id, f"id_{arbitration_id:03x}")
             publisher = self._session.declare_publisher(
-                f"{self._prefix}/{frame}",
+                self._keys.get(frame, f"{self._prefix}/{frame}"),
                 express=self._settings.express,
                 allowed_destination=self._locality.REMOTE,
             )
@@ -314,8 +328,8 @@ class ZenohTransport(Transport):
                 if woken == waited or woken == _CLOSING:
                     return None
                 continue  # a late wake of an earlier wait
-            if len(payload) < ID_BYTES:
-                continue
+            if len(payload) < ID_BYTES:  # counted (and recorded) as an unknown frame
+                return _received(SHORT_PAYLOAD_ID, payload, stamp)
             return _received((payload[0] << 8) | payload[1], payload[ID_BYTES:], stamp)
 
     def _block(self):

@@ -48,8 +48,9 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, sensor_frames
+from bus.flood import START_RESEND_S
 from bus.lockstep import LockstepClient
-from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock, polling
+from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock
 from bus.runtime.node_base import NodeBase
 from bus.runtime.run_end import RunFinished
 from bus.runtime.stats import LatenessStats
@@ -77,7 +78,6 @@ FC_COLUMNS = (*SAMPLE_COLUMNS, *REALTIME_COLUMNS)
 then the real-time ones."""
 SETPOINT_COLUMNS = ("t", "k", "mono_s", "V_ref", "theta_ref", "accepted", "reason")
 """``setpoints.csv``: each set point and the sample it took effect at (or its refusal)."""
-START_RESEND_S = 0.2
 HOLD_AFTER_S = 1.0
 """Real time: with sensors older than this (the plant is gone or its frames are), the law is
 not stepped (its integrators would wind up on a stale measurement) and no command is sent
@@ -288,22 +288,26 @@ class FlightComputerNode(NodeBase):
         ``skipped_samples`` in the status).
         """
         self.freeze_heap()
+        self.measure_floor()
+        self.guard_floods(self.T)
         t0 = self._start(transport)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         clock = DeadlineClock(self.T, self.cfg.rig.scheduling.spin_s, start_ns=t0)
         tau_ns = round(self.tau * NS)
         status_every = max(1, round(self.cfg.rig.status_period_s / self.T))
 
-        idle = polling(lambda: self.drain(transport), self.cfg.rig.scheduling.poll_s)
+        idle = self.idle(transport, self.cfg.rig.scheduling.flight_computer_wait)
         started = time.monotonic()
         self.writer.submit(self.setpoint_log.write, {
             "t": 0.0, "k": 0, "mono_s": t0 / NS, "V_ref": self.setpoint.V_ref,
             "theta_ref": self.setpoint.theta_ref, "accepted": 1, "reason": "initial"})
         k = 0
+        self.watch_stalls(self.T)
         while k <= self.steps:
             k, late_ns, skipped = clock.wait_skipping(k, idle, last_k=self.steps)
             self.k = k
             deadline = clock.deadline_ns(k)
+            host_stall = self.iteration(deadline + late_ns)
             jitter = late_ns / NS
             # deadlines missed: the skipped ones, plus this one if it runs late (sample 0 is
             # due at the handshake)
@@ -312,7 +316,7 @@ class FlightComputerNode(NodeBase):
                 self._skipped(k, skipped)
             self.drain(transport)
             sample_s = deadline / NS + jitter
-            self.lateness.add(jitter, missed)
+            self.lateness.add(jitter, missed, host_stall)
             values, age = self._newest(sample_s)
             self.ages.append(age)
             self._check_age(age)

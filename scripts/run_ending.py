@@ -5,13 +5,18 @@ exits 0.  One that did not is judged here, from the processes' exit codes, the n
 status files and what the runner itself saw (a signal, the CAN hub dying):
 
 * ``failed`` (exit code 1): a part broke -- the CAN hub died or could not start, a node
-  exited non-zero (a refused configuration, a port taken, an exception); the reason names
-  the part and the cause in one line;
+  exited non-zero (a refused configuration, a port taken, an exception), the run directory
+  took no more records (``run records: no space left on device writing <path>``, or a
+  read-only file system); the reason names the part and the cause in one line;
 * ``aborted`` (exit code 1): a node was killed, or the rig stopped a node that kept no final
   record, or a node gave up (watchdog stop, silent peer);
-* ``interrupted`` (exit code 3): the run was stopped before its end -- ``rig up`` got SIGINT
-  or SIGTERM, a node was stopped by a signal, or the plant got a stop frame early; the reason
-  names the signal or the node and the simulated time reached.
+* ``interrupted`` (exit code 3): the run was stopped before its end -- ``rig up`` got SIGINT,
+  SIGTERM or SIGHUP, a node was stopped by a signal, or the plant got a stop frame early; the
+  reason names the signal or the node and the simulated time reached;
+* ``flooded`` / ``intruded`` (exit code 1, set by :func:`scripts.run_judge.flood_alerts`): a
+  run that reached its end while a node dropped frames beyond their schedule's budget, or of
+  a type only that node sends (:mod:`bus.flood`); the reason gives the counts per node and
+  frame type, then the response's verdict.
 """
 
 from __future__ import annotations
@@ -20,11 +25,13 @@ import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-EXIT_CODES = {"failed": 1, "aborted": 1, "error": 1, "interrupted": 3}
-"""Exit code of ``rig up`` per verdict of a run that did not reach its end (else 0; 2 stays
-for refused arguments and configurations)."""
+EXIT_CODES = {"failed": 1, "aborted": 1, "error": 1, "interrupted": 3, "flooded": 1,
+              "intruded": 1}
+"""Exit code of ``rig up`` per verdict of a run that did not reach its end or whose bus was
+flooded or intruded (:func:`scripts.run_judge.flood_alerts`) (else 0; 2 stays for refused
+arguments and configurations)."""
 LABELS = {"plant": "plant", "flight_computer": "flight computer", "hub": "CAN hub",
-          "runner": "rig up"}
+          "runner": "rig up", "records": "run records:"}
 """How a part is named in a reason."""
 _BROKEN = ("diverged", "aborted", "error", "failed")
 _SOURCE_LOCATION = re.compile(r"\s+at \S+\.rs:\d+\.?")
@@ -115,7 +122,9 @@ def run_ending(exits: dict, statuses: dict, last_t: dict, run_dir: Path,
     -------
     Ending or None
         In this order: a part the runner saw break; a node killed; a node that exited
-        non-zero; a node's own verdict diverged/aborted/error/failed; a signal to ``rig up``;
+        non-zero; a node's own verdict diverged/aborted/error/failed (not ``aborted`` of a
+        node the runner stopped after a signal: it lost its stopped peer); a signal to
+        ``rig up``;
         a node stopped early (a signal or an early stop frame); a node the runner stopped
         without a final record; a run that ended before ``end_s``.
     """
@@ -139,6 +148,8 @@ def run_ending(exits: dict, statuses: dict, last_t: dict, run_dir: Path,
                           f"at t={t:.3f} s: {cause}", role, cause, t)
     for role in roles:
         status = statuses.get(role) or {}
+        if status.get("verdict") == "aborted" and interrupted and exits[role].get("by_runner"):
+            continue  # it lost its peer, which the runner stopped on the signal
         if status.get("verdict") in _BROKEN:
             cause = one_line(status.get("reason", ""))
             return Ending(status["verdict"], f"{role}: {cause}", role, cause,

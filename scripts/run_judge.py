@@ -3,8 +3,8 @@
 :func:`summarize_run` computes every figure of ``summary.json`` from the run directory, so a run
 whose process was killed still gets its figures up to that moment and a verdict naming what
 happened (:mod:`scripts.run_ending`).  Control latency (sample -> plant application) is
-measured by matching each row of the plant's ``controls_rx.csv`` to the flight computer's
-``fc.csv`` row with the same alive counter sent last before the arrival
+measured by pairing each row of the plant's ``controls_rx.csv`` with the flight computer's
+``fc.csv`` row it is a copy of: same alive counter and values, sampled before the arrival
 (:func:`scripts.run_records.match_controls`); both processes stamp ``CLOCK_MONOTONIC``, which
 one host shares (on two hosts this figure needs synchronized clocks and is not meaningful).
 """
@@ -15,12 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from bus.runtime.host_floor import against_floor, floor_text, stalls_text
 from bus.runtime.stats import distribution, lateness_summary
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario, controller_config
 from flight_computer.sampling import setpoint_of
 from scripts.node_processes import STATUS_FILES, read_json
-from scripts.run_ending import exit_code, run_ending
+from scripts.run_ending import EXIT_CODES, exit_code, run_ending
 from scripts.run_records import fc_sends, match_controls, read_csv
 
 FRAME_KEYS = ("received", "accepted", "lost", "duplicated", "corrupt", "wrong_length",
@@ -33,7 +34,7 @@ def telemetry_summary(status: dict | None) -> dict:
     """The bridge's verdict, commands and signing counters (rejections) from its status."""
     status = status or {}
     return {key: status.get(key) for key in ("verdict", "reason", "commands", "signing",
-                                             "alerts", "rates_hz")}
+                                             "alerts", "rates_hz", "gcs_input")}
 
 
 def _frames(status: dict | None, late: dict[str, int]) -> dict:
@@ -103,6 +104,32 @@ def stall_note(run_dir: Path, T: float) -> str:
     return "; ".join(parts)
 
 
+def flood_alerts(statuses: dict) -> dict:
+    """The floods and intrusions each node counted (its status's ``flood``, :mod:`bus.flood`)
+    and the verdict they make.
+
+    Returns
+    -------
+    dict
+        ``flood``, ``intrusion`` (totals), ``by_node`` (role -> that node's counts),
+        ``verdict`` (``flooded``, ``intruded`` or ``None``) and ``note`` (empty when none).
+    """
+    by_node = {role: status["flood"] for role, status in statuses.items()
+               if (status.get("flood") or {}).get("by_frame")}
+    totals = {kind: sum(v[kind] for v in by_node.values()) for kind in ("flood", "intrusion")}
+    verdict = "flooded" if totals["flood"] else "intruded" if totals["intrusion"] else None
+    where = "; ".join(
+        f"{role}: " + ", ".join(
+            f"{name} {counts['flood']} beyond its budget of {seen['budget_hz'].get(name)}/s"
+            if counts["flood"] else f"{name} {counts['intrusion']} of a type only it sends"
+            if name != "unknown" else f"{counts['intrusion']} of unknown ids"
+            for name, counts in seen["by_frame"].items())
+        for role, seen in by_node.items())
+    note = (f"bus {verdict}: {totals['flood']} flood and {totals['intrusion']} intruding "
+            f"frame(s) dropped ({where})") if verdict else ""
+    return {**totals, "by_node": by_node, "verdict": verdict, "note": note}
+
+
 def _response(cfg: RigConfig, scenario: Scenario, truth: dict, fc: dict, h: float,
               mode: str, diverged: str | None, commanded: dict | None = None) -> dict | None:
     from plant_sim.plant_factory import design_trim
@@ -159,6 +186,40 @@ def _budget_reasons(cfg: RigConfig, timing: dict, tau: float) -> list[str]:
     return reasons
 
 
+def timing_cause(cfg: RigConfig, timing: dict, timing_verdict: str, floors: dict,
+                 stalls: dict, plant_timing: dict | None = None) -> tuple[str | None, str]:
+    """Who missed: ``("host", why)`` when the plant's floor (its bare loop at the start,
+    :mod:`bus.runtime.host_floor`) already broke the lateness budgets, or when the plant's
+    steps without those a host stall made late (``plant_timing["without_host"]``, the
+    node's own :meth:`~bus.runtime.stats.LatenessStats.summary`) held the floor's margin;
+    ``("rig", why)`` when the rig missed what the floor held; ``(None, "")`` when nothing was
+    missed.  The text quotes the floor and names the stalls of each node."""
+    if timing_verdict != "budget_exceeded":
+        return None, ""
+    named = "; ".join(f"{role}: {text}" for role, text in
+                      ((r, stalls_text(s)) for r, s in stalls.items()) if text)
+    named = f"; stalls {named}" if named else ""
+    floor = floors.get("plant")
+    if not floor:
+        return "unknown", f"no host floor measured (rig.scheduling.floor_s){named}"
+    budgets = cfg.rig.budgets
+    host_missed = ((floor.get("overrun_fraction") or 0.0) > budgets.overrun_fraction
+                   or (floor.get("p99_s") or 0.0) > budgets.lateness_p99_s)
+    if host_missed:
+        return "host", f"the host could not hold 1 kHz: its floor, {floor_text(floor)}{named}"
+    rest = (plant_timing or {}).get("without_host")
+    if rest and against_floor(floor, rest)["met"]:
+        return "host", (f"the host's wake-ups came late: {plant_timing['host_stall_steps']} "
+                        f"plant steps followed stalls on an idle CPU (host_wakeup); without "
+                        f"them overruns {rest['overrun_fraction']:.3%}, p99 "
+                        f"{rest['p99_s'] * 1e3:.3f} ms, within the floor's margin: floor "
+                        f"{floor_text(floor)}{named}")
+    within = against_floor(floor, timing["plant_step"])["met"]
+    held = "within" if within else "beyond"
+    return "rig", (f"the rig missed what the host could hold ({held} the floor's margin): "
+                   f"floor {floor_text(floor)}{named}")
+
+
 def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, exits: dict,
                   interrupted: list[str] | None = None, wall_s: float | None = None,
                   duration_s: float | None = None, failures: list[dict] | None = None) -> dict:
@@ -213,6 +274,11 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
             reasons.append("no real-time steps or samples were recorded")
         else:
             timing_verdict = "budget_exceeded" if reasons else "ok"
+        floors = {r: s.get("host_floor") for r, s in statuses.items() if s.get("host_floor")}
+        stalls = {r: s.get("stalls") for r, s in statuses.items() if s.get("stalls")}
+        timing.update(host_floor=floors, stalls=stalls)
+        cause, cause_reason = timing_cause(cfg, timing, timing_verdict, floors, stalls,
+                                           (statuses.get("plant") or {}).get("timing"))
     else:
         fc_wall = statuses["flight_computer"].get("wall_s")
         sim = last_t["flight_computer"]
@@ -220,6 +286,7 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         timing["fc_wall_s"] = fc_wall
         timing["retries_used"] = statuses["flight_computer"].get("retries_used")
         reasons, timing_verdict = [], "not_applicable"
+        cause, cause_reason = None, ""
     diverged = statuses["plant"].get("reason") if statuses["plant"].get(
         "verdict") == "diverged" else None
     response = _response(cfg, scenario, truth, fc, h, mode, diverged,
@@ -239,6 +306,11 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
     for note in (alerts["note"], stall_note(run_dir, T)):
         if note:
             reason = f"{reason}; {note}" if reason else note
+    floods = flood_alerts(statuses)
+    if floods["verdict"] and verdict not in EXIT_CODES:  # a run that ended keeps its ending
+        verdict, reason = floods["verdict"], f"{floods['note']}; response: {verdict}: {reason}"
+    elif floods["note"]:
+        reason = f"{reason}; {floods['note']}"
     return {
         "run_dir": str(run_dir), "run_id": cfg.bus.run_id, "scenario": scenario.name,
         "mode": mode,
@@ -249,11 +321,12 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
         "ended_by": ending.as_dict() if ending is not None else None,
         "exit_code": exit_code(verdict),
         "timing_verdict": timing_verdict, "timing_reasons": reasons,
+        "timing_cause": cause, "timing_cause_reason": cause_reason,
         "interrupted": interrupted or [], "processes": exits,
         "node_verdicts": {r: {"verdict": s.get("verdict"), "reason": s.get("reason")}
                           for r, s in statuses.items()},
         "timing": timing,
-        "frames": frames, "frame_alerts": alerts,
+        "frames": frames, "frame_alerts": alerts, "flood_alerts": floods,
         "scheduling": {r: s.get("scheduling") for r, s in statuses.items()},
         "budgets": cfg.rig.budgets.model_dump(),
         "events": {r: s.get("events", []) for r, s in statuses.items()},

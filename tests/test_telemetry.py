@@ -28,6 +28,7 @@ from bus.can_hub import free_port
 from bus.telemetry.messages import FT
 from config import load_config
 from scripts.run_records import read_csv
+from tests.rig_cli import LOADED_HOST_SETS
 
 REPO = Path(__file__).resolve().parents[1]
 GCS = Path(__file__).with_name("mavlink_gcs.py")
@@ -46,7 +47,7 @@ def start_rig(run_dir: Path, duration: float, gcs_port: int, env: dict | None = 
     """``rig up --telemetry`` in the background; returns the process and its --set list."""
     zenoh = f'["tcp/127.0.0.1:{free_port()}"]'
     sets = [f"bus.zenoh.listen={zenoh}", f"bus.zenoh.connect={zenoh}",
-            f"telemetry.gcs=udpout:127.0.0.1:{gcs_port}"]
+            f"telemetry.gcs=udpout:127.0.0.1:{gcs_port}", *LOADED_HOST_SETS]
     rig = Path(sys.executable).with_name("rig")
     command = [str(rig), "up", "--telemetry", "--json", "--quiet", "--scenario", "probe",
                "--duration", str(duration), "--run-dir", str(run_dir)]
@@ -111,6 +112,7 @@ def inject_setpoint(sets: list[str], run_dir: Path, V: float, theta: float) -> d
     encoder = FrameEncoder(Catalog.from_config(cfg.bus))
     values = {"airspeed_ft_s": V, "pitch_rad": theta}
     with open_transport(cfg.bus, "telemetry") as transport:
+        assert transport.wait_connected(cfg.rig.start_timeout_s), "no link to the rig's bus"
         time.sleep(1.0)  # the client session's routes
         for _ in range(3):
             transport.send(encoder.encode("setpoint", values))

@@ -26,13 +26,15 @@ from pathlib import Path
 from bus.catalog import NODES
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.errors import BusError
+from bus.flood import FloodGuard, frame_rates
 from bus.recording import BusRecorder
 from bus.runtime.arguments import add_node_arguments, load_node_arguments
-from bus.runtime.clock import NS, DeadlineClock, polling
+from bus.runtime.clock import NS, DeadlineClock, sleeping
+from bus.runtime.host_floor import HOST_CAUSES, StallWatch, floor_text, measure_floor, stall_text
 from bus.runtime.os_scheduling import apply_scheduling, freeze_heap, lockstep_scheduling
 from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
 from bus.runtime.run_end import FAILING_VERDICTS, RunFinished, node_outcome
-from bus.runtime.signals import signal_name, stop_on_signals
+from bus.runtime.signals import signal_name, stop_on_signals, watch_parent
 from bus.runtime.stats import LatenessStats
 from bus.status_file import write_json_atomic
 from bus.transport import Transport, open_transport, sent_frames
@@ -41,6 +43,8 @@ from config.errors import HilrigError
 from config.full_config import RigConfig
 
 EVENT_COLUMNS = ("t", "mono_s", "kind", "detail")
+STALL_EVENTS = 20
+"""Stalls recorded as events before only the longest-so-far are (:meth:`NodeBase.iteration`)."""
 
 
 class NodeBase:
@@ -54,7 +58,8 @@ class NodeBase:
         Names the node's files (``<prefix>_status.json``, ``<prefix>_events.csv``,
         ``bus_<prefix>.log``).
     stop : threading.Event, optional
-        Set (by SIGTERM/SIGINT, :func:`bus.runtime.signals.stop_on_signals`) to end the run.
+        Set (by SIGTERM/SIGINT/SIGHUP, :func:`bus.runtime.signals.stop_on_signals`, or the
+        parent's exit, :func:`~bus.runtime.signals.watch_parent`) to end the run.
     bus : BusConfig, optional
         The bus settings the codec uses (default ``cfg.bus``; the flight computer's are its
         scenario's view of the config).
@@ -82,7 +87,10 @@ class NodeBase:
         self.mode, self.k, self.period_s = "realtime", 0, 0.0
         self.lateness: LatenessStats | None = None
         self.scheduling: dict | None = None
+        self.floor: dict | None = None
+        self.stall_watch: StallWatch | None = None
         self.transport: Transport | None = None
+        self.flood: FloodGuard | None = None
         self.writer = BackgroundWriter()
         period = cfg.bus.recording.flush_period_s
         self._logs: list[CsvLog] = []
@@ -130,7 +138,10 @@ class NodeBase:
             "timing": timing.summary() if final and timing and self.mode == "realtime" else None,
             "frames": self.decoder.stats, "sent": sent_frames(self.transport),
             "frame_reasons": list(self.decoder.reasons)[-10:],
-            "scheduling": self.scheduling, "events": self.events[-50:], **self.status(),
+            "scheduling": self.scheduling, "host_floor": self.floor,
+            "stalls": self.stall_watch.summary() if self.stall_watch else None,
+            "flood": self.flood.summary() if self.flood is not None else None,
+            "events": self.events[-50:], **self.status(),
         }
 
     def write_status(self, final: bool = False) -> None:
@@ -147,31 +158,82 @@ class NodeBase:
     def on_tick(self, transport: Transport, now_s: float) -> None:
         """One period of :meth:`run_paced` (default: nothing)."""
 
+    def on_flood(self, kind: str, name: str) -> None:
+        """The first ``flood`` or ``intrusion`` of frame type ``name`` (:mod:`bus.flood`):
+        an event (default; a node adds its own action)."""
+        counts = self.flood.counts[name]
+        self.event(kind, f"{name}: {counts[kind]} frame(s) "
+                         + ("beyond its schedule's budget "
+                            f"({self.flood.budget_hz.get(name)}/s)"
+                            if kind == "flood" else "of a type no other node sends"))
+
+    def _flood_seen(self, kind: str, name: str) -> None:
+        if self.flood.counts[name][kind] == 1:
+            self.on_flood(kind, name)
+
+    def guard_floods(self, sample_time_s: float) -> None:
+        """Budget every received frame type by the senders' schedule from now on
+        (:class:`bus.flood.FloodGuard`; ``sample_time_s``: the flight computer's T)."""
+        ids = {f.frame_id: f.name for f in self.catalog.frames.values()}
+        self.flood = FloodGuard(ids, frame_rates(self.cfg, sample_time_s), self.role,
+                                self.period_s)
+
     def drain(self, transport: Transport, timeout: float = 0.0) -> None:
-        """Decode every frame waiting (the first within ``timeout``) into :meth:`on_frame`."""
+        """Decode the frames waiting (the first within ``timeout``) into :meth:`on_frame`.
+
+        With :meth:`guard_floods`, an intrusion is counted and dropped undecoded, a frame
+        beyond its type's budget is counted and not handed on, and one call takes at most
+        ``per_call`` frames (the rest stay queued).
+        """
         received = transport.recv(timeout)
+        flood = self.flood
+        taken = 0
         while received is not None:
-            frame = self.decoder.decode(received.arbitration_id, received.data,
-                                        received.timestamp)
-            if isinstance(frame, DecodedFrame):
-                self.on_frame(frame, received.timestamp)
+            frame_id, stamp = received.arbitration_id, received.timestamp
+            if flood is not None and flood.intrusion(frame_id):
+                self._flood_seen("intrusion", flood.name(frame_id))
+            else:
+                frame = self.decoder.decode(frame_id, received.data, stamp)
+                accepted = isinstance(frame, DecodedFrame)
+                if flood is not None and not flood.admit(frame_id, stamp, accepted):
+                    self._flood_seen("flood", flood.name(frame_id))
+                elif accepted:
+                    self.on_frame(frame, stamp)
+            taken += 1
+            if flood is not None and taken >= flood.per_call:
+                return
             received = transport.recv(0.0)
+
+    def idle(self, transport: Transport, wait: str) -> Callable[[float], object]:
+        """The ``idle`` of this node's :class:`~bus.runtime.clock.DeadlineClock` waits.
+
+        ``wait`` (``rig.scheduling.<node>_wait``): ``"event"`` blocks in the transport's
+        receive (:meth:`drain` with the time left), so the loop wakes on each frame or at
+        the timeout; ``"sleep"`` drains and sleeps the whole wait
+        (:func:`~bus.runtime.clock.sleeping`).  Neither polls: a loop at ``SCHED_FIFO``
+        that woke every fraction of a period multiplied its wake-ups (README, real time).
+        """
+        if wait == "event":
+            return lambda timeout: self.drain(transport, timeout)
+        return sleeping(lambda: self.drain(transport))
 
     def run_paced(self, transport: Transport, period_s: float,
                   duration_s: float | None = None) -> None:
         """Call :meth:`on_tick` every ``period_s`` on absolute deadlines until stopped.
 
-        Frames are taken while waiting (every ``rig.scheduling.poll_s``); lateness goes to
-        :attr:`lateness`; the status is written every ``rig.status_period_s``.
+        Frames are taken as they arrive while waiting (:meth:`idle`, ``event``); lateness
+        goes to :attr:`lateness`; the status is written every ``rig.status_period_s``.
         """
         self.period_s = period_s
         self.lateness = LatenessStats(period_s)
         clock = DeadlineClock(period_s, self.cfg.rig.scheduling.spin_s)
-        idle = polling(lambda: self.drain(transport), max(self.cfg.rig.scheduling.poll_s, 1e-3))
+        idle = self.idle(transport, "event")
         status_every = max(1, round(self.cfg.rig.status_period_s / period_s))
         end_k = None if duration_s is None else round(duration_s / period_s)
+        self.watch_stalls(period_s)
         while True:
             late = clock.wait_until(clock.deadline_ns(self.k), idle)
+            self.iteration(clock.deadline_ns(self.k) + late)
             self.lateness.add(late / NS, clock.missed and self.k > 0)
             self.drain(transport)
             self.on_tick(transport, time.monotonic())
@@ -183,6 +245,36 @@ class NodeBase:
                 raise RunFinished("completed", f"duration {duration_s} s reached")
             self.k += 1
 
+    def measure_floor(self) -> None:
+        """Real time, before the clock starts: the host's floor on this thread's CPU with its
+        policy (:func:`bus.runtime.host_floor.measure_floor`, ``rig.scheduling.floor_s`` at
+        the plant step), in :attr:`floor` and an event."""
+        sched = self.cfg.rig.scheduling
+        if sched.floor_s <= 0:
+            return
+        self.floor = measure_floor(self.cfg.simulation.plant_step_s, sched.spin_s,
+                                   sched.floor_s)
+        self.event("host_floor", floor_text(self.floor))
+
+    def watch_stalls(self, period_s: float) -> StallWatch:
+        """Start naming this thread's stalls (:class:`bus.runtime.host_floor.StallWatch`);
+        call :meth:`iteration` at each start of the loop."""
+        self.stall_watch = StallWatch(period_s, self.cfg.rig.scheduling.stall_s)
+        return self.stall_watch
+
+    def iteration(self, start_ns: int) -> bool:
+        """One start of the watched loop (``time.monotonic_ns``): a stall becomes an event,
+        the first :data:`STALL_EVENTS` and then each longer than all before it (an
+        overloaded host stalls a loop hundreds of times a second: all are counted).
+        Returns whether a stall that was the host's alone came before this start (for
+        :meth:`LatenessStats.add`'s ``host_stall``)."""
+        stall = self.stall_watch.sample(start_ns)
+        if stall is None:
+            return False
+        if self.stall_watch.count <= STALL_EVENTS or stall["longest"]:
+            self.event("stall", stall_text(stall, self.stall_watch.throttle))
+        return stall["cause"] in HOST_CAUSES
+
     def stopped(self, at: bool = True) -> RunFinished:
         """The ending of a stop signal (``at``: with the node's time)."""
         where = f" at t={self.time_s():.3f} s" if at else ""
@@ -190,12 +282,13 @@ class NodeBase:
 
     def schedule(self, cpus, lockstep: bool) -> None:
         """Ask for the node's OS scheduling on ``cpus`` (lockstep: affinity only, the whole
-        process; real time: ``rig.scheduling.fifo``/``priority`` for this thread, and every
-        other thread off the plant's CPUs)."""
+        process; real time: ``rig.scheduling.fifo``/``priority`` for this thread, every
+        other thread off the plant's CPUs, and ``rig.scheduling.cpu_latency_qos``)."""
         sched = self.cfg.rig.scheduling
         self.scheduling = (lockstep_scheduling(cpus) if lockstep
                            else apply_scheduling(sched.fifo, sched.priority, cpus,
-                                                 keep_off=sched.plant_cpus))
+                                                 keep_off=sched.plant_cpus,
+                                                 latency_qos=sched.cpu_latency_qos))
 
     def freeze_heap(self) -> None:
         """Real time, before the clock starts: freeze the start-up heap
@@ -257,6 +350,8 @@ class NodeBase:
         self.writer.close()
         for log in self._logs:
             log.close()
+        if self.stall_watch is not None:
+            self.stall_watch.close()
         if self.recorder is not None:
             self.recorder.close()
         write_json_atomic(self.run_dir / f"{self.prefix}_status.json", self.report(final=True))
@@ -278,6 +373,7 @@ def node_main(prog: str, description: str, make_node: Callable, argv: list[str] 
         add_arguments(parser)
     args = parser.parse_args(argv)
     stop = stop_on_signals()
+    watch_parent(stop)
     try:
         cfg, scenario, duration = load_node_arguments(args)
         node = make_node(args, cfg, scenario, duration, stop)
