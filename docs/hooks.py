@@ -3,8 +3,21 @@
 A page asks for a generated block with an HTML comment on a line of its own::
 
     <!-- generate: frames -->
+    <!-- generate: result cpu_latency -->
 
-and :func:`on_page_markdown` replaces it with the Markdown of :data:`GENERATORS` ``[name]``.
+and :func:`on_page_markdown` replaces it with the Markdown of :data:`GENERATORS` ``[name]``
+(called with the word after the name, if any).  A number the prose quotes from the code is
+an inline comment naming the constant, with an optional format specification::
+
+    at most <!-- value: bus.telemetry.intake.DATAGRAMS_PER_TICK --> datagrams per tick
+    <!-- value: scripts.harness.MAX_SAMPLES , --> samples
+
+which :func:`render` replaces with the constant's value (a dict entry by its key: ``...
+FLOOR_MARGIN.p99_ratio``), so the page cannot drift from the code.  A figure of a committed
+benchmark is quoted the same way from its JSON (``bench/results/<file>.json``, a list item by
+its index)::
+
+    <!-- result: rt_windows machine.rt_throttle.sched_rt_runtime_us -->
 Every figure these blocks show is read from the catalog, the pydantic schemas, the record
 writers' column definitions, the run-ending module, the argparse parser, the sampled-data
 analysis or the benchmark JSON committed under ``bench/results/``; nothing is typed here but
@@ -28,7 +41,9 @@ from pydantic import BaseModel
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS_DIR = ROOT / "bench" / "results"
-MARKER = re.compile(r"^<!-- generate: ([a-z_]+) -->$", re.MULTILINE)
+MARKER = re.compile(r"^<!-- generate: ([a-z_]+)(?: ([\w.-]+))? -->$", re.MULTILINE)
+VALUE = re.compile(r"<!-- value: ([A-Za-z_][\w.]*)(?: ([^>]*?))? -->")
+RESULT = re.compile(r"<!-- result: ([\w-]+) ([\w.]+)(?: ([^>]*?))? -->")
 
 
 # -- frames and signals --------------------------------------------------------------------
@@ -292,22 +307,38 @@ def run_directory_page() -> str:
 
 
 # -- verdicts and exit codes -----------------------------------------------------------------
+_VERDICT_BULLET = re.compile(
+    r"^\* ((?:``\w+``(?: / )?)+) \(exit code (\d+)[^)]*\): (.*?)(?=^\* |\Z)",
+    re.MULTILINE | re.DOTALL)
+
+
+def verdict_meanings() -> dict[str, str]:
+    """``verdict -> when`` from the bullets of :mod:`scripts.run_ending`'s docstring."""
+    from scripts import run_ending
+
+    found = {}
+    for match in _VERDICT_BULLET.finditer(run_ending.__doc__ or ""):
+        when = " ".join(match.group(3).split()).rstrip(";.")
+        when = re.sub(r":(?:func|mod|data):`~?([^`]+)`", r"`\1`", when).replace("``", "`")
+        for verdict in re.findall(r"``(\w+)``", match.group(1)):
+            found[verdict] = when
+    return found
+
+
 def exit_codes_page() -> str:
     """``rig up``'s exit code per verdict, from the run-ending module."""
     from scripts import run_ending
 
-    codes = sorted({*run_ending.EXIT_CODES.values(), 0, 2})
-    by_code = {c: sorted(v for v, e in run_ending.EXIT_CODES.items() if e == c) for c in codes}
-    by_code[0] = ["stable", "oscillatory", "diverged", "saturated"]
-    meaning = {0: "the run reached its end; its response verdict", 2: "refused arguments or "
-               "configuration (nothing ran, no run directory)"}
-    lines = ["| exit code | verdicts | meaning |", "|---|---|---|"]
-    for code in codes:
-        verdicts = ", ".join(f"`{v}`" for v in by_code[code]) or "—"
-        said = meaning.get(code, "the run did not reach its end")
-        lines.append(f"| {code} | {verdicts} | {said} |")
-    doc = (run_ending.__doc__ or "").split("\n\n", 2)
-    lines += ["", *doc[1:]]
+    meanings = verdict_meanings()
+    rows = [("`stable`, `oscillatory`, `diverged`, `saturated`", 0,
+             "the run reached its end: the verdict of its response")]
+    for verdict, code in sorted(run_ending.EXIT_CODES.items(), key=lambda item: item[1]):
+        rows.append((f"`{verdict}`", code, meanings.get(
+            verdict, "a node ended with an error of its own (its reason says which)")))
+    rows.append(("—", 2, "refused arguments or configuration (nothing ran, no run directory)"))
+    lines = ["| verdict | exit code | when |", "|---|---|---|"]
+    lines += [f"| {verdict} | {code} | {when} |" for verdict, code, when in sorted(
+        rows, key=lambda row: row[1])]
     return "\n".join(lines)
 
 
@@ -431,32 +462,87 @@ def campaign_figure_page() -> str:
         "![campaign scatter](../figures/campaign_scatter.png)"])
 
 
-def results_page() -> str:
-    """Each committed benchmark JSON (``bench/results/*.json``): when, on which host, by which
-    command, its goals and every figure, read from the file itself."""
+DATE_KEYS, HOST_KEYS = ("date", "date_utc"), ("host", "machine")
+"""Where a benchmark JSON says when and on which machine it ran (``bench.results_file``
+writes ``date``/``host``; ``bench_rt_windows`` its own ``date_utc``/``machine``)."""
+
+
+def result_section(path: Path) -> list[str]:
+    """One committed benchmark JSON: when, on which host, by which command, its goals and
+    every figure, read from the file itself."""
     from scripts.cli.cmd_bench import goals_met
 
+    figures = json.loads(path.read_text())
+    date = next((figures.pop(k) for k in DATE_KEYS if k in figures), "not recorded")
+    host = next((figures.pop(k) for k in HOST_KEYS if k in figures), {})
+    command = figures.pop("command", "")
+    out = [f"## {figures.pop('benchmark', path.stem)}", "",
+           f"- file: `bench/results/{path.name}`", f"- date: {date}",
+           f"- command: `{command or 'not recorded'}`",
+           "- host: " + (", ".join(f"{k} {v}" for k, v in _flatten(host)) or "not recorded"),
+           ""]
+    goals = goals_met(figures)
+    if goals:
+        out += ["Goals: " + ", ".join(f"`{g}` {'met' if ok else 'not met'}"
+                                      for g, ok in goals.items()), ""]
+    rounds = figures.pop("per_round", None)
+    if rounds:
+        out += windows_table(rounds)
+    out += ["| figure | value |", "|---|---|"]
+    out += [f"| `{k}` | {v} |" for k, v in _flatten(figures)]
+    out.append("")
+    return out
+
+
+def _stall_counts(stalls: dict) -> str:
+    """``cause count, ...`` of one window's stalls (per node for a rig window)."""
+    if stalls and all(isinstance(v, dict) for v in stalls.values()):
+        parts = [f"{role}: {_stall_counts(counts)}" for role, counts in stalls.items()
+                 if any(counts.values())]
+        return "; ".join(parts) or "none"
+    return ", ".join(f"{cause} {n}" for cause, n in (stalls or {}).items() if n) or "none"
+
+
+def windows_table(rounds: list[dict]) -> list[str]:
+    """``bench_rt_windows``' rounds, one row per window: overruns, lateness, stalls, whether
+    the rig window stayed within the bare one's margin."""
+    lines = ["| round | window | overruns | p99 [ms] | p99.9 [ms] | max [ms] | stalls | "
+             "within the bare window's margin |", "|---|---|---|---|---|---|---|---|"]
+    for item in rounds:
+        for window in ("bare_fifo", "rig_fifo", "bare_normal", "rig_normal"):
+            w = item.get(window)
+            if not w:
+                continue
+            met = item.get(f"met_{window.split('_')[1]}", {}).get("met")
+            shown = "" if window.startswith("bare") else ("yes" if met else "no")
+            lines.append(
+                f"| {item['round']} | {window.replace('_', ' ')} | {w['overruns']} "
+                f"({w['overrun_fraction']:.3%}) | {w['p99_s'] * 1e3:.3f} | "
+                f"{w['p999_s'] * 1e3:.3f} | {w['max_s'] * 1e3:.3f} | "
+                f"{_stall_counts(w.get('stalls'))} | {shown} |")
+    return lines + [""]
+
+
+def results_page() -> str:
+    """Each committed benchmark JSON (``bench/results/*.json``), one section each."""
     files = sorted(RESULTS_DIR.glob("*.json"))
     if not files:
         return "No benchmark results are committed yet."
-    out = []
-    for path in files:
-        figures = json.loads(path.read_text())
-        host = figures.pop("host", {})
-        date, command = figures.pop("date", "not recorded"), figures.pop("command", "")
-        out += [f"## {figures.pop('benchmark', path.stem)}", "",
-                f"- file: `bench/results/{path.name}`", f"- date: {date}",
-                f"- command: `{command or 'not recorded'}`",
-                "- host: " + (", ".join(f"{k} {v}" for k, v in host.items()) or "not recorded"),
-                ""]
-        goals = goals_met(figures)
-        if goals:
-            out += ["Goals: " + ", ".join(f"`{g}` {'met' if ok else 'not met'}"
-                                          for g, ok in goals.items()), ""]
-        out += ["| figure | value |", "|---|---|"]
-        out += [f"| `{k}` | {v} |" for k, v in _flatten(figures)]
-        out.append("")
-    return "\n".join(out)
+    return "\n".join(line for path in files for line in result_section(path))
+
+
+def one_result_page(name: str | None = None) -> str:
+    """``bench/results/<name>.json`` as on the results page, or how to make it when it is
+    not committed (yet)."""
+    if not name:
+        raise KeyError("docs: `generate: result` needs a file name, e.g. `result rt_windows`")
+    path = RESULTS_DIR / f"{name}.json"
+    if not path.is_file():
+        return (f"`bench/results/{name}.json` is not committed yet; "
+                f"`python -m bench.bench_{name} --output bench/results/{name}.json` writes it.")
+    lines = result_section(path)
+    lines[0] = "#" + lines[0]  # a subsection of the page that quotes it
+    return "\n".join(lines)
 
 
 def _flatten(value: object, prefix: str = "") -> Iterator[tuple[str, str]]:
@@ -465,6 +551,9 @@ def _flatten(value: object, prefix: str = "") -> Iterator[tuple[str, str]]:
             yield from _flatten(item, f"{prefix}{key}.")
     elif isinstance(value, list) and len(value) > 12:
         yield prefix.rstrip("."), f"{len(value)} values (see the JSON)"
+    elif isinstance(value, list) and any(isinstance(item, dict) for item in value):
+        for index, item in enumerate(value):
+            yield from _flatten(item, f"{prefix}{index}.")
     else:
         text = json.dumps(value).replace("|", "\\|")
         yield prefix.rstrip("."), text if len(text) <= 120 else text[:117] + "..."
@@ -475,25 +564,64 @@ def changelog_page() -> str:
     return (ROOT / "CHANGELOG.md").read_text()
 
 
-GENERATORS: dict[str, Callable[[], str]] = {
+GENERATORS: dict[str, Callable[..., str]] = {
     "frames": frames_page, "config": config_page, "run_directory": run_directory_page,
     "exit_codes": exit_codes_page, "faults": faults_page, "cli": cli_page, "predict": predict_page,
     "scenarios": scenarios_page, "results": results_page, "sweep_figure": sweep_figure_page,
     "campaign_figure": campaign_figure_page, "changelog": changelog_page,
+    "result": one_result_page,
 }
 """The blocks a page can ask for."""
 
 
+def code_value(path: str) -> object:
+    """The value ``module.NAME`` (or ``module.NAME.key`` of a dict) names, imported now."""
+    import importlib
+
+    parts = path.split(".")
+    for cut in range(len(parts) - 1, 0, -1):
+        try:
+            value = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        for name in parts[cut:]:
+            value = value[name] if isinstance(value, dict) else getattr(value, name)
+        return value
+    raise KeyError(f"docs: no module in value {path!r}")
+
+
+def result_value(name: str, path: str) -> object:
+    """The figure at ``path`` (dotted keys, list indices) of ``bench/results/<name>.json``."""
+    file = RESULTS_DIR / f"{name}.json"
+    if not file.is_file():
+        raise KeyError(f"docs: no committed result bench/results/{file.name}")
+    value = json.loads(file.read_text())
+    for key in path.split("."):
+        value = value[int(key)] if isinstance(value, list) else value[key]
+    return value
+
+
 def render(markdown: str) -> str:
-    """``markdown`` with every ``<!-- generate: NAME -->`` marker replaced by its block."""
+    """``markdown`` with every ``<!-- generate: NAME [ARG] -->`` marker replaced by its block
+    and every ``<!-- value: PATH [FORMAT] -->`` by the value it names."""
 
     def block(match: re.Match) -> str:
-        name = match.group(1)
+        name, argument = match.group(1), match.group(2)
         if name not in GENERATORS:
             raise KeyError(f"docs: no generated block {name!r}; known: {sorted(GENERATORS)}")
-        return GENERATORS[name]()
+        return GENERATORS[name](argument) if argument else GENERATORS[name]()
 
-    return MARKER.sub(block, markdown)
+    def value(match: re.Match) -> str:
+        try:
+            found = code_value(match.group(1))
+        except (AttributeError, KeyError) as exc:
+            raise KeyError(f"docs: value {match.group(1)!r} is not in the code: {exc}") from exc
+        return format(found, match.group(2) or "")
+
+    def result(match: re.Match) -> str:
+        return format(result_value(match.group(1), match.group(2)), match.group(3) or "")
+
+    return RESULT.sub(result, VALUE.sub(value, MARKER.sub(block, markdown)))
 
 
 def on_page_markdown(markdown: str, page, config, files) -> str:  # noqa: ARG001

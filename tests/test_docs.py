@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import re
 import subprocess
 import sys
 from html.parser import HTMLParser
@@ -113,6 +114,44 @@ def test_exit_codes_page_comes_from_the_run_ending_module(site):
     assert "interrupted" in text and "3" in text
 
 
+def test_exit_codes_page_gives_each_verdict_its_code_and_its_meaning():
+    from scripts.run_ending import EXIT_CODES
+
+    page = hooks.exit_codes_page()
+    for verdict in ("interrupted", "flooded", "intruded", "failed", "aborted"):
+        assert f"| `{verdict}` | {EXIT_CODES[verdict]} | " in page, verdict
+    assert "SIGHUP" in page and "no space left on device" in page
+    assert "| — | 2 | refused arguments" in page
+
+
+def test_config_page_has_the_keys_main_added(site):
+    text = page_text(site, "reference/config")
+    for key in ("rig.scheduling.cpu_latency_qos", "rig.scheduling.plant_wait",
+                "rig.scheduling.flight_computer_wait", "rig.flood.action"):
+        assert key in text, key
+
+
+def test_a_value_marker_quotes_the_constant_it_names():
+    from bus.runtime.host_floor import FLOOR_MARGIN
+    from scripts.harness import MAX_SAMPLES
+
+    assert hooks.render("<!-- value: scripts.harness.MAX_SAMPLES , --> samples") == (
+        f"{MAX_SAMPLES:,} samples")
+    assert hooks.render("<!-- value: bus.runtime.host_floor.FLOOR_MARGIN.p99_ratio g -->") == (
+        f"{FLOOR_MARGIN['p99_ratio']:g}")
+    with pytest.raises(KeyError, match="scripts.harness.NO_SUCH_LIMIT"):
+        hooks.render("<!-- value: scripts.harness.NO_SUCH_LIMIT -->")
+
+
+def test_a_result_marker_quotes_the_committed_json(tmp_path, monkeypatch):
+    (tmp_path / "rt.json").write_text(json.dumps({"per_round": [{"p99_s": 0.00025}]}))
+    monkeypatch.setattr(hooks, "RESULTS_DIR", tmp_path)
+    assert hooks.render("p99 <!-- result: rt per_round.0.p99_s .2e --> s") == "p99 2.50e-04 s"
+    assert "not committed yet" in hooks.render("<!-- generate: result absent -->\n")
+    with pytest.raises(KeyError, match="no committed result"):
+        hooks.render("<!-- result: absent x -->")
+
+
 def test_cli_page_has_every_subcommand_help(site):
     from scripts.cli.main import build_parser
 
@@ -137,6 +176,17 @@ def test_results_page_reads_date_host_and_command_from_the_json(tmp_path, monkey
     assert "## law" in page and "2026-01-02T03:04:05Z" in page and "TestCPU" in page
     assert "`python -m bench.bench_law --output bench/results/law.json`" in page
     assert "| `law_step_us` | 7.5 |" in page and "`law_step` met" in page
+
+
+def test_readme_is_short_and_its_links_lead_to_files():
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 250
+    targets = re.findall(r"\]\(((?!https?:)[^)#]+)(?:#[^)]*)?\)", readme)
+    assert {"docs/guide/two-machines.md", "docs/reference/run-directory.md",
+            "docs/design/faults.md", "docs/reference/exit-codes.md"} <= set(targets)
+    for target in targets:
+        assert (ROOT / target).is_file(), target
+    assert "python -m mkdocs serve" in readme
 
 
 def test_readme_command_two_is_what_ci_runs():

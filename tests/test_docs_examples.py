@@ -1,9 +1,11 @@
 """Every shell block the docs mark as an example runs, and prints what the page shows.
 
 A block is a ```` ```sh ```` fence right after a line ``<!-- example -->`` (invisible on the
-rendered page).  Each ``$ `` line is one command, run with bash in
-a fresh directory with the venv's ``bin`` first on PATH; the lines below it, up to the next
-``$`` line, are its expected output (stdout and stderr together).  ``...`` alone on a line
+rendered page).  Each ``$ `` line is one command, run with bash with the venv's ``bin`` first
+on PATH; the commands of one block run in order in one fresh directory (a later one may read
+what an earlier one wrote), so each block is one test and the tests run in any order.  The
+lines below a command, up to the next ``$`` line, are its expected output (stdout and stderr
+together).  ``...`` alone on a line
 stands for any number of lines, inside a line for any text.  A command exits 0 unless its line
 ends with ``# exits N``.
 """
@@ -72,6 +74,9 @@ def normalized(output: str) -> str:
 
 
 EXAMPLES = examples()
+BLOCKS = {where: tuple(e for e in EXAMPLES if e.where == where)
+          for where in dict.fromkeys(e.where for e in EXAMPLES)}
+"""The examples by block (page and line of the fence), in page order."""
 
 
 def test_the_docs_mark_examples():
@@ -88,16 +93,22 @@ def test_output_pattern_matches_and_refuses():
     assert not output_pattern(("exact",)).fullmatch("exact but more\n")
 
 
-@pytest.mark.parametrize("example", EXAMPLES, ids=[f"{e.where} {e.command}" for e in EXAMPLES])
-def test_example_runs_and_prints_what_the_page_shows(example: Example, tmp_path):
+def run_example(example: Example, directory: Path) -> None:
+    """Run one command in ``directory``; its exit code and output must be the page's."""
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
            "COLUMNS": "100"}
-    done = subprocess.run(["bash", "-c", example.command], cwd=tmp_path, env=env,
+    done = subprocess.run(["bash", "-c", example.command], cwd=directory, env=env,
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                           timeout=TIMEOUT_S, stdin=subprocess.DEVNULL)
     output = normalized(done.stdout)
-    assert done.returncode == example.exit_code, (example.where, output)
+    assert done.returncode == example.exit_code, (example.where, example.command, output)
     if example.expected:
         assert output_pattern(example.expected).fullmatch(output), (
             f"{example.where}: `{example.command}` printed\n{output}\nexpected\n"
             + "\n".join(example.expected))
+
+
+@pytest.mark.parametrize("where", BLOCKS, ids=[f"{w} {BLOCKS[w][0].command}" for w in BLOCKS])
+def test_example_runs_and_prints_what_the_page_shows(where: str, tmp_path):
+    for example in BLOCKS[where]:
+        run_example(example, tmp_path)
