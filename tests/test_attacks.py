@@ -80,7 +80,7 @@ def test_replayed_and_forged_frames_on_the_can_hub_are_counted_not_applied(tmp_p
           f"{plant['controls']['replayed']}, accepted beyond the FC's {fc_sent}: {extra}")
     # each replay is two counts behind the newest frame the attacker saw; only when the
     # attacker lags 13+ frames behind (a stall of this loaded host) does a 4-bit counter
-    # make it look fresh again (README "What the rig cannot prevent")
+    # make it look fresh again (docs/design/faults.md, "What the rig cannot prevent")
     assert plant["controls"]["replayed"] >= 0.8 * report["sent"]
     assert summary["frame_alerts"]["replayed"] > 0 and "replayed" in summary["reason"]
     assert summary["node_verdicts"]["plant"] == {

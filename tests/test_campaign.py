@@ -39,7 +39,7 @@ MIXED = {
     "bus.converter_bits": {"distribution": "uniform", "low": 10.5, "high": 14.5},
 }
 MIXED_RUNS = 24
-#: |campaign p dtheta/dp - rig sensitivity| / |rig sensitivity| at 1.2 s (README "Campaigns").
+#: |campaign p dtheta/dp - rig sensitivity| / |rig sensitivity| at 1.2 s (docs/guide/campaigns.md).
 THESIS_LINK_TOLERANCE = 0.02
 
 
@@ -285,7 +285,7 @@ def test_thesis_link_campaign_slope_matches_local_sensitivity(dask_cluster, tmp_
     assert abs(fit["normalized"] - expected) <= THESIS_LINK_TOLERANCE * abs(expected)
     assert fit["normalized_stderr"] < 0.2 * THESIS_LINK_TOLERANCE * abs(expected)
     # Comparing unlike forms fails the same tolerance: the T = 0.05 s sampled loop is another
-    # system (its sensitivity tends to the continuous one as T -> 0, README "Campaigns").
+    # system (its sensitivity tends to the continuous one as T -> 0, docs/guide/campaigns.md).
     assert abs(sampled_fit["normalized"] - expected) > 5 * THESIS_LINK_TOLERANCE * abs(expected)
 
 

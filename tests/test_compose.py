@@ -1,4 +1,4 @@
-"""``docker compose up rig`` for real (README "Containers"): a Docker engine, both Compose
+"""``docker compose up rig`` for real (docs/guide/containers.md): a Docker engine, both Compose
 versions, the rig image built from this checkout on a locally built base image.
 
 The module installs what is missing (Debian's engine and Compose v1.29 with apt-get, Compose

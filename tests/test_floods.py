@@ -34,7 +34,7 @@ NOISE_RATE = 10_000
 HUB_RATE = 2_000
 """Frames per second of a flood on the CAN hub: the python-can-remote hub is one Python
 process that relays every frame to every client, and a faster flood holds up the run's own
-frames there (as a babbling node does on a real CAN bus: README)."""
+frames there (as a babbling node does on a real CAN bus: docs/design/faults.md)."""
 
 
 def _guard(role: str, period_s: float = 0.001) -> FloodGuard:

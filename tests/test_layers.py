@@ -1,4 +1,4 @@
-"""The packages' layers (README "Layout"): every import of the product points down.
+"""The packages' layers (docs/design/layers.md): every import of the product points down.
 
 Each module of the five product packages is parsed (``ast``, so imports inside functions and
 under ``TYPE_CHECKING`` count too) and each import of a project module is checked against the

@@ -14,7 +14,8 @@ from flight_computer.factory import build_law
 from flight_computer.law import Measurement
 from scripts.cli.main import main as rig_main
 
-#: The README table ("Predicted critical sample time"): ``rig predict --set ...`` overrides and the
+#: The predicted critical sample times the README once tabled (the docs now compute theirs at
+#: build time, docs/hooks.py ``PREDICT_CASES``): ``rig predict --set ...`` overrides and the
 #: critical T [s] it printed (None = no crossing up to T_max).
 README_TABLE: list[tuple[str, list[str], float | None]] = [
     ("observer, zoh, continuous design", [], 0.0772),
@@ -123,7 +124,7 @@ def test_delay_skips_sample_times_not_above_tau():
 
 @pytest.mark.parametrize("label,overrides,expected", README_TABLE, ids=[r[0] for r in README_TABLE])
 def test_readme_table_rows(label, overrides, expected, capsys):
-    """Every README row: ``rig predict --json --set ...`` runs and prints the tabled T."""
+    """Every row: ``rig predict --json --set ...`` runs and prints the tabled T."""
     argv = ["predict", "--json"]
     for item in overrides:
         argv += ["--set", item]
