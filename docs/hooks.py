@@ -308,7 +308,7 @@ def run_directory_page() -> str:
 
 # -- verdicts and exit codes -----------------------------------------------------------------
 _VERDICT_BULLET = re.compile(
-    r"^\* ((?:``\w+``(?: / )?)+) \(exit code (\d+)[^)]*\): (.*?)(?=^\* |\Z)",
+    r"^\* ((?:``\w+``(?: / )?)+) \(exit code (\d+)[^)]*\): (.*?)(?=^\* |\n\n|\Z)",
     re.MULTILINE | re.DOTALL)
 
 
@@ -319,23 +319,34 @@ def verdict_meanings() -> dict[str, str]:
     found = {}
     for match in _VERDICT_BULLET.finditer(run_ending.__doc__ or ""):
         when = " ".join(match.group(3).split()).rstrip(";.")
-        when = re.sub(r":(?:func|mod|data):`~?([^`]+)`", r"`\1`", when).replace("``", "`")
+        when = re.sub(r":\w+:`~?([^`]+)`", r"`\1`", when).replace("``", "`")
         for verdict in re.findall(r"``(\w+)``", match.group(1)):
             found[verdict] = when
     return found
 
 
-def exit_codes_page() -> str:
-    """``rig up``'s exit code per verdict, from the run-ending module."""
-    from scripts import run_ending
+_VERDICT_ROW = re.compile(r"^(\w+) +\d+ +(.+)$", re.MULTILINE)
 
-    meanings = verdict_meanings()
-    rows = [("`stable`, `oscillatory`, `diverged`, `saturated`", 0,
+
+def verdict_table_meanings() -> dict[str, str]:
+    """``verdict -> meaning`` from the table of :mod:`config.verdicts`' docstring."""
+    from config import verdicts
+
+    return {verdict: re.sub(r":\w+:`~?([^`]+)`", r"`\1`", meaning).replace("``", "`")
+            for verdict, meaning in _VERDICT_ROW.findall(verdicts.__doc__ or "")}
+
+
+def exit_codes_page() -> str:
+    """The exit code of every verdict (:class:`config.verdicts.Verdict`), with when a run
+    gets it: the run-ending module's account where it has one, else the verdicts' table."""
+    from config.verdicts import EXIT_REFUSED, RESPONSE, Verdict
+
+    meanings = {**verdict_table_meanings(), **verdict_meanings()}
+    rows = [(", ".join(f"`{v}`" for v in RESPONSE), RESPONSE[0].exit_code,
              "the run reached its end: the verdict of its response")]
-    for verdict, code in sorted(run_ending.EXIT_CODES.items(), key=lambda item: item[1]):
-        rows.append((f"`{verdict}`", code, meanings.get(
-            verdict, "a node ended with an error of its own (its reason says which)")))
-    rows.append(("—", 2, "refused arguments or configuration (nothing ran, no run directory)"))
+    rows += [(f"`{v}`", v.exit_code, meanings.get(v, "")) for v in Verdict if v not in RESPONSE]
+    rows.append(("—", EXIT_REFUSED,
+                 "refused arguments or configuration (nothing ran, no run directory)"))
     lines = ["| verdict | exit code | when |", "|---|---|---|"]
     lines += [f"| {verdict} | {code} | {when} |" for verdict, code, when in sorted(
         rows, key=lambda row: row[1])]

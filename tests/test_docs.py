@@ -106,7 +106,7 @@ def test_run_directory_page_lists_truth_csv_columns_from_the_writer(site):
 
 
 def test_exit_codes_page_comes_from_the_run_ending_module(site):
-    from scripts.run_ending import EXIT_CODES
+    from config.verdicts import EXIT_CODES
 
     text = page_text(site, "reference/exit-codes")
     for verdict in EXIT_CODES:
@@ -115,7 +115,7 @@ def test_exit_codes_page_comes_from_the_run_ending_module(site):
 
 
 def test_exit_codes_page_gives_each_verdict_its_code_and_its_meaning():
-    from scripts.run_ending import EXIT_CODES
+    from config.verdicts import EXIT_CODES
 
     page = hooks.exit_codes_page()
     for verdict in ("interrupted", "flooded", "intruded", "failed", "aborted"):

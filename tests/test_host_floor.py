@@ -20,7 +20,6 @@ from bus.runtime.host_floor import (
     stalls_text,
 )
 from bus.runtime.stats import LatenessStats
-from config import load_config
 from scripts.run_judge import timing_cause
 
 THROTTLE = {"sched_rt_runtime_us": 950000, "sched_rt_period_us": 1000000,
@@ -51,9 +50,15 @@ def test_a_sleep_on_an_idle_cpu_with_nothing_of_the_process_running_is_the_hosts
     # another thread of the process ran meanwhile (the GIL's holder): the rig's
     assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, 0.0059, 0.004) \
         == "blocked"
-    # the CPU was busy (I/O wait or another process), or its idle time is unknown
-    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, 0.001, 0.0) == "blocked"
-    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, None, 0.0) == "blocked"
+    # at normal priority with the CPU busy (another process ran first), or its idle time
+    # unknown: not shown to be the host's
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_OTHER", THROTTLE, 0.001, 0.0) == "blocked"
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_OTHER", THROTTLE, None, 0.0) == "blocked"
+    # at SCHED_FIFO no normal task delays a due wake-up: a late one is the host's
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_FIFO", THROTTLE, 0.001, 0.0) \
+        == "host_wakeup"
+    assert name_stall(0.006, 0.0, 0.0, 0.006, "SCHED_OTHER", THROTTLE, 0.0059, 0.0) \
+        == "host_wakeup"
 
 
 def test_a_stall_while_another_thread_of_the_process_runs_is_never_the_hosts():
@@ -116,8 +121,7 @@ def test_steps_a_host_stall_made_late_are_flagged_until_one_is_on_time():
     assert "without_host" not in LatenessStats(0.001).summary()
 
 
-def test_the_verdict_names_the_host_when_only_its_stalls_broke_the_floor():
-    cfg = load_config()
+def test_the_verdict_names_the_host_when_only_its_stalls_broke_the_floor(cfg):
     timing = {"plant_step": figures(0.00103, 1e-6)}  # 0.103 % over a floor of 0 %
     floor = {"plant": figures(0.0, 1e-6)}
     plant = {"host_stall_steps": 25, "without_host": figures(0.0002, 1e-6)}
@@ -170,8 +174,7 @@ def test_throttling_settings_are_read_from_the_kernel():
     assert throttle["gap_s"] == expected
 
 
-def test_the_verdict_names_the_host_when_its_floor_already_missed():
-    cfg = load_config()
+def test_the_verdict_names_the_host_when_its_floor_already_missed(cfg):
     timing = {"plant_step": figures(0.05, 0.08)}
     stalls = {"plant": {"count": 2, "by_cause": {"rt_throttling": 2, "preempted": 0, "ran": 0,
                                                  "blocked": 0},

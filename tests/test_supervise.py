@@ -8,32 +8,27 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from bus.can_hub import free_port
-from bus.ports import active_runs
+from bus.ports import active_runs, free_port
 from bus.status_file import write_json_atomic
 from scripts.rig_options import UpOptions
 from scripts.supervise import EXIT_FILES, process_start_boot_s, supervise, wait_for_announcement
-from tests.rig_cli import LOADED_HOST_SETS
+from tests.rig_cli import LOADED_HOST_SETS, STATUS_WAIT_S, start_rig, zenoh_endpoint_sets
 from tests.test_telemetry import free_udp_port, ground_station
-
-RIG = [sys.executable, "-m", "scripts.cli", "up"]
 
 
 def _start(args: list[str], log: Path) -> subprocess.Popen:
-    return subprocess.Popen([*RIG, *args], stdout=subprocess.PIPE, stderr=log.open("w"),
-                            stdin=subprocess.DEVNULL, text=True)
+    """``rig up ARGS`` in the background, its stderr in ``log``."""
+    return start_rig("up", *args, stderr=log.open("w"), stdin=subprocess.DEVNULL)
 
 
 def _zenoh_sets(port: int) -> list[str]:
-    return [f'bus.zenoh.listen=["tcp/127.0.0.1:{port}"]',
-            f'bus.zenoh.connect=["tcp/127.0.0.1:{port}"]', *LOADED_HOST_SETS]
+    return [*zenoh_endpoint_sets(port), *LOADED_HOST_SETS]
 
 
 def _start_nodes(tmp_path: Path, roles=("plant", "flight_computer"), extra=None,
@@ -95,7 +90,7 @@ def test_a_killed_node_container_aborts_the_run(tmp_path):
     """SIGKILL of a node's container (wrapper and node at once): ``failed``, naming it."""
     supervisor, nodes = _rig(tmp_path, ["--duration", "60", "--scenario", "probe"])
     status = None
-    deadline = time.monotonic() + 300  # the nodes' start on a loaded host
+    deadline = time.monotonic() + STATUS_WAIT_S  # the nodes' start on a loaded host
     while time.monotonic() < deadline:
         found = list((tmp_path / "runs").glob("*/plant_status.json"))
         status = json.loads(found[0].read_text()) if found else None
