@@ -51,5 +51,7 @@ nav:
       - Verdicts and exit codes: reference/exit-codes.md
   - Results:
       - Benchmarks: results/index.md
+      - The CPU wake-up latency request: results/cpu-latency.md
+      - Command one's runs: results/rig-up.md
   - Known limitations: limitations.md
   - Changelog: changelog.md

@@ -499,10 +499,49 @@ def result_section(path: Path) -> list[str]:
     rounds = figures.pop("per_round", None)
     if rounds:
         out += windows_table(rounds)
+    for key in [k for k, v in figures.items() if _is_records(v)]:
+        out += [f"`{key}`:", "", *records_table(figures.pop(key))]
     out += ["| figure | value |", "|---|---|"]
     out += [f"| `{k}` | {v} |" for k, v in _flatten(figures)]
     out.append("")
     return out
+
+
+def _is_records(value: object) -> bool:
+    """Whether ``value`` is a list of objects (a benchmark's runs, windows, rounds)."""
+    return isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value)
+
+
+def _cell(value: object) -> str:
+    """A JSON value as a table cell: floats to four significant digits."""
+    text = f"{value:.4g}" if isinstance(value, float) else json.dumps(value)
+    return text.replace("|", "\\|")
+
+
+def records_table(records: list[dict]) -> list[str]:
+    """One row per record, one column per figure that differs between them; the figures
+    they share are listed once above the table."""
+    flat = [dict(_flatten_raw(record)) for record in records]
+    columns = list(dict.fromkeys(k for row in flat for k in row))
+    shared = [k for k in columns
+              if len(flat) > 1 and len({repr(row.get(k)) for row in flat}) == 1]
+    varying = [k for k in columns if k not in shared]
+    out = []
+    if shared:
+        out += ["All: " + ", ".join(f"`{k}` {_cell(flat[0].get(k))}" for k in shared), ""]
+    out += ["| " + " | ".join(f"`{k}`" for k in varying) + " |",
+            "|" + "---|" * len(varying)]
+    out += ["| " + " | ".join(_cell(row.get(k)) for k in varying) + " |" for row in flat]
+    return out + [""]
+
+
+def _flatten_raw(value: object, prefix: str = "") -> Iterator[tuple[str, object]]:
+    """``dotted key -> value`` of nested objects, the values as they are."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            yield from _flatten_raw(item, f"{prefix}{key}.")
+    else:
+        yield prefix.rstrip("."), value
 
 
 def _stall_counts(stalls: dict) -> str:
@@ -532,6 +571,25 @@ def windows_table(rounds: list[dict]) -> list[str]:
                 f"{w['p999_s'] * 1e3:.3f} | {w['max_s'] * 1e3:.3f} | "
                 f"{_stall_counts(w.get('stalls'))} | {shown} |")
     return lines + [""]
+
+
+def benchmarks_page() -> str:
+    """Every ``bench/bench_*.py``: what it measures (its docstring's first paragraph), whether
+    ``rig bench`` runs it, and where its committed result is."""
+    import ast
+
+    from scripts.cli.cmd_bench import ON_REQUEST, discover
+
+    lines = ["| benchmark | measures | run by | committed result |", "|---|---|---|---|"]
+    for script in discover([p.stem for p in sorted((ROOT / "bench").glob("bench_*.py"))]):
+        name = script.stem.removeprefix("bench_")
+        doc = ast.get_docstring(ast.parse(script.read_text())) or ""
+        said = " ".join(doc.split("\n\n")[0].split()).replace("``", "`")
+        run_by = f"`rig bench --only {name}`" if name in ON_REQUEST else "`rig bench`"
+        result = (f"[{name}.json](../results/index.md#{name})"
+                  if (RESULTS_DIR / f"{name}.json").is_file() else "—")
+        lines.append(f"| `python -m bench.{script.stem}` | {said} | {run_by} | {result} |")
+    return "\n".join(lines)
 
 
 def results_page() -> str:
@@ -580,7 +638,7 @@ GENERATORS: dict[str, Callable[..., str]] = {
     "exit_codes": exit_codes_page, "faults": faults_page, "cli": cli_page, "predict": predict_page,
     "scenarios": scenarios_page, "results": results_page, "sweep_figure": sweep_figure_page,
     "campaign_figure": campaign_figure_page, "changelog": changelog_page,
-    "result": one_result_page,
+    "result": one_result_page, "benchmarks": benchmarks_page,
 }
 """The blocks a page can ask for."""
 

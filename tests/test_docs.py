@@ -189,6 +189,27 @@ def test_readme_is_short_and_its_links_lead_to_files():
     assert "python -m mkdocs serve" in readme
 
 
+def test_readme_exit_codes_are_the_verdicts():
+    from config.verdicts import EXIT_CODES, Verdict
+
+    readme = (ROOT / "README.md").read_text()
+    assert f"What does exit code {EXIT_CODES[Verdict.INTERRUPTED]} mean?" in readme
+    assert f"The exit code is {Verdict.STABLE.exit_code} when the run reached its" in readme
+
+
+def test_benchmarks_table_lists_every_benchmark_and_links_its_result():
+    page = hooks.benchmarks_page()
+    for script in sorted((ROOT / "bench").glob("bench_*.py")):
+        assert f"`python -m bench.{script.stem}`" in page, script.stem
+    for result in sorted((ROOT / "bench" / "results").glob("*.json")):
+        assert f"[{result.name}](../results/index.md#{result.stem})" in page, result.name
+
+
+def test_a_list_of_records_is_one_table_row_each():
+    lines = hooks.records_table([{"a": 1, "b": {"c": 0.123456}}, {"a": 1, "b": {"c": 2.0}}])
+    assert lines[0] == "All: `a` 1" and "| `b.c` |" in lines and "| 0.1235 |" in lines
+
+
 def test_readme_command_two_is_what_ci_runs():
     readme = (ROOT / "README.md").read_text().splitlines()
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
