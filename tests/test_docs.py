@@ -189,6 +189,15 @@ def test_readme_is_short_and_its_links_lead_to_files():
     assert "python -m mkdocs serve" in readme
 
 
+def test_readme_anchors_are_on_the_built_pages(site):
+    readme = (ROOT / "README.md").read_text()
+    for page, anchor in re.findall(r"\]\(docs/([^)#]+)\.md#([^)]+)\)", readme):
+        built = site / page.removesuffix("/index") / "index.html"
+        if page == "index":
+            built = site / "index.html"
+        assert f'id="{anchor}"' in built.read_text(), (page, anchor)
+
+
 def test_readme_exit_codes_are_the_verdicts():
     from config.verdicts import EXIT_CODES, Verdict
 
