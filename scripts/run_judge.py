@@ -23,7 +23,7 @@ from config.verdicts import Verdict, exit_code
 from flight_computer.sampling import setpoint_of
 from scripts.node_processes import STATUS_FILES, read_json
 from scripts.run_ending import run_ending
-from scripts.run_records import fc_sends, match_controls, read_csv
+from scripts.run_records import fc_reach_s, fc_sends, match_controls, read_csv
 
 FRAME_KEYS = ("received", "accepted", "lost", "duplicated", "corrupt", "wrong_length",
               "foreign", "replayed")
@@ -244,6 +244,7 @@ def summarize_run(run_dir: Path, cfg: RigConfig, scenario: Scenario, mode: str, 
     recorded_t = dict(last_t)
     for role, status in statuses.items():  # the status file may be newer than the CSV
         last_t[role] = max(last_t[role], float(status.get("t") or 0.0))
+    last_t["flight_computer"] = fc_reach_s(run_dir, last_t["flight_computer"], truth)
     timing: dict = {"mode": mode}
     late: dict[str, int] = {}
     if mode == "realtime":

@@ -37,12 +37,35 @@ FC_SEND_COLUMNS = ("counter", "sample_mono_s", "sent_mono_s", *CHANNELS)
 """The columns of ``fc.csv`` that :func:`match_controls` pairs receptions with."""
 
 
+def restarted_fc_records(run_dir: Path) -> list[Path]:
+    """``fc.csv`` of the flight computers restarted into ``fc-restart-<n>/`` (``rig soak
+    --kill-fc``), in the order they ran."""
+    paths = run_dir.glob("fc-restart-*/fc.csv")
+    return sorted(paths, key=lambda p: int(p.parent.name.rpartition("-")[2] or 0))
+
+
+def fc_reach_s(run_dir: Path, fc_t: float, truth: dict) -> float:
+    """The loop time the flight computers reached: ``fc_t`` (the first one's last sample),
+    or, if one was restarted, the plant's time (``truth.csv``) at the last one's last sample.
+
+    A restarted flight computer counts its own time from its start; the monotonic stamps
+    of its samples and of the plant's steps put it on the loop's clock."""
+    restarted = restarted_fc_records(run_dir)
+    mono, t = truth.get("mono_s"), truth.get("t")
+    if not restarted or mono is None or t is None or not len(mono):
+        return fc_t
+    last = read_csv(restarted[-1]).get("sample_mono_s")
+    if last is None or not len(last) or not np.isfinite(last[-1]):
+        return fc_t
+    return max(fc_t, float(np.interp(last[-1], mono, t)))
+
+
 def fc_sends(run_dir: Path, fc: dict | None = None) -> dict[str, np.ndarray]:
     """:data:`FC_SEND_COLUMNS` of every flight computer of a run: ``fc.csv`` (``fc`` if it
     was read already) and those of the flight computers restarted into ``fc-restart-<n>/``
     (``rig soak --kill-fc``)."""
     first = read_csv(run_dir / "fc.csv") if fc is None else fc
-    parts = [first, *(read_csv(p) for p in sorted(run_dir.glob("fc-restart-*/fc.csv")))]
+    parts = [first, *(read_csv(p) for p in restarted_fc_records(run_dir))]
     parts = [p for p in parts if all(c in p for c in FC_SEND_COLUMNS)]
     if not parts:
         return {}

@@ -158,19 +158,23 @@ class _Matcher:
     """Finds the index of a received frame among the sent ones (see the module)."""
 
     def __init__(self, sent: list[tuple[float, int, bytes]], faults: dict) -> None:
-        self.by_bytes: dict = defaultdict(list)  # (id, data) -> [(t, index)]
+        self.by_bytes: dict = defaultdict(list)  # (id, data as it arrives) -> [(t, index)]
         counts: dict[int, int] = defaultdict(int)
         self.times: dict[int, list[float]] = defaultdict(list)
-        self.data: dict[int, list[bytes]] = defaultdict(list)
+        self.data: dict[int, list[bytes]] = defaultdict(list)  # as sent
+        self.arriving: dict[int, list[bytes | None]] = defaultdict(list)  # None: dropped
         for t, ident, data in sent:
-            self.by_bytes[(ident, data)].append((t, counts[ident]))
+            action, corrupted = faults.get((ident, counts[ident]), ("", ""))
+            arriving = (None if action == "drop" else
+                        bytes.fromhex(corrupted) if action == "corrupt" and corrupted else data)
+            if arriving is not None:  # a dropped frame, or a corrupted one's own bytes,
+                self.by_bytes[(ident, arriving)].append((t, counts[ident]))  # never come
             self.times[ident].append(t)
             self.data[ident].append(data)
+            self.arriving[ident].append(arriving)
             counts[ident] += 1
-        for (ident, index), (action, data) in faults.items():
-            if action == "corrupt" and data:
-                t = self.times[ident][index] if index < len(self.times[ident]) else 0.0
-                self.by_bytes[(ident, bytes.fromhex(data))].append((t, index))
+        # a duplicated frame's second copy: the index last matched, once more
+        self.copies_left = {key for key, (action, _d) in faults.items() if action == "duplicate"}
         self.columns = {}  # (id, data) -> (send times, indices), both ascending
         for key, entries in self.by_bytes.items():
             entries.sort()
@@ -199,7 +203,7 @@ class _Matcher:
             if columns is None:
                 continue
             usable = bisect.bisect_right(columns[0], rx[0][0] + MATCH_SLACK_S)
-            sent, sent_t = self.data[ident], self.times[ident]
+            sent, sent_t = self.arriving[ident], self.times[ident]
             best, best_score = None, -1
             for c in columns[1][max(0, usable - 100):usable]:
                 p, score = c + 1, 0
@@ -217,7 +221,8 @@ class _Matcher:
     def match(self, t: float, ident: int, data: bytes, expected: dict[int, int]) -> int | None:
         """Index of a received frame among the candidates sent before it came: the first one
         from the index expected next, else (a late or duplicated frame) the latest one
-        before that; for a receiver's first frame, the latest one sent before it came."""
+        before that; for a receiver's first frame, the latest one sent before it came.  The
+        second copy of a duplicated frame is that frame, once."""
         columns = self.columns.get((ident, data))
         if columns is None:
             return None
@@ -225,6 +230,10 @@ class _Matcher:
         usable = bisect.bisect_right(times, t + MATCH_SLACK_S)  # sent before it came
         if not usable:
             return None
+        last = expected.get(ident, 0) - 1
+        if (ident, last) in self.copies_left and self.arriving[ident][last] == data:
+            self.copies_left.discard((ident, last))
+            return last
         if ident in expected:
             first = bisect.bisect_left(indices, expected[ident])
             # the next one expected or after (a gap), else the latest before it (a duplicate

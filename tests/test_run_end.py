@@ -7,6 +7,7 @@ import json
 import os
 import signal
 
+import numpy as np
 import pytest
 
 from config.verdicts import EXIT_CODES
@@ -114,3 +115,23 @@ def test_run_ending_names_the_first_cause_and_gives_the_exit_code(tmp_path):
                    {"plant": final, "flight_computer": {**final, "t": 2.0}},
                    last_t={"plant": 2.0, "flight_computer": 2.0})
     assert short.verdict == "interrupted" and "before its end (t=3.000 s)" in short.reason
+
+
+def _write_csv(path, header: str, rows: list[tuple]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join([header, *(",".join(map(str, r)) for r in rows)]) + "\n")
+
+
+def test_a_restarted_flight_computer_reaches_the_loop_time_of_its_last_sample(tmp_path):
+    """``rig soak --kill-fc``: the restarted flight computer counts its time from its own
+    start; its last sample is put on the loop's clock by the plant's monotonic stamps, so a
+    run it finished is not taken for one that ended when the first one was killed."""
+    from scripts.run_records import fc_reach_s
+
+    truth = {"t": np.arange(0.0, 10.001, 1.0), "mono_s": np.arange(500.0, 510.001, 1.0)}
+    assert fc_reach_s(tmp_path, 4.0, truth) == 4.0  # no restart: the first one's own time
+    _write_csv(tmp_path / "fc-restart-1" / "fc.csv", "t,sample_mono_s",
+               [(0.0, 505.5), (1.0, 506.5)])
+    _write_csv(tmp_path / "fc-restart-2" / "fc.csv", "t,sample_mono_s",
+               [(0.0, 507.0), (2.5, 509.5)])
+    assert fc_reach_s(tmp_path, 4.0, truth) == pytest.approx(9.5)  # the last one's, not 2.5

@@ -165,3 +165,34 @@ def test_a_replay_the_faults_delivered_is_charged_to_them_not_to_an_intruder():
     clean = {"plant->flight_computer": _held_first_frame({})}
     assert clean["plant->flight_computer"]["sensors"]["replayed_not_injected"] == 1
     assert _fault_replays(summary, clean) == summary["reason"]
+
+
+def _steady(n: int, held_from: int = 0) -> list:
+    """``n`` sensors frames sent, from frame ``held_from`` on of one held state: from there
+    their bytes repeat with the alive counter."""
+    encoder = FrameEncoder(CATALOG)
+    frames = (encoder.encode("sensors", {"airspeed_ft_s": 150.0 + 0.05 * min(i, held_from),
+                                         "pitch_rad": 0.0, "altitude_ft": 2000.0})
+              for i in range(n))
+    return [(i * PERIOD_S, f.arbitration_id, f.data) for i, f in enumerate(frames)]
+
+
+def test_frames_of_a_held_state_are_matched_to_what_could_arrive():
+    """A held state repeats its bytes every counter cycle, so a frame taken late has several
+    candidates: a dropped one never arrived, and the second copy of a duplicated frame is
+    that frame, not a later one with the same bytes."""
+    sent = _steady(64)
+    ident = sent[0][1]
+    cycle = next(i for i in range(1, 64) if sent[i][2] == sent[0][2])
+    late = (20 + cycle) * PERIOD_S  # taken after a copy of its bytes was sent, and dropped
+    dropped = {(ident, 20 + cycle): ("drop", "")}
+    rows = account_direction(CATALOG, sent, dropped,
+                             [{"frames": [(late, ident, sent[20][2])], "status": {}}], [])
+    assert rows["sensors"]["window_sent"] == 1 and rows["sensors"]["unaccounted"] == 0, rows
+    sent = _steady(64, held_from=22)
+    duplicated = {(ident, 25): ("duplicate", "")}
+    heard = [*range(20, 26), 25, *range(26, 30)]
+    received = [((30 + cycle) * PERIOD_S, ident, sent[i][2]) for i in heard]
+    rows = account_direction(CATALOG, sent, duplicated, [{"frames": received, "status": {}}], [])
+    assert rows["sensors"]["window_sent"] == 10 and rows["sensors"]["unaccounted"] == 0, rows
+    assert rows["sensors"]["rejected"]["duplicated"] == 1, rows
