@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-import yaml
 from pydantic import Field, ValidationError, model_validator
 from scipy import stats
 from scipy.stats import qmc
@@ -32,6 +31,7 @@ from scipy.stats import qmc
 from config.errors import ConfigError
 from config.loader import DEFAULT_CONFIG_DIR
 from config.strict_model import StrictModel
+from config.yaml_io import read_yaml
 from plant_sim.parameters import PARAMETER_NAMES
 from plant_sim.plant import SENSOR_SIGNALS
 
@@ -175,12 +175,7 @@ def resolve_campaign_path(name: str, config_dir: str | Path | None = None) -> Pa
 def load_campaign(path: str | Path) -> CampaignSpec:
     """Read and validate a campaign file; every error names the file and the field."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the campaign file: {exc.strerror}") from None
+    data = read_yaml(path)  # a key given twice is refused, naming both lines
     if (
         not isinstance(data, dict)
         or set(data) != {"campaign"}

@@ -161,6 +161,20 @@ def test_unknown_keys_scenarios_and_loop_conflicts_are_refused(tmp_path):
         resolve_campaign_path("no_such_campaign")
 
 
+def test_a_campaign_file_is_read_as_the_config_is(tmp_path):
+    """Through ``config.yaml_io``: a key given twice is refused naming both lines (PyYAML kept
+    the last one), and ``1e-1`` is a number (PyYAML's YAML 1.1 read it as a string)."""
+    path = tmp_path / "twice.yaml"
+    path.write_text("campaign:\n  runs: 4\n  runs: 8\n")
+    with pytest.raises(ConfigError, match=r"twice\.yaml, line 3: duplicate key 'runs' \(first "
+                                          r"given at line 2\)"):
+        load_campaign(path)
+    path = tmp_path / "exponents.yaml"
+    path.write_text("campaign:\n  runs: 4\n  dispersions:\n    aircraft.Xcg: "
+                    "{distribution: uniform, low: 1e-1, high: 3e-1}\n")
+    assert load_campaign(path).dispersions["aircraft.Xcg"].support() == (0.1, 0.3)
+
+
 def test_example_campaigns_load():
     names = sorted(p.stem for p in (REPO / "config" / "campaigns").glob("*.yaml"))
     assert names == ["saltelli_xcg_rho_cla", "sample_time_lhs", "thesis_xcg", "xcg_rho_noise"]
