@@ -6,22 +6,9 @@ run tag and the CRC-8.  :class:`FrameDecoder` checks identifier, length, CRC, ru
 counter's freshness before cantools decodes the counts; every rejection is counted per frame
 type with a readable reason, and arbitrary bytes never raise.
 
-Freshness: with ``gap = (counter - last accepted counter) mod 16``, a gap of 0 is a
-``duplicated`` frame when its bytes equal the last accepted frame's (a lockstep re-send,
-legitimate and answered) and ``replayed`` otherwise; a counter up to :data:`REPLAY_WINDOW`
-(3) behind the last accepted one (gap 13..15) is ``out_of_order`` if it was counted as lost
-(a late frame) and ``replayed`` otherwise; any other gap is newer (gap - 1 frames lost).
-Neither is applied.  A 4-bit counter cannot tell a frame 16 counts old from a fresh one:
-the window stops replays of the last few frames, not of old recordings (Zenoh
-authentication keeps those off the bus; CAN cannot).
-
-Resynchronization: after :data:`RESYNC_AFTER_S` without an accepted frame of a type (its
-sender was silent: killed and restarted, or stalled), a frame of that type that is not
-newer (and not an exact repeat of the last one) starts its sequence anew instead of being
-``replayed`` (the receiver's state machine of AUTOSAR E2E re-initializes after a timeout the
-same way).  A restarted sender's counters start again at 0, and without this its first frames
-would be rejected while they lie within the window behind the old sender's last.  A newer
-frame after a silence counts its gap as lost, as ever.
+The freshness of the alive counter (duplicated, replayed, out-of-order and lost frames, and the
+resynchronization after a silent sender) is :mod:`bus.freshness`'s state machine, which
+:meth:`FrameDecoder.decode` asks once a frame's bytes have passed.
 """
 
 from __future__ import annotations
@@ -39,7 +26,6 @@ except ImportError:  # pragma: no cover - depends on the environment
     _crc8 = Crc8SaeJ1850.calc
 
 from bus.catalog import (
-    COUNTER_BITS,
     CRC_BITS,
     RUN_TAG_BITS,
     RUN_TAG_START,
@@ -49,8 +35,8 @@ from bus.catalog import (
 )
 from bus.errors import BusError
 from bus.fastnew import EMPTY, fast_constructor
+from bus.freshness import COUNTER_MODULO, RESYNC_AFTER_S, Freshness
 
-COUNTER_MODULO = 1 << COUNTER_BITS
 UNKNOWN = "unknown"
 """Key of :attr:`FrameDecoder.stats` under which frames with unknown identifiers are counted."""
 STAT_KEYS = (
@@ -67,17 +53,6 @@ STAT_KEYS = (
     "out_of_order",
 )
 """Counters kept per frame type by :class:`FrameDecoder`."""
-BEHIND_WINDOW = 3
-"""A frame whose counter is 1 .. 3 behind the last accepted one arrived after a newer frame:
-it is rejected as ``out_of_order`` (never applied); if the gap it fills was counted as lost,
-that loss is taken back (the frame was late, not lost); one that was not counted as lost is
-``replayed``.  Gaps up to 12 still count as losses."""
-REPLAY_WINDOW = BEHIND_WINDOW
-"""How many counts behind the last accepted frame a frame is rejected (``replayed``)."""
-RESYNC_AFTER_S = 1.0
-"""Silence of a frame type [s] after which its sequence starts anew (module docstring): far
-longer than a lockstep re-send's wait (``bus.lockstep.timeout_s``, 0.25 s; a re-send repeats
-the bytes, so it stays ``duplicated`` anyway) and shorter than any restart of a node."""
 
 
 def frame_crc(arbitration_id: int, data: bytes) -> int:
@@ -408,15 +383,6 @@ class FrameEncoder:
 
 
 @dataclass
-class _Sequence:
-    last: int | None = None
-    data: bytes = b""  # the last accepted frame's bytes (a re-send repeats them exactly)
-    time: float = 0.0  # its timestamp
-    missing: tuple = ()  # counters of the last gap (any of them may be the lost ones)
-    unclaimed: int = 0  # frames of that gap counted as lost and not yet arrived late
-
-
-@dataclass
 class FrameDecoder:
     """Decoder of one receiver: validates frames and counts every anomaly per frame type.
 
@@ -436,14 +402,14 @@ class FrameDecoder:
         ``lost`` counts frames missing from the counter sequence (a gap of n counts n-1
         lost, less the frames of that type rejected as corrupt or of wrong length and not
         yet matched to an earlier gap nor damaged copies of a frame accepted beside them, so
-        each fault is counted once; such a frame fills a
-        gap that opens within :data:`BEHIND_WINDOW` frames, as it may have overtaken a late
-        one; the frame after the gap is accepted).  An exact repeat of the last accepted
-        frame is rejected as ``duplicated``; a counter up to :data:`BEHIND_WINDOW` behind
-        the last accepted one as ``out_of_order`` if it is one counted as lost (a late
+        each fault is counted once; such a frame fills a gap that opens within
+        :data:`~bus.freshness.BEHIND_WINDOW` frames, as it may have overtaken a late one; the
+        frame after the gap is accepted).  An exact repeat of the last accepted frame is
+        rejected as ``duplicated``; a counter up to :data:`~bus.freshness.BEHIND_WINDOW`
+        behind the last accepted one as ``out_of_order`` if it is one counted as lost (a late
         frame: the loss is taken back), else as ``replayed``, like a repeated counter with
-        other bytes (module docstring); a CRC mismatch as ``corrupt``; a frame with another
-        run's tag as ``foreign``.
+        other bytes (:mod:`bus.freshness`); a CRC mismatch as ``corrupt``; a frame with
+        another run's tag as ``foreign``.
     reasons : collections.deque of str
         The most recent rejection and loss reasons.
     """
@@ -458,11 +424,8 @@ class FrameDecoder:
         names = [*self.catalog.frames, UNKNOWN]
         self.stats = {name: dict.fromkeys(STAT_KEYS, 0) for name in names}
         self.reasons = collections.deque(maxlen=self.history)
-        self._sequences: dict[tuple[str, int], _Sequence] = collections.defaultdict(_Sequence)
-        # the bytes of corrupt frames not yet matched to a gap, and the frames accepted since
-        # the newest
-        self._unmatched: dict[str, list[bytes]] = {name: [] for name in names}
-        self._rejected_age: dict[str, int] = dict.fromkeys(names, 0)
+        self._freshness = Freshness(self.catalog.frames, self.reasons, self.resync_after_s)
+        self._fresh = self._freshness.check  # bound once: decode() calls it for every frame
         self.run_tag = self.catalog.run_tag
         # per arbitration id, everything decode() needs, looked up once: the frame, its
         # counters, its fast layout (None: cantools decodes), the frame id's CRC prefix,
@@ -484,8 +447,7 @@ class FrameDecoder:
                 data: bytes = b"") -> Rejection:
         self.stats[name][kind] += 1
         if kind in ("corrupt", "wrong_length"):
-            self._unmatched[name].append(data)
-            self._rejected_age[name] = 0
+            self._freshness.damaged(name, data)
         self.reasons.append(reason)
         return _rejection(name, kind, reason, timestamp)
 
@@ -552,80 +514,9 @@ class FrameDecoder:
         counter = header & (COUNTER_MODULO - 1)
         if checked is None:
             values, saturated, node = self._decode_generic(name, data, layout, payload)
-        sequence = self._sequences[(name, node)]
-        last = sequence.last
-        if last is not None:
-            gap = (counter - last) % COUNTER_MODULO
-            if gap == 0 and data == sequence.data:
-                return self._reject(
-                    name,
-                    "duplicated",
-                    f"frame {name!r}: counter {counter} repeated (duplicate frame)",
-                    timestamp,
-                )
-            if (gap == 0 or gap >= COUNTER_MODULO - BEHIND_WINDOW) \
-                    and timestamp - sequence.time > self.resync_after_s:
-                # not newer, but after a silence of its sender (restarted?): start anew
-                self.reasons.append(f"frame {name!r}: sequence resynchronized at counter "
-                                    f"{counter} after {timestamp - sequence.time:.3f} s "
-                                    f"without one")
-                gap = 1
-                sequence.missing, sequence.unclaimed = (), 0
-            if gap == 0 or gap >= COUNTER_MODULO - BEHIND_WINDOW:
-                if gap and sequence.unclaimed and counter in sequence.missing:
-                    # late, not lost: take the loss back
-                    sequence.missing = tuple(c for c in sequence.missing if c != counter)
-                    sequence.unclaimed -= 1
-                    counters["lost"] -= 1
-                    return self._reject(
-                        name,
-                        "out_of_order",
-                        f"frame {name!r}: counter {counter} behind {last} (arrived late)",
-                        timestamp,
-                    )
-                return self._reject(
-                    name,
-                    "replayed",
-                    f"frame {name!r}: counter {counter} not newer than the last accepted "
-                    f"{last} (replayed frame)",
-                    timestamp,
-                )
-            if gap != 1:
-                # frames rejected as corrupt (not yet matched to a gap) fill the gap: each
-                # fault is counted once
-                unmatched = self._unmatched[name]
-                filled = min(gap - 1, len(unmatched))
-                del unmatched[:filled]
-                missing = gap - 1 - filled
-                # which of the gap's counters were the corrupt ones is unknown (their CRC
-                # failed): a late frame with any of them may claim one of the losses
-                sequence.missing = tuple((counter - 1 - i) % COUNTER_MODULO
-                                         for i in range(gap - 1))
-                sequence.unclaimed = missing
-                if missing:
-                    counters["lost"] += missing
-                    self.reasons.append(
-                        f"frame {name!r}: counter jumped {last} -> {counter}, "
-                        f"{missing} frame(s) lost"
-                    )
-            else:
-                sequence.missing, sequence.unclaimed = (), 0
-            unmatched = self._unmatched[name]
-            if unmatched:  # (nothing more on the path of a clean frame)
-                if gap == 1:
-                    # a corrupt frame may have overtaken a late one (``0, 2 corrupt, 1, 3``):
-                    # its gap comes after up to BEHIND_WINDOW frames of the next counter
-                    self._rejected_age[name] += 1
-                    if self._rejected_age[name] > BEHIND_WINDOW:
-                        unmatched.clear()
-                # damaged copies of this very frame (one bit flipped, or cut short) arrived
-                # beside it: they stand for no lost frame
-                unmatched[:] = [bad for bad in unmatched if not _damaged_copy(bad, data)]
-        else:  # the first frame: the corrupt ones before it are taken as earlier ones
-            self._unmatched[name].clear()
-        sequence.last = counter
-        sequence.data = data
-        sequence.time = timestamp
+        stale = self._fresh(name, node, counter, data, timestamp, counters)
+        if stale is not None:
+            return self._reject(name, *stale, timestamp)
         counters["accepted"] += 1
         if saturated:
             counters["saturated"] += 1
@@ -654,9 +545,3 @@ class FrameDecoder:
         """Sum of one counter over every frame type."""
         return sum(c[key] for c in self.stats.values())
 
-
-def _damaged_copy(bad: bytes, good: bytes) -> bool:
-    """Whether a rejected frame is ``good`` with one bit flipped or cut to another length."""
-    if len(bad) != len(good):
-        return good.startswith(bad) or bad.startswith(good)
-    return (int.from_bytes(bad, "big") ^ int.from_bytes(good, "big")).bit_count() == 1

@@ -36,7 +36,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from bus.codec import BEHIND_WINDOW, COUNTER_MODULO
+from bus.freshness import BEHIND_WINDOW, COUNTER_MODULO
 from bus.status_file import write_json_atomic
 from bus.transport import ReceivedFrame, Transport
 from config.errors import ConfigError
@@ -50,7 +50,7 @@ MAX_UNSEEN = COUNTER_MODULO - BEHIND_WINDOW - 2
 """Longest run of frames of one type that do not reach the receiver in their place (dropped,
 corrupted, or held back for reordering); the next one passes.  The receiver's next accepted
 frame then jumps the counter by at most ``MAX_UNSEEN + 1``, which it counts as a gap; one
-more and the jump would look like a frame up to :data:`bus.codec.BEHIND_WINDOW` behind (a
+more and the jump would look like a frame up to :data:`bus.freshness.BEHIND_WINDOW` behind (a
 replay)."""
 MAX_RATE = 0.5
 """Largest probability of any one fault per frame."""

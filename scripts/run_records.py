@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bus.codec import COUNTER_MODULO
+from bus.freshness import COUNTER_MODULO
 from flight_computer.signals import CHANNELS
 
 

@@ -13,14 +13,13 @@ import pytest
 
 from bus.catalog import Catalog, run_tag
 from bus.codec import (
-    REPLAY_WINDOW,
-    RESYNC_AFTER_S,
     STAT_KEYS,
     DecodedFrame,
     FrameDecoder,
     FrameEncoder,
     encode,
 )
+from bus.freshness import REPLAY_WINDOW, RESYNC_AFTER_S
 from config.bus_schema import BusConfig
 
 CATALOG = Catalog.from_config(BusConfig(run_id="alpha"))

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from bus.can_transport import socketcan_available
-from bus.codec import BEHIND_WINDOW
+from bus.freshness import BEHIND_WINDOW
 from tests.rig_cli import run_rig
 
 FAULTS = "drop=0.01,burst=5,delay=2ms,jitter=1ms,duplicate=0.005,reorder=0.005,corrupt=0.005"
@@ -57,7 +57,7 @@ def _check_accounting(report: dict) -> None:
                 node, replayed = row["node"], row["replayed_final"]
                 assert node["received"] == replayed["received"]
                 # the replay starts a decoder per sender process; the node keeps one and
-                # resynchronizes after the restart's silence (bus.codec.RESYNC_AFTER_S), but
+                # resynchronizes after the restart's silence (bus.freshness.RESYNC_AFTER_S), but
                 # a restarted sender's first frame that repeats the old one's last bytes
                 # (same counter, constant payload: a heartbeat) stays ``duplicated`` there;
                 # at most BEHIND_WINDOW + 1 per restart (before it, 4 per type were ``replayed``)

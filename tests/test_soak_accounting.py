@@ -39,7 +39,7 @@ STREAM = "plant->flight_computer"
 RATE = st.floats(0.0, MAX_RATE)
 PERIOD_S = 1e-4
 """The stream's clock per frame sent: a whole stream is far shorter than the silence after
-which a decoder resynchronizes (:data:`bus.codec.RESYNC_AFTER_S`)."""
+which a decoder resynchronizes (:data:`bus.freshness.RESYNC_AFTER_S`)."""
 
 
 @st.composite
