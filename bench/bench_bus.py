@@ -41,10 +41,11 @@ import sys
 import time
 
 from bench.results_file import add_output_option, host, publish
+from bus.backends import open_transport
 from bus.can_hub import CanHub, free_port
 from bus.catalog import Catalog
 from bus.codec import FrameDecoder, FrameEncoder
-from bus.transport import now, open_transport
+from bus.transport import now
 from bus.zenoh_transport import ID_BYTES, session_config
 from tests.bus_loopback import REPO, EchoPeer, can_config, warm_up, zenoh_config
 

@@ -28,11 +28,12 @@ import threading
 import time
 from pathlib import Path
 
+from bus.backends import open_transport
 from bus.faults import FaultLog, FaultModel, FaultPlan, FaultScheduler, stream_name
 from bus.recording import BusRecorder
 from bus.runtime.signals import stop_on_signals
 from bus.status_file import write_json_atomic
-from bus.transport import ReceivedFrame, Transport, open_transport
+from bus.transport import ReceivedFrame, Transport
 from config.bus_schema import BusConfig
 from config.errors import HilrigError
 

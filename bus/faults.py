@@ -1,12 +1,11 @@
-"""Scripted, seeded transport faults: the spec, the fault model and the delivery scheduler.
+"""Scripted, seeded transport faults: the fault model, its log and the delivery scheduler.
 
-A fault spec is a comma-separated string (``drop=0.01,burst=5,delay=2ms,jitter=1ms,
-duplicate=0.005,reorder=0.005,corrupt=0.005``) or a YAML file holding a mapping with the same
-keys.  :class:`FaultModel` decides, frame by frame and from its own seeded random stream, what
-happens to each frame of one direction; :class:`FaultScheduler` delivers the surviving frames
-at their due times from a thread.  Both the fault proxy (:mod:`bus.fault_proxy`) and the
-sending-transport injection (:class:`FaultInjectingTransport`) use them, so a seed gives the
-same decisions wherever the faults are injected.
+:class:`FaultModel` decides, frame by frame and from its own seeded random stream, what
+happens to each frame of one direction under a :class:`~bus.fault_spec.FaultSpec`;
+:class:`FaultScheduler` delivers the surviving frames at their due times from a thread.  Both
+the fault proxy (:mod:`bus.fault_proxy`) and the sending-transport injection
+(:class:`bus.fault_injection.FaultInjectingTransport`) use them, so a seed gives the same
+decisions wherever the faults are injected.
 
 At most one fault hits a frame (drop, corruption, duplication or reordering; delay and jitter
 apply to every frame): each fault is then counted once by the receiver's decoder, and every
@@ -16,10 +15,10 @@ them) in the fault log, so a soak can account for every frame.
 Delay and jitter keep the order of the frames of one type (a frame is never due before the one
 before it); only ``reorder`` swaps a frame with the next one of its type (it is held until that
 one has gone, or :data:`REORDER_HOLD_S`; a dropped or corrupted next one does not overtake
-it).  Bursts are limited (:data:`MAX_BURST`), and so is any run of frames the receiver does
-not get in their place (dropped, corrupted or held back: :data:`MAX_UNSEEN`), so that the
-4-bit alive counter still tells every gap from a replay whatever the rates: the frame after
-such a run passes unchanged.
+it).  Bursts are limited (:data:`bus.fault_spec.MAX_BURST`), and so is any run of frames the
+receiver does not get in their place (dropped, corrupted or held back: :data:`MAX_UNSEEN`), so
+that the 4-bit alive counter still tells every gap from a replay whatever the rates: the frame
+after such a run passes unchanged.
 """
 
 from __future__ import annotations
@@ -32,173 +31,21 @@ import random
 import threading
 import time
 from collections import defaultdict
-from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from bus.fault_spec import FaultSpec
 from bus.freshness import BEHIND_WINDOW, COUNTER_MODULO
-from bus.status_file import write_json_atomic
-from bus.transport import ReceivedFrame, Transport
-from config.errors import ConfigError
-from config.yaml_io import read_yaml
 
-MAX_BURST = 5
-"""Longest burst of dropped frames: two bursts back to back (10 frames) still leave a gap the
-4-bit alive counter tells apart from a frame that is a few counts behind (late or replayed:
-the decoder's window is 3 to 4 counts)."""
 MAX_UNSEEN = COUNTER_MODULO - BEHIND_WINDOW - 2
 """Longest run of frames of one type that do not reach the receiver in their place (dropped,
 corrupted, or held back for reordering); the next one passes.  The receiver's next accepted
 frame then jumps the counter by at most ``MAX_UNSEEN + 1``, which it counts as a gap; one
 more and the jump would look like a frame up to :data:`bus.freshness.BEHIND_WINDOW` behind (a
 replay)."""
-MAX_RATE = 0.5
-"""Largest probability of any one fault per frame."""
-MAX_DELAY_S = 1.0
-"""Largest delay or jitter."""
 REORDER_HOLD_S = 0.02
 """A frame held back for reordering goes after the next frame of its type, or after this."""
-RATE_KEYS = ("drop", "duplicate", "reorder", "corrupt")
-TIME_KEYS = ("delay", "jitter")
-KEYS = (*RATE_KEYS, "burst", *TIME_KEYS)
-FAULT_ENV = "HILRIG_FAULTS"
-"""Environment variable naming a fault plan (JSON) that :func:`bus.transport.open_transport`
-applies in the sending transport (see :func:`injection_from_env`)."""
-_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6}
-
-
-@dataclass(frozen=True)
-class FaultSpec:
-    """What to inject on every frame of a direction.
-
-    Attributes
-    ----------
-    drop : float
-        Probability that a frame starts a burst of dropped frames (0 .. 0.5).
-    burst : int
-        Frames dropped per drop event (1 .. :data:`MAX_BURST`).
-    delay, jitter : float
-        Every frame is delayed by ``delay`` plus a uniform draw in ``[-jitter, jitter]``
-        (never below zero), seconds (0 .. 1).
-    duplicate, reorder, corrupt : float
-        Probability that a frame is sent twice, swapped with the next one of its type, or
-        sent with one bit flipped (a random bit of a random byte).
-    """
-
-    drop: float = 0.0
-    burst: int = 1
-    delay: float = 0.0
-    jitter: float = 0.0
-    duplicate: float = 0.0
-    reorder: float = 0.0
-    corrupt: float = 0.0
-
-    @property
-    def active(self) -> bool:
-        """Whether the spec changes anything."""
-        return any((self.drop, self.delay, self.jitter, self.duplicate, self.reorder,
-                    self.corrupt))
-
-    def as_dict(self) -> dict:
-        """The spec as plain numbers (seconds for delay and jitter)."""
-        return asdict(self)
-
-    def __str__(self) -> str:
-        parts = []
-        for key in KEYS:
-            value = getattr(self, key)
-            if key == "burst" and not self.drop:
-                continue
-            if value:
-                parts.append(f"{key}={value * 1e3:g}ms" if key in TIME_KEYS else f"{key}={value:g}")
-        return ",".join(parts) or "none"
-
-
-def _duration(key: str, text: object, origin: str) -> float:
-    if isinstance(text, int | float) and not isinstance(text, bool):
-        return float(text)
-    value = str(text).strip().lower()
-    for unit in ("ms", "us", "s"):
-        if value.endswith(unit):
-            number = value[: -len(unit)]
-            break
-    else:
-        number, unit = value, "s"
-    try:
-        return float(number) * _UNITS[unit]
-    except ValueError:
-        raise ConfigError(f"{origin}: {key}={text!r} is not a duration (e.g. 2ms, 0.5s, "
-                          f"100us; allowed 0 .. {MAX_DELAY_S:g} s)") from None
-
-
-def _checked(values: Mapping[str, object], origin: str) -> FaultSpec:
-    out: dict = {}
-    for key, raw in values.items():
-        if key not in KEYS:
-            raise ConfigError(f"{origin}: unknown fault {key!r}; allowed keys: {', '.join(KEYS)}")
-        if key in TIME_KEYS:
-            value = _duration(key, raw, origin)
-            if not 0.0 <= value <= MAX_DELAY_S:
-                raise ConfigError(f"{origin}: {key}={raw} out of range (allowed 0 .. "
-                                  f"{MAX_DELAY_S * 1e3:g} ms)")
-        elif key == "burst":
-            try:
-                value = int(str(raw))
-            except ValueError:
-                raise ConfigError(f"{origin}: burst={raw!r} is not a whole number "
-                                  f"(allowed 1 .. {MAX_BURST})") from None
-            if not 1 <= value <= MAX_BURST:
-                raise ConfigError(f"{origin}: burst={raw} out of range (allowed 1 .. "
-                                  f"{MAX_BURST}: longer bursts wrap the 4-bit alive counter)")
-        else:
-            try:
-                value = float(str(raw))
-            except ValueError:
-                raise ConfigError(f"{origin}: {key}={raw!r} is not a probability "
-                                  f"(allowed 0 .. {MAX_RATE:g})") from None
-            if not 0.0 <= value <= MAX_RATE:  # also refuses NaN
-                raise ConfigError(f"{origin}: {key}={raw} out of range (allowed 0 .. "
-                                  f"{MAX_RATE:g})")
-        out[key] = value
-    total = sum(out.get(k, 0.0) for k in RATE_KEYS)
-    if total > 1.0:
-        raise ConfigError(f"{origin}: drop + duplicate + reorder + corrupt = {total:g} > 1 "
-                          f"(at most one fault hits a frame)")
-    return FaultSpec(**out)
-
-
-def parse_faults(spec: str | os.PathLike | Mapping | None) -> FaultSpec:
-    """A :class:`FaultSpec` from ``key=value,...``, a YAML file or a mapping.
-
-    Raises
-    ------
-    ConfigError
-        Unknown key, bad value or value out of range (naming the key and the allowed range).
-    """
-    if spec is None or spec == "" or spec == "none":
-        return FaultSpec()
-    if isinstance(spec, Mapping):
-        return _checked(spec, "faults")
-    text = str(spec)
-    path = Path(text)
-    if path.suffix in (".yaml", ".yml") or (path.exists() and path.is_file()):
-        data = read_yaml(path)  # refuses a key given twice, naming its lines
-        if data is None:
-            return FaultSpec()
-        if not isinstance(data, dict):
-            raise ConfigError(f"faults file {path}: expected a mapping of {', '.join(KEYS)}")
-        return _checked(data, f"faults file {path}")
-    values: dict[str, str] = {}
-    for item in filter(None, (p.strip() for p in text.split(","))):
-        key, sep, value = item.partition("=")
-        if not sep or not value.strip():
-            raise ConfigError(f"--faults: {item!r} is not key=value (keys: {', '.join(KEYS)})")
-        key = key.strip()
-        if key in values:
-            raise ConfigError(f"--faults: {key!r} given twice ({key}={values[key]} and "
-                              f"{key}={value.strip()}); give each key once")
-        values[key] = value.strip()
-    return _checked(values, "--faults")
 
 
 # ---------------------------------------------------------------------------- decisions
@@ -474,89 +321,10 @@ class FaultPlan:
     @classmethod
     def from_json(cls, text: str) -> FaultPlan:
         data = json.loads(text)
-        return cls(FaultSpec(**data["spec"]), int(data["seed"]), str(data["directory"]))
+        return cls(FaultSpec.model_validate(data["spec"]), int(data["seed"]),
+                   str(data["directory"]))
 
 
 def stream_name(sender_role: str) -> str:
     """The direction of frames sent by ``sender_role``."""
     return f"{sender_role}->" + ("flight_computer" if sender_role == "plant" else "plant")
-
-
-def injection_from_env(transport, role: str):
-    """Wrap ``transport`` in a :class:`FaultInjectingTransport` if :data:`FAULT_ENV` asks.
-
-    The variable holds a :class:`FaultPlan` as JSON (set by ``rig soak --fault-site sender``
-    in the nodes' environment).  Without it the transport is returned unchanged.
-    """
-    text = os.environ.get(FAULT_ENV)
-    if not text:
-        return transport
-    return FaultInjectingTransport(transport, FaultPlan.from_json(text), role)
-
-
-class FaultInjectingTransport(Transport):
-    """Faults in the sending transport: frames pass a :class:`FaultModel` before the wire.
-
-    The recorder of the outer transport records what the node sent (before the faults);
-    what was injected is in ``faults_<role>-<pid>.csv`` / ``.json`` of the plan's directory
-    (rewritten every 0.5 s and at the close).
-
-    Parameters
-    ----------
-    inner : Transport
-        The real transport (without a recorder).
-    plan : FaultPlan
-    role : str
-        The sending node.
-    """
-
-    name = "faulty"
-
-    def __init__(self, inner, plan: FaultPlan, role: str) -> None:
-        super().__init__(inner.recorder)
-        inner.recorder = None
-        self.inner = inner
-        self.name = f"{inner.name}+faults"
-        self.stream = stream_name(role)
-        directory = Path(plan.directory)
-        directory.mkdir(parents=True, exist_ok=True)
-        name = f"faults_{role}-{os.getpid()}"  # a restarted node writes its own files
-        self._json = directory / f"{name}.json"
-        self.log = FaultLog(directory / f"{name}.csv")
-        self.model = FaultModel(plan.spec, plan.seed, self.stream)
-        self.plan = plan
-        self._lock = threading.Lock()
-        self.scheduler = FaultScheduler(self._wire, self.log)
-        self._next_dump = 0.0
-
-    def _wire(self, _stream: str, arbitration_id: int, data: bytes) -> None:
-        with self._lock:
-            self.inner.send(ReceivedFrame(arbitration_id, data, 0.0))
-
-    def _send(self, arbitration_id: int, data: bytes) -> None:
-        self.scheduler.submit(self.stream, arbitration_id,
-                              self.model.decide(arbitration_id, data))
-        now = time.monotonic()
-        if now >= self._next_dump:
-            self._next_dump = now + 0.5
-            self._dump()
-
-    def _dump(self, final: bool = False) -> None:
-        self.log.flush()
-        write_json_atomic(self._json, {"site": "sender", "stream": self.stream,
-                                       "spec": self.plan.spec.as_dict(), "seed": self.plan.seed,
-                                       "final": final, "counts": self.log.snapshot()})
-
-    def _recv(self, timeout):
-        return self.inner.recv(timeout)
-
-    def _connected(self) -> bool:
-        return self.inner._connected()
-
-    def _close(self) -> None:
-        try:
-            self.scheduler.close()
-            self._dump(final=True)
-            self.log.close()
-        finally:
-            self.inner.close()

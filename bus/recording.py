@@ -9,7 +9,8 @@ must be cheap: for the candump format it formats the line itself (exactly the li
 ``CanutilsLogWriter`` writes for a classic data frame with an 11-bit id -- checked by the tests
 against python-can's writer) into a buffer, which the flush thread hands to the file every
 ``flush_period``; no ``can.Message`` is built per frame.  The ``.asc`` format goes through
-python-can's writer frame by frame.
+python-can's writer frame by frame.  python-can is imported when a recorder opens its file
+(or a recording is read), not with this module: a node that records nothing never loads it.
 """
 
 from __future__ import annotations
@@ -17,10 +18,12 @@ from __future__ import annotations
 import os
 import threading
 from pathlib import Path
-
-import can
+from typing import TYPE_CHECKING
 
 from bus.errors import BusError
+
+if TYPE_CHECKING:
+    import can
 
 SUFFIXES = (".log", ".asc")
 """Formats the recorder writes."""
@@ -55,6 +58,9 @@ class BusRecorder:
         self.channel = channel
         self.frames = 0
         self._lock = threading.Lock()
+        import can
+
+        self._can = can
         self._writer = can.Logger(str(self.path))
         # candump fast path: CanutilsLogWriter's line, its channel naming and its timestamp
         # rule (a stamp below the first frame's is written as the first frame's)
@@ -85,7 +91,7 @@ class BusRecorder:
                 self.frames += 1
                 self._dirty = True
             return
-        message = can.Message(
+        message = self._can.Message(
             timestamp=timestamp, arbitration_id=arbitration_id, data=data,
             is_extended_id=False, is_rx=is_rx, channel=self.channel,
         )
@@ -133,6 +139,8 @@ class BusRecorder:
 
 def read_log(path: str | os.PathLike) -> list[can.Message]:
     """All frames of a recording (``can.LogReader``)."""
+    import can
+
     return list(can.LogReader(str(path)))
 
 

@@ -1,9 +1,9 @@
 """The transport interface: send a frame, receive one with a timeout, close.
 
-A backend subclasses :class:`Transport` and implements the private hooks ``_send``,
-``_recv`` and ``_close`` (and optionally ``_connected``), in the manner of python-can's
-``BusABC``.  Backends are imported lazily by :func:`open_transport`, so a missing driver
-fails only when chosen, with a message naming it.
+A backend subclasses :class:`Transport`, implements the private hooks ``_send``, ``_recv``
+and ``_close`` (and optionally ``_connected``) and the constructor :meth:`Transport.from_config`,
+in the manner of python-can's ``BusABC``.  This module imports no backend: they are named in
+:data:`bus.backends.BACKENDS` and loaded only when chosen (:func:`bus.backends.open_transport`).
 """
 
 from __future__ import annotations
@@ -71,6 +71,13 @@ class Transport(ABC):
     """
 
     name = "transport"
+
+    @classmethod
+    def from_config(
+        cls, bus_config: BusConfig, role: str, recorder: BusRecorder | None = None
+    ) -> Transport:
+        """Open the endpoint of ``role`` (one of :data:`ROLES`) that ``bus_config`` describes."""
+        raise NotImplementedError(f"{cls.__name__} cannot be opened from a config")
 
     def __init__(self, recorder: BusRecorder | None = None) -> None:
         self.recorder = recorder
@@ -156,40 +163,6 @@ class Transport(ABC):
     def _connected(self) -> bool:
         """Whether a peer is linked; backends that cannot tell say ``True``."""
         return True
-
-
-def open_transport(
-    bus_config: BusConfig, role: str, recorder: BusRecorder | None = None
-) -> Transport:
-    """Open the transport chosen by ``bus_config.transport`` for one role.
-
-    Parameters
-    ----------
-    bus_config : BusConfig
-    role : {"plant", "flight_computer", "monitor", "telemetry"}
-        The plant listens on ``bus.zenoh.listen``; the others connect to ``bus.zenoh.connect``.
-    recorder : BusRecorder or None
-
-    Raises
-    ------
-    BusError
-        Unknown role or transport, or the backend cannot be opened.
-    """
-    if role not in ROLES:
-        raise BusError(f"unknown transport role {role!r}; choose from {list(ROLES)}")
-    if bus_config.transport == "zenoh":
-        from bus.zenoh_transport import ZenohTransport
-
-        transport = ZenohTransport.from_config(bus_config, role, recorder=recorder)
-    elif bus_config.transport == "can":
-        from bus.can_transport import CanTransport
-
-        transport = CanTransport.from_config(bus_config, role, recorder=recorder)
-    else:
-        raise BusError(f"bus.transport: unknown transport {bus_config.transport!r}")
-    from bus.faults import injection_from_env
-
-    return injection_from_env(transport, role)  # `rig soak --fault-site sender` only
 
 
 def sent_frames(transport: Transport | None) -> dict[str, int]:

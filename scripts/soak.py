@@ -11,9 +11,9 @@ rig has ended, :func:`scripts.soak_report.build_report` judges the records.
 
 Where faults go: with Zenoh and the CAN hub in the proxy (a separate process); with
 ``socketcan`` (one kernel bus: no second side to relay to) in the sending transport of each
-node (:class:`bus.faults.FaultInjectingTransport`, selected by the ``HILRIG_FAULTS``
-environment variable of the node processes), which ``--fault-site sender`` also selects on
-the other transports.
+node (:class:`bus.fault_injection.FaultInjectingTransport`, selected by the ``HILRIG_FAULTS``
+environment variable of the node processes, read as each opens its transport), which
+``--fault-site sender`` also selects on the other transports.
 """
 
 from __future__ import annotations
@@ -31,7 +31,9 @@ from pathlib import Path
 
 from bus.can_hub import CanHub, free_port
 from bus.can_transport import socketcan_available
-from bus.faults import FAULT_ENV, FaultPlan, FaultSpec
+from bus.fault_injection import FAULT_ENV
+from bus.fault_spec import FaultSpec
+from bus.faults import FaultPlan
 from config.errors import ConfigError
 from scripts.node_processes import ROOT, node_command
 from scripts.rig_options import UpOptions
@@ -224,10 +226,9 @@ class SoakSupervisor:
         command = [sys.executable, "-m", "bus.fault_proxy", "--plant-side",
                    plant_side.model_dump_json(), "--fc-side", fc_side.model_dump_json(),
                    "--plan", plan.to_json(), "--run-dir", str(run_dir)]
-        env = {k: v for k, v in os.environ.items() if k != FAULT_ENV}
         self.proxy = subprocess.Popen(command, cwd=ROOT, stdin=subprocess.DEVNULL,
                                       stdout=(run_dir / "proxy.stdout.log").open("w"),
-                                      stderr=(run_dir / "proxy.stderr.log").open("w"), env=env)
+                                      stderr=(run_dir / "proxy.stderr.log").open("w"))
         deadline = time.monotonic() + PROXY_READY_S
         while not (run_dir / "faults_proxy.json").exists():
             if self.proxy.poll() is not None or time.monotonic() > deadline:

@@ -34,9 +34,9 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+from bus.backends import open_transport
 from bus.catalog import NODES, SYNC_KINDS, Catalog, run_tag
 from bus.codec import FrameEncoder
-from bus.transport import open_transport
 from config.bus_schema import BusConfig
 
 CONTROLS_ID = 0x110

@@ -20,10 +20,11 @@ import argparse
 import json
 import sys
 
+from bus.backends import open_transport
 from bus.catalog import Catalog
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.runtime.arguments import seconds
-from bus.transport import Transport, open_transport
+from bus.transport import Transport
 from config.bus_schema import BusConfig
 
 PING_ID = 0x7FF

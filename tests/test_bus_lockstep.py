@@ -9,11 +9,11 @@ import threading
 
 import pytest
 
+from bus.backends import open_transport
 from bus.can_hub import CanHub
 from bus.catalog import Catalog, sensor_frames
 from bus.errors import BusError, PeerSilentError
 from bus.lockstep import LockstepClient, LockstepServer
-from bus.transport import open_transport
 from config.bus_schema import BusConfig
 from tests.bus_loopback import REPO, FaultyTransport, can_config, python_command, zenoh_config
 

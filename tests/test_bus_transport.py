@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import pytest
 
+from bus.backends import open_transport
 from bus.can_hub import CanHub, free_port
 from bus.can_transport import CanTransport, socketcan_available
 from bus.catalog import Catalog
 from bus.codec import FrameDecoder, FrameEncoder
 from bus.errors import BusError
 from bus.recording import BusRecorder, read_log
-from bus.transport import open_transport
 from bus.zenoh_transport import key_expression, session_config
 from config.bus_schema import BusConfig, CanSettings
 from tests.bus_loopback import EchoPeer, FaultyTransport, can_config, warm_up, zenoh_config

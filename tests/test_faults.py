@@ -9,14 +9,8 @@ import pytest
 
 from bus.catalog import Catalog
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder, Rejection
-from bus.faults import (
-    MAX_BURST,
-    FaultLog,
-    FaultModel,
-    FaultScheduler,
-    FaultSpec,
-    parse_faults,
-)
+from bus.fault_spec import MAX_BURST, FaultSpec, parse_faults
+from bus.faults import FaultLog, FaultModel, FaultScheduler
 from config.errors import ConfigError
 
 CATALOG = Catalog.from_config()
@@ -55,6 +49,13 @@ def test_bad_specs_name_the_key_and_the_allowed_range(text, words):
         parse_faults(text)
     for word in words:
         assert word in str(info.value)
+
+
+def test_every_bad_key_of_a_spec_is_named_at_once():
+    with pytest.raises(ConfigError) as info:
+        parse_faults("drop=2,burst=99,explode=1")
+    for words in ("drop=2 out of range", "burst=99 out of range", "unknown fault 'explode'"):
+        assert words in str(info.value)
 
 
 def test_a_bad_yaml_file_is_named(tmp_path):

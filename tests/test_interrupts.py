@@ -136,7 +136,7 @@ NAMES = ("up", "up-lockstep", "simulate", "scenario", "sweep", "envelope", "soak
 def _plant_side(arguments: list[str]):
     """A Zenoh peer listening where the bridge of ``arguments`` connects (the plant's side of
     a running rig, which the bridge joins)."""
-    from bus.transport import open_transport
+    from bus.backends import open_transport
     from config.bus_schema import BusConfig
 
     endpoints = json.loads(arguments[arguments.index("--set") + 1].partition("=")[2])

@@ -127,10 +127,65 @@ def test_the_product_imports_only_down_the_layers():
     assert violations(REPO) == []
 
 
+def import_cycle(root: Path, package: str) -> list[str]:
+    """One circle of imports among the modules of ``package`` (``[]`` if there is none).
+
+    Every import counts, at the top, inside a function or under ``TYPE_CHECKING``: a module
+    never needs one of its own importers.
+    """
+    known = modules(root)
+    inside = {name for name in known if name == package or name.startswith(package + ".")}
+    graph = {name: sorted({t for _, t in imports(name, known[name], known) if t in inside})
+             for name in sorted(inside)}
+    done: set[str] = set()
+
+    def visit(name: str, path: list[str]) -> list[str]:
+        if name in path:
+            return [*path[path.index(name):], name]
+        if name in done:
+            return []
+        for target in graph[name]:
+            if cycle := visit(target, [*path, name]):
+                return cycle
+        done.add(name)
+        return []
+
+    for name in graph:
+        if cycle := visit(name, []):
+            return cycle
+    return []
+
+
+def test_the_bus_modules_import_no_circle():
+    assert import_cycle(REPO, "bus") == []
+
+
+def test_a_circle_of_imports_is_named(tmp_path):
+    tree = _tree(tmp_path, {"bus/transport.py": "def f():\n    from bus.faults import x\n",
+                            "bus/faults.py": "from bus.transport import Transport\n"})
+    assert import_cycle(tree, "bus") == ["bus.faults", "bus.transport", "bus.faults"]
+
+
 def test_every_product_module_is_in_a_room():
     names = modules(REPO)
-    assert {"config.errors", "bus.runtime.arguments", "scripts.cli.main"} <= set(names)
+    assert {"config.errors", "bus.runtime.arguments", "scripts.cli.main", "bus.backends",
+            "bus.freshness", "bus.fault_spec", "bus.fault_injection"} <= set(names)
     assert all(room(name) for name in names)
+
+
+def test_the_base_types_and_the_table_import_no_backend_and_no_faults():
+    """``bus.transport`` (the base types) imports neither a backend nor the table; the table
+    (``bus.backends``) names its backends but imports none (they load by name when chosen);
+    neither imports the fault modules (faults are wrapped where a node opens its transport)."""
+    from bus.backends import BACKENDS
+
+    known = modules(REPO)
+    backends = {target.partition(":")[0] for target in BACKENDS.values()}
+    faults = {name for name in known if name.startswith("bus.fault")}
+    for name, banned in (("bus.transport", {"bus.backends", *backends, *faults}),
+                         ("bus.backends", backends | faults)):
+        found = {target for _, target in imports(name, known[name], known)}
+        assert not found & banned, f"{name} imports {sorted(found & banned)}"
 
 
 def _tree(root: Path, files: dict[str, str]) -> Path:

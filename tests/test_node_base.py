@@ -7,8 +7,12 @@ log, the run end by stop, by duration and by an error.
 from __future__ import annotations
 
 import json
+import os
 
 from bus.errors import BusError
+from bus.fault_injection import FAULT_ENV
+from bus.fault_spec import FaultSpec
+from bus.faults import FaultPlan
 from bus.runtime.node_base import NodeBase
 from config import load_config
 
@@ -55,3 +59,15 @@ def test_duration_completes_and_an_error_is_the_verdict(tmp_path):
     failed = Ticker(tmp_path / "b", fail_at=3).run()
     assert failed["verdict"] == "error" and "went away" in failed["reason"]
     assert json.loads((tmp_path / "b" / "ticker_status.json").read_text())["verdict"] == "error"
+
+
+def test_a_node_puts_the_sender_faults_of_its_environment_in_its_transport(monkeypatch,
+                                                                          tmp_path):
+    plan = FaultPlan(FaultSpec(drop=0.5), 1, str(tmp_path / "faults"))
+    monkeypatch.setenv(FAULT_ENV, plan.to_json())
+    assert Ticker(tmp_path / "a", stop_after=3).run()["verdict"] == "stopped"
+    status = json.loads((tmp_path / "faults" / f"faults_monitor-{os.getpid()}.json").read_text())
+    assert status["final"] and status["site"] == "sender" and status["spec"]["drop"] == 0.5
+    monkeypatch.delenv(FAULT_ENV)
+    assert Ticker(tmp_path / "b", stop_after=3).run()["verdict"] == "stopped"
+    assert len(list((tmp_path / "faults").iterdir())) == 2  # the first node's .json and .csv

@@ -164,7 +164,7 @@ def test_the_receive_watchdog_gets_the_timing_threads_priority():
     wait behind other real-time work at the lowest priority: it gets the timing thread's."""
     import threading
 
-    from bus.transport import open_transport
+    from bus.backends import open_transport
     from tests.bus_loopback import zenoh_config
 
     with open_transport(zenoh_config(), "plant") as transport:

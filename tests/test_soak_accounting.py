@@ -21,15 +21,8 @@ from hypothesis import strategies as st
 
 from bus.catalog import Catalog
 from bus.codec import FrameEncoder
-from bus.faults import (
-    MAX_BURST,
-    MAX_RATE,
-    MAX_UNSEEN,
-    FaultLog,
-    FaultModel,
-    FaultScheduler,
-    FaultSpec,
-)
+from bus.fault_spec import MAX_BURST, MAX_RATE, FaultSpec
+from bus.faults import MAX_UNSEEN, FaultLog, FaultModel, FaultScheduler
 from scripts.run_judge import frame_alerts
 from scripts.soak_report import _fault_replays, _fault_rows, account_direction
 from tests.rig_cli import run_rig
@@ -47,8 +40,8 @@ def fault_specs(draw, kinds: tuple[str, ...]) -> FaultSpec:
     """Any spec the parser accepts with these rates: each 0 .. 0.5, their sum at most 1."""
     rates = {k: draw(RATE) for k in kinds}
     total = sum(rates.values())
-    if total > 1.0:
-        rates = {k: v / total for k, v in rates.items()}
+    if total > 1.0:  # scaled to a sum just below 1, which rounding cannot push above it
+        rates = {k: v / (total * (1 + 1e-9)) for k, v in rates.items()}
     return FaultSpec(**rates, burst=draw(st.integers(1, MAX_BURST)),
                      jitter=draw(st.sampled_from([0.0, 0.0005])))
 

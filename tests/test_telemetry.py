@@ -103,9 +103,9 @@ def unsigned_run(tmp_path_factory):
 def inject_setpoint(sets: list[str], run_dir: Path, V: float, theta: float) -> dict:
     """Put a ``setpoint`` frame straight on the bus (as a rogue bridge would), with the
     run's own id (from its ``config.json``), so that only the envelope check can stop it."""
+    from bus.backends import open_transport
     from bus.catalog import Catalog
     from bus.codec import FrameEncoder
-    from bus.transport import open_transport
 
     run_id = json.loads((run_dir / "config.json").read_text())["bus"]["run_id"]
     cfg = load_config(None, [*sets, f"bus.run_id={run_id}"])

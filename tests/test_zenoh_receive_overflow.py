@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import subprocess
 
-from bus.transport import open_transport
+from bus.backends import open_transport
 from bus.zenoh_transport import CHANNEL_CAPACITY
 from tests.bus_loopback import python_command, zenoh_config
 from tests.rig_cli import REPO
@@ -21,7 +21,8 @@ EXTRA = 3000
 
 FLOODER = """
 import sys, time
-from bus.transport import ReceivedFrame, open_transport
+from bus.backends import open_transport
+from bus.transport import ReceivedFrame
 from config.bus_schema import BusConfig
 config = BusConfig.model_validate_json(sys.argv[1])
 transport = open_transport(config, "flight_computer")

@@ -23,9 +23,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from bus.backends import open_transport
 from bus.catalog import NODES
 from bus.codec import DecodedFrame, FrameDecoder, FrameEncoder
 from bus.errors import BusError
+from bus.fault_injection import injection_from_env
 from bus.flood import FloodGuard, frame_rates
 from bus.recording import BusRecorder
 from bus.runtime.arguments import add_node_arguments, load_node_arguments
@@ -37,7 +39,7 @@ from bus.runtime.run_end import FAILING_VERDICTS, RunFinished, node_outcome
 from bus.runtime.signals import signal_name, stop_on_signals, watch_parent
 from bus.runtime.stats import LatenessStats
 from bus.status_file import write_json_atomic
-from bus.transport import Transport, open_transport, sent_frames
+from bus.transport import Transport, sent_frames
 from config.bus_schema import BusConfig
 from config.errors import HilrigError
 from config.full_config import RigConfig
@@ -320,15 +322,22 @@ class NodeBase:
 
     def open(self) -> Transport:
         """The node's transport, retried for ``rig.start_timeout_s`` (a Zenoh client cannot
-        open before the plant listens)."""
+        open before the plant listens), with the faults of ``rig soak --fault-site sender``
+        in its sends if the environment asks (:func:`bus.fault_injection.injection_from_env`)."""
         deadline = time.monotonic() + self.cfg.rig.start_timeout_s
         while True:
             try:
-                return open_transport(self.cfg.bus, self.role, recorder=self.recorder)
+                transport = open_transport(self.cfg.bus, self.role, recorder=self.recorder)
             except BusError:
                 if not self.retry_open or time.monotonic() > deadline or self.stop.is_set():
                     raise
                 time.sleep(0.5)
+                continue
+            try:
+                return injection_from_env(transport, self.role)
+            except BaseException:
+                transport.close()
+                raise
 
     def run(self, lockstep: bool = False) -> dict:
         """Open the transport, :meth:`main`, close every record; return the final report

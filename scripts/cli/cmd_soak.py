@@ -12,7 +12,7 @@ soak passes, 1 when it fails, 3 when it was interrupted (a signal), 2 for bad op
 
 from __future__ import annotations
 
-from bus.faults import parse_faults
+from bus.fault_spec import parse_faults
 from bus.runtime.arguments import add_config_arguments, count, number
 from scripts.cli.output import print_json
 from scripts.run_ending import EXIT_CODES
