@@ -215,16 +215,17 @@ def config_page() -> str:
 
 # -- the fault spec ----------------------------------------------------------------------------
 def faults_page() -> str:
-    """What ``--faults`` accepts: each key, its meaning, default and range (``bus.faults``)."""
-    from bus import faults
+    """What ``--faults`` accepts: each key, its meaning, default and range (``bus.fault_spec``),
+    and the limits of the injection (``bus.faults``)."""
+    from bus import fault_spec, faults
 
-    docs = _attribute_docs(faults.FaultSpec)
-    default = faults.FaultSpec()
-    allowed = {**{k: f"0 .. {faults.MAX_RATE:g}" for k in faults.RATE_KEYS},
-               "burst": f"1 .. {faults.MAX_BURST}",
-               **{k: f"0 .. {faults.MAX_DELAY_S * 1e3:g} ms" for k in faults.TIME_KEYS}}
+    docs = _attribute_docs(fault_spec.FaultSpec)
+    default = fault_spec.FaultSpec()
+    allowed = {**{k: f"0 .. {fault_spec.MAX_RATE:g}" for k in fault_spec.RATE_KEYS},
+               "burst": f"1 .. {fault_spec.MAX_BURST}",
+               **{k: f"0 .. {fault_spec.MAX_DELAY_S * 1e3:g} ms" for k in fault_spec.TIME_KEYS}}
     lines = ["| key | meaning | default | allowed |", "|---|---|---|---|"]
-    for key in faults.KEYS:
+    for key in fault_spec.KEYS:
         lines.append(f"| `{key}` | {docs.get(key, '')} | {getattr(default, key):g} | "
                      f"{allowed[key]} |")
     lines += ["", f"A frame held back for reordering goes after the next frame of its type, or "

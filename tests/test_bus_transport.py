@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from bus.backends import open_transport
 from bus.can_hub import CanHub
 from bus.can_transport import CanTransport, socketcan_available
 from bus.catalog import Catalog
@@ -13,7 +14,7 @@ from bus.codec import FrameDecoder, FrameEncoder
 from bus.errors import BusError
 from bus.ports import free_port
 from bus.recording import BusRecorder, read_log
-from bus.transport import ROLES, open_transport
+from bus.transport import ROLES
 from bus.zenoh_transport import key_expression, session_config
 from config.bus_schema import BusConfig, CanSettings
 from tests.bus_loopback import EchoPeer, FaultyTransport, can_config, warm_up, zenoh_config
