@@ -95,6 +95,8 @@ def prepare_run(opts: UpOptions) -> PreparedRun:
         overrides.append(f"bus.transport={opts.transport}")
     cfg, overrides, claim = isolate_run(opts.config_dir, overrides)
     try:
+        if not opts.lockstep:  # before the floor, whose bare loop runs at the plant's step
+            check_realtime_step(cfg.simulation.plant_step_s)
         fifo_choice = None if opts.lockstep else choose_fifo(cfg)
         if fifo_choice is not None and not fifo_choice["keep_fifo"]:
             overrides.append("rig.scheduling.fifo=false")
@@ -102,8 +104,6 @@ def prepare_run(opts: UpOptions) -> PreparedRun:
         scenario = load_scenario(opts.scenario, opts.config_dir)
         duration = opts.duration_s if opts.duration_s is not None else cfg.rig.duration_s
         mode = "lockstep" if opts.lockstep else "realtime"
-        if not opts.lockstep:
-            check_realtime_step(cfg.simulation.plant_step_s)
         name = f"{scenario.name}-{cfg.bus.transport}{'-lockstep' if opts.lockstep else ''}"
         run_dir = new_run_dir(name, cfg.rig.runs_dir, opts.run_dir).resolve()  # nodes: ROOT
         claim.update(run_dir=str(run_dir))
