@@ -5,8 +5,10 @@ Frame accounting, per direction and frame type
     took (``proxy_from_<node>.log``; the proxy starts before and stops after the nodes, so it
     sees every one) or, with the faults in the sending transport, the sender's own bus log.
     A frame's *index* is its position among the sent frames of its type.  Each frame a
-    receiver recorded is matched to its index (same bytes, sent before it arrived, the index
-    nearest the one expected next; a corrupted copy through the fault log's bytes).  The
+    receiver recorded is matched to its index (same bytes as they arrive, sent before it
+    arrived, the index nearest the one expected next; a corrupted frame through the fault
+    log's bytes only, a dropped one never; a duplicated frame's second copy is that frame:
+    a held state repeats its bytes every counter cycle, so bytes alone are ambiguous).  The
     receiver's *window* is the span of indices it received (per receiver process and sender
     process: a restarted flight computer is a new sender); frames outside it were sent while
     nobody was listening (``not_listening``: before the start, while the flight computer was
