@@ -10,6 +10,7 @@ Real sessions in two processes.
 from __future__ import annotations
 
 import subprocess
+import threading
 
 from bus.backends import open_transport
 from bus.zenoh_transport import CHANNEL_CAPACITY
@@ -21,17 +22,28 @@ EXTRA = 3000
 
 FLOODER = """
 import sys, time
-from bus.backends import open_transport
-from bus.transport import ReceivedFrame
+import zenoh
+from bus.zenoh_transport import ID_BYTES, key_expression, session_config
 from config.bus_schema import BusConfig
 config = BusConfig.model_validate_json(sys.argv[1])
-transport = open_transport(config, "flight_computer")
-assert transport.wait_connected(30.0), "no link to the receiver"
-time.sleep(0.5)
 total = int(sys.argv[2])
+session = zenoh.open(session_config(config.zenoh, "flight_computer"))
+key = key_expression(config.zenoh.key_prefix, config.rig_id, config.run_id or "run0", "flood")
+# BLOCK, not the rig's DROP: every frame reaches the receiver however loaded this host is
+publisher = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+deadline = time.monotonic() + 30.0
+while not publisher.matching_status.matching:
+    assert time.monotonic() < deadline, "no link to the receiver"
+    time.sleep(0.05)
+time.sleep(0.5)
+prefix = (0x110).to_bytes(ID_BYTES, "big")
 for index in range(total):
-    transport.send(ReceivedFrame(0x110, index.to_bytes(4, "big"), 0.0))
-transport.close()
+    publisher.put(prefix + index.to_bytes(4, "big"))
+# the end: on the same link and queue, after every frame of the flood
+session.declare_publisher(key + "_end", congestion_control=zenoh.CongestionControl.BLOCK).put(
+    (0x111).to_bytes(ID_BYTES, "big"))
+time.sleep(2.0)  # the last frames leave the queue before the session closes
+session.close()
 print("sent", total)
 """
 
@@ -40,16 +52,25 @@ def test_a_flood_beyond_the_channel_keeps_the_newest_frames():
     config = zenoh_config()
     total = CHANNEL_CAPACITY + EXTRA
     receiver = open_transport(config, "plant")
+    # the flood's end, heard by the receiver's own session: zenoh hands a link's frames over
+    # in order, so every frame of the flood is in the channel by then (the test's host may
+    # be slow to take them in; nothing takes them out until the end came)
+    ended = threading.Event()
+    end = receiver._session.declare_subscriber(f"{config.zenoh.key_prefix}/**/flood_end",
+                                               lambda _sample: ended.set())
     try:
         flooder = subprocess.run(python_command(FLOODER, config.model_dump_json(), str(total)),
                                  cwd=REPO, capture_output=True, text=True, timeout=300)
         assert flooder.returncode == 0, flooder.stderr[-2000:]
+        assert ended.wait(120.0), "the flood's end never came"
         indices = []
-        frame = receiver.recv(5.0)  # nothing was taken while the flood came in
+        frame = receiver.recv(5.0)
         while frame is not None:
-            indices.append(int.from_bytes(frame.data, "big"))
+            if frame.arbitration_id == 0x110:
+                indices.append(int.from_bytes(frame.data, "big"))
             frame = receiver.recv(0.5)
     finally:
+        end.undeclare()
         receiver.close()
     assert indices, "no frame received"
     assert len(indices) <= CHANNEL_CAPACITY
