@@ -86,10 +86,12 @@ class PreparedRun:
     """:func:`choose_fifo`'s figures and decision (``None``: not measured)."""
 
 
-def prepare_run(opts: UpOptions) -> PreparedRun:
+def prepare_run(opts: UpOptions, nodes_here: bool = True) -> PreparedRun:
     """Load the config (with the run's id and ports, :func:`isolate_run`), make the run
     directory, write ``config.json`` and ``design.json``; the run's ports are claimed until
-    ``claim.release()``."""
+    ``claim.release()``.  ``nodes_here``: the nodes run in this process's place (its CPUs,
+    its privileges), so its floor decides :func:`choose_fifo`; nodes in containers or on
+    hosts of their own keep ``rig.scheduling.fifo`` and measure their own floor."""
     overrides = list(opts.overrides)
     if opts.transport:
         overrides.append(f"bus.transport={opts.transport}")
@@ -97,7 +99,7 @@ def prepare_run(opts: UpOptions) -> PreparedRun:
     try:
         if not opts.lockstep:  # before the floor, whose bare loop runs at the plant's step
             check_realtime_step(cfg.simulation.plant_step_s)
-        fifo_choice = None if opts.lockstep else choose_fifo(cfg)
+        fifo_choice = None if opts.lockstep or not nodes_here else choose_fifo(cfg)
         if fifo_choice is not None and not fifo_choice["keep_fifo"]:
             overrides.append("rig.scheduling.fifo=false")
             cfg = load_config(opts.config_dir, overrides)

@@ -2,7 +2,9 @@
 
 ``rig up --external-nodes`` (the compose service ``rig``) is :func:`scripts.rig_runner.run_rig`
 without the processes: it prepares the run (:func:`~scripts.rig_runner.prepare_run`:
-``config.json``, ``design.json``), starts the CAN hub when the config asks for it, then
+``config.json``, ``design.json``; it does not choose the nodes' scheduling for them: its own
+container has neither their CPUs nor their privileges), starts the CAN hub when the config
+asks for it, then
 announces the run in the shared runs directory (:data:`ANNOUNCE`, written last, atomically),
 waits for both nodes and judges the run with :func:`~scripts.run_judge.summarize_run`
 (``summary.json``; the closing table and the exit code are ``rig up``'s).
@@ -117,7 +119,7 @@ def supervise(opts: UpOptions, stream=None) -> dict:
     """
     stream = stream or sys.stderr
     with StopSignals() as stops:  # held until the summary is written
-        return _supervise(prepare_run(opts), opts, stream, stops.received)
+        return _supervise(prepare_run(opts, nodes_here=False), opts, stream, stops.received)
 
 
 def _supervise(run, opts: UpOptions, stream, interrupted: list[str]) -> dict:
