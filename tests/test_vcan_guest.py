@@ -166,7 +166,11 @@ def test_realtime_soak_over_vcan0_reports_its_timing(image, tmp_path):
                  "breaches": report["timing"]["breaches"], "wall_s": report["wall_s"],
                  **figures})
     assert report["mode"] == "realtime" and report["transport"] == "socketcan"
-    assert result.returncode in (0, 1), result.output[-2000:]  # 2: arguments refused
+    # never 2 (arguments refused); 3 when the emulated plant had not reached the end when the
+    # flight computer's stop came (the run was interrupted: the guest is slow, not gated)
+    ended_early = (report.get("rig_summary") or {}).get("verdict") == "interrupted"
+    expected = 3 if ended_early else 0 if report["verdict"] == "pass" else 1
+    assert result.returncode == expected, result.output[-2000:]
     rows = report["frames"]["per_direction"]
     accepted = {name: rows.get(direction, {}).get(name, {}).get("accepted", 0)
                 for direction, name in (("flight_computer->plant", "controls"),
