@@ -17,13 +17,15 @@ Frame accounting, per direction and frame type
     status file when the node ended cleanly), and inside each window::
 
         unaccounted = sent_in_window + duplicates_injected_in_window
-                      - (accepted + lost + rejected + resent_after_drop + dropped_unseen)
+                      - (accepted + lost + rejected + resent_after_drop + dropped_unseen
+                         + duplicated_unseen)
 
     which must be 0 (``rejected`` = corrupt, wrong length, unknown, duplicated, out of
     order; ``resent_after_drop`` = dropped frames the sender sent again unchanged, a lockstep
     retry, which the receiver cannot see: no gap in the alive counter; ``dropped_unseen`` =
     dropped frames before the first or after the last one the receiver accepted: no frame
-    after them shows their gap).
+    after them shows their gap; ``duplicated_unseen`` = duplicated frames at either end of the
+    window of which the receiver got one copy: the other came before it listened or after).
     A frame rejected as ``replayed`` that a duplicate or reorder fault delivered after a
     newer one counts as ``replayed_by_faults``; only the others (``replayed_not_injected``)
     leave the rig's note blaming an intruder in the soak's reason.
@@ -280,6 +282,7 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
                           "injected": dict.fromkeys(INJECTED.values(), 0),
                           "injected_in_window": dict.fromkeys(INJECTED.values(), 0),
                           "unmatched": 0, "resent_after_drop": 0, "dropped_unseen": 0,
+                          "duplicated_unseen": 0,
                           "replayed_by_faults": 0, "node": None, "replayed_final": None}
         return rows[name]
 
@@ -292,6 +295,7 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
         decoders: dict[int, FrameDecoder] = {}
         windows: dict[tuple[int, int], list[int]] = {}
         accepted_span: dict[tuple[int, int], list[int]] = {}
+        copies: dict[tuple[int, int], int] = defaultdict(int)  # (id, index) -> received
         expected = matcher.receiver(receiver["frames"])
         mine: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
         for t, ident, data in receiver["frames"]:
@@ -306,6 +310,7 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
             before = dict(decoder.stats.get(name, {}))
             result = decoder.decode(ident, data, t)
             r["received"] += 1
+            copies[(ident, index)] += 1
             window = windows.setdefault((ident, segment), [index, index])
             window[0], window[1] = min(window[0], index), max(window[1], index)
             mine[name]["received"] += 1
@@ -332,6 +337,9 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
                         r["resent_after_drop"] += 1
                     elif action == "drop" and not seen_from < index < seen_to:
                         r["dropped_unseen"] += 1
+                    elif action == "duplicate" and index in (first, last) \
+                            and copies[(ident, index)] < 2:
+                        r["duplicated_unseen"] += 1  # its other copy came before or after
         for decoder in decoders.values():
             for name, stats in decoder.stats.items():
                 if stats["lost"]:
@@ -351,7 +359,7 @@ def account_direction(catalog: Catalog, sent: list, faults: dict, receivers: lis
         rejected = sum(r["rejected"].values())
         r["unaccounted"] = (r["window_sent"] + r["injected_in_window"]["duplicated"]
                             - r["accepted"] - r["lost"] - rejected - r["resent_after_drop"]
-                            - r["dropped_unseen"])
+                            - r["dropped_unseen"] - r["duplicated_unseen"])
         r["lost_not_injected"] = (r["lost"] - r["injected_in_window"]["dropped"]
                                   + r["resent_after_drop"] + r["dropped_unseen"])
         r["replayed_not_injected"] = r["rejected"]["replayed"] - r["replayed_by_faults"]

@@ -8,7 +8,8 @@ per step its result, plus every STATUSTEXT and every VFR_HUD airspeed with its t
 Steps: ``{"wait": TYPE, "timeout": S}``, ``{"active": S}`` (a HEARTBEAT with
 MAV_STATE_ACTIVE: the rig runs), ``{"count": S}`` (messages per type in a window),
 ``{"speed": M_S, "timeout": S}`` (COMMAND_LONG MAV_CMD_DO_CHANGE_SPEED, waits for
-COMMAND_ACK), ``{"replay": M_S}`` (one signed DO_CHANGE_SPEED sent twice, byte for byte),
+COMMAND_ACK), ``{"replay": M_S, "timeout": S}`` (one signed DO_CHANGE_SPEED sent twice, byte
+for byte: up to S (20) s for the first one's COMMAND_ACK, 3 s for the replay's),
 ``{"param_set": [NAME, VALUE]}`` (waits for its PARAM_VALUE; ``[NAME, VALUE, TYPE]`` with
 that ``param_type``), ``{"param_list": true}``, ``{"sleep": S}``,
 ``{"burst": [N, M_S], "window": S}`` (N DO_CHANGE_SPEED commands at once, speeds ``M_S + i /
@@ -95,9 +96,10 @@ def main(argv: list[str]) -> int:
                                                    0, 0, step["replay"], -1, 0, 0, 0, 0)
             buffer = message.pack(link.mav)
             result["acks"] = []
-            for _ in range(2):
+            # the first one's answer may be slow on a loaded host; the replay's must not come
+            for wait_s in (step.get("timeout", 20), 3):
                 link.write(buffer)
-                result["acks"].append(ack_of(pump(time.monotonic() + 3, is_ack)))
+                result["acks"].append(ack_of(pump(time.monotonic() + wait_s, is_ack)))
         elif "burst" in step:
             count, speed = step["burst"]
             for i in range(count):

@@ -51,7 +51,8 @@ def _check_accounting(report: dict) -> None:
                                    - row["dropped_unseen"])
             assert row["lost_not_injected"] == 0
             assert row["rejected"]["corrupt"] == injected["corrupted"]
-            assert row["rejected"]["duplicated"] >= injected["duplicated"]
+            assert row["rejected"]["duplicated"] >= (injected["duplicated"]
+                                                     - row["duplicated_unseen"])
             assert row["window_sent"] + row["not_listening"] == row["sent"]
             if row["node"] is not None:  # the node's own counts are the replayed ones
                 node, replayed = row["node"], row["replayed_final"]

@@ -189,3 +189,16 @@ def test_frames_of_a_held_state_are_matched_to_what_could_arrive():
     rows = account_direction(CATALOG, sent, duplicated, [{"frames": received, "status": {}}], [])
     assert rows["sensors"]["window_sent"] == 10 and rows["sensors"]["unaccounted"] == 0, rows
     assert rows["sensors"]["rejected"]["duplicated"] == 1, rows
+
+
+def test_a_duplicate_at_either_end_of_the_window_heard_once_is_accounted_for():
+    """Its other copy came before the receiver listened, or after it stopped."""
+    sensors = [f for f in _stream(10) if f.name == "sensors"]
+    sent = [(i * PERIOD_S, f.arbitration_id, f.data) for i, f in enumerate(sensors)]
+    ident = sent[0][1]
+    for heard, duplicated in ((range(3, 10), 3), (range(0, 6), 5)):
+        received = [(10 * PERIOD_S, ident, sent[i][2]) for i in heard]
+        rows = account_direction(CATALOG, sent, {(ident, duplicated): ("duplicate", "")},
+                                 [{"frames": received, "status": {}}], [])
+        row = rows["sensors"]
+        assert row["unaccounted"] == 0 and row["duplicated_unseen"] == 1, row
