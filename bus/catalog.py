@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import cantools
@@ -491,3 +491,14 @@ class Catalog:
 def sensor_frames(measurement: str) -> tuple[str, ...]:
     """Sensor frames a run needs: ``sensors``, plus ``sensors_aux`` for ``full_state``."""
     return ("sensors", "sensors_aux") if measurement == "full_state" else ("sensors",)
+
+
+def merge_frames(frames: Sequence[str],
+                 values: Mapping[str, Mapping[str, float]]) -> dict[str, float]:
+    """One sample's sensor signals: the values of each of ``frames`` (by frame name), merged
+    in their order (the flight computer's merge in every path: offline, lockstep, real
+    time)."""
+    merged: dict[str, float] = {}
+    for frame in frames:
+        merged.update(values[frame])
+    return merged

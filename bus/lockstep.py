@@ -32,7 +32,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable, Mapping, Sequence
 
-from bus.catalog import COUNTER_CYCLE, NODES, SYNC_KINDS, Catalog
+from bus.catalog import COUNTER_CYCLE, NODES, SYNC_KINDS, Catalog, merge_frames
 from bus.codec import DecodedFrame, EncodedFrame, FrameDecoder, FrameEncoder, Rejection
 from bus.errors import BusError, PeerSilentError
 from bus.transport import Transport, now
@@ -167,14 +167,9 @@ class LockstepClient(_Endpoint):
                         self._expected = {n: (f.counter + 1) % COUNTER_CYCLE
                                           for n, f in parts.items()}
                         self._next_step = 0
-                        return self._merge(parts)
+                        return merge_frames(self.sensor_frames,
+                                            {n: f.values for n, f in parts.items()})
         raise self._silent("start", 0, 0)
-
-    def _merge(self, parts: Mapping[str, DecodedFrame]) -> dict:
-        merged: dict = {}
-        for name in self.sensor_frames:
-            merged.update(parts[name].values)
-        return merged
 
     def exchange(self, k: int, controls: Mapping[str, float],
                  meanwhile: Callable[[], object] | None = None) -> dict:
@@ -211,7 +206,7 @@ class LockstepClient(_Endpoint):
                            f"steps must follow one another")
         request = self.encoder.encode("controls", controls)  # re-sent as is: same counter
         names = self.sensor_frames
-        parts: dict[str, DecodedFrame] = {}
+        parts: dict[str, dict] = {}
         send = self.transport.send
         for attempt in range(self.retries + 1):
             if attempt:
@@ -229,14 +224,12 @@ class LockstepClient(_Endpoint):
                 # (a stale handshake reply, a foreign counter) is skipped as well
                 if frame.__class__ is DecodedFrame and frame.name in names \
                         and frame.counter == expected[frame.name]:
-                    parts[frame.name] = frame
+                    parts[frame.name] = frame.values
                     if len(parts) == len(names):
                         for name in names:
                             expected[name] = (expected[name] + 1) % COUNTER_CYCLE
                         self._next_step = k + 1
-                        if len(names) == 1:
-                            return frame.values
-                        return self._merge(parts)
+                        return frame.values if len(names) == 1 else merge_frames(names, parts)
         raise self._silent("request", k, k + 1)
 
     def stop(self, repeats: int = 3) -> None:

@@ -286,14 +286,15 @@ def record_columns() -> dict[str, tuple[str, tuple[str, ...]]]:
     """``file -> (writer, columns)`` of the CSV records a ``rig up`` run directory holds."""
     from bus.runtime.node_base import EVENT_COLUMNS
     from flight_computer.clock_client import CLOCK_COLUMNS
-    from flight_computer.node import FC_COLUMNS, SETPOINT_COLUMNS
+    from flight_computer.node import FC_COLUMNS
+    from flight_computer.setpoint_intake import SETPOINT_COLUMNS
     from plant_sim.node import RX_COLUMNS, TRUTH_RECORD_COLUMNS
 
     return {
         "truth.csv": ("plant_sim.node.TRUTH_RECORD_COLUMNS", TRUTH_RECORD_COLUMNS),
         "controls_rx.csv": ("plant_sim.node.RX_COLUMNS", RX_COLUMNS),
         "fc.csv": ("flight_computer.node.FC_COLUMNS", FC_COLUMNS),
-        "setpoints.csv": ("flight_computer.node.SETPOINT_COLUMNS", SETPOINT_COLUMNS),
+        "setpoints.csv": ("flight_computer.setpoint_intake.SETPOINT_COLUMNS", SETPOINT_COLUMNS),
         "clock.csv": ("flight_computer.clock_client.CLOCK_COLUMNS", CLOCK_COLUMNS),
         "plant_events.csv, fc_events.csv, rig_events.csv, telemetry_events.csv, "
         "dashboard_events.csv":

@@ -45,7 +45,6 @@ its sampling; a sample's flight-computer half is :mod:`flight_computer.sampling`
 from __future__ import annotations
 
 import os
-import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -54,8 +53,9 @@ from pathlib import Path
 from bus.catalog import NODE_STATES, NODES, SYNC_KINDS, sensor_frames
 from bus.flood import START_RESEND_S
 from bus.lockstep import LockstepClient
-from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock
+from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS
 from bus.runtime.node_base import NodeBase
+from bus.runtime.paced_loop import Tick
 from bus.runtime.run_end import RunFinished
 from bus.runtime.stats import LatenessStats
 from bus.transport import Transport
@@ -67,13 +67,14 @@ from flight_computer.clock_client import CLOCK_COLUMNS, ClockClient
 from flight_computer.design_store import DESIGN_HINT, law_from_document, read_design
 from flight_computer.sampling import (
     SAMPLE_COLUMNS,
-    apply_dac,
-    command_signals,
+    law_sample,
     measurement_of,
     sample_row,
     setpoint_of,
 )
-from flight_computer.signals import CHANNELS, Command, Setpoint
+from flight_computer.sensor_watch import SensorWatch
+from flight_computer.setpoint_intake import SETPOINT_COLUMNS, SetpointIntake
+from flight_computer.signals import CHANNELS, Command
 
 REALTIME_COLUMNS = ("sample_mono_s", "jitter_s", "overrun", "sensor_age_s", "stale", "counter",
                     "sent_mono_s", "skipped")
@@ -82,8 +83,6 @@ REALTIME_COLUMNS = ("sample_mono_s", "jitter_s", "overrun", "sensor_age_s", "sta
 FC_COLUMNS = (*SAMPLE_COLUMNS, *REALTIME_COLUMNS)
 """Flight-computer record: every run's columns (:data:`flight_computer.sampling.SAMPLE_COLUMNS`),
 then the real-time ones."""
-SETPOINT_COLUMNS = ("t", "k", "mono_s", "V_ref", "theta_ref", "accepted", "reason")
-"""``setpoints.csv``: each set point and the sample it took effect at (or its refusal)."""
 HOLD_AFTER_S = 1.0
 """Real time: with sensors older than this (the plant is gone or its frames are), the law is
 not stepped (its integrators would wind up on a stale measurement) and no command is sent
@@ -135,29 +134,26 @@ class FlightComputerNode(NodeBase):
         self.law = law
         self.rejoin = rejoin
         self.settings = ctrl.controller.law
-        self.setpoint = setpoint_of(self.law.design.trim_x, scenario)
+        self.setpoints = SetpointIntake(setpoint_of(self.law.design.trim_x, scenario),
+                                        cfg.telemetry.envelope)
         self.T = self.period_s = self.settings.sample_time_s
         self.tau = self.settings.computation_delay_s
+        self._tau_ns = round(self.tau * NS)
         self.full_state = self.settings.measurement == "full_state"
         self.frames = sensor_frames(self.settings.measurement)
         self.steps = round(duration_s / self.T)
         publish = cfg.rig.sensor_every_steps * cfg.simulation.plant_step_s
-        self.stale_limit_s = cfg.rig.sensor_stale_periods * publish
+        self.sensors = SensorWatch(self.frames, cfg.rig.sensor_stale_periods * publish,
+                                   cfg.bus.lockstep.peer_timeout_s)
         self.lateness = LatenessStats(self.T)
-        self.ages: list[float] = []
-        self.stale_samples = 0
         self.skipped_samples = 0
         self.gaps = 0
         self.wall_s: float | None = None
         self.retries_used = 0
-        self._latest: dict[str, tuple[dict, float]] = {}
+        self._started: float | None = None  # real time: the start handshake's end
         self._plant_state: int | None = None
         self._running_at: float | None = None
-        self._stale = False
         self._last_command: dict = {}
-        self._requested: dict | None = None  # a setpoint frame not yet applied (real time)
-        self._refused: tuple[float, float] | None = None
-        self.envelope = cfg.telemetry.envelope
         self.bus_every = max(1, round(1.0 / (cfg.telemetry.bus_rate_hz * self.T)))
         self._last_step: tuple | None = None  # (command, applied, saturated) of the last step
         self._holding = False
@@ -183,7 +179,8 @@ class FlightComputerNode(NodeBase):
         """The node's figures: samples, staleness, gaps, lockstep retries, last controls."""
         return {
             "samples_planned": self.steps + 1, "controls": self._last_command,
-            "stale_samples": self.stale_samples, "stale_limit_s": self.stale_limit_s,
+            "stale_samples": self.sensors.stale_samples,
+            "stale_limit_s": self.sensors.stale_limit_s,
             "skipped_samples": self.skipped_samples, "gaps": self.gaps,
             "wall_s": self.wall_s, "retries_used": self.retries_used,
             "clock": self.clock.status(),
@@ -194,9 +191,9 @@ class FlightComputerNode(NodeBase):
         """Keep the newest sensor frames, a set point, the plant's state and its clock
         answers."""
         if frame.name in self.frames:
-            self._latest[frame.name] = (frame.values, timestamp)
+            self.sensors.receive(frame.name, frame.values, timestamp)
         elif frame.name == "setpoint":
-            self._requested = frame.values
+            self.setpoints.receive(frame.values)
         elif frame.name == "clock" and frame.values["node"] == NODES["plant"]:
             self._clock_answer(frame.values, timestamp)
         elif frame.name == "heartbeat" and frame.values["node"] == NODES["plant"]:
@@ -216,10 +213,11 @@ class FlightComputerNode(NodeBase):
             self.writer.submit_batched(self.clock_log.write, row)
 
     # ------------------------------------------------------------------ real time
-    def _start(self, transport: Transport) -> int:
-        """Handshake; returns t0 [ns] (arrival of the plant's first *running* heartbeat)."""
+    def await_start(self, transport: Transport) -> int:
+        """The handshake: t0 [ns], the arrival of the plant's first *running* heartbeat (the
+        initial set point's row then)."""
         deadline = time.monotonic() + self.cfg.rig.start_timeout_s
-        while len(self._latest) < len(self.frames):
+        while not self.sensors.heard_all():
             if self.stop.is_set():
                 raise RunFinished(Verdict.STOPPED, "stopped before the plant was heard")
             if time.monotonic() > deadline:
@@ -237,49 +235,19 @@ class FlightComputerNode(NodeBase):
             while self._running_at is None and time.monotonic() < resend:
                 self.drain(transport, 0.01)
         self.event("start", "plant running")
-        return round(self._running_at * NS)
-
-    def _newest(self, sample_s: float) -> tuple[dict, float]:
-        values: dict = {}
-        age = 0.0
-        for frame in self.frames:
-            frame_values, stamp = self._latest[frame]
-            values.update(frame_values)
-            age = max(age, sample_s - stamp)
-        return values, age
-
-    def _check_age(self, age: float) -> None:
-        if age > self.stale_limit_s:
-            self.stale_samples += 1
-            if not self._stale:
-                self._stale = True
-                self.event("stale_sensors", f"newest sensor frame {age * 1e3:.1f} ms old "
-                                            f"(> {self.stale_limit_s * 1e3:.1f} ms)")
-            silence = self.cfg.bus.lockstep.peer_timeout_s
-            if age > silence:
-                raise RunFinished(Verdict.ABORTED, f"plant silent for {age:.1f} s "
-                                                 f"(> {silence} s) at t={self.k * self.T:.3f} s")
-        elif self._stale:
-            self._stale = False
-            self.event("sensors_fresh", f"sensor age back to {age * 1e3:.1f} ms")
+        t0 = round(self._running_at * NS)
+        self._started = time.monotonic()
+        self.writer.submit(self.setpoint_log.write, self.setpoints.initial_row(t0 / NS))
+        return t0
 
     def _take_setpoint(self, sample_s: float) -> None:
-        """Apply a received set point at this sample if inside the envelope, else refuse it
-        (the last good one stays); either way a ``setpoints.csv`` row."""
-        values, self._requested = self._requested, None
-        V, theta = values["airspeed_ft_s"], values["pitch_rad"]
-        if (V, theta) in ((self.setpoint.V_ref, self.setpoint.theta_ref), self._refused):
-            return  # a repetition of the set point in force, or of the last refused one
-        reason = self.envelope.refusal("airspeed_ft_s", V) or self.envelope.refusal(
-            "pitch_rad", theta)
-        if reason is None:
-            self.setpoint = Setpoint(V_ref=V, theta_ref=theta)
-        self._refused = None if reason is None else (V, theta)
-        self.event("setpoint" if reason is None else "setpoint_refused",
-                   f"V_ref={V:.4f} theta_ref={theta:.5f}" + (f": {reason}" if reason else ""))
-        self.record(self.setpoint_log, {
-            "t": self.k * self.T, "k": self.k, "mono_s": sample_s, "V_ref": V,
-            "theta_ref": theta, "accepted": int(reason is None), "reason": reason or ""})
+        """Apply or refuse a received set point at this sample
+        (:meth:`SetpointIntake.take`): its event and ``setpoints.csv`` row."""
+        taken = self.setpoints.take(self.k * self.T, self.k, sample_s)
+        if taken is not None:
+            kind, detail, row = taken
+            self.event(kind, detail)
+            self.record(self.setpoint_log, row)
 
     def _publish_state(self, transport: Transport, command: Command, age: float,
                        saturated: frozenset) -> None:
@@ -287,7 +255,8 @@ class FlightComputerNode(NodeBase):
         health."""
         state = command.state
         transport.send(self.encoder.encode("fc_state", {
-            "airspeed_ft_s": self.setpoint.V_ref, "pitch_rad": self.setpoint.theta_ref,
+            "airspeed_ft_s": self.setpoints.setpoint.V_ref,
+            "pitch_rad": self.setpoints.setpoint.theta_ref,
             "sensor_age_ms": min(255, round(age * 1e3))}))
         transport.send(self.encoder.encode("fc_estimate", {
             "alpha_rad": state.alpha_hat, "pitch_rate_rad_s": state.q_hat}))
@@ -302,98 +271,72 @@ class FlightComputerNode(NodeBase):
                                       f"once at k={k}, integrators held over the gap")
 
     def run_realtime(self, transport: Transport) -> None:
-        """Sample on absolute deadlines until the duration or a stop (see the module).
-
-        A sample whose deadline lies a whole period or more in the past (a stall of this
-        process or of the machine) is not replayed: the missed samples are skipped and
-        counted as overruns (:meth:`bus.runtime.clock.DeadlineClock.wait_skipping`), the law runs
-        once at the next deadline with its ordinary step, so the integrators are held over
-        the gap, and the gap is recorded (``skipped`` column, a ``samples_skipped`` event,
-        ``skipped_samples`` in the status).
+        """Sample on absolute deadlines until the duration or a stop (see the module): the
+        base's loop (:meth:`~bus.runtime.paced_loop.PacedLoop.run_paced`, skipping the
+        deadlines a stall left a period behind) with :meth:`await_start` and :meth:`on_tick`.
         """
         self.clock_log = self.add_log("clock.csv", CLOCK_COLUMNS)
         self.freeze_heap()
         self.measure_floor()
         self.guard_floods(self.T)
-        t0 = self._start(transport)
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-        clock = DeadlineClock(self.T, self.cfg.rig.scheduling.spin_s, start_ns=t0)
-        tau_ns = round(self.tau * NS)
-        status_every = max(1, round(self.cfg.rig.status_period_s / self.T))
+        try:
+            self.run_paced(transport, self.T, wait=self.cfg.rig.scheduling.flight_computer_wait,
+                           last_k=self.steps, skip_missed=True,
+                           end_reason=f"{self.steps + 1} samples",
+                           switch_interval_s=GIL_SWITCH_INTERVAL_S)
+        except RunFinished as end:
+            if end.verdict == Verdict.COMPLETED:
+                self.wall_s = time.monotonic() - self._started
+            raise
 
-        idle = self.idle(transport, self.cfg.rig.scheduling.flight_computer_wait)
-        started = time.monotonic()
-        self.writer.submit(self.setpoint_log.write, {
-            "t": 0.0, "k": 0, "mono_s": t0 / NS, "V_ref": self.setpoint.V_ref,
-            "theta_ref": self.setpoint.theta_ref, "accepted": 1, "reason": "initial"})
-        k = 0
-        self.watch_stalls(self.T)
-        while k <= self.steps:
-            k, late_ns, skipped = clock.wait_skipping(k, idle, last_k=self.steps)
-            self.k = k
-            deadline = clock.deadline_ns(k)
-            host_stall = self.iteration(deadline + late_ns)
-            jitter = late_ns / NS
-            # deadlines missed: the skipped ones, plus this one if it runs late (sample 0 is
-            # due at the handshake)
-            missed = skipped + int(clock.missed and k > 0)
-            if skipped:
-                self._skipped(k, skipped)
-            self.drain(transport)
-            sample_s = deadline / NS + jitter
-            self.lateness.add(jitter, missed, host_stall)
-            values, age = self._newest(sample_s)
-            self.ages.append(age)
-            self._check_age(age)
-            if (k == 0 and self.rejoin) or (self._holding and age <= HOLD_AFTER_S):
-                self.law.reset(measurement_of(values, self.full_state))
-                self.event("rejoin" if k == 0 else "resync",
-                           f"observer initialized from measurements "
-                           f"V={values['airspeed_ft_s']:.2f} theta={values['pitch_rad']:+.4f} "
-                           f"H={values['altitude_ft']:.1f}")
-                self._holding = False
-            if age > HOLD_AFTER_S and self._last_step is not None:
-                if not self._holding:
-                    self._holding = True
-                    self.event("hold", f"sensors {age:.2f} s old (> {HOLD_AFTER_S} s): law "
-                                       f"held, no commands sent")
-                self._row(values, *self._last_step, {
-                    "sample_mono_s": sample_s, "jitter_s": jitter, "sensor_age_s": age,
-                    "stale": 1, "overrun": missed, "skipped": skipped, "counter": "",
-                    "sent_mono_s": ""})
-                self._end_sample(transport, status_every, skipped)
-                k += 1
-                continue
-            if self._requested is not None:
-                self._take_setpoint(sample_s)
-            command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
-            applied, saturated = apply_dac(self.catalog, command)
-            self._last_step = (command, applied, saturated)
-            if tau_ns:
-                clock.wait_until(deadline + tau_ns, idle)
-            frame = self.encoder.encode("controls", applied)
-            transport.send(frame)
-            self._row(values, command, applied, saturated, {
-                "sample_mono_s": sample_s, "jitter_s": jitter, "sensor_age_s": age,
-                "stale": int(age > self.stale_limit_s), "overrun": missed,
-                "skipped": skipped, "counter": frame.counter,
-                "sent_mono_s": time.monotonic()})
-            if self.k % self.bus_every == 0:
-                self._publish_state(transport, command, age, saturated)
-            if self.clock.due(k, self.steps):  # at its phase (flight_computer.clock_client)
-                clock.wait_until(deadline + tau_ns + self.clock.phase_ns(), idle)
-                self._ask_clock(transport)
-            self._end_sample(transport, status_every, skipped)
-            k += 1
-        self.wall_s = time.monotonic() - started
-        raise RunFinished(Verdict.COMPLETED, f"{self.steps + 1} samples")
-
-    def _end_sample(self, transport: Transport, status_every: int, skipped: int) -> None:
-        """After a sample (run or held): the status file when due, the stop signal."""
-        if self.k % status_every == 0 or skipped:
-            self.write_status()
-        if self.stop.is_set():
-            raise self.stopped()
+    def on_tick(self, transport: Transport, tick: Tick) -> None:
+        """Sample ``k``: the newest sensors, the law (or its hold), the computation delay, the
+        ``controls`` frame, its row; the low-rate frames and a clock request when due."""
+        k, skipped = tick.k, tick.skipped
+        if skipped:
+            self._skipped(k, skipped)
+        deadline, sample_s = tick.deadline_ns, tick.start_s
+        values, age = self.sensors.newest(sample_s)
+        news = self.sensors.check(age)
+        if news is not None:
+            self.event(*news)
+        self.sensors.check_silence(age, k * self.T)
+        if (k == 0 and self.rejoin) or (self._holding and age <= HOLD_AFTER_S):
+            self.law.reset(measurement_of(values, self.full_state))
+            self.event("rejoin" if k == 0 else "resync",
+                       f"observer initialized from measurements "
+                       f"V={values['airspeed_ft_s']:.2f} theta={values['pitch_rad']:+.4f} "
+                       f"H={values['altitude_ft']:.1f}")
+            self._holding = False
+        timing = {"sample_mono_s": sample_s, "jitter_s": tick.late_s, "sensor_age_s": age,
+                  "overrun": tick.missed, "skipped": skipped}
+        if age > HOLD_AFTER_S and self._last_step is not None:
+            if not self._holding:
+                self._holding = True
+                self.event("hold", f"sensors {age:.2f} s old (> {HOLD_AFTER_S} s): law "
+                                   f"held, no commands sent")
+            self._row(values, *self._last_step, {**timing, "stale": 1, "counter": "",
+                                                 "sent_mono_s": ""})
+            return
+        if self.setpoints.waiting is not None:
+            self._take_setpoint(sample_s)
+        command, applied, saturated = law_sample(self.law, self.catalog, values,
+                                                 self.setpoints.setpoint, self.full_state,
+                                                 k * self.T)
+        self._last_step = (command, applied, saturated)
+        tau_ns = self._tau_ns
+        if tau_ns:
+            self.wait_until(deadline + tau_ns)
+        frame = self.encoder.encode("controls", applied)
+        transport.send(frame)
+        self._row(values, command, applied, saturated, {
+            **timing, "stale": int(age > self.sensors.stale_limit_s), "counter": frame.counter,
+            "sent_mono_s": time.monotonic()})
+        if k % self.bus_every == 0:
+            self._publish_state(transport, command, age, saturated)
+        if self.clock.due(k, self.steps):  # at its phase (flight_computer.clock_client)
+            self.wait_until(deadline + tau_ns + self.clock.phase_ns())
+            self._ask_clock(transport)
 
     # ------------------------------------------------------------------ lockstep
     def run_lockstep(self, transport: Transport) -> None:
@@ -413,23 +356,23 @@ class FlightComputerNode(NodeBase):
             values = client.start()
             for k in range(self.steps + 1):
                 self.k = k
-                command = self.law.step(measurement_of(values, self.full_state), self.setpoint)
+                sample = law_sample(self.law, self.catalog, values, self.setpoints.setpoint,
+                                    self.full_state, k * self.T)
                 if self.k == self.steps or self.stop.is_set():
-                    self._row(values, command, *apply_dac(self.catalog, command))
+                    self._row(values, *sample)
                     break
 
-                def records(values=values, command=command) -> None:
-                    # sample k's row (and the status) while the plant integrates; the D/A
-                    # values are those of the frame sent (the encoder quantizes the same way)
+                def records(values=values, sample=sample) -> None:
+                    # sample k's row (and the status) while the plant integrates
                     nonlocal next_status
-                    self._row(values, command, *apply_dac(self.catalog, command))
+                    self._row(values, *sample)
                     now = monotonic()
                     if now >= next_status:
                         next_status = now + status_period
                         self.wall_s = now - started
                         self.write_status()
 
-                values = client.exchange(self.k, command_signals(command), records)
+                values = client.exchange(self.k, sample[1], records)
         finally:
             self.retries_used = client.retries_used
             self.wall_s = time.monotonic() - started

@@ -1,16 +1,22 @@
 """The flight computer's half of a sample: sensor signals in, the set point, the D/A out.
 
 The in-process harness, the two-process lockstep and the real-time node all take a sample
-through these functions, and write its ``fc.csv`` row with :func:`sample_row` (the record's
-columns: :data:`SAMPLE_COLUMNS`).  Nothing here imports ``plant_sim``.
+through these functions, in one order: the sensor frames merged
+(:func:`bus.catalog.merge_frames`), the law stepped and its command checked
+(:func:`law_sample`: a non-finite one ends the run ``diverged``), the D/A
+(:func:`apply_dac`), and the applied values delivered (to the plant, or encoded in the
+``controls`` frame).  The sample's ``fc.csv`` row is :func:`sample_row` (the record's columns:
+:data:`SAMPLE_COLUMNS`).  Nothing here imports ``plant_sim``.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
-from bus.catalog import Catalog, sensor_frames
+from bus.catalog import Catalog, merge_frames, sensor_frames
 from config.scenario_catalog import Scenario
+from flight_computer.errors import CommandNotFinite
 from flight_computer.signals import CHANNELS, Command, Measurement, Setpoint
 
 SAMPLE_COLUMNS = (
@@ -43,10 +49,8 @@ def received_sensors(catalog: Catalog, sensors: Mapping[str, float], measurement
     (``quantize``; else clipped to the frames' ranges only), as encode -> decode gives them.
     """
     convert = catalog.quantize if quantize else catalog.clip
-    received: dict[str, float] = {}
-    for frame in sensor_frames(measurement):
-        received.update(convert(frame, sensors)[0])
-    return received
+    frames = sensor_frames(measurement)
+    return merge_frames(frames, {frame: convert(frame, sensors)[0] for frame in frames})
 
 
 def command_signals(command: Command) -> dict[str, float]:
@@ -62,6 +66,27 @@ def apply_dac(catalog: Catalog, command: Command,
     applied, dac_saturated = (catalog.quantize("controls", signals) if quantize
                               else (signals, frozenset()))
     return applied, command.saturated | dac_saturated
+
+
+def law_sample(law, catalog: Catalog, measured: Mapping[str, float], setpoint: Setpoint,
+               full_state: bool, t_s: float,
+               quantize: bool = True) -> tuple[Command, dict[str, float], frozenset[str]]:
+    """Sample ``t_s``: the law on the received signals, its command checked, through the D/A.
+
+    Returns the command, the values the plant gets and the saturated channels
+    (:func:`apply_dac`).
+
+    Raises
+    ------
+    CommandNotFinite
+        The law held its command (a non-finite input) or gave a non-finite one: the run has
+        diverged (the plant's values grew past what the arithmetic holds).
+    """
+    command = law.step(measurement_of(measured, full_state), setpoint)
+    if command.held or not all(map(math.isfinite, command_signals(command).values())):
+        raise CommandNotFinite(f"the control law's input or output is not finite "
+                               f"(measured {measured})", t_s)
+    return (command, *apply_dac(catalog, command, quantize))
 
 
 def sample_row(t: float, k: int, measured: Mapping[str, float], estimates: Sequence[float],

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import copy
 import math
-import sys
 import threading
 import time
 from pathlib import Path
@@ -35,9 +34,10 @@ import numpy as np
 from bus.catalog import CLOCK_KINDS, NODE_STATES, NODES, SYNC_KINDS, sensor_frames
 from bus.flood import ARMED_PUBLISH_S
 from bus.lockstep import LockstepServer
-from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS, DeadlineClock
+from bus.runtime.clock import GIL_SWITCH_INTERVAL_S, NS
 from bus.runtime.clock_offset import answer_words, low_word
 from bus.runtime.node_base import NodeBase
+from bus.runtime.paced_loop import Tick
 from bus.runtime.records import read_csv
 from bus.runtime.run_end import RunFinished
 from bus.runtime.signals import signal_name
@@ -52,7 +52,14 @@ from plant_sim.errors import Diverged
 from plant_sim.model import STATE_NAMES
 from plant_sim.plant import DivergenceBounds, Plant
 from plant_sim.plant_factory import build_plant
-from plant_sim.sampling import TRUTH_COLUMNS, check_bounds, run_sample, step, truth_row
+from plant_sim.sampling import (
+    TRUTH_COLUMNS,
+    apply_controls,
+    check_bounds,
+    run_sample,
+    step,
+    truth_row,
+)
 
 REALTIME_COLUMNS = ("k", "lateness_s", "overrun", "mono_s")
 """``truth.csv``'s columns after every run's: the step index and (real time) the step's
@@ -110,6 +117,7 @@ class PlantNode(NodeBase):
         self.h = self.period_s = self.plant.step_s
         self.lateness = LatenessStats(self.h)
         self._t0_ns: int | None = None
+        self._end_k: int | None = None  # real time: the step ending a run without a stop
         self._pending: tuple[dict, int, float] | None = None
         self._held: dict = self._trim_controls()
         self._last_control_mono: float | None = None
@@ -131,8 +139,7 @@ class PlantNode(NodeBase):
         self.plant.x = np.array([float(last[n]) for n in STATE_NAMES])
         self._held = {"elevator_rad": float(last["elevator_dev"]),
                       "flap_rad": float(last["flap_dev"]), "throttle": float(last["throttle"])}
-        self.plant.apply(self._held["elevator_rad"], self._held["flap_rad"],
-                         self._held["throttle"])
+        apply_controls(self.plant, self._held)
         return (f"resumed from t={float(last['t']):.3f} s of {truth_csv}: V={float(last['V']):.2f} "
                 f"theta={float(last['theta']):+.4f}")
 
@@ -209,12 +216,16 @@ class PlantNode(NodeBase):
         self._flooded = True
         self._pending = None
         if action == "trim":
-            self._held = self._trim_controls()
-            self.plant.apply(0.0, 0.0, self._held["throttle"])
+            self._hold_trim()
         self.event("flood_action", f"action {action}: no further controls applied")
 
     def _trim_controls(self) -> dict:
         return {"elevator_rad": 0.0, "flap_rad": 0.0, "throttle": float(self.plant.trim_u[2])}
+
+    def _hold_trim(self) -> None:
+        """The watchdog's and the flood guard's ``trim`` action: trim controls from now on."""
+        self._held = self._trim_controls()
+        apply_controls(self.plant, self._held)
 
     # ------------------------------------------------------------------ real time
     def _wait_for_start(self, transport: Transport) -> bool:
@@ -241,7 +252,7 @@ class PlantNode(NodeBase):
         values, counter, rx_mono = self._pending
         self._pending = None
         self._held = dict(values)
-        self.plant.apply(values["elevator_rad"], values["flap_rad"], values["throttle"])
+        apply_controls(self.plant, values)
         self._last_control_mono = rx_mono
         if self._watchdog_tripped:
             self._watchdog_tripped = False
@@ -263,17 +274,18 @@ class PlantNode(NodeBase):
         self.event("watchdog", f"controls {age * 1e3:.1f} ms old (> {limit * 1e3:.1f} ms); "
                                f"action {action}")
         if action == "trim":
-            self._held = self._trim_controls()
-            self.plant.apply(0.0, 0.0, self._held["throttle"])
+            self._hold_trim()
         elif action == "stop":
             raise RunFinished(Verdict.ABORTED, f"watchdog: controls {age * 1e3:.1f} ms old at "
                                              f"t={self.k * self.h:.3f} s")
 
     def run_realtime(self, transport: Transport) -> None:
-        """Wait for the start, then step on absolute deadlines until stopped (see module).
+        """Wait for the start, then step on absolute deadlines until stopped (see module):
+        the base's loop (:meth:`~bus.runtime.paced_loop.PacedLoop.run_paced`) with this
+        node's :meth:`await_start`, :meth:`on_tick` and :meth:`after_tick`.
 
         Leaving the divergence bounds or the model's domain raises
-        :class:`~plant_sim.errors.Diverged` (:meth:`main` makes it the verdict).
+        :class:`~plant_sim.errors.Diverged` (the verdict ``diverged``).
         """
         check_realtime_step(self.h)
         self.guard_floods(self.sample_time_s)
@@ -282,55 +294,49 @@ class PlantNode(NodeBase):
         copy.deepcopy(self.plant).step()  # load the compiled step before the clock starts
         self.freeze_heap()
         self.measure_floor()
+        self._end_k = None if self.duration_s is None else round(
+            (self.duration_s + rig.stop_grace_s) / self.h)
+        self.run_paced(transport, self.h, wait=rig.scheduling.plant_wait,
+                       switch_interval_s=GIL_SWITCH_INTERVAL_S)
+
+    def await_start(self, transport: Transport) -> int:
+        """The flight computer's start (a resumed plant starts at once); its arrival [ns]."""
         if self.resumed is not None:  # restarted: the flight computer is already sampling
             self._t0_ns = time.monotonic_ns()
             self.event("rejoin", self.resumed)
         if not self._wait_for_start(transport):
             if not self.stop.is_set():
                 raise RunFinished(Verdict.ABORTED, f"no start from the flight computer within "
-                                                 f"{rig.start_timeout_s} s")
+                                                 f"{self.cfg.rig.start_timeout_s} s")
             raise RunFinished(Verdict.STOPPED,
                               f"stopped ({signal_name(self.stop)}) before the start")
         self._heartbeat(transport, "running")
         self.event("start", "flight computer's start received")
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-        clock = DeadlineClock(self.h, rig.scheduling.spin_s, start_ns=self._t0_ns)
-        end_k = None if self.duration_s is None else round(
-            (self.duration_s + rig.stop_grace_s) / self.h)
-        every = rig.sensor_every_steps
-        status_every = max(1, round(rig.status_period_s / self.h))
+        return self._t0_ns
 
-        idle = self.idle(transport, rig.scheduling.plant_wait)
-        self.watch_stalls(self.h)
-        while True:
-            deadline = clock.deadline_ns(self.k)
-            late_ns = clock.wait_until(deadline, idle)
-            host_stall = self.iteration(deadline + late_ns)
-            lateness = late_ns / NS
-            missed = clock.missed and self.k > 0  # step 0 starts when the start is handled
-            self.drain(transport)
-            self.lateness.add(lateness, missed, host_stall)
-            self._apply_pending(time.monotonic())
-            self._watchdog(time.monotonic())
-            if self.k % every == 0:
-                self._publish(transport)
-            if self.k % self.bus_every == 0:
-                self._publish_health(transport)
-            self._truth_row(self.k * self.h, self.k, self.plant.x, lateness, int(missed),
-                            deadline / NS + lateness)
-            check_bounds(self.plant, self.bounds)
-            if self.k % status_every == 0:
-                self._heartbeat(transport, "running")
-                self.write_status()
-            if self.stop.is_set():
-                raise self.stopped()
-            if self._peer_stopped:
-                self._stop_received(self.k * self.h)
-            if end_k is not None and self.k >= end_k:
-                raise RunFinished(Verdict.COMPLETED, "duration reached without the flight "
-                                                   "computer's stop")
-            step(self.plant)
-            self.k += 1
+    def on_tick(self, transport: Transport, tick: Tick) -> None:
+        """Step ``k``'s start: the newest controls, the watchdog, the sensor and health
+        frames when due, the truth row, the bounds."""
+        k = tick.k
+        self._apply_pending(time.monotonic())
+        self._watchdog(time.monotonic())
+        if k % self.cfg.rig.sensor_every_steps == 0:
+            self._publish(transport)
+        if k % self.bus_every == 0:
+            self._publish_health(transport)
+        self._truth_row(k * self.h, k, self.plant.x, tick.late_s, tick.missed, tick.start_s)
+        check_bounds(self.plant, self.bounds)
+        if k % self.status_every == 0:
+            self._heartbeat(transport, "running")
+
+    def after_tick(self, transport: Transport, tick: Tick) -> None:
+        """The flight computer's stop, the end of the duration, else integrate the step."""
+        if self._peer_stopped:
+            self._stop_received(self.k * self.h)
+        if self._end_k is not None and self.k >= self._end_k:
+            raise RunFinished(Verdict.COMPLETED, "duration reached without the flight "
+                                               "computer's stop")
+        step(self.plant)
 
     def _stop_received(self, t: float, detail: str = "") -> None:
         """End the run on the flight computer's stop: ``completed`` at the end of the run,
@@ -374,8 +380,7 @@ class PlantNode(NodeBase):
             except Diverged as exc:
                 if not exc.domain:
                     after_answer(k)  # the row of the sample that ended outside the bounds
-                raise RunFinished(Verdict.DIVERGED, exc.message(
-                    k * period if exc.domain else (k + 1) * period)) from None
+                raise
             return self.plant.sensors()
 
         def after_answer(k: int) -> None:
@@ -398,12 +403,10 @@ class PlantNode(NodeBase):
 
     # ------------------------------------------------------------------ entry
     def main(self, transport: Transport, lockstep: bool) -> None:
-        """Lockstep or real time; a divergence in real time ends the run ``diverged``."""
+        """Lockstep or real time (a :class:`~plant_sim.errors.Diverged` is the verdict
+        ``diverged``: :func:`~bus.runtime.run_end.node_outcome`)."""
         self.schedule(self.cfg.rig.scheduling.plant_cpus, lockstep)
         if lockstep:
             self.run_lockstep(transport)
-            return
-        try:
+        else:
             self.run_realtime(transport)
-        except Diverged as exc:
-            raise RunFinished(Verdict.DIVERGED, exc.message(self.k * self.h)) from None

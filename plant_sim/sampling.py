@@ -2,7 +2,9 @@
 
 The in-process harness, the two-process lockstep and the real-time node all drive the
 aircraft through these functions; leaving the divergence bounds or the model's domain is one
-exception, :class:`~plant_sim.errors.Diverged`.  ``truth.csv``'s columns of every run are
+exception, :class:`~plant_sim.errors.Diverged`, stamped with the plant's time where it was
+found (the run's reason is its :meth:`~config.errors.Diverged.message`: no caller works the
+time out).  ``truth.csv``'s columns of every run are
 :data:`TRUTH_COLUMNS`, a row :func:`truth_row`.
 """
 
@@ -16,6 +18,12 @@ from plant_sim.plant import DivergenceBounds, Plant, divergence
 
 TRUTH_COLUMNS = ("t", *STATE_NAMES, "elevator_dev", "flap_dev", "throttle")
 """``truth.csv``'s columns of every run (the plant node adds its step and timing columns)."""
+
+
+def apply_controls(plant: Plant, controls: Mapping[str, float]) -> None:
+    """Hold the ``controls`` frame's signals (``elevator_rad``, ``flap_rad`` deviations from
+    trim, ``throttle`` absolute) from now on."""
+    plant.apply(controls["elevator_rad"], controls["flap_rad"], controls["throttle"])
 
 
 def check_bounds(plant: Plant, bounds: DivergenceBounds) -> None:

@@ -28,7 +28,7 @@ computer longer than the plant's peer timeout) to import, load its design and op
 transport.  What the tests check never depends on how long that took."""
 STATUS_WAIT_S = 300.0
 """Longest wait for a running rig's status file (a node's start on a loaded host) [s]."""
-NODE_MODULES = ("plant_sim", "flight_computer")
+NODE_MODULES = ("plant_sim", "flight_computer", "tests.held_command_fc")
 """The node processes a test may start on their own (``python -m MODULE``)."""
 
 

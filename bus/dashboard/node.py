@@ -142,8 +142,9 @@ class DashboardNode(NodeBase):
             self.guard_floods(self.sample_time_s)
         self.run_paced(transport, 1.0 / self.settings.sample_hz, self.duration_s)
 
-    def on_tick(self, transport, now_s: float) -> None:
+    def on_tick(self, transport, tick) -> None:
         """A row while the sensor frames come; a waiting set point's frame on the bus."""
+        now_s = time.monotonic()
         fresh = self._sensors_at is not None and now_s - self._sensors_at < SENSOR_SILENCE_S
         if fresh and self._sensors_at != self._row_sensors:
             self.series.append(self.row(now_s))

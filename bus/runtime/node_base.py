@@ -1,9 +1,10 @@
 """One base for the rig's node processes: records, status, signals, pacing and the run end.
 
 A node is :class:`NodeBase` plus its own behaviour: :meth:`NodeBase.on_frame` for each
-accepted frame, :meth:`NodeBase.on_tick` for each period of a paced loop
-(:meth:`NodeBase.run_paced`) or its own :meth:`NodeBase.main`, and :meth:`NodeBase.status`
-for its figures.  The base owns the event log (``<prefix>_events.csv``), the status file
+accepted frame; in real time the hooks of the base's deadline loop
+(:class:`bus.runtime.paced_loop.PacedLoop`: the start handshake, each tick's work, after it);
+its :meth:`NodeBase.main` (lockstep, or the loop); and :meth:`NodeBase.status` for its
+figures.  The base owns the event log (``<prefix>_events.csv``), the status file
 (``<prefix>_status.json``, rewritten every ``rig.status_period_s``), the bus recording
 (``bus_<prefix>.log``), the background record writer, the decoder, and the run's end: a
 :class:`~bus.runtime.run_end.RunFinished` (or a bus or config error, or a stop signal) becomes
@@ -31,10 +32,11 @@ from bus.fault_injection import injection_from_env
 from bus.flood import FloodGuard, frame_rates
 from bus.recording import BusRecorder
 from bus.runtime.arguments import add_node_arguments, load_node_arguments
-from bus.runtime.clock import NS, DeadlineClock, sleeping
+from bus.runtime.clock import sleeping
 from bus.runtime.clock_identity import clock_identity
 from bus.runtime.host_floor import HOST_CAUSES, StallWatch, floor_text, measure_floor, stall_text
 from bus.runtime.os_scheduling import apply_scheduling, freeze_heap, lockstep_scheduling
+from bus.runtime.paced_loop import PacedLoop
 from bus.runtime.records import BackgroundWriter, CsvLog, write_flushed
 from bus.runtime.run_end import RunFinished, node_outcome
 from bus.runtime.signals import signal_name, stop_on_signals, watch_parent
@@ -51,7 +53,7 @@ STALL_EVENTS = 20
 """Stalls recorded as events before only the longest-so-far are (:meth:`NodeBase.iteration`)."""
 
 
-class NodeBase:
+class NodeBase(PacedLoop):
     """Common state and loop of a node process.
 
     Parameters
@@ -165,9 +167,6 @@ class NodeBase:
     def on_frame(self, frame: DecodedFrame, timestamp: float) -> None:
         """Handle one accepted frame (default: ignore it)."""
 
-    def on_tick(self, transport: Transport, now_s: float) -> None:
-        """One period of :meth:`run_paced` (default: nothing)."""
-
     def on_flood(self, kind: str, name: str) -> None:
         """The first ``flood`` or ``intrusion`` of frame type ``name`` (:mod:`bus.flood`):
         an event (default; a node adds its own action)."""
@@ -226,34 +225,6 @@ class NodeBase:
         if wait == "event":
             return lambda timeout: self.drain(transport, timeout)
         return sleeping(lambda: self.drain(transport))
-
-    def run_paced(self, transport: Transport, period_s: float,
-                  duration_s: float | None = None) -> None:
-        """Call :meth:`on_tick` every ``period_s`` on absolute deadlines until stopped.
-
-        Frames are taken as they arrive while waiting (:meth:`idle`, ``event``); lateness
-        goes to :attr:`lateness`; the status is written every ``rig.status_period_s``.
-        """
-        self.period_s = period_s
-        self.lateness = LatenessStats(period_s)
-        clock = DeadlineClock(period_s, self.cfg.rig.scheduling.spin_s)
-        idle = self.idle(transport, "event")
-        status_every = max(1, round(self.cfg.rig.status_period_s / period_s))
-        end_k = None if duration_s is None else round(duration_s / period_s)
-        self.watch_stalls(period_s)
-        while True:
-            late = clock.wait_until(clock.deadline_ns(self.k), idle)
-            self.iteration(clock.deadline_ns(self.k) + late)
-            self.lateness.add(late / NS, clock.missed and self.k > 0)
-            self.drain(transport)
-            self.on_tick(transport, time.monotonic())
-            if self.k % status_every == 0:
-                self.write_status()
-            if self.stop.is_set():
-                raise self.stopped()
-            if end_k is not None and self.k >= end_k:
-                raise RunFinished(Verdict.COMPLETED, f"duration {duration_s} s reached")
-            self.k += 1
 
     def measure_floor(self) -> None:
         """Real time, before the clock starts: the host's floor on this thread's CPU with its

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from config.errors import HilrigError
+from config.errors import Diverged, HilrigError
 from config.verdicts import Verdict
 
 
@@ -31,9 +31,11 @@ def failure_cause(exc: BaseException) -> str:
 def node_outcome(exc: BaseException) -> tuple[str, str]:
     """A node's ``(verdict, reason)`` for the exception that ended its run.
 
-    :class:`RunFinished` carries its own; a :class:`~bus.errors.PeerSilentError` is
-    ``aborted``; another :class:`~config.errors.HilrigError` is ``error`` (the project
-    refused or lost something and said why); anything else is ``failed`` with
+    :class:`RunFinished` carries its own; a :class:`~config.errors.Diverged` (the plant's
+    bounds or domain, the law's command) is ``diverged``; a
+    :class:`~bus.errors.PeerSilentError` is ``aborted``; another
+    :class:`~config.errors.HilrigError` is ``error`` (the project refused or lost something
+    and said why); anything else is ``failed`` with
     :func:`failure_cause` (its traceback goes to stderr), never ``completed``
     (:class:`config.verdicts.Verdict`).
     """
@@ -41,6 +43,8 @@ def node_outcome(exc: BaseException) -> tuple[str, str]:
 
     if isinstance(exc, RunFinished):
         return exc.verdict, exc.reason
+    if isinstance(exc, Diverged):
+        return Verdict.DIVERGED.value, exc.message()
     if isinstance(exc, PeerSilentError):
         return Verdict.ABORTED.value, str(exc)
     if isinstance(exc, HilrigError):

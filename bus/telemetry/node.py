@@ -160,9 +160,9 @@ class TelemetryNode(NodeBase):
         self.guard_floods(self.cfg.controller.law.sample_time_s)
         self.run_paced(transport, self.period_s, self.duration_s)
 
-    def on_tick(self, transport, now_s: float) -> None:
+    def on_tick(self, transport, tick) -> None:
         """Ground-station messages in, due streams out, pending set-point frames on the bus."""
-        started = time.monotonic()
+        now_s = started = time.monotonic()
         for message in self.intake.take():
             self.handle(message, now_s)
         if self.guard and self.guard.last_rejected:

@@ -19,7 +19,6 @@ two samples, never inside the compiled integrator: the run ends there, with
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,21 +28,19 @@ from bus.catalog import Catalog
 from bus.runtime.records import CsvLog
 from bus.runtime.signals import Interrupted, StopSignals
 from config.bus_schema import BusConfig
-from config.errors import ConfigError
+from config.errors import ConfigError, Diverged
 from config.full_config import RigConfig
 from config.scenario_catalog import Scenario, controller_config, plant_config
 from flight_computer.factory import build_law
 from flight_computer.sampling import (
     SAMPLE_COLUMNS,
-    apply_dac,
-    command_signals,
-    measurement_of,
+    law_sample,
     received_sensors,
     sample_row,
     setpoint_of,
 )
 from flight_computer.signals import CHANNELS, Measurement
-from plant_sim.errors import Diverged, ModelDomainError
+from plant_sim.errors import ModelDomainError
 from plant_sim.integrator import rk4
 from plant_sim.linear_plant import LinearPlant
 from plant_sim.plant import SENSOR_SIGNALS, DivergenceBounds, Plant, divergence
@@ -206,24 +203,19 @@ def simulate(
             for name, sigma in noise.items():
                 sensors[name] += sigma * rng.standard_normal()
             measured = received_sensors(catalog, sensors, settings.measurement, quantize)
-            command = law.step(measurement_of(measured, full_state), setpoint)
-            if command.held or not all(map(math.isfinite, command_signals(command).values())):
-                diverged = (f"t = {k * period:.3f} s: the control law's input or output is not "
-                            f"finite (measured {measured})")
-                break
-            applied, flags = apply_dac(catalog, command, quantize)
-            rows.add(k * period, truth=plant.x,
-                     measured=[measured.get(s, np.nan) for s in _SENSOR_SIGNALS],
-                     commands=[applied[n] for n in CHANNELS],
-                     saturated=[n in flags for n in CHANNELS],
-                     est=[command.state.alpha_hat, command.state.q_hat],
-                     int=[command.state.x6, command.state.x7])
-            if k == steps:
-                break
             try:
-                run_sample(plant, applied, period, delay, limits)
-            except Diverged as exc:
-                diverged = exc.message(None if exc.domain else (k + 1) * period, spaced=True)
+                command, applied, flags = law_sample(law, catalog, measured, setpoint,
+                                                     full_state, k * period, quantize)
+                rows.add(k * period, truth=plant.x,
+                         measured=[measured.get(s, np.nan) for s in _SENSOR_SIGNALS],
+                         commands=[applied[n] for n in CHANNELS],
+                         saturated=[n in flags for n in CHANNELS],
+                         est=[command.state.alpha_hat, command.state.q_hat],
+                         int=[command.state.x6, command.state.x7])
+                if k < steps:
+                    run_sample(plant, applied, period, delay, limits)
+            except Diverged as exc:  # the law's command, or the plant's bounds or domain
+                diverged = exc.message(spaced=True)
                 break
     interrupted = _interruption(stops, keep_partial)
     return Trajectory(
