@@ -228,24 +228,6 @@ class PlantNode(NodeBase):
         apply_controls(self.plant, self._held)
 
     # ------------------------------------------------------------------ real time
-    def _wait_for_start(self, transport: Transport) -> bool:
-        deadline = math.inf if self.supervised else \
-            time.monotonic() + self.cfg.rig.start_timeout_s
-        next_publish = 0.0
-        while self._t0_ns is None:
-            now = time.monotonic()
-            if self.stop.is_set() or now > deadline:
-                return False
-            if now >= next_publish:
-                self._publish(transport)
-                self._heartbeat(transport, "init")
-                next_publish = now + ARMED_PUBLISH_S
-            self.drain(transport, min(ARMED_PUBLISH_S, max(0.0, next_publish - now)))
-            if now >= self._next_status:
-                self.write_status()
-                self._next_status = now + self.cfg.rig.status_period_s
-        return True
-
     def _apply_pending(self, applied_s: float) -> None:
         if self._pending is None or self._flooded:
             return
@@ -300,16 +282,30 @@ class PlantNode(NodeBase):
                        switch_interval_s=GIL_SWITCH_INTERVAL_S)
 
     def await_start(self, transport: Transport) -> int:
-        """The flight computer's start (a resumed plant starts at once); its arrival [ns]."""
+        """The flight computer's start (a resumed plant starts at once); its arrival [ns].
+        Meanwhile the initial state and an *init* heartbeat go out every 10 ms."""
         if self.resumed is not None:  # restarted: the flight computer is already sampling
             self._t0_ns = time.monotonic_ns()
             self.event("rejoin", self.resumed)
-        if not self._wait_for_start(transport):
-            if not self.stop.is_set():
-                raise RunFinished(Verdict.ABORTED, f"no start from the flight computer within "
-                                                 f"{self.cfg.rig.start_timeout_s} s")
-            raise RunFinished(Verdict.STOPPED,
-                              f"stopped ({signal_name(self.stop)}) before the start")
+        timeout = self.cfg.rig.start_timeout_s
+        deadline = math.inf if self.supervised else time.monotonic() + timeout
+        next_publish = 0.0
+        while self._t0_ns is None:
+            now = time.monotonic()
+            if self.stop.is_set():
+                raise RunFinished(Verdict.STOPPED,
+                                  f"stopped ({signal_name(self.stop)}) before the start")
+            if now > deadline:
+                raise RunFinished(Verdict.ABORTED,
+                                  f"no start from the flight computer within {timeout} s")
+            if now >= next_publish:
+                self._publish(transport)
+                self._heartbeat(transport, "init")
+                next_publish = now + ARMED_PUBLISH_S
+            self.drain(transport, min(ARMED_PUBLISH_S, max(0.0, next_publish - now)))
+            if now >= self._next_status:
+                self.write_status()
+                self._next_status = now + self.cfg.rig.status_period_s
         self._heartbeat(transport, "running")
         self.event("start", "flight computer's start received")
         return self._t0_ns

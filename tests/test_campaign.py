@@ -19,13 +19,13 @@ from flight_computer.sensitivity import trajectory_sensitivity
 from scripts.campaign.campaign import (
     TABLE_FILE,
     CampaignContext,
-    read_table,
     run_campaign,
     run_one,
 )
 from scripts.campaign.campaign_directory import ResultStore
 from scripts.campaign.campaign_plan import build_plan, load_campaign, resolve_campaign_path
 from scripts.campaign.campaign_results import sobol_indices
+from scripts.campaign.campaign_table import read_table
 from tests.rig_cli import REPO, run_rig, start_rig
 from tools.dask_processes import dask_processes
 

@@ -14,7 +14,6 @@ the campaign's fingerprint, so a directory is never resumed with another plan
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import itertools
 import json
@@ -41,6 +40,7 @@ from scripts.campaign.campaign_directory import (
     lock_directory,
 )
 from scripts.campaign.campaign_plan import FIGURES, NOISE_PREFIX, CampaignSpec, Plan, theta_column
+from scripts.campaign.campaign_table import table_columns, write_table
 
 TABLE_FILE = "runs.csv"
 #: Record interval of the continuous loop [s] (the sampled loop records every sample).
@@ -293,33 +293,6 @@ def execute(
                  "compute_s": compute,
                  "runs_per_s": len(todo) / compute if compute > 0 else None}  # fmt: skip
     return [done[k] for k in range(plan.runs)], execution
-
-
-def table_columns(plan: Plan, context: CampaignContext) -> list[str]:
-    """The table's columns: run, inputs, noise seed, figures, reason."""
-    thetas = [theta_column(t) for t in context.probe_times_s]
-    return ["run", *plan.names, "noise_seed", *FIGURES, *thetas, "reason"]
-
-
-def write_table(path: Path, rows: list[dict], columns: list[str]) -> Path:
-    """All runs as CSV, one row per run (floats written exactly, ``repr``)."""
-    with open(path, "w", newline="", encoding="utf-8") as handle:
-        writer = csv.DictWriter(handle, fieldnames=columns, lineterminator="\n")
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({c: row[c] for c in columns})
-    return path
-
-
-def read_table(path: Path) -> list[dict]:
-    """A table written by :func:`write_table`, numbers parsed back to floats."""
-    with open(path, newline="", encoding="utf-8") as handle:
-        rows = list(csv.DictReader(handle))
-    for row in rows:
-        for key, value in row.items():
-            if key not in ("verdict", "reason"):
-                row[key] = float(value)
-    return rows
 
 
 def run_campaign(

@@ -24,11 +24,10 @@ from pathlib import Path
 
 from bus.can_hub import CanHub
 from bus.errors import BusError
-from bus.ports import PortClaim, claim_ports, free_port_overrides, new_run_id
+from bus.ports import PortClaim
 from bus.runtime.host_floor import fifo_or_not, floor_with
 from bus.runtime.os_scheduling import leave_realtime_cpus, pin_threads
 from bus.runtime.signals import StopSignals
-from bus.zenoh_session import read_credentials
 from config import load_config
 from config.full_config import RigConfig
 from config.rig_schema import check_realtime_step
@@ -51,6 +50,7 @@ from scripts.rig.node_processes import (
 )
 from scripts.rig.rig_options import UpOptions
 from scripts.rig.run_ending import one_line
+from scripts.rig.run_isolation import isolate_run
 from scripts.rig.run_judge import summarize_run, telemetry_summary
 from scripts.rig.runner_log import RunnerLog
 from scripts.rig.start_watch import StartWatch
@@ -86,7 +86,8 @@ class PreparedRun:
 
 
 def prepare_run(opts: UpOptions, nodes_here: bool = True, listens: bool = True) -> PreparedRun:
-    """Load the config (with the run's id and ports, :func:`isolate_run`), make the run
+    """Load the config (with the run's id and ports,
+    :func:`scripts.rig.run_isolation.isolate_run`), make the run
     directory, write ``config.json`` and ``design.json``; the run's ports are claimed until
     ``claim.release()``.  ``nodes_here``: the nodes run in this process's place (its CPUs,
     its privileges), so its floor decides :func:`choose_fifo`; nodes in containers or on
@@ -282,34 +283,6 @@ def _leave_plant_cpus(cfg: RigConfig, lockstep: bool, pids: list) -> set[int] | 
         if pid is not None:
             pin_threads(cpus, pid)
     return before
-
-
-def isolate_run(config_dir: str | None, overrides: list[str], listens: bool = True
-                ) -> tuple[RigConfig, list[str], PortClaim]:
-    """The run's config with its run id (and free ports with ``bus.free_ports``), and the
-    claim of its ports (:mod:`bus.ports`; none without ``listens``).
-
-    Returns the config, the overrides the nodes get (``bus.run_id=...`` and any port moves
-    appended) and the claim, to release when the run is over.
-
-    Raises
-    ------
-    bus.ports.PortInUse
-        A port is held by another run (named with its run id).
-    BusError
-        Zenoh authentication is enabled without readable credentials.
-    """
-    cfg = load_config(config_dir, overrides)
-    overrides = list(overrides)
-    if cfg.bus.free_ports:
-        overrides += free_port_overrides(cfg.bus)
-    if not any(text.startswith("bus.run_id=") for text in overrides):
-        overrides.append(f"bus.run_id={new_run_id()}")
-    cfg = load_config(config_dir, overrides)
-    if cfg.bus.transport == "zenoh" and cfg.bus.zenoh.auth.enabled:
-        read_credentials(cfg.bus.zenoh.auth)  # refuse now, not in both node processes
-    claim = claim_ports(cfg.bus, cfg.bus.run_id) if listens else PortClaim(cfg.bus.run_id, [])
-    return cfg, overrides, claim
 
 
 def _start_hub(hub: CanHub, log: RunnerLog) -> CanHub | None:
