@@ -7,7 +7,7 @@ import socket
 from typing import TYPE_CHECKING
 
 from bus.errors import BusError
-from bus.transport import ReceivedFrame, Transport, now
+from bus.transport import ReceivedFrame, Transport, load_driver, now
 
 if TYPE_CHECKING:
     import can
@@ -17,11 +17,7 @@ if TYPE_CHECKING:
 
 
 def _can():
-    try:
-        import can
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise BusError("bus.transport 'can' needs the python-can package") from exc
-    return can
+    return load_driver("can", "can", "python-can")
 
 
 def socketcan_available() -> tuple[bool, str]:

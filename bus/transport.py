@@ -8,6 +8,7 @@ in the manner of python-can's ``BusABC``.  This module imports no backend: they 
 
 from __future__ import annotations
 
+import importlib
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -170,3 +171,12 @@ def sent_frames(transport: Transport | None) -> dict[str, int]:
     if transport is None:
         return {}
     return {f"0x{i:03X}": n for i, n in sorted(transport.sent_counts.items())}
+
+
+def load_driver(module: str, transport: str, package: str):
+    """The driver ``module`` of transport ``transport``, imported when that transport is
+    chosen (:class:`BusError` naming the ``package`` to install if it is missing)."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise BusError(f"bus.transport {transport!r} needs the {package} package") from exc

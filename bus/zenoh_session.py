@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from bus.errors import BusError
+from bus.transport import load_driver
 
 if TYPE_CHECKING:
     from config.bus_schema import ZenohAuth, ZenohSettings
@@ -26,11 +27,7 @@ if TYPE_CHECKING:
 
 def zenoh_module():
     """The ``zenoh`` package, imported when a Zenoh transport is chosen."""
-    try:
-        import zenoh
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise BusError("bus.transport 'zenoh' needs the eclipse-zenoh package") from exc
-    return zenoh
+    return load_driver("zenoh", "zenoh", "eclipse-zenoh")
 
 
 def read_credentials(auth: ZenohAuth) -> tuple[str, str]:
