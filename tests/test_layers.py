@@ -171,8 +171,9 @@ def import_cycle(root: Path, package: str) -> list[str]:
     return []
 
 
-def test_the_bus_modules_import_no_circle():
-    assert import_cycle(REPO, "bus") == []
+@pytest.mark.parametrize("package", PACKAGES)
+def test_the_modules_of_a_package_import_no_circle(package):
+    assert import_cycle(REPO, package) == []
 
 
 def test_a_circle_of_imports_is_named(tmp_path):

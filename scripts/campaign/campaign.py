@@ -371,7 +371,7 @@ def run_campaign(
             "runs": plan.runs, "finished_runs": finished, "files": [RESULTS_FILE]})
         raise CampaignInterrupted(name, directory, finished, plan.runs) from None
     wall = time.perf_counter() - started
-    columns = table_columns(plan, context)
+    columns = table_columns(plan, context.probe_times_s)
     write_table(directory / TABLE_FILE, rows, columns)
     figures = [f for f in (spec.figures or numeric_figures(columns)) if f != "verdict"]
     summary = summarize(rows, plan, figures, nominal_values(cfg, plan.names))

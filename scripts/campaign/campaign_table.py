@@ -3,18 +3,16 @@
 from __future__ import annotations
 
 import csv
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from scripts.campaign.campaign_plan import FIGURES, Plan, theta_column
 
-if TYPE_CHECKING:
-    from scripts.campaign.campaign import CampaignContext
 
-
-def table_columns(plan: Plan, context: CampaignContext) -> list[str]:
-    """The table's columns: run, inputs, noise seed, figures, reason."""
-    thetas = [theta_column(t) for t in context.probe_times_s]
+def table_columns(plan: Plan, probe_times_s: Sequence[float]) -> list[str]:
+    """The table's columns: run, inputs, noise seed, figures, theta at the probe times,
+    reason."""
+    thetas = [theta_column(t) for t in probe_times_s]
     return ["run", *plan.names, "noise_seed", *FIGURES, *thetas, "reason"]
 
 
