@@ -126,6 +126,7 @@ class PlantNode(NodeBase):
         self._peer_stopped = False
         self._next_status = 0.0
         self.bus_every = max(1, round(1.0 / (cfg.telemetry.bus_rate_hz * self.h)))
+        self.sensor_every = cfg.rig.sensor_every_steps
         self.truth = self.add_log("truth.csv", TRUTH_RECORD_COLUMNS, integer=("k", "overrun"))
         self.rx_log = None
         self.resumed = self._resume(resume) if resume is not None else None
@@ -316,7 +317,7 @@ class PlantNode(NodeBase):
         k = tick.k
         self._apply_pending(time.monotonic())
         self._watchdog(time.monotonic())
-        if k % self.cfg.rig.sensor_every_steps == 0:
+        if k % self.sensor_every == 0:
             self._publish(transport)
         if k % self.bus_every == 0:
             self._publish_health(transport)
