@@ -7,8 +7,9 @@ page of a real-time rig and checks that the charts receive data whose values are
 ``mono`` time, decoded from its recording ``bus_dashboard.log``, within half a count); that a
 set point typed into the page is refused with its reason outside the envelope and, inside
 it, reaches the flight computer (an accepted row in ``setpoints.csv``, then the set point in
-force on the page); and that the page survives the rig stopping (the verdict in its status
-panel, its charts still drawn).  Its screenshot (taken while the rig runs, after the set
+force on the page); and that the page survives the rig stopping (stopped by SIGINT once
+the page was checked, however long a loaded host took: the verdict in its status panel, its
+charts still drawn).  Its screenshot (taken while the rig runs, after the set
 point) stays in the run directory,
 ``runs/dashboard-browser-test/dashboard.png`` of the checkout (the CI artifact).  The browser
 runs off the plant's CPUs.
@@ -20,6 +21,7 @@ import json
 import math
 import shutil
 import time
+from signal import SIGINT
 
 from bus.catalog import Catalog
 from bus.codec import DecodedFrame, FrameDecoder
@@ -46,7 +48,9 @@ SENSORS = {"V": "airspeed_ft_s", "theta": "pitch_rad", "H": "altitude_ft"}
 """Page column -> signal of the ``sensors`` frame."""
 COLUMNS = ("t", "mono", *SENSORS, "V_ref", "theta_ref")
 """The page's columns the test reads."""
-DURATION_S = 75.0
+DURATION_S = 900.0
+"""The rig's duration: a bound only; the test stops it (SIGINT) once the page was checked,
+however long a loaded host took to get there."""
 
 
 def sensor_frames(run_dir, cfg) -> dict[float, dict]:
@@ -122,7 +126,8 @@ def test_the_live_page_shows_the_bus_takes_a_set_point_and_survives_the_rig():
                        "--free-ports", "--json")
         try:
             rows, _ = _page_during_the_run(driver, url, rig)
-            out, err = finish(rig, timeout=DURATION_S + STATUS_WAIT_S)
+            rig.send_signal(SIGINT)  # as an operator ends a run (by its PID)
+            out, err = finish(rig, timeout=STATUS_WAIT_S)
         finally:
             if rig.poll() is None:
                 rig.kill()

@@ -432,6 +432,30 @@ def test_flushing_ends_with_the_plant_s_loop(tmp_path):
     assert flushing["ok"]
 
 
+def test_flushing_starts_with_the_plant_s_loop(tmp_path):
+    """Until the plant's loop starts (its truth record holds only its header while the plant
+    waits for the flight computer, 7.2 s in a CI soak under a CPU hog on each core) no record
+    need grow; once it ran, 7 s without growth is a record left unflushed."""
+    from plant_sim.node import TRUTH_RECORD_COLUMNS
+    from scripts.soak.soak_checks import flushing_check
+
+    header = ",".join(TRUTH_RECORD_COLUMNS) + "\n"
+    (tmp_path / "truth.csv").write_text(header + "0," * 9 + "\n")
+
+    def judged(rows_until) -> dict:  # the plant's rows start at t = 11 s
+        rows = ["t,file,bytes"]
+        for t in range(4, 30):
+            rows += [f"{t},truth.csv,{len(header) + 100 * max(0, rows_until(t) - 10)}",
+                     f"{t},fc.csv,{100 * max(0, t - 11)}", f"{t},bus_plant.log,{100 * t}"]
+        (tmp_path / "records.csv").write_text("\n".join(rows) + "\n")
+        return flushing_check(tmp_path)
+
+    flushing = judged(lambda t: t)
+    assert flushing["files"]["truth.csv"]["max_gap_s"] == 1.0 and flushing["ok"], flushing
+    stood = judged(lambda t: t if not 17 < t < 25 else 17)  # no rows from 17 s to 25 s
+    assert stood["files"]["truth.csv"]["max_gap_s"] == 8.0 and not stood["ok"]
+
+
 def test_flushing_follows_a_restarted_plant_s_records(tmp_path):
     """The plant killed at t = 8 s and restarted: the run goes on in ``plant-restart-1/``,
     whose records are judged until its own loop ends."""

@@ -43,7 +43,8 @@ retries too), so drops and corruption are rarer than in the real-time soaks' fau
 SEED = 14
 SOCKETCAN = ["--transport", "socketcan", "--channel", "vcan0"]
 SLOW_GUEST = [  # the guest starts Python processes in minutes when loaded: wait for them
-    "--set", "rig.start_timeout_s=900", "--set", "bus.lockstep.peer_timeout_s=600",
+    "--set", "rig.start_timeout_s=900", "--set", "rig.node_start_timeout_s=900",
+    "--set", "bus.lockstep.peer_timeout_s=600",
     # a retry after 0.5 s (a lost frame costs that), up to 60 times (a stalled guest)
     "--set", "bus.lockstep.timeout_s=0.5", "--set", "bus.lockstep.retries=60",
 ]  # fmt: skip

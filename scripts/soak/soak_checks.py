@@ -12,6 +12,7 @@ Records
 from __future__ import annotations
 
 import csv
+import math
 from collections import defaultdict
 from pathlib import Path
 
@@ -71,9 +72,19 @@ def _poller_stall(sizes: dict[str, list]) -> float:
     return max(0.0, float(intervals.max() - np.median(intervals)))
 
 
+def _header_bytes(path: Path) -> int:
+    """The size of a record's header line (0 for a record not there)."""
+    try:
+        with path.open("rb") as handle:
+            return len(handle.readline())
+    except OSError:
+        return 0
+
+
 def flushing_check(run_dir: Path, stall_s: float = 0.0, writer_stall_s: float = 0.0) -> dict:
-    """The longest time each steady record went without growing until the plant's loop
-    ended, against :data:`FLUSH_LIMIT_S` plus the longest of ``stall_s``, the plant's longest
+    """The longest time each steady record went without growing while the plant's loop ran
+    (from its truth record's first rows to their last growth), against
+    :data:`FLUSH_LIMIT_S` plus the longest of ``stall_s``, the plant's longest
     stall (a record cannot grow while the host does not run its loop: that is timing,
     reported as such), ``writer_stall_s``, the nodes' record writers' longest hand-over (a
     disk that stalled an ``fsync``, a host that did not run the writer: the host's, reported
@@ -86,16 +97,25 @@ def flushing_check(run_dir: Path, stall_s: float = 0.0, writer_stall_s: float = 
             for row in csv.DictReader(handle):
                 sizes[row["file"]].append((float(row["t"]), int(row["bytes"])))
     poller_stall = _poller_stall(sizes)
+    truths = {name: samples for name, samples in sizes.items() if name.endswith("truth.csv")}
+    # the plant's loop starts the run: until a truth record holds rows (its header alone
+    # while the plant waits for the flight computer's start) nothing need grow
+    with_rows = [t for name, samples in truths.items() for t, b in samples
+                 if b > _header_bytes(run_dir / name)]
+    first_rows = min(with_rows) if with_rows else -math.inf
+    # from the last look before them, so that their arrival is a growth
+    start = max((t for samples in truths.values() for t, _ in samples if t < first_rows),
+                default=-math.inf)
     # the plant's loop ends the run: after its truth record stops growing the others may too
     # (the last growth of any plant's truth record: a restarted plant's included)
-    grew_truth = [t for name, samples in sizes.items() if name.endswith("truth.csv")
+    grew_truth = [t for samples in truths.values()
                   for (t, b), (_, b0) in zip(samples[1:], samples[:-1], strict=True) if b > b0]
     end = max(grew_truth) if grew_truth else float("inf")
     out = {}
     for name, samples in sizes.items():
         if not name.endswith(STEADY_RECORDS):
             continue
-        samples = [(t, b) for t, b in samples if t <= end]
+        samples = [(t, b) for t, b in samples if start <= t <= end]
         grew = [t for (t, b), (_, b0) in zip(samples[1:], samples[:-1], strict=True) if b > b0]
         gaps = np.diff(grew) if len(grew) > 1 else np.array([])
         out[name] = {"growths": len(grew), "max_gap_s": float(gaps.max()) if gaps.size
