@@ -103,7 +103,6 @@ _FRAMES: dict[str, tuple[int, tuple[_Field, ...], str]] = {
     "sync": (
         0x100,
         (
-            _Field("step", bits=32, comment="lockstep step index k"),
             _Field("kind", bits=2, comment="0 start, 2 reply, 3 stop"),
             _NODE,
         ),

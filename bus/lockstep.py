@@ -2,8 +2,8 @@
 
 One frame each way per step (plus one per extra sensor frame)::
 
-    start    flight computer -> sync(kind=start, step=0)
-             plant           -> sync(kind=reply, step=0), then the sensor frames of step 0
+    start    flight computer -> sync(kind=start)
+             plant           -> sync(kind=reply), then the sensor frames of step 0
     step k   flight computer -> controls of step k          (its alive counter: c0 + k)
              plant           -> the sensor frames of step k+1 (alive counters: s0 + k + 1)
     stop     flight computer -> sync(kind=stop)
@@ -51,9 +51,8 @@ class _Endpoint:
         self.decoder = FrameDecoder(catalog)
         self.node = NODES[node]
 
-    def _sync(self, kind: str, step: int = 0) -> EncodedFrame:
-        return self.encoder.encode("sync", {"step": step, "kind": SYNC_KINDS[kind],
-                                            "node": self.node})
+    def _sync(self, kind: str) -> EncodedFrame:
+        return self.encoder.encode("sync", {"kind": SYNC_KINDS[kind], "node": self.node})
 
     def _send_all(self, frames: Sequence[EncodedFrame]) -> None:
         send = self.transport.send
@@ -159,7 +158,7 @@ class LockstepClient(_Endpoint):
                 if not isinstance(frame, DecodedFrame):
                     continue
                 if frame.name == "sync":
-                    if frame.values["kind"] == SYNC_KINDS["reply"] and frame.values["step"] == 0:
+                    if frame.values["kind"] == SYNC_KINDS["reply"]:
                         header_seen, parts = True, {}
                 elif header_seen and frame.name in self.sensor_frames:
                     parts[frame.name] = frame
@@ -358,7 +357,7 @@ class LockstepServer(_Endpoint):
                         continue
                     if answered is None:
                         answered = 0
-                        cached = [self._sync("reply", 0), *self._answer(initial_sensors)]
+                        cached = [self._sync("reply"), *self._answer(initial_sensors)]
                     elif answered != 0:
                         continue  # a stale handshake during the run
                     else:

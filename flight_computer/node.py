@@ -224,7 +224,7 @@ class FlightComputerNode(NodeBase):
                 raise RunFinished(Verdict.ABORTED, f"no sensor frames from the plant within "
                                                  f"{self.cfg.rig.start_timeout_s} s")
             self.drain(transport, 0.05)
-        start = {"step": 0, "kind": SYNC_KINDS["start"], "node": NODES["flight_computer"]}
+        start = {"kind": SYNC_KINDS["start"], "node": NODES["flight_computer"]}
         while self._running_at is None:
             if self.stop.is_set():
                 raise RunFinished(Verdict.STOPPED, "stopped during the start handshake")
@@ -394,7 +394,7 @@ class FlightComputerNode(NodeBase):
             self._send_stop(transport)
 
     def _send_stop(self, transport: Transport) -> None:
-        stop = {"step": 0, "kind": SYNC_KINDS["stop"], "node": NODES["flight_computer"]}
+        stop = {"kind": SYNC_KINDS["stop"], "node": NODES["flight_computer"]}
         for _ in range(3):
             try:
                 transport.send(self.encoder.encode("sync", stop))

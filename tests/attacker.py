@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.mode == "forge":
                 transport.send(encoder.encode("controls", FORGED))
                 transport.send(encoder.encode("sync", {
-                    "step": 0, "kind": SYNC_KINDS["stop"], "node": NODES["flight_computer"]}))
+                    "kind": SYNC_KINDS["stop"], "node": NODES["flight_computer"]}))
                 sent += 2
                 time.sleep(args.period)
                 continue

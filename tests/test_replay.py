@@ -65,7 +65,7 @@ def test_frames_of_another_run_are_foreign_whatever_their_counter():
     assert run_tag("alpha") != run_tag("beta")
     decoder = FrameDecoder(CATALOG)
     foreign = [FrameEncoder(other).encode(name, values) for name, values in (
-        ("controls", VALUES), ("sync", {"step": 0, "kind": 3, "node": 1}))]
+        ("controls", VALUES), ("sync", {"kind": 3, "node": 1}))]
     assert kinds(decoder, foreign) == ["foreign", "foreign"]
     assert decoder.stats["controls"]["foreign"] == decoder.stats["sync"]["foreign"] == 1
     assert decoder.stats["controls"]["accepted"] == 0
