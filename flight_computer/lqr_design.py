@@ -15,12 +15,8 @@ from config.full_config import RigConfig
 from flight_computer.design_result import ControllerDesign
 from flight_computer.discretize import zoh
 from flight_computer.errors import DesignError
-from flight_computer.observer import (
-    build_observer,
-    partition,
-    placed_gain,
-    riccati_gain,
-)
+from flight_computer.observer import partition
+from flight_computer.observer_design import build_observer, placed_gain, riccati_gain
 from plant_sim.linearize import DESIGN_SCALE, TRACKED_STATES, analytic_jacobians, design_model
 from plant_sim.parameters import parameter_vector
 from plant_sim.trim import trim

@@ -37,7 +37,8 @@ from config.full_config import RigConfig
 from config.scenario_catalog import Scenario, controller_config
 from flight_computer.design_result import ControllerDesign
 from flight_computer.lqr_design import design_controller
-from flight_computer.observer import N_MEASURED, build_observer
+from flight_computer.observer import N_MEASURED
+from flight_computer.observer_design import build_observer
 from plant_sim.linearize import DESIGN_SCALE, analytic_jacobians, augment, scale
 from plant_sim.model import derivatives
 from plant_sim.parameters import parameter_index, parameter_vector

@@ -99,11 +99,11 @@ def start_up(run_dir: Path, duration: float, *args: str, json_out: bool = False,
                      *(["--json"] if json_out else []), *args, env=env, **popen)
 
 
-def run_node(module: str, *args: str, timeout: float = 120,
-             cwd: str | Path = REPO) -> subprocess.CompletedProcess:
+def run_node(module: str, *args: str, timeout: float = 120, cwd: str | Path = REPO,
+             env: dict | None = None) -> subprocess.CompletedProcess:
     """Run one node process, ``python -m MODULE ARGS`` (:data:`NODE_MODULES`), to its end."""
     return subprocess.run(_node_argv(module, args), capture_output=True, text=True,
-                          timeout=timeout, cwd=cwd, env=_env(None))
+                          timeout=timeout, cwd=cwd, env=_env(env))
 
 
 def wait_status(run_dir: Path, status: str, t_min: float,

@@ -12,7 +12,8 @@ import flight_computer.lqr_design as design_module
 from config import load_config
 from flight_computer.errors import DesignError
 from flight_computer.lqr_design import check_stabilizable, design_controller, lqr_gain
-from flight_computer.observer import build_observer, partition, transformation
+from flight_computer.observer import partition, transformation
+from flight_computer.observer_design import build_observer
 from scripts.cli.main import main as rig_main
 
 #: Appendix D's FR (u = F x, scaled units, deviations from trim; ERRATA 13).

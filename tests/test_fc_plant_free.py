@@ -21,10 +21,17 @@ from flight_computer.signals import Measurement, Setpoint
 from tests.rig_cli import run_node
 
 
-def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+def _run(*args: str, timeout: float = 120, env: dict | None = None
+         ) -> subprocess.CompletedProcess:
     """``python -m flight_computer ARGS`` (that it never imports the plant model is
     ``tests/test_layers.py``'s)."""
-    return run_node("flight_computer", *args, timeout=timeout)
+    return run_node("flight_computer", *args, timeout=timeout, env=env)
+
+
+def _imported(stderr: str) -> set[str]:
+    """The modules a process loaded, from its ``PYTHONPROFILEIMPORTTIME`` lines on stderr."""
+    return {line.rpartition("|")[2].strip() for line in stderr.splitlines()
+            if line.startswith("import time:")}
 
 
 def test_node_runs_a_stored_design_to_its_end(tmp_path):
@@ -41,6 +48,22 @@ def test_node_runs_a_stored_design_to_its_end(tmp_path):
     assert result.returncode == 1, result.stderr
     report = json.loads(result.stdout.splitlines()[0])
     assert report["verdict"] == "aborted" and "no sensor frames" in report["reason"]
+
+
+def test_the_node_runs_its_design_without_loading_python_control(tmp_path):
+    """python-control designs; the node only runs what was designed, so its process never
+    loads it (under emulation, or on a loaded host, that import alone took minutes)."""
+    design = tmp_path / "design.json"
+    from scripts.cli.main import main as rig_main
+
+    assert rig_main(["design", "--save", str(design), "--json"]) == 0
+    result = _run("--run-dir", str(tmp_path / "run"), "--design", str(design), "--duration",
+                  "1", "--set", "rig.start_timeout_s=0.3",
+                  "--set", 'bus.zenoh.connect=["tcp/127.0.0.1:9"]',
+                  env={"PYTHONPROFILEIMPORTTIME": "1"})
+    loaded = _imported(result.stderr)
+    assert {"flight_computer.node", "flight_computer.design_store"} <= loaded, result.stderr[-2000:]
+    assert "control" not in loaded and not any(m.startswith("control.") for m in loaded)
 
 
 def test_node_without_a_design_tells_the_operator_what_to_run(tmp_path):

@@ -53,8 +53,8 @@ ROOMS = {"bus.fault_proxy": "bus.runtime", "bus.zenoh_router": "bus.runtime"}
 processes built on the runtime's signal handling (and arguments)."""
 
 FC_DESIGN = frozenset({
-    "flight_computer.lqr_design", "flight_computer.factory", "flight_computer.analysis",
-    "flight_computer.scheduling", "flight_computer.sensitivity",
+    "flight_computer.lqr_design", "flight_computer.observer_design", "flight_computer.factory",
+    "flight_computer.analysis", "flight_computer.scheduling", "flight_computer.sensitivity",
 })
 """Flight-computer modules that design from the plant model (and so may import ``plant_sim``)."""
 
