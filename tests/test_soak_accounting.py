@@ -203,3 +203,24 @@ def test_a_duplicate_at_either_end_of_the_window_heard_once_is_accounted_for():
                                  [{"frames": received, "status": {}}], [])
         row = rows["sensors"]
         assert row["unaccounted"] == 0 and row["duplicated_unseen"] == 1, row
+
+
+def test_a_held_frame_in_a_new_receiver_s_backlog_is_charged_to_its_reorder():
+    """A receiver that starts late takes its first frames at once, sent long before: the
+    frame a reorder fault held comes behind the next one, and a copy of its bytes a counter
+    cycle on was sent too.  It is the held frame (rejected ``replayed``, the fault's), not a
+    gap of a cycle's frames (recorded: a 5-minute soak, "-1 unaccounted", "1 replayed")."""
+    period = 0.01  # the sensors frame's, far above the matcher's slack
+    sent = [(i * period, ident, data) for i, (_t, ident, data) in enumerate(_steady(64))]
+    ident = sent[0][1]
+    cycle = next(i for i in range(1, 64) if sent[i][2] == sent[0][2])
+    held = 20
+    heard = [held + 1, held, *range(held + 2, held + 11)]
+    taken = (held + cycle + 0.5) * period  # after the copy of the held frame's bytes was sent
+    received = [(taken, ident, sent[i][2]) for i in heard]
+    rows = account_direction(CATALOG, sent, {(ident, held): ("reorder", "")},
+                             [{"frames": received, "status": {}}], [])
+    row = rows["sensors"]
+    assert row["window_sent"] == len(heard) and row["unaccounted"] == 0, row
+    assert (row["rejected"]["replayed"], row["replayed_by_faults"]) == (1, 1), row
+    assert row["replayed_not_injected"] == 0, row

@@ -8,7 +8,8 @@ Frame accounting, per direction and frame type
     A frame's *index* is its position among the sent frames of its type.  Each frame a
     receiver recorded is matched to its index (same bytes as they arrive, sent before it
     arrived, the index nearest the one expected next; a corrupted frame through the fault
-    log's bytes only, a dropped one never; a duplicated frame's second copy is that frame:
+    log's bytes only, a dropped one never; a duplicated frame's second copy is that frame,
+    and a frame a reorder fault held, not heard yet, is that frame when it comes just behind:
     a held state repeats its bytes every counter cycle, so bytes alone are ambiguous).  The
     receiver's *window* is the span of indices it received (per receiver process and sender
     process: a restarted flight computer is a new sender); frames outside it were sent while
@@ -46,6 +47,9 @@ from bus.codec import DecodedFrame, FrameDecoder
 
 LOOKAHEAD = 400
 """Frames of a new receiver used to place its first frame among the identical ones sent."""
+HELD_REACH = 8
+"""How far behind the index expected next a frame held by a reorder fault is still looked for
+first (it comes behind the next frame or so; a copy of its bytes is a counter cycle, 16, on)."""
 MATCH_SLACK_S = 0.001
 """Tolerance of "sent before it came" (both stamps are CLOCK_MONOTONIC; the sender stamps a
 frame before it goes on the wire, the proxy when it takes it)."""
@@ -96,6 +100,8 @@ class _Matcher:
             counts[ident] += 1
         # a duplicated frame's second copy: the index last matched, once more
         self.copies_left = {key for key, (action, _d) in faults.items() if action == "duplicate"}
+        # a held frame (reorder) not heard yet: it comes just behind a newer one
+        self.held_left = {key for key, (action, _d) in faults.items() if action == "reorder"}
         self.columns = {}  # (id, data) -> (send times, indices), both ascending
         for key, entries in self.by_bytes.items():
             entries.sort()
@@ -157,12 +163,18 @@ class _Matcher:
             return last
         if ident in expected:
             first = bisect.bisect_left(indices, expected[ident])
-            # the next one expected or after (a gap), else the latest before it (a duplicate
-            # or a late frame)
-            best = indices[first] if first < usable else indices[usable - 1]
+            behind = indices[min(first, usable) - 1] if min(first, usable) else None
+            if behind is not None and (ident, behind) in self.held_left \
+                    and expected[ident] - behind <= HELD_REACH:
+                best = behind  # the held frame, not a copy of its bytes a cycle on
+            else:
+                # the next one expected or after (a gap), else the latest before it (a
+                # duplicate or a late frame)
+                best = indices[first] if first < usable else indices[usable - 1]
         else:  # a new receiver: the latest sent before it came (else the first after)
             before = bisect.bisect_right(times, t + MATCH_SLACK_S)
             best = indices[before - 1] if before else indices[0]
+        self.held_left.discard((ident, best))
         expected[ident] = max(expected.get(ident, 0), best + 1)
         return best
 
