@@ -15,6 +15,15 @@ services:
     extra_hosts: ["plant:127.0.0.1", "rig:127.0.0.1"]
     environment:   # the ground station on this host's loopback
       TELEMETRY_GCS: ${TELEMETRY_GCS:-udpout:127.0.0.1:14550}
+  dashboard:   # the page on this host's loopback, port DASHBOARD_PORT (the base file's
+    network_mode: host   # published port is discarded, with Compose v2's warning)
+    extra_hosts: ["plant:127.0.0.1", "rig:127.0.0.1"]
+    environment:
+      DASHBOARD_PORT: ${DASHBOARD_PORT:-8050}
+    command:
+      - sh
+      - -c
+      - exec rig up --node dashboard --set dashboard.host=127.0.0.1 --set "dashboard.port=$$DASHBOARD_PORT"
   rig:
     network_mode: host
     extra_hosts: ["plant:127.0.0.1", "rig:127.0.0.1"]

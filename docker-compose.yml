@@ -12,8 +12,9 @@
 #                    stops it after the nodes and reports it in summary.json (telemetry)
 #   dashboard        python -m bus.dashboard of the announced run: the live page on the
 #                    host's http://127.0.0.1:${DASHBOARD_PORT:-8050}/ (not started by
-#                    `up rig`: docker compose up rig dashboard --exit-code-from rig; on
-#                    the compose network only, not with docker-compose.host.yml)
+#                    `up rig`: docker compose up rig dashboard --exit-code-from rig; with
+#                    docker-compose.host.yml on 127.0.0.1:${DASHBOARD_PORT:-8050} of the
+#                    host's network, Compose v2 only: v1.29 refuses the published port there)
 #
 # Environment (with defaults): SCENARIO=perturbation DURATION=30 TRANSPORT=zenoh
 #   RIG_SET="key=value ..." (more --set for the run), ZENOH_PORT=7447, CAN_HUB_PORT=54701,

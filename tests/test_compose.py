@@ -8,10 +8,12 @@ runs (and stops that one, by its PID, at the end), builds the base image once
 then runs the rig for a few seconds with every container on host networking (127.0.0.1, free
 ports): Zenoh with ``docker compose`` (v2), CAN through the hub with ``docker-compose``
 (v1.29), each with the ``telemetry`` service streaming MAVLink to a pymavlink ground station
-in this process (``udpin:127.0.0.1:PORT``).  It checks the ``rig`` service's exit code, its
-closing table, the ``summary.json`` in the named volume (its ``telemetry`` figures too) and
-the HEARTBEAT and ATTITUDE messages the ground station got, and removes the containers,
-networks and volumes it made.  It skips, saying why, only where no engine can be had.  Every
+in this process (``udpin:127.0.0.1:PORT``), and with v2 the ``dashboard`` service, whose
+page this process asks for on ``127.0.0.1:PORT`` while the run lasts.  It checks the ``rig``
+service's exit code, its closing table, the ``summary.json`` in the named volume (its
+``telemetry`` figures too), the HEARTBEAT and ATTITUDE messages the ground station got, the
+dashboard's page (of this run) and its final status (rows read from the bus), and removes
+the containers, networks and volumes it made.  It skips, saying why, only where no engine can be had.  Every
 step prints its time.
 """
 
@@ -204,20 +206,52 @@ class GroundStation:
         return dict(self.counts)
 
 
-def _compose_up(engine, command: list[str], project: str, extra_files: list[str]) -> dict:
-    """``up rig`` with host networking, free ports and a ground station in this process; the
-    output, exit code, summary and the MAVLink messages the ground station got."""
+class PageWatcher:
+    """Asks for the dashboard's page on ``127.0.0.1:PORT`` until it answers: its HTML."""
+
+    def __init__(self) -> None:
+        self.port = free_port()
+        self.page: str | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, daemon=True)
+        self._thread.start()
+
+    def _watch(self) -> None:
+        import urllib.request
+
+        while self.page is None and not self._stop.wait(0.3):
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{self.port}/", timeout=5) as r:
+                    self.page = r.read().decode(errors="replace") if r.status == 200 else None
+            except OSError:
+                continue
+
+    def close(self) -> str | None:
+        self._stop.set()
+        self._thread.join(timeout=10)
+        return self.page
+
+
+def _compose_up(engine, command: list[str], project: str, extra_files: list[str],
+                dashboard: bool = False) -> dict:
+    """``up rig`` (and the ``dashboard`` service) with host networking, free ports and a
+    ground station in this process; the output, exit code, summary, the MAVLink messages the
+    ground station got and the page the dashboard served (``None``: none)."""
     gcs = GroundStation()
+    watcher = PageWatcher() if dashboard else None
     env = dict(engine["env"], ZENOH_PORT=str(free_port()), CAN_HUB_PORT=str(free_port()),
-               TELEMETRY_GCS=f"udpout:127.0.0.1:{gcs.port}")
+               TELEMETRY_GCS=f"udpout:127.0.0.1:{gcs.port}",
+               **({"DASHBOARD_PORT": str(watcher.port)} if watcher else {}))
     files = [a for f in [*engine["files"], *extra_files] for a in ("-f", str(REPO / f))]
     base = [*command, "-p", project, *files]
+    services = ["rig", *(["dashboard"] if dashboard else [])]
     t = time.monotonic()
-    mavlink = None
+    mavlink = page = None
     try:
-        up = _run([*base, "up", "--exit-code-from", "rig", "rig"], env=env, timeout=600,
+        up = _run([*base, "up", "--exit-code-from", "rig", *services], env=env, timeout=600,
                   check=False)
         mavlink = gcs.close()
+        page = watcher.close() if watcher else None
         _step(f"{' '.join(command)} up rig", t)
         output = up.stdout + up.stderr
         print(output[-4000:])
@@ -226,25 +260,35 @@ def _compose_up(engine, command: list[str], project: str, extra_files: list[str]
         container = _run([*base, "ps", "-a", "-q", "rig"], env=env).stdout.split()[0]
         summary = _read_summary(container, match.group(1), env)
         print(f"[compose CI] ground station got {mavlink} from systems {sorted(gcs.systems)}")
+        dashboard_status = (_read_run_file(container, match.group(1), "dashboard_status.json",
+                                           env) if dashboard else None)
         return {"returncode": up.returncode, "output": output, "summary": summary,
-                "mavlink": mavlink}
+                "mavlink": mavlink, "page": page, "dashboard_status": dashboard_status}
     finally:
         if mavlink is None:
             gcs.close()
+        if watcher is not None and page is None:
+            watcher.close()
         t = time.monotonic()
         _run([*base, "down", "-v", "--remove-orphans"], env=env, check=False)
         _step(f"{' '.join(command)} down -v", t)
 
 
-def _read_summary(container: str, run_dir: str, env: dict) -> dict:
-    """``summary.json`` from the runs volume, through the (stopped) rig container."""
+def _read_run_file(container: str, run_dir: str, name: str, env: dict) -> dict:
+    """The JSON file ``name`` of the run from the runs volume, through the (stopped) rig
+    container."""
     import io
     import tarfile
 
-    archive = subprocess.run(["docker", "cp", f"{container}:{run_dir}/summary.json", "-"],
+    archive = subprocess.run(["docker", "cp", f"{container}:{run_dir}/{name}", "-"],
                              capture_output=True, env=env, timeout=60, check=True).stdout
     with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
         return json.load(tar.extractfile(tar.getmembers()[0]))
+
+
+def _read_summary(container: str, run_dir: str, env: dict) -> dict:
+    """``summary.json`` from the runs volume, through the (stopped) rig container."""
+    return _read_run_file(container, run_dir, "summary.json", env)
 
 
 def _check_run(run: dict, transport: str) -> None:
@@ -283,9 +327,16 @@ def _check_telemetry(run: dict) -> None:
 
 
 def test_compose_v2_up_rig_over_zenoh(engine):
-    """``docker compose up rig``: the whole rig over Zenoh, judged by the rig service."""
-    run = _compose_up(engine, ["docker", "compose"], f"hilrig-ci-v2-{os.getpid()}", [])
+    """``docker compose up rig dashboard``: the whole rig over Zenoh, judged by the rig
+    service, and the dashboard service's page of that run on the host's loopback."""
+    run = _compose_up(engine, ["docker", "compose"], f"hilrig-ci-v2-{os.getpid()}", [],
+                      dashboard=True)
     _check_run(run, "zenoh")
+    run_id = run["summary"]["run_id"]
+    assert run["page"] is not None, "the dashboard service served no page on 127.0.0.1"
+    assert f"hilrig {run_id}" in run["page"], run["page"][:2000]  # the page of this run
+    status = run["dashboard_status"]
+    assert status["final"] and status["rows"] > 0, status  # it read the run's bus
 
 
 def test_compose_v1_up_rig_over_can_hub(engine):
