@@ -165,3 +165,53 @@ def test_the_page_of_a_recorded_run_has_every_chart_and_a_slider(lockstep_run):
     x_range = next(iter(doc.select({"type": Range1d})))
     slider.value = 2.0
     assert (x_range.start, x_range.end) == (rows.data["t"][0], 2.0)
+
+
+class _LiveRows:
+    """The live feed of a page (what :func:`bus.dashboard.page.build_page` reads), its rows
+    appended by the test."""
+
+    live = True
+
+    def __init__(self) -> None:
+        from config import load_config
+
+        self.series = Series(max_rows=1000)
+        self.limits = {"elevator": (-0.3, 0.3), "flap": (-0.2, 0.2), "throttle": (0.0, 1.0)}
+        self.envelope = load_config().telemetry.envelope
+
+    def page_status(self) -> dict:
+        return {}
+
+    def request_setpoint(self, V_ref, theta_ref):  # noqa: N803
+        return False, "not here"
+
+
+def test_a_page_that_draws_slower_than_the_updates_gets_fewer_not_a_queue():
+    """A live page is sent at most IN_FLIGHT updates it has not drawn (the browser reports
+    the newest row it painted in the ``drawn`` model); the rows meanwhile wait and come in
+    one update once it has drawn: none is lost, none is queued for a slow browser."""
+    from bokeh.document import Document
+
+    from bus.dashboard.page import IN_FLIGHT, build_page
+
+    feed = _LiveRows()
+    doc = Document()
+    build_page(doc, feed)
+    (callback,) = [c.callback for c in doc.session_callbacks]
+    rows, drawn = doc.get_model_by_name("rows"), doc.get_model_by_name("drawn")
+    drawn.text = "-Infinity"  # the page is ready and has drawn no row
+    streamed = []
+    for k in range(IN_FLIGHT + 3):
+        feed.series.append({"t": 0.04 * k, "V": 200.0 + k})
+        before = len(rows.data["t"])
+        callback()
+        streamed.append(len(rows.data["t"]) - before)
+    assert streamed == [1] * IN_FLIGHT + [0, 0, 0]  # not drawn: nothing more is sent
+    drawn.text = str(rows.data["t"][0])  # it drew the first update: one more may go
+    callback()
+    assert rows.data["t"] == [0.04 * k for k in range(IN_FLIGHT + 3)]  # the rows waited
+    assert rows.data["V"][-1] == 200.0 + IN_FLIGHT + 2
+    feed.series.append({"t": 1.0})
+    callback()
+    assert rows.data["t"][-1] != 1.0  # two updates not drawn again

@@ -10,19 +10,25 @@ Live, the page takes the rows it has not seen ``dashboard.update_hz`` times a se
 streams them into its chart source (``ColumnDataSource.stream`` with a rollover of the rows
 the feed keeps), so each update sends a few rows, never the whole table; the browser itself
 moves the x range with the newest row over the window chosen (10 s, 60 s, the whole run).
+A browser that draws slower than that is sent no more than :data:`IN_FLIGHT` updates it has
+not drawn yet (it reports the newest row it painted in its ``drawn`` model): it gets fewer
+updates of more rows, never a queue of them that grows.
 A recorded run is loaded once, with a time slider that moves the window's end.  The chart
 source is named ``rows`` and the status panel ``status`` (what the browser test reads).
 """
 
 from __future__ import annotations
 
+import collections
 import html
 import math
 
+from bokeh.events import DocumentReady
 from bokeh.layouts import column, gridplot, row
 from bokeh.models import (
     Button,
     ColumnDataSource,
+    CustomJS,
     DataRange1d,
     Div,
     NumericInput,
@@ -33,6 +39,18 @@ from bokeh.models import (
 )
 from bokeh.plotting import figure
 
+IN_FLIGHT = 2
+"""Updates a live page may have been sent and not drawn yet; then its rows wait."""
+DRAWN_JS = """
+const idle = window.requestIdleCallback ? (f) => requestIdleCallback(f, {timeout: 1000})
+                                        : (f) => setTimeout(f, 0);
+requestAnimationFrame(() => idle(() => {
+  const data = source.data, t = data instanceof Map ? data.get('t') : data['t'];
+  drawn.text = String(t && t.length ? t[t.length - 1] : -Infinity);
+}));"""
+"""Run by the browser when the page is ready and on each change of its rows: once the frame
+that drew them is painted and the page is idle (what a person typed is handled first), the
+newest ``t`` drawn goes into ``drawn`` (which the page's session sees)."""
 WINDOWS = {"10 s": 10.0, "60 s": 60.0, "whole run": None}
 """The x windows a page offers (``None``: from the oldest row kept)."""
 COLUMNS = 3
@@ -200,6 +218,12 @@ def build_page(doc, feed, update_hz: float = 10.0, sample_hz: float = 25.0) -> N
     window = RadioButtonGroup(labels=list(WINDOWS), active=0, name="window")
     x_range, slider = _x_range(feed, window)
     state = {"cursor": 0, "ticks": 0, "stride": 1, "next": 0}
+    in_flight: collections.deque[float] = collections.deque()  # newest t of each update sent
+    drawn = Div(text="", name="drawn", visible=False)  # the newest t the browser drew
+    painted = CustomJS(args={"source": source, "drawn": drawn}, code=DRAWN_JS)
+    source.js_on_change("streaming", painted)
+    source.js_on_change("data", painted)
+    doc.js_on_event(DocumentReady, painted)
 
     def width() -> float | None:
         return WINDOWS[window.labels[window.active]] if feed.live else None
@@ -220,17 +244,34 @@ def build_page(doc, feed, update_hz: float = 10.0, sample_hz: float = 25.0) -> N
         state["stride"], state["next"] = stride, first + math.ceil(count / stride) * stride
         source.data = rows
 
+    def stream(rows: dict, rollover: int | None = None) -> None:
+        source.stream(rows, rollover=rollover)
+        in_flight.append(rows["t"][-1])
+
+    def behind() -> bool:
+        """The browser has not drawn :data:`IN_FLIGHT` of the updates it was sent."""
+        try:
+            newest = float(drawn.text)
+        except ValueError:  # not reported yet (or not by a page of ours): no wait
+            return False
+        while in_flight and in_flight[0] <= newest:
+            in_flight.popleft()
+        return len(in_flight) >= IN_FLIGHT
+
     def update() -> None:
         start = state["cursor"]
-        new, state["cursor"] = feed.series.since(start)
+        if not behind():  # else the rows wait for the next update
+            new, state["cursor"] = feed.series.since(start)
+        else:
+            new = {"t": []}
         if new["t"] and width() is not None:
-            source.stream(new, rollover=round(width() * sample_hz))
+            stream(new, rollover=round(width() * sample_hz))
         elif new["t"]:  # the whole run: every stride-th row
             stride, offset = state["stride"], max(0, state["next"] - start)
             picked = {k: v[offset::stride] for k, v in new.items()}
             state["next"] += len(picked["t"]) * stride
             if picked["t"]:
-                source.stream(picked)
+                stream(picked)
             if len(source.data["t"]) > 2 * MAX_POINTS:
                 refill()
         state["ticks"] += 1
@@ -245,7 +286,7 @@ def build_page(doc, feed, update_hz: float = 10.0, sample_hz: float = 25.0) -> N
                       f"{'live loop' if feed.live else 'recorded run'}</h2>"
                       f"<span style='font-size:9pt'>{KEY}</span>", width=1500)
     side = column(status, Div(text="<b>set point</b>"), *_controls(feed, message), message,
-                  Div(text="<b>window</b>"), window, Div(text="<b>frames</b>"), frames,
+                  Div(text="<b>window</b>"), window, Div(text="<b>frames</b>"), frames, drawn,
                   width=400)
     charts = gridplot(_charts(source, x_range, feed.limits), ncols=COLUMNS, width=370,
                       height=200, toolbar_location="right")
