@@ -13,8 +13,8 @@ page this process asks for on ``127.0.0.1:PORT`` while the run lasts.  It checks
 service's exit code, its closing table, the ``summary.json`` in the named volume (its
 ``telemetry`` figures too), the HEARTBEAT and ATTITUDE messages the ground station got, the
 dashboard's page (of this run) and its final status (rows read from the bus), and removes
-the containers, networks and volumes it made.  It skips, saying why, only where no engine can be had.  Every
-step prints its time.
+the containers, networks and volumes it made.  It skips, saying why, only where no engine can
+be had.  Every step prints its time.
 """
 
 from __future__ import annotations

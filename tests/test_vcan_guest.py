@@ -4,11 +4,12 @@ This host's kernel has no AF_CAN, so :mod:`tools.vcan_guest` boots Debian's kern
 and runs, with the host's ``.venv`` over the read-only root share: the tests marked
 ``socketcan`` (they skip on this host), a lockstep ``rig soak`` over ``socketcan``/``vcan0``
 with seeded faults (injected in the sending transports) exchanging at least
-:data:`LOCKSTEP_FRAMES` frames each way with 0 unaccounted, and a short real-time ``rig soak`` whose timing figures are printed,
-not gated (the guest is far slower than the host).  Both soak tables and the timing figures are
-registered with :mod:`tests.reports`, so they close the pytest output.  Where qemu cannot start
-the tests skip with the reason; ``HILRIG_VCAN_GUEST=0`` skips them on purpose.  Results come
-back through a read-write share (``tmp_path``).  Step timings are printed (``pytest -s``).
+:data:`LOCKSTEP_FRAMES` frames each way with 0 unaccounted, and a short real-time ``rig soak``
+whose timing figures are printed, not gated (the guest is far slower than the host). Both soak
+tables and the timing figures are registered with :mod:`tests.reports`, so they close the
+pytest output. Where qemu cannot start the tests skip with the reason; ``HILRIG_VCAN_GUEST=0``
+skips them on purpose. Results come back through a read-write share (``tmp_path``). Step
+timings are printed (``pytest -s``).
 """
 
 from __future__ import annotations
