@@ -258,12 +258,9 @@ def build_page(doc, feed, update_hz: float = 10.0, sample_hz: float = 25.0) -> N
             in_flight.popleft()
         return len(in_flight) >= IN_FLIGHT
 
-    def update() -> None:
+    def send_new_rows() -> None:
         start = state["cursor"]
-        if not behind():  # else the rows wait for the next update
-            new, state["cursor"] = feed.series.since(start)
-        else:
-            new = {"t": []}
+        new, state["cursor"] = feed.series.since(start)
         if new["t"] and width() is not None:
             stream(new, rollover=round(width() * sample_hz))
         elif new["t"]:  # the whole run: every stride-th row
@@ -274,6 +271,10 @@ def build_page(doc, feed, update_hz: float = 10.0, sample_hz: float = 25.0) -> N
                 stream(picked)
             if len(source.data["t"]) > 2 * MAX_POINTS:
                 refill()
+
+    def update() -> None:
+        if not behind():  # else the rows wait for the next update
+            send_new_rows()
         state["ticks"] += 1
         if state["ticks"] % max(1, round(update_hz / 2)) == 0:  # the panel: twice a second
             found = feed.page_status()
