@@ -17,7 +17,13 @@ import pytest
 from bus.ports import active_runs, free_port
 from bus.status_file import write_json_atomic
 from scripts.rig.rig_options import UpOptions
-from scripts.rig.supervise import EXIT_FILES, process_start_boot_s, supervise, wait_for_announcement
+from scripts.rig.supervise import (
+    EXIT_FILES,
+    STOP_FILE,
+    process_start_boot_s,
+    supervise,
+    wait_for_announcement,
+)
 from tests.rig_cli import LOADED_HOST_SETS, STATUS_WAIT_S, start_rig, zenoh_endpoint_sets
 from tests.test_telemetry import free_udp_port, ground_station
 
@@ -70,13 +76,10 @@ def test_a_node_waits_for_an_announcement_newer_than_itself(tmp_path):
 @pytest.mark.slow
 def test_supervisor_judges_nodes_it_did_not_start(tmp_path):
     """The supervisor's summary has the nodes' exits (from their exit records) and verdict;
-    the dashboard service ran the announced run's dashboard and ended on the stop request."""
-    supervisor, nodes = _rig(tmp_path, ["--lockstep", "--duration", "2", "--scenario", "probe"],
-                             ("plant", "flight_computer", "dashboard"),
-                             {"dashboard": ["--set", f"dashboard.port={free_port()}"]})
+    once they ended, what it does not wait for is asked to stop."""
+    supervisor, nodes = _rig(tmp_path, ["--lockstep", "--duration", "2", "--scenario", "probe"])
     out, _ = supervisor.communicate(timeout=300)
     codes = {role: node.wait(timeout=60) for role, node in nodes.items()}
-    assert codes.pop("dashboard") == 0, (tmp_path / "dashboard.log").read_text()
     summary = json.loads(out)
     print(json.dumps({k: summary[k] for k in ("verdict", "reason", "processes")}))
     assert supervisor.returncode == 0, (tmp_path / "rig.log").read_text()
@@ -87,8 +90,36 @@ def test_supervisor_judges_nodes_it_did_not_start(tmp_path):
     run_dir = Path(summary["run_dir"])
     assert (run_dir / "summary.json").exists() and (run_dir / "design.json").exists()
     assert not (tmp_path / "runs" / ".run-rig0.json").exists()  # the announcement is withdrawn
+    assert (run_dir / STOP_FILE).exists()
+
+
+@pytest.mark.slow
+def test_the_dashboard_service_runs_the_announced_run_and_ends_on_the_stop_request(tmp_path):
+    """``rig up --node dashboard`` runs the announced run's dashboard, which reads its bus; the
+    run is stopped (SIGINT to the supervisor) once it did, however long a loaded host took to
+    start it, and the dashboard ends on the stop request with 0."""
+    supervisor, nodes = _rig(tmp_path, ["--duration", "600", "--scenario", "probe"],
+                             ("plant", "flight_computer", "dashboard"),
+                             {"dashboard": ["--set", f"dashboard.port={free_port()}"]})
+    try:
+        deadline, status = time.monotonic() + STATUS_WAIT_S, {}
+        while time.monotonic() < deadline and not status.get("rows"):
+            found = list((tmp_path / "runs").glob("*/dashboard_status.json"))
+            status = json.loads(found[0].read_text() or "{}") if found else {}
+            time.sleep(0.5)
+        assert status.get("rows"), (tmp_path / "dashboard.log").read_text()
+        supervisor.send_signal(signal.SIGINT)
+        supervisor.communicate(timeout=300)
+        codes = {role: node.wait(timeout=60) for role, node in nodes.items()}
+    finally:
+        for process in (supervisor, *nodes.values()):
+            if process.poll() is None:
+                process.kill()
+    assert codes.pop("dashboard") == 0, (tmp_path / "dashboard.log").read_text()
+    run_dir = found[0].parent
     assert json.loads((run_dir / "dashboard_status.json").read_text())["final"]
     assert json.loads((run_dir / "dashboard_exit.json").read_text())["returncode"] == 0
+    assert "killed?" not in (tmp_path / "dashboard.log").read_text()
 
 
 @pytest.mark.slow
@@ -172,3 +203,20 @@ def test_the_bridge_service_streams_and_is_reported(tmp_path):
     assert telemetry["signing"]["enabled"] is False
     assert set(summary["processes"]) == set(EXIT_FILES)  # the bridge is not a node
     assert (Path(summary["run_dir"]) / "telemetry_exit.json").exists()
+
+
+def test_nodes_that_ended_by_themselves_leave_a_stop_request(tmp_path):
+    """Both nodes' exit records at the supervisor's first look (a short lockstep run): their
+    exits are returned and what it does not wait for (the dashboard service) is asked to
+    stop, not left to find the supervisor's heartbeat stale and take it for killed."""
+    from types import SimpleNamespace
+
+    from config import load_config
+    from scripts.rig.supervise import _wait_for_nodes
+
+    for name in EXIT_FILES.values():
+        write_json_atomic(tmp_path / name, {"returncode": 0, "signal": None, "by_runner": False})
+    run = SimpleNamespace(cfg=load_config(), run_dir=tmp_path)
+    exits = _wait_for_nodes(run, UpOptions(status=False), None, [], 60.0)
+    assert set(exits) == set(EXIT_FILES)
+    assert json.loads((tmp_path / STOP_FILE).read_text())["reason"] == "the nodes ended"

@@ -179,8 +179,9 @@ def _wait_for_nodes(run, opts: UpOptions, stream, interrupted: list[str],
     The parts are asked to stop (:func:`request_stop`) once, for the first reason
     :class:`~scripts.rig.stop_policy.StopPolicy` gives (a signal, the run's time limit of
     ``limit`` wall seconds, both nodes ended: the bridge's turn, one node ended and the other
-    outlived its grace of ``rig.stop_grace_s`` + 3 s).  A part that has not ended
-    :data:`SILENT_S` + 10 s after being asked counts as lost.
+    outlived its grace of ``rig.stop_grace_s`` + 3 s), or else once every part it waits for
+    ended (the dashboard service, which it does not wait for, then stops).  A part that has
+    not ended :data:`SILENT_S` + 10 s after being asked counts as lost.
     """
     rig = run.cfg.rig
     run_dir = run.run_dir
@@ -200,6 +201,8 @@ def _wait_for_nodes(run, opts: UpOptions, stream, interrupted: list[str],
                 if info is not None:
                     exits[role] = info
         if len(exits) == len(roles):
+            if asked_at is None:  # what it does not wait for (a dashboard) stops now too
+                request_stop(run_dir, "the nodes ended")
             return exits
         signals = [s for s in interrupted if not s.startswith("timeout")]
         reasons = policy.reasons(sum(role in exits for role in EXIT_FILES), len(EXIT_FILES),
