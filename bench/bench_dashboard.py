@@ -133,20 +133,36 @@ def measure(windows: int, window_s: float) -> dict:
             for index in range(windows):
                 plain = plain_window(Path(tmp) / f"plain{index}", window_s)
                 page = page_window(Path(tmp) / f"page{index}", window_s, browser)
-                added = 100 * ((page["overrun_fraction"] or 0) - (plain["overrun_fraction"] or 0))
-                rounds.append({"round": index, "plain": plain, "page": page,
-                               "added_overrun_pp": added, "met": added <= GOAL_PP})
+                rounds.append(one_round(index, plain, page))
+                added = rounds[-1]["added_overrun_pp"]
                 print(f"round {index}: plain {plain['overruns']} overruns, page "
-                      f"{page['overruns']} (+{added:.3f} pp), dashboard "
+                      f"{page['overruns']} ({added:+.3f} pp), dashboard "
                       f"{page['cpu_share']['dashboard']:.1%} CPU, browser "
                       f"{page['cpu_share']['browser']:.1%}", file=sys.stderr, flush=True)
     finally:
         browser.quit()
+    return judge(rounds, windows, window_s)
+
+
+GOAL = "page_adds_at_most_0.1_pp_every_round"
+"""The goal's name in the result's ``met`` mapping (as every benchmark's, for ``rig bench``
+and the docs' results page)."""
+
+
+def one_round(index: int, plain: dict, page: dict) -> dict:
+    """One round's windows and what the page added to the plant's overrun fraction [pp]."""
+    added = 100 * ((page["overrun_fraction"] or 0) - (plain["overrun_fraction"] or 0))
+    return {"round": index, "plain": plain, "page": page, "added_overrun_pp": added,
+            "met": added <= GOAL_PP}
+
+
+def judge(rounds: list[dict], windows: int, window_s: float) -> dict:
+    """The result of the measured rounds: the goal, per round and for all of them."""
     shares = [r["page"]["cpu_share"] for r in rounds]
     return {"benchmark": "dashboard", "windows": windows, "window_s": window_s,
             "goal": f"page window overruns <= plain window + {GOAL_PP} percentage point, "
                     f"every round", "per_round": rounds,
-            "met": all(r["met"] for r in rounds),
+            "met": {GOAL: all(r["met"] for r in rounds)},
             "worst_added_overrun_pp": max(r["added_overrun_pp"] for r in rounds),
             "dashboard_cpu_share_max": max(s["dashboard"] for s in shares),
             "browser_cpu_share_max": max(s["browser"] for s in shares)}

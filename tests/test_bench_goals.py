@@ -21,3 +21,30 @@ def test_steal_time_is_the_eighth_field_of_the_cpu_line():
     stat = "cpu  78227 0 11031 252639 607 0 886 828 0 0\ncpu0 1 2 3 4 5 6 7 8 0 0\n"
     assert steal_s(stat) == 8.28
     assert steal_s("intr 1 2 3\n") is None and steal_s("cpu 1 2\n") is None
+
+
+def _round(index: int, added_pp: float) -> dict:
+    from bench.bench_dashboard import one_round
+
+    share = {"dashboard": 0.2, "browser": 0.5, "rig_up": 0.02}
+    return one_round(index, {"overrun_fraction": 0.001},
+                     {"overrun_fraction": 0.001 + added_pp / 100, "cpu_share": share})
+
+
+def test_the_dashboard_bench_names_its_goal_met_or_not():
+    from bench.bench_dashboard import GOAL, judge
+
+    met = judge([_round(0, 0.03), _round(1, -0.17)], windows=2, window_s=20.0)
+    assert goals_met(met) == {GOAL: True}
+    assert abs(met["worst_added_overrun_pp"] - 0.03) < 1e-9
+    missed = judge([_round(0, 0.03), _round(1, 0.925)], windows=2, window_s=20.0)
+    assert goals_met(missed) == {GOAL: False}
+
+
+def test_every_committed_result_gives_its_goals():
+    import json
+    from pathlib import Path
+
+    for path in sorted((Path(__file__).resolve().parents[1] / "bench" / "results").glob("*.json")):
+        goals = goals_met(json.loads(path.read_text()))
+        assert all(isinstance(ok, bool | None) for ok in goals.values()), path.name
