@@ -215,3 +215,26 @@ def test_a_page_that_draws_slower_than_the_updates_gets_fewer_not_a_queue():
     feed.series.append({"t": 1.0})
     callback()
     assert rows.data["t"][-1] != 1.0  # two updates not drawn again
+
+
+def test_a_page_not_ready_yet_is_sent_no_update_and_then_every_row_in_one():
+    """Until the browser says its document is ready (``drawn`` reported), a page is sent no
+    update (a browser still laying out the page took every queued update in turn, a minute
+    before it showed one); the rows wait and come in the first update after."""
+    from bokeh.document import Document
+
+    from bus.dashboard.page import build_page
+
+    feed = _LiveRows()
+    doc = Document()
+    build_page(doc, feed)
+    (callback,) = [c.callback for c in doc.session_callbacks]
+    rows, drawn = doc.get_model_by_name("rows"), doc.get_model_by_name("drawn")
+    for k in range(5):
+        feed.series.append({"t": 0.04 * k, "V": 200.0 + k})
+        callback()
+    assert rows.data["t"] == []  # not ready: nothing sent
+    drawn.text = "-Infinity"  # ready, no row drawn
+    callback()
+    assert rows.data["t"] == [0.04 * k for k in range(5)]
+    assert rows.data["V"][-1] == 204.0

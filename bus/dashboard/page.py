@@ -11,8 +11,9 @@ streams them into its chart source (``ColumnDataSource.stream`` with a rollover 
 the feed keeps), so each update sends a few rows, never the whole table; the browser itself
 moves the x range with the newest row over the window chosen (10 s, 60 s, the whole run).
 A browser that draws slower than that is sent no more than :data:`IN_FLIGHT` updates it has
-not drawn yet (it reports the newest row it painted in its ``drawn`` model): it gets fewer
-updates of more rows, never a queue of them that grows.
+not drawn yet (it reports the newest row it painted in its ``drawn`` model), and none before
+it reports its document ready: it gets fewer updates of more rows, never a queue of them
+that grows.
 A recorded run is loaded once, with a time slider that moves the window's end.  The chart
 source is named ``rows`` and the status panel ``status`` (what the browser test reads).
 """
@@ -249,11 +250,12 @@ def build_page(doc, feed, update_hz: float = 10.0, sample_hz: float = 25.0) -> N
         in_flight.append(rows["t"][-1])
 
     def behind() -> bool:
-        """The browser has not drawn :data:`IN_FLIGHT` of the updates it was sent."""
+        """The browser is not ready yet, or has not drawn :data:`IN_FLIGHT` of the updates it
+        was sent."""
         try:
             newest = float(drawn.text)
-        except ValueError:  # not reported yet (or not by a page of ours): no wait
-            return False
+        except ValueError:  # not ready yet (it reports once its document is): the rows wait
+            return True
         while in_flight and in_flight[0] <= newest:
             in_flight.popleft()
         return len(in_flight) >= IN_FLIGHT
