@@ -10,9 +10,11 @@ of ``--window-s`` simulated seconds (real time, default settings, free ports):
 
 Each window's plant-step figures come from its ``summary.json``; the page window also gives
 the CPU share (CPU seconds per wall second, over the run) of the dashboard process, of the
-browser and of ``rig up`` itself, the rows the page received and its canvas clears per
-second (each of its nine charts clears its two canvas layers on every redraw: about 180 a
-second at 10 updates a second says the page kept up).  The goal: in every round
+browser and of ``rig up`` itself, the rows the page received, the updates it received per
+second from its first rows and over the window's second half (``dashboard.update_hz`` says
+the page kept up) and its canvas clears per second
+(each of its nine charts clears its two canvas layers on every redraw: about 180 a second at
+10 updates a second).  The goal: in every round
 the page window's overrun fraction is at most the plain window's plus 0.1 percentage point.
 It prints one JSON line (``--output FILE`` also writes it, :mod:`bench.results_file`).
 
@@ -40,14 +42,21 @@ ROOT = Path(__file__).resolve().parents[1]
 GOAL_PP = 0.1
 """Most the page may add to the plant's overrun fraction [percentage points]."""
 REDRAWS_JS = """
-if (!(window.Bokeh && Bokeh.documents && Bokeh.documents[0])) return false;
+const rows = window.Bokeh && Bokeh.documents && Bokeh.documents[0] &&
+             Bokeh.documents[0].get_model_by_name('rows');
+if (!rows) return false;
 if (window.__clears === undefined) {
   window.__clears = 0;
+  window.__updates = 0;
   const proto = CanvasRenderingContext2D.prototype, clear = proto.clearRect;
   proto.clearRect = function() { window.__clears++; return clear.apply(this, arguments); };
+  rows.streaming.connect(() => window.__updates++);
 }
 return true;"""
-"""Counts the page's canvas clears (each chart clears its canvas on every redraw)."""
+"""Counts the page's canvas clears (each chart clears its canvas on every redraw) and the
+updates its chart source received (``streaming``)."""
+COUNTS_JS = "return [window.__clears || 0, performance.now(), window.__updates || 0];"
+"""The counts so far, with the page's clock [ms]."""
 FIGURES = ("count", "overruns", "overrun_fraction", "p50_s", "p99_s", "p999_s", "max_s")
 
 
@@ -96,7 +105,7 @@ def page_window(run_dir: Path, duration_s: float, browser) -> dict:
     started, rig_cpu, dash_cpu, page_cpu = (time.monotonic(), process_cpu_s(rig.pid),
                                            process_cpu_s(pid), browser_cpu_s(browser))
     browser.get(url)
-    counted, first, redraws = False, None, None
+    counted, counts = False, []  # COUNTS_JS every half second, once counting
     rows, ended, cpu = 0, started, (rig_cpu, dash_cpu, page_cpu)
     while rig.poll() is None:
         if not counted:  # count the charts' redraws (each clears its canvas) once loaded
@@ -107,19 +116,27 @@ def page_window(run_dir: Path, duration_s: float, browser) -> dict:
         rows = browser.execute_script(
             "const d = window.Bokeh && Bokeh.documents[0];"
             "const s = d && d.get_model_by_name('rows'); return s ? s.get_length() : 0;") or rows
-        redraws = browser.execute_script("return [window.__clears || 0, performance.now()];")
-        if counted and first is None:
-            first = redraws
+        if counted:
+            counts.append(browser.execute_script(COUNTS_JS))
         time.sleep(0.5)
     wall = max(1e-9, ended - started)
     browser.get("about:blank")  # no page left trying to reconnect during the next window
     summary = _summary(rig, duration_s)
-    per_s = None if first is None or redraws[1] <= first[1] else \
-        (redraws[0] - first[0]) / ((redraws[1] - first[1]) / 1e3)
-    return {**_figures(summary), "rows_on_page": rows, "canvas_clears_per_s": per_s,
+    while len(counts) > 1 and counts[-1][2] == counts[-2][2]:  # the rig stopping: no updates
+        counts.pop()
+    return {**_figures(summary), "rows_on_page": rows,
+            "canvas_clears_per_s": _rate(counts, 0), "updates_per_s": _rate(counts, 2),
+            "updates_per_s_second_half": _rate(counts[len(counts) // 2:], 2),
             "cpu_share": {"dashboard": (cpu[1] - dash_cpu) / wall,
                           "browser": (cpu[2] - page_cpu) / wall,
                           "rig_up": (cpu[0] - rig_cpu) / wall}}
+
+
+def _rate(counts: list, index: int) -> float | None:
+    """Per second of the page's clock, the growth of ``counts``' ``index``-th count."""
+    if len(counts) < 2 or counts[-1][1] <= counts[0][1]:
+        return None
+    return (counts[-1][index] - counts[0][index]) / ((counts[-1][1] - counts[0][1]) / 1e3)
 
 
 def measure(windows: int, window_s: float) -> dict:
@@ -165,7 +182,11 @@ def judge(rounds: list[dict], windows: int, window_s: float) -> dict:
             "met": {GOAL: all(r["met"] for r in rounds)},
             "worst_added_overrun_pp": max(r["added_overrun_pp"] for r in rounds),
             "dashboard_cpu_share_max": max(s["dashboard"] for s in shares),
-            "browser_cpu_share_max": max(s["browser"] for s in shares)}
+            "browser_cpu_share_max": max(s["browser"] for s in shares),
+            "page_updates_per_s_min": min((r["page"].get("updates_per_s") or 0.0)
+                                          for r in rounds),
+            "page_updates_per_s_second_half_min": min(
+                (r["page"].get("updates_per_s_second_half") or 0.0) for r in rounds)}
 
 
 def main(argv: list[str] | None = None) -> int:

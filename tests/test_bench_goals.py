@@ -28,7 +28,8 @@ def _round(index: int, added_pp: float) -> dict:
 
     share = {"dashboard": 0.2, "browser": 0.5, "rig_up": 0.02}
     return one_round(index, {"overrun_fraction": 0.001},
-                     {"overrun_fraction": 0.001 + added_pp / 100, "cpu_share": share})
+                     {"overrun_fraction": 0.001 + added_pp / 100, "cpu_share": share,
+                      "updates_per_s": 10.0 - index})
 
 
 def test_the_dashboard_bench_names_its_goal_met_or_not():
@@ -37,6 +38,7 @@ def test_the_dashboard_bench_names_its_goal_met_or_not():
     met = judge([_round(0, 0.03), _round(1, -0.17)], windows=2, window_s=20.0)
     assert goals_met(met) == {GOAL: True}
     assert abs(met["worst_added_overrun_pp"] - 0.03) < 1e-9
+    assert met["page_updates_per_s_min"] == 9.0  # the slowest round's page
     missed = judge([_round(0, 0.03), _round(1, 0.925)], windows=2, window_s=20.0)
     assert goals_met(missed) == {GOAL: False}
 

@@ -238,3 +238,27 @@ def test_a_page_not_ready_yet_is_sent_no_update_and_then_every_row_in_one():
     callback()
     assert rows.data["t"] == [0.04 * k for k in range(5)]
     assert rows.data["V"][-1] == 204.0
+
+
+def test_what_the_browser_reports_on_each_draw_is_in_no_layout():
+    """The ``drawn`` model the browser writes after every update it painted is in the page's
+    document (its session reads it) but in none of its layouts: a layout's Div that changes
+    makes BokehJS lay the whole page out again, nine charts included, on every update."""
+    from bokeh.document import Document
+    from bokeh.models import LayoutDOM
+
+    from bus.dashboard.page import build_page
+
+    doc = Document()
+    build_page(doc, _LiveRows())
+    drawn = doc.get_model_by_name("drawn")
+    assert drawn is not None  # found by name: in the document
+    laid_out, stack = [], list(doc.roots)
+    while stack:  # the layouts' children: a row's, a column's, a grid's (model, row, col)
+        model = stack.pop()
+        laid_out.append(model)
+        children = getattr(model, "children", None) or []
+        stack += [c[0] if isinstance(c, tuple) else c for c in children]
+    assert all(isinstance(model, LayoutDOM) for model in laid_out)
+    assert doc.get_model_by_name("status") in laid_out  # the walk reaches the panel's Divs
+    assert drawn not in laid_out

@@ -11,9 +11,9 @@ streams them into its chart source (``ColumnDataSource.stream`` with a rollover 
 the feed keeps), so each update sends a few rows, never the whole table; the browser itself
 moves the x range with the newest row over the window chosen (10 s, 60 s, the whole run).
 A browser that draws slower than that is sent no more than :data:`IN_FLIGHT` updates it has
-not drawn yet (it reports the newest row it painted in its ``drawn`` model), and none before
-it reports its document ready: it gets fewer updates of more rows, never a queue of them
-that grows.
+not drawn yet (it reports the newest row it painted in its ``drawn`` model, which is in
+no layout), and none before it reports its document ready: it gets fewer updates of more
+rows, never a queue of them that grows.
 A recorded run is loaded once, with a time slider that moves the window's end.  The chart
 source is named ``rows`` and the status panel ``status`` (what the browser test reads).
 """
@@ -220,7 +220,9 @@ def build_page(doc, feed, update_hz: float = 10.0, sample_hz: float = 25.0) -> N
     x_range, slider = _x_range(feed, window)
     state = {"cursor": 0, "ticks": 0, "stride": 1, "next": 0}
     in_flight: collections.deque[float] = collections.deque()  # newest t of each update sent
-    drawn = Div(text="", name="drawn", visible=False)  # the newest t the browser drew
+    # the newest t the browser drew: in the document (CustomJS args), in no layout (BokehJS
+    # lays the whole page out again whenever a laid-out Div changes)
+    drawn = Div(text="", name="drawn")
     painted = CustomJS(args={"source": source, "drawn": drawn}, code=DRAWN_JS)
     source.js_on_change("streaming", painted)
     source.js_on_change("data", painted)
@@ -289,8 +291,7 @@ def build_page(doc, feed, update_hz: float = 10.0, sample_hz: float = 25.0) -> N
                       f"{'live loop' if feed.live else 'recorded run'}</h2>"
                       f"<span style='font-size:9pt'>{KEY}</span>", width=1500)
     side = column(status, Div(text="<b>set point</b>"), *_controls(feed, message), message,
-                  Div(text="<b>window</b>"), window, Div(text="<b>frames</b>"), frames, drawn,
-                  width=400)
+                  Div(text="<b>window</b>"), window, Div(text="<b>frames</b>"), frames, width=400)
     charts = gridplot(_charts(source, x_range, feed.limits), ncols=COLUMNS, width=370,
                       height=200, toolbar_location="right")
     main = column(*([slider] if slider is not None else []), charts)
