@@ -11,11 +11,11 @@ of ``--window-s`` simulated seconds (real time, default settings, free ports):
 Each window's plant-step figures come from its ``summary.json``; the page window also gives
 the CPU share (CPU seconds per wall second, over the run) of the dashboard process, of the
 browser and of ``rig up`` itself, the rows the page received, the updates it received per
-second from its first rows and over the window's second half (``dashboard.update_hz`` says
-the page kept up) and its canvas clears per second
-(each of its nine charts clears its two canvas layers on every redraw: about 180 a second at
-10 updates a second).  The goal: in every round
-the page window's overrun fraction is at most the plain window's plus 0.1 percentage point.
+second from its first rows to its last update and over the second half of that
+(``dashboard.update_hz`` says the page kept up) and its canvas clears per second (each of
+its nine charts clears its two canvas layers on every redraw: about 180 a second at 10
+updates a second).  The goal: in every round the page window's overrun fraction is at most
+the plain window's plus 0.1 percentage point.
 It prints one JSON line (``--output FILE`` also writes it, :mod:`bench.results_file`).
 
 Run: ``python -m bench.bench_dashboard [--windows 3] [--window-s 20]`` (needs ``chromium``
