@@ -112,7 +112,8 @@ def _cases() -> dict:
                      lambda run, err: (run / "config.json").exists(), _offline),
         "scenario": (["scenario", "perturbation", "--duration", "40000", "--run-dir", "{run}"],
                      lambda run, err: (run / "config.json").exists(), _offline),
-        "sweep": (["sweep", "--from", "0.02", "--to", "0.14", "--step", "0.02", "--duration",
+        # 61 points: a fast host ran 7 of them in under a second, before the signal came
+        "sweep": (["sweep", "--from", "0.02", "--to", "0.14", "--step", "0.002", "--duration",
                    "20", "--workers", "1", "--run-dir", "{run}"], _progress(" 1/"), _sweep),
         "envelope": (["envelope", "--axes", "V", "--points", "30", "--workers", "1",
                       "--duration", "20", "--run-dir", "{run}"], _progress(" 1/"),

@@ -74,3 +74,30 @@ def test_two_process_sweep_points_agree_with_the_in_process_verdicts(tmp_path, r
         assert over_bus.verdict == offline.verdict, (period, over_bus, offline)
         if not realtime:  # lockstep over the bus is bit-identical to the in-process harness
             assert over_bus.growth_rate == offline.growth_rate
+
+
+def test_a_stop_signal_after_the_last_point_waits_for_the_sweep_to_be_written(tmp_path,
+                                                                             monkeypatch):
+    """A real SIGTERM that arrives once every point has run (here while the prediction is
+    computed, as it did on a fast host) is held: the sweep is written whole, not lost, and
+    the command says the signal came too late to stop anything (it ended with exit 3 and no
+    ``sweep.json``)."""
+    import os
+    import signal
+
+    import scripts.offline.sweep as engine
+    from scripts.cli.main import main
+
+    predict = engine.predict_critical_T
+
+    def signalled_meanwhile(cfg):
+        os.kill(os.getpid(), signal.SIGTERM)
+        return predict(cfg)
+
+    monkeypatch.setattr(engine, "predict_critical_T", signalled_meanwhile)
+    code = main(["sweep", "--from", "0.06", "--to", "0.09", "--step", "0.03", "--duration",
+                 "5", "--workers", "1", "--no-progress", "--run-dir", str(tmp_path)])
+    written = json.loads((tmp_path / "sweep.json").read_text())
+    assert code == 0 and written["interrupted"] is None
+    assert {0.06, 0.09} <= {row["T"] for row in written["rows"]}  # and the bisection's
+    assert written["bracket"] is not None and written["critical_T_predicted"] is not None

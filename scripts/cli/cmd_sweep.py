@@ -6,6 +6,7 @@ import sys
 
 from bus.runtime.arguments import add_config_arguments, load_from_args, number, seconds
 from bus.runtime.records import CsvLog
+from bus.runtime.signals import StopSignals
 from config.scenario_catalog import load_scenario
 from config.verdicts import Verdict
 from scripts.cli.output import print_json
@@ -81,23 +82,27 @@ def run(args) -> int:
             str(directory / "points"),
         )
         workers, mode = 1, runner.mode
-    result = sweep(
-        cfg,
-        scenario,
-        periods,
-        args.duration,
-        tolerance_s=args.tolerance,
-        workers=workers,
-        runner=runner,
-        progress=not args.no_progress and not args.json,
-    )
-    result["configuration"]["harness"] = mode
-    write_config(directory, cfg)
-    write_json(directory / "sweep.json", result)
-    if result["rows"]:
-        write_rows(directory / "sweep.csv", result["rows"])
-        plot_sweep(directory / "sweep.png", result)
+    with StopSignals() as held:  # a signal after the points waits: the sweep is written whole
+        result = sweep(
+            cfg,
+            scenario,
+            periods,
+            args.duration,
+            tolerance_s=args.tolerance,
+            workers=workers,
+            runner=runner,
+            progress=not args.no_progress and not args.json,
+        )
+        result["configuration"]["harness"] = mode
+        write_config(directory, cfg)
+        write_json(directory / "sweep.json", result)
+        if result["rows"]:
+            write_rows(directory / "sweep.csv", result["rows"])
+            plot_sweep(directory / "sweep.png", result)
     result["run_dir"] = str(directory)
+    if held.first and not result["interrupted"]:
+        print(f"rig sweep: {held.first} came after the last point; the sweep is complete, "
+              f"written to {directory}", file=sys.stderr)
     failed = [row for row in result["rows"] if row["verdict"] == Verdict.FAILED]
     for row in failed:
         print(f"rig sweep: point T = {row['T']} s failed: {row['note']}", file=sys.stderr)

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from tqdm import tqdm
 
+from bus.runtime.signals import StopSignals
 from config.errors import ConfigError, HilrigError
 from config.full_config import RigConfig, check_sample_time
 from config.loader import with_setting
@@ -198,7 +199,9 @@ def sweep(
     ``critical_T_predicted``, ``configuration``, ``rows`` (every point, sorted by T), the
     bracket ``[T_stable, T_unstable]`` the measurement ends with, ``failed`` (the T of the
     points whose run failed) and ``interrupted``: the stop signal that ended the sweep early
-    (the points that finished are kept), else ``None``.
+    (the points that finished are kept), else ``None``.  A signal raises only while points
+    run; a caller that writes the result holds signals around this call
+    (:class:`~bus.runtime.signals.StopSignals`), so that one arriving after the points waits.
     """
     periods = usable_periods(cfg, periods)
     bar = tqdm(total=len(periods), desc="sweep", unit="T", disable=not progress, leave=False)
@@ -213,21 +216,23 @@ def sweep(
                 bar.update(1)
 
         try:
-            run(periods)
-            bracket = _first_bracket(sorted(points, key=lambda p: p.T))
-            while bracket and bracket[1] - bracket[0] > 2 * tolerance_s:
-                low, high = bracket
-                inner = _on_plant_steps(cfg, np.linspace(low, high, workers + 2)[1:-1], low,
-                                        high)
-                if not inner:
-                    break
-                bar.total += len(inner)
-                run(inner)
-                ordered = sorted(points, key=lambda p: p.T)
-                candidates = [p for p in ordered if low <= p.T <= high]
-                bracket = _first_bracket(candidates) or bracket
-                if bracket == (low, high):
-                    break
+            with StopSignals(raising=True) as stops:  # a signal ends the points, not what follows
+                stops.check()  # one the caller already holds
+                run(periods)
+                bracket = _first_bracket(sorted(points, key=lambda p: p.T))
+                while bracket and bracket[1] - bracket[0] > 2 * tolerance_s:
+                    low, high = bracket
+                    inner = _on_plant_steps(cfg, np.linspace(low, high, workers + 2)[1:-1],
+                                            low, high)
+                    if not inner:
+                        break
+                    bar.total += len(inner)
+                    run(inner)
+                    ordered = sorted(points, key=lambda p: p.T)
+                    candidates = [p for p in ordered if low <= p.T <= high]
+                    bracket = _first_bracket(candidates) or bracket
+                    if bracket == (low, high):
+                        break
         except KeyboardInterrupt as exc:  # the running points finish, the queued ones not
             interrupted = getattr(exc, "signal_name", "SIGINT")
             pool.shutdown(wait=False, cancel_futures=True)
