@@ -131,3 +131,23 @@ def test_a_signal_once_the_points_are_done_waits_until_the_files_are_written(
     assert all(r["class"] != env.NOT_RUN for r in report["sweep"]["single"]["rho"]["rows"])
     assert (tmp_path / "envelope.csv").is_file() and (tmp_path / "envelope.png").is_file()
     assert json.loads(capsys.readouterr().out) == report
+
+
+def test_a_signal_while_the_boundaries_are_found_waits_too(tmp_path, monkeypatch):
+    """After the last point, before the run directory: the boundaries of the points that ran
+    are computed, and a signal then ended the command with exit 3 and no ``envelope.json``."""
+    import os
+    import signal
+
+    real_boundaries = env.boundaries
+
+    def signalled_boundaries(cfg, axis, rows):
+        os.kill(os.getpid(), signal.SIGTERM)
+        return real_boundaries(cfg, axis, rows)
+
+    monkeypatch.setattr(env, "boundaries", signalled_boundaries)
+    code = main(["envelope", "--axes", "rho", "--points", "2", "--duration", "2",
+                 "--workers", "1", "--run-dir", str(tmp_path), "--json"])
+    report = json.loads((tmp_path / "envelope.json").read_text())
+    assert code == 0 and report["interrupted"] is False
+    assert all(r["class"] != env.NOT_RUN for r in report["sweep"]["single"]["rho"]["rows"])

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from bus.runtime.signals import StopSignals
 from config.aircraft_schema import FlightCondition
 from config.errors import HilrigError
 from config.full_config import RigConfig
@@ -192,7 +193,8 @@ def run_points(cfg, points, controller, duration=None, workers=None, progress=Tr
 
     A Ctrl-C (``KeyboardInterrupt``) ends the sweep early: the rows of the points that
     finished are returned, the others have the class :data:`NOT_RUN`
-    (:func:`unfinished` counts them).
+    (:func:`unfinished` counts them).  A signal raises only while points run; the caller
+    holds signals around the rest (:func:`scripts.offline.envelope_report.run_envelope`).
     """
     from tqdm import tqdm
 
@@ -203,19 +205,21 @@ def run_points(cfg, points, controller, duration=None, workers=None, progress=Tr
     results: list[dict | None] = [None] * len(jobs)
     futures: dict = {}
     try:
-        if workers == 1:
-            for i, job in enumerate(jobs):
-                results[i] = evaluate(job)
-                bar.update()
-        else:
-            with process_pool(workers, ignore_interrupt=True) as pool:
-                futures = {pool.submit(evaluate, job): i for i, job in enumerate(jobs)}
-                try:
-                    for future in as_completed(futures):
-                        results[futures[future]] = future.result()
-                        bar.update()
-                except KeyboardInterrupt:  # the running points finish, the queued ones not
-                    pool.shutdown(wait=False, cancel_futures=True)
+        with StopSignals(raising=True) as stops:  # a signal ends the points, not what follows
+            stops.check()  # one the caller already holds
+            if workers == 1:
+                for i, job in enumerate(jobs):
+                    results[i] = evaluate(job)
+                    bar.update()
+            else:
+                with process_pool(workers, ignore_interrupt=True) as pool:
+                    futures = {pool.submit(evaluate, job): i for i, job in enumerate(jobs)}
+                    try:
+                        for future in as_completed(futures):
+                            results[futures[future]] = future.result()
+                            bar.update()
+                    except KeyboardInterrupt:  # the running points finish, the queued not
+                        pool.shutdown(wait=False, cancel_futures=True)
     except KeyboardInterrupt:
         pass
     for future, i in futures.items():  # points that finished while the pool wound down

@@ -37,18 +37,15 @@ def run_envelope(cfg, controllers: list[str], axes: list[str], grid: list[str] |
     kwargs = {"points": points, "duration": duration, "workers": workers}
     results: dict = {}
     interrupted = False
-    for controller in controllers:
-        try:
+    with StopSignals():  # a signal ends the points only (run_points); else it waits
+        for controller in controllers:
             if grid:
                 results[controller] = env.grid(cfg, tuple(grid), controller, **kwargs)
             else:
                 results[controller] = env.sweep(cfg, axes, controller, **kwargs)
-        except KeyboardInterrupt:
-            interrupted = True
-        if interrupted or env.unfinished(results[controller]):
-            interrupted = True
-            break
-    with StopSignals():  # a signal now waits: what finished is written whole
+            if env.unfinished(results[controller]):
+                interrupted = True
+                break
         directory = new_run_dir("envelope", explicit=run_dir)
         write_config(directory, cfg)
         report = {"criteria": cfg.envelope.criteria.model_dump(),
