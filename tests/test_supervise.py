@@ -28,9 +28,9 @@ from tests.rig_cli import LOADED_HOST_SETS, STATUS_WAIT_S, start_rig, zenoh_endp
 from tests.test_telemetry import free_udp_port, ground_station
 
 
-def _start(args: list[str], log: Path) -> subprocess.Popen:
+def _start(args: list[str], log: Path, **popen) -> subprocess.Popen:
     """``rig up ARGS`` in the background, its stderr in ``log``."""
-    return start_rig("up", *args, stderr=log.open("w"), stdin=subprocess.DEVNULL)
+    return start_rig("up", *args, stderr=log.open("w"), stdin=subprocess.DEVNULL, **popen)
 
 
 def _zenoh_sets(port: int) -> list[str]:
@@ -39,10 +39,12 @@ def _zenoh_sets(port: int) -> list[str]:
 
 def _start_nodes(tmp_path: Path, roles=("plant", "flight_computer"), extra=None,
                  tag: str = "") -> dict:
-    """``rig up --node ROLE`` processes (``extra``: role -> more arguments)."""
+    """``rig up --node ROLE`` processes (``extra``: role -> more arguments), each with its
+    node in a process group of its own, as in a container of its own."""
     common = ["--set", f"rig.runs_dir={tmp_path / 'runs'}"]
     return {role: _start(["--node", role, *common, *(extra or {}).get(role, [])],
-                         tmp_path / f"{role}{tag}.log") for role in roles}
+                         tmp_path / f"{role}{tag}.log", start_new_session=True)
+            for role in roles}
 
 
 def _rig(tmp_path: Path, supervisor_args: list[str], roles=("plant", "flight_computer"),
@@ -135,8 +137,8 @@ def test_a_killed_node_container_aborts_the_run(tmp_path):
             break
         time.sleep(0.2)
     assert status, "the plant never ran"
-    os.kill(status["pid"], signal.SIGKILL)
-    nodes["plant"].kill()
+    assert os.getpgid(status["pid"]) == nodes["plant"].pid  # the container's two processes
+    os.killpg(nodes["plant"].pid, signal.SIGKILL)  # at once: the wrapper records no exit
     started = time.monotonic()
     out, _ = supervisor.communicate(timeout=120)
     nodes["flight_computer"].wait(timeout=60)
