@@ -76,8 +76,8 @@ def test_two_process_sweep_points_agree_with_the_in_process_verdicts(tmp_path, r
             assert over_bus.growth_rate == offline.growth_rate
 
 
-def test_a_stop_signal_after_the_last_point_waits_for_the_sweep_to_be_written(tmp_path,
-                                                                             monkeypatch):
+def test_a_stop_signal_after_the_last_point_waits_for_the_sweep_to_be_written(
+        tmp_path, monkeypatch, capsys):
     """A real SIGTERM that arrives once every point has run (here while the prediction is
     computed, as it did on a fast host) is held: the sweep is written whole, not lost, and
     the command says the signal came too late to stop anything (it ended with exit 3 and no
@@ -101,3 +101,4 @@ def test_a_stop_signal_after_the_last_point_waits_for_the_sweep_to_be_written(tm
     assert code == 0 and written["interrupted"] is None
     assert {0.06, 0.09} <= {row["T"] for row in written["rows"]}  # and the bisection's
     assert written["bracket"] is not None and written["critical_T_predicted"] is not None
+    assert "SIGTERM came after the last point" in capsys.readouterr().err
