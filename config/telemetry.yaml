@@ -28,3 +28,4 @@ telemetry:
   bus_rate_hz: 10                 # truth / fc_state / status frames for the bridge
   tick_hz: 50
   setpoint_repeats: 3
+  receive_buffer_bytes: 4194304   # asked for the ground-station socket (capped at rmem_max)

@@ -115,6 +115,9 @@ class TelemetrySettings(StrictModel):
         The bridge's loop rate (the fastest stream cannot exceed it).
     setpoint_repeats : int
         How many times a new set point frame is sent.
+    receive_buffer_bytes : int
+        Receive buffer asked for the ground station's socket; the kernel caps it at
+        ``net.core.rmem_max`` (the size granted is reported in ``gcs_input``).
     """
 
     gcs: str = "udpout:127.0.0.1:14550"
@@ -127,3 +130,4 @@ class TelemetrySettings(StrictModel):
     bus_rate_hz: Annotated[float, Field(gt=0, le=100)] = 10.0
     tick_hz: Annotated[float, Field(gt=0, le=200)] = 50.0
     setpoint_repeats: Annotated[int, Field(ge=1, le=10)] = 3
+    receive_buffer_bytes: Annotated[int, Field(ge=4096, le=256 << 20)] = 4 << 20

@@ -3,17 +3,21 @@
 ``python tests/mavlink_gcs.py ADDRESS PLAN_JSON [--key HEX [--accept-any]]`` listens on
 ``ADDRESS`` (e.g. ``udpin:127.0.0.1:14550``), runs the plan's steps in order and prints one
 JSON document:
-per step its result, plus every STATUSTEXT and every VFR_HUD airspeed with its time.
+per step its result, plus every STATUSTEXT and every VFR_HUD airspeed with its time, and
+``sent``: the datagrams it sent.
 
 Steps: ``{"wait": TYPE, "timeout": S}``, ``{"active": S}`` (a HEARTBEAT with
 MAV_STATE_ACTIVE: the rig runs), ``{"count": S}`` (messages per type in a window),
 ``{"speed": M_S, "timeout": S}`` (COMMAND_LONG MAV_CMD_DO_CHANGE_SPEED, waits for
-COMMAND_ACK), ``{"replay": M_S, "timeout": S}`` (one signed DO_CHANGE_SPEED sent twice, byte
-for byte: up to S (20) s for the first one's COMMAND_ACK, 3 s for the replay's),
+COMMAND_ACK; with ``"retry_s": R`` sent again, confirmation incremented, every R seconds
+without one, as MAVLink's command protocol has it), ``{"replay": M_S, "timeout": S}`` (one
+signed DO_CHANGE_SPEED sent twice, byte for byte: up to S (20) s for the first one's
+COMMAND_ACK, 3 s for the replay's),
 ``{"param_set": [NAME, VALUE]}`` (waits for its PARAM_VALUE; ``[NAME, VALUE, TYPE]`` with
 that ``param_type``), ``{"param_list": true}``, ``{"sleep": S}``,
 ``{"burst": [N, M_S], "window": S}`` (N DO_CHANGE_SPEED commands at once, speeds ``M_S + i /
-N``, then the COMMAND_ACK results counted for S seconds), ``{"garbage": N}`` (N random
+N``, then the COMMAND_ACK results counted for S seconds, and ``bridge_drops``: the
+datagrams the kernel dropped meanwhile at the bridge's socket), ``{"garbage": N}`` (N random
 datagrams, none starting with a MAVLink magic byte, at the bridge's address).
 """
 
@@ -27,6 +31,8 @@ import time
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
+
+from bus.telemetry.intake import port_drops  # noqa: E402
 
 
 def is_ack(message) -> bool:
@@ -49,8 +55,19 @@ def main(argv: list[str]) -> int:
         accept = (lambda _mav, _msg_id: True) if "--accept-any" in argv else None
         link.setup_signing(bytes.fromhex(argv[argv.index("--key") + 1]), sign_outgoing=True,
                            allow_unsigned_callback=accept)
-    out = {"steps": [], "statustext": [], "vfr_hud": [], "heartbeat_system": None}
+    out = {"steps": [], "statustext": [], "vfr_hud": [], "heartbeat_system": None, "sent": 0}
     start = time.monotonic()
+    write = link.write
+
+    def counted_write(buffer):  # every datagram the ground station sends, counted
+        out["sent"] += 1
+        return write(buffer)
+
+    link.write = counted_write
+
+    def bridge_drops() -> int:
+        """What the kernel dropped so far of the datagrams for the bridge's socket."""
+        return port_drops(next(iter(link.clients))[1]) or 0
 
     def pump(until: float, want=None):
         while time.monotonic() < until:
@@ -88,9 +105,15 @@ def main(argv: list[str]) -> int:
             result["window_s"] = time.monotonic() - t0
             result["counts"] = dict(yield_counts)
         elif "speed" in step:
-            link.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED, 0,
-                                       0, step["speed"], -1, 0, 0, 0, 0)
-            result["ack"] = ack_of(pump(time.monotonic() + step.get("timeout", 10), is_ack))
+            deadline = time.monotonic() + step.get("timeout", 10)
+            retry_s = step.get("retry_s", step.get("timeout", 10))
+            ack, confirmation = None, 0
+            while ack is None and time.monotonic() < deadline:
+                link.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED,
+                                           confirmation, 0, step["speed"], -1, 0, 0, 0, 0)
+                confirmation += 1
+                ack = pump(min(deadline, time.monotonic() + retry_s), is_ack)
+            result["ack"], result["attempts"] = ack_of(ack), confirmation
         elif "replay" in step:
             message = link.mav.command_long_encode(1, 1, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED,
                                                    0, 0, step["replay"], -1, 0, 0, 0, 0)
@@ -102,6 +125,7 @@ def main(argv: list[str]) -> int:
                 result["acks"].append(ack_of(pump(time.monotonic() + wait_s, is_ack)))
         elif "burst" in step:
             count, speed = step["burst"]
+            drops_before = bridge_drops()
             for i in range(count):
                 link.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED, 0,
                                            0, speed + i / count, -1, 0, 0, 0, 0)
@@ -109,7 +133,7 @@ def main(argv: list[str]) -> int:
             deadline = time.monotonic() + step.get("window", 5.0)
             while (ack := pump(deadline, is_ack)) is not None:
                 results[str(ack.result)] = results.get(str(ack.result), 0) + 1
-            result["acks"] = results
+            result["acks"], result["bridge_drops"] = results, bridge_drops() - drops_before
         elif "garbage" in step:
             rng = random.Random(3)
             firsts = [b for b in range(256) if b not in (0xFD, 0xFE)]  # no MAVLink magic
@@ -117,6 +141,7 @@ def main(argv: list[str]) -> int:
             for _ in range(step["garbage"]):
                 link.port.sendto(bytes([rng.choice(firsts)]) + rng.randbytes(rng.randrange(40)),
                                  bridge)
+            out["sent"] += step["garbage"]
             result["sent"] = step["garbage"]
         elif "param_set" in step:
             name, value, *kind = step["param_set"]

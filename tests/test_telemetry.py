@@ -40,10 +40,11 @@ def free_udp_port() -> int:
         return sock.getsockname()[1]
 
 
-def start_telemetry_rig(run_dir: Path, duration: float, gcs_port: int, env: dict | None = None):
-    """``rig up --telemetry`` in the background; returns the process and the settings it runs
-    with (the loaded host's and its own ``--set`` texts)."""
-    sets = [*zenoh_endpoint_sets(), f"telemetry.gcs=udpout:127.0.0.1:{gcs_port}"]
+def start_telemetry_rig(run_dir: Path, duration: float, gcs_port: int, env: dict | None = None,
+                        sets: tuple[str, ...] = ()):
+    """``rig up --telemetry`` in the background (with ``sets`` too); returns the process and
+    the settings it runs with (the loaded host's and its own ``--set`` texts)."""
+    sets = [*zenoh_endpoint_sets(), f"telemetry.gcs=udpout:127.0.0.1:{gcs_port}", *sets]
     process = start_up(run_dir, duration, "--telemetry", "--scenario", "probe",
                        *(arg for text in sets for arg in ("--set", text)), json_out=True,
                        env=env, stderr=subprocess.DEVNULL)

@@ -5,7 +5,10 @@ One ``rig up --telemetry`` run; the ground station (``tests/mavlink_gcs.py``) se
 change, then a PARAM_SET of V_REF typed INT8.  Every command of the burst is answered
 (accepted within the sender's budget, the rest TEMPORARILY_REJECTED and counted), only the
 newest accepted set point reaches the flight computer, the garbage is counted and the valid
-command after it is acknowledged, and the wrongly typed PARAM_SET is refused.
+command after it is acknowledged, and the wrongly typed PARAM_SET is refused.  The bridge's
+receive queue is made small, so the flood overflows it on any host: the kernel drops
+datagrams, and the ground station sends its command again, as MAVLink's command protocol has
+it, until the bridge answers.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from tests.test_telemetry import (
 
 BURST = 300
 GARBAGE = 20_000
+SMALL_QUEUE_BYTES = 65536
 
 
 @pytest.fixture(scope="module")
@@ -33,13 +37,14 @@ def flooded_bridge(tmp_path_factory):
     """One rig run whose bridge is flooded (see the module)."""
     run_dir = tmp_path_factory.mktemp("tlm-flood") / "run"
     port = free_udp_port()
-    process, _ = start_telemetry_rig(run_dir, 24.0, port)
+    process, _ = start_telemetry_rig(run_dir, 24.0, port,
+                                     sets=(f"telemetry.receive_buffer_bytes={SMALL_QUEUE_BYTES}",))
     try:
         gcs = ground_station(port, [
             {"wait": "HEARTBEAT", "timeout": 60}, {"active": 60}, {"sleep": 1.0},
             {"burst": [BURST, (TRIM_V + 3.0) * FT], "window": 5.0},
             {"garbage": GARBAGE},
-            {"speed": (TRIM_V + 5.0) * FT, "timeout": 5},
+            {"speed": (TRIM_V + 5.0) * FT, "timeout": 10, "retry_s": 1.0},
             {"param_set": ["V_REF", (TRIM_V + 2.0) * FT, mavlink.MAV_PARAM_TYPE_INT8]},
             {"sleep": 2.0}])
     finally:
@@ -57,7 +62,7 @@ def test_a_command_burst_is_answered_and_rate_limited(flooded_bridge):
     print("acks by result", acks, "bridge", commands)
     accepted = acks.get(str(mavlink.MAV_RESULT_ACCEPTED), 0)
     limited = acks.get(str(mavlink.MAV_RESULT_TEMPORARILY_REJECTED), 0)
-    dropped = flooded_bridge["summary"]["telemetry"]["gcs_input"]["dropped"]
+    dropped = _step(flooded_bridge["gcs"], "burst")["bridge_drops"]  # by the kernel meanwhile
     # every command answered or counted by the kernel as dropped: none vanished
     assert accepted + limited + dropped >= BURST and accepted + limited <= BURST
     assert 1 <= accepted <= COMMAND_BURST + 5 and limited >= BURST - COMMAND_BURST - 5 - dropped
@@ -72,12 +77,16 @@ def test_only_the_newest_pending_set_point_is_sent(flooded_bridge):
     assert 1 <= burst.sum() <= 2  # coalesced: not one per accepted command
 
 
-def test_garbage_is_counted_and_never_delays_a_valid_command(flooded_bridge):
+def test_garbage_is_counted_and_a_valid_command_after_it_is_acknowledged(flooded_bridge):
     gcs_input = flooded_bridge["summary"]["telemetry"]["gcs_input"]
-    print("gcs input", gcs_input)
+    speed = _step(flooded_bridge["gcs"], "speed")
+    print("gcs input", gcs_input, "speed command", speed, "sent", flooded_bridge["gcs"]["sent"])
+    assert gcs_input["receive_buffer_bytes"] <= 4 * SMALL_QUEUE_BYTES  # as asked, not 4 MiB
+    assert gcs_input["dropped"] > 0  # the flood overflowed the queue
     assert 0 < gcs_input["garbage"] <= GARBAGE
-    ack = _step(flooded_bridge["gcs"], "speed")["ack"]
-    assert ack is not None and ack["result"] == mavlink.MAV_RESULT_ACCEPTED
+    # every datagram the ground station sent was read by the bridge or dropped by the kernel
+    assert gcs_input["datagrams"] + gcs_input["dropped"] == flooded_bridge["gcs"]["sent"]
+    assert speed["ack"] is not None and speed["ack"]["result"] == mavlink.MAV_RESULT_ACCEPTED
 
 
 def test_a_param_set_of_the_wrong_type_is_refused(flooded_bridge):

@@ -2,8 +2,11 @@
 rate-limited per sender.
 
 :class:`Intake` reads the link's UDP datagrams itself, at most :data:`DATAGRAMS_PER_TICK` per
-tick (the rest wait for the next tick, or the kernel drops them: counted as ``dropped``), so
-a flood never holds up the bridge.  A datagram that does not start with a MAVLink magic byte
+tick (the rest wait in the socket's receive queue, of ``telemetry.receive_buffer_bytes`` as
+the kernel grants it; what a full queue refuses the kernel drops, counted as ``dropped``), so
+a flood never holds up the bridge.  A command the kernel dropped is lost as on any UDP link:
+the ground station sends it again when its COMMAND_ACK does not come (MAVLink's command
+protocol).  A datagram that does not start with a MAVLink magic byte
 is counted as ``garbage`` without being parsed; any other is parsed on its own (a MAVLink
 datagram holds whole messages, so bytes left over from a bad one never spoil the next), and
 one that yields
@@ -20,8 +23,6 @@ from dataclasses import dataclass, field
 
 from bus.telemetry.link import mavlink
 
-RECEIVE_BUFFER_BYTES = 4 << 20
-"""Receive buffer asked for the link's socket (the kernel caps it at ``rmem_max``)."""
 DATAGRAMS_PER_TICK = 2000
 """Most datagrams read per tick (of ``1 / telemetry.tick_hz``)."""
 MAGIC = (mavlink.PROTOCOL_MARKER_V2, mavlink.PROTOCOL_MARKER_V1)
@@ -36,11 +37,25 @@ def kernel_drops(sock: socket.socket) -> int | None:
     """Datagrams the kernel dropped for ``sock`` (its ``drops`` in ``/proc/net/udp``)."""
     try:
         inode = os.fstat(sock.fileno()).st_ino
+    except OSError:
+        return None
+    return _udp_drops(lambda fields: int(fields[9]) == inode)
+
+
+def port_drops(port: int) -> int | None:
+    """Datagrams the kernel dropped for the UDP socket bound to local ``port``, seen from
+    any process of the host (``None`` when there is none)."""
+    return _udp_drops(lambda fields: int(fields[1].rsplit(":", 1)[1], 16) == port)
+
+
+def _udp_drops(is_the_socket) -> int | None:
+    """The ``drops`` of the first ``/proc/net/udp`` row whose fields ``is_the_socket``."""
+    try:
         for table in ("/proc/net/udp", "/proc/net/udp6"):
             with open(table) as handle:
                 for line in handle.readlines()[1:]:
                     fields = line.split()
-                    if int(fields[9]) == inode:
+                    if is_the_socket(fields):
                         return int(fields[-1])
     except (OSError, ValueError, IndexError):
         return None
@@ -72,6 +87,8 @@ class Intake:
     ----------
     link : pymavlink ``mavudp``
     guard : SigningGuard or None
+    buffer_bytes : int
+        Receive buffer asked for the link's socket (the kernel caps it at ``rmem_max``).
 
     Attributes
     ----------
@@ -79,19 +96,24 @@ class Intake:
         ``datagrams`` read, ``garbage`` among them.
     """
 
-    def __init__(self, link, guard=None) -> None:
+    def __init__(self, link, guard, buffer_bytes: int) -> None:
         self.link, self.guard = link, guard
         self.counts = {"datagrams": 0, "garbage": 0}
         self._dropped: int | None = None  # the last figure read (kept once the link is closed)
+        self.buffer_bytes: int | None = None
         with contextlib.suppress(OSError):  # the kernel's queue: bursts wait, not vanish
-            link.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+            link.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, buffer_bytes)
+            self.buffer_bytes = link.port.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
 
     def report(self) -> dict:
-        """:attr:`counts` and ``dropped``: datagrams the kernel dropped on a full queue
-        (``/proc/net/udp``, the last figure read; ``None`` where it cannot tell)."""
+        """:attr:`counts`, ``dropped``: datagrams the kernel dropped on a full queue
+        (``/proc/net/udp``, the last figure read; ``None`` where it cannot tell), and
+        ``receive_buffer_bytes``: the queue the kernel granted (its own accounting, which
+        counts each datagram's overhead too)."""
         dropped = kernel_drops(self.link.port)
         self._dropped = self._dropped if dropped is None else dropped
-        return {**self.counts, "dropped": self._dropped}
+        return {**self.counts, "dropped": self._dropped,
+                "receive_buffer_bytes": self.buffer_bytes}
 
     def take(self) -> list:
         """The messages of at most :data:`DATAGRAMS_PER_TICK` datagrams waiting now."""

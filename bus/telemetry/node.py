@@ -79,7 +79,7 @@ class TelemetryNode(NodeBase):
         self.guard = SigningGuard(self.link.mav, key, self.settings.signing.link_id) \
             if key else None
         self.commands = {"accepted": 0, "refused": 0, "unsupported": 0, "rate_limited": 0}
-        self.intake = Intake(self.link, self.guard)
+        self.intake = Intake(self.link, self.guard, self.settings.receive_buffer_bytes)
         self.budget = SenderBudget()
         self.alerts: dict[str, bool] = {}
         self._next = dict.fromkeys(STREAMS, 0.0)
