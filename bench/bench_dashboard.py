@@ -14,8 +14,9 @@ browser and of ``rig up`` itself, the rows the page received, the updates it rec
 second from its first rows to its last update and over the second half of that
 (``dashboard.update_hz`` says the page kept up) and its canvas clears per second (each of
 its nine charts clears its two canvas layers on every redraw: about 180 a second at 10
-updates a second).  The goal: in every round the page window's overrun fraction is at most
-the plain window's plus 0.1 percentage point.
+updates a second).  The goals, in every round: the page window's overrun fraction is at most
+the plain window's plus 0.1 percentage point, and the page received at least 10 updates a
+second.
 It prints one JSON line (``--output FILE`` also writes it, :mod:`bench.results_file`).
 
 Run: ``python -m bench.bench_dashboard [--windows 3] [--window-s 20]`` (needs ``chromium``
@@ -41,6 +42,8 @@ from tools.browser import browser_cpu_s, open_browser, pin_browser, process_cpu_
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_PP = 0.1
 """Most the page may add to the plant's overrun fraction [percentage points]."""
+GOAL_UPDATES_HZ = 10.0
+"""Fewest updates a second the page must receive, from its first rows to its last update."""
 REDRAWS_JS = """
 const rows = window.Bokeh && Bokeh.documents && Bokeh.documents[0] &&
              Bokeh.documents[0].get_model_by_name('rows');
@@ -162,24 +165,30 @@ def measure(windows: int, window_s: float) -> dict:
 
 
 GOAL = "page_adds_at_most_0.1_pp_every_round"
-"""The goal's name in the result's ``met`` mapping (as every benchmark's, for ``rig bench``
-and the docs' results page)."""
+"""The cost goal's name in the result's ``met`` mapping (as every benchmark's, for ``rig
+bench`` and the docs' results page)."""
+UPDATES_GOAL = "page_receives_at_least_10_updates_per_s_every_round"
+"""The update-rate goal's name in ``met``."""
 
 
 def one_round(index: int, plain: dict, page: dict) -> dict:
-    """One round's windows and what the page added to the plant's overrun fraction [pp]."""
+    """One round's windows, what the page added to the plant's overrun fraction [pp] and
+    whether each goal was met."""
     added = 100 * ((page["overrun_fraction"] or 0) - (plain["overrun_fraction"] or 0))
     return {"round": index, "plain": plain, "page": page, "added_overrun_pp": added,
-            "met": added <= GOAL_PP}
+            "met": added <= GOAL_PP,
+            "updates_met": (page.get("updates_per_s") or 0.0) >= GOAL_UPDATES_HZ}
 
 
 def judge(rounds: list[dict], windows: int, window_s: float) -> dict:
     """The result of the measured rounds: the goal, per round and for all of them."""
     shares = [r["page"]["cpu_share"] for r in rounds]
     return {"benchmark": "dashboard", "windows": windows, "window_s": window_s,
-            "goal": f"page window overruns <= plain window + {GOAL_PP} percentage point, "
-                    f"every round", "per_round": rounds,
-            "met": {GOAL: all(r["met"] for r in rounds)},
+            "goal": f"page window overruns <= plain window + {GOAL_PP} percentage point and "
+                    f"page updates >= {GOAL_UPDATES_HZ:g} per second, every round",
+            "per_round": rounds,
+            "met": {GOAL: all(r["met"] for r in rounds),
+                    UPDATES_GOAL: all(r["updates_met"] for r in rounds)},
             "worst_added_overrun_pp": max(r["added_overrun_pp"] for r in rounds),
             "dashboard_cpu_share_max": max(s["dashboard"] for s in shares),
             "browser_cpu_share_max": max(s["browser"] for s in shares),

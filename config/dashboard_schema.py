@@ -34,7 +34,7 @@ class DashboardSettings(StrictModel):
     host: Annotated[str, Field(min_length=1)] = "127.0.0.1"
     port: Annotated[int, Field(ge=1, le=65535)] = 8050
     sample_hz: Annotated[float, Field(gt=0, le=200)] = 25.0
-    update_hz: Annotated[float, Field(ge=10, le=60)] = 10.0
+    update_hz: Annotated[float, Field(ge=10, le=60)] = 12.0
     keep_s: Annotated[float, Field(gt=0, le=86400)] = 900.0
 
     @model_validator(mode="after")

@@ -33,14 +33,16 @@ def _round(index: int, added_pp: float) -> dict:
 
 
 def test_the_dashboard_bench_names_its_goal_met_or_not():
-    from bench.bench_dashboard import GOAL, judge
+    from bench.bench_dashboard import GOAL, UPDATES_GOAL, judge
 
     met = judge([_round(0, 0.03), _round(1, -0.17)], windows=2, window_s=20.0)
-    assert goals_met(met) == {GOAL: True}
+    assert goals_met(met) == {GOAL: True, UPDATES_GOAL: False}  # 9 updates/s in round 1
     assert abs(met["worst_added_overrun_pp"] - 0.03) < 1e-9
     assert met["page_updates_per_s_min"] == 9.0  # the slowest round's page
     missed = judge([_round(0, 0.03), _round(1, 0.925)], windows=2, window_s=20.0)
-    assert goals_met(missed) == {GOAL: False}
+    assert goals_met(missed) == {GOAL: False, UPDATES_GOAL: False}
+    fast = judge([_round(0, 0.03)], windows=1, window_s=20.0)  # 10 updates/s: the goal
+    assert goals_met(fast) == {GOAL: True, UPDATES_GOAL: True}
 
 
 def test_every_committed_result_gives_its_goals():

@@ -43,15 +43,14 @@ from bokeh.plotting import figure
 IN_FLIGHT = 2
 """Updates a live page may have been sent and not drawn yet; then its rows wait."""
 DRAWN_JS = """
-const idle = window.requestIdleCallback ? (f) => requestIdleCallback(f, {timeout: 1000})
-                                        : (f) => setTimeout(f, 0);
-requestAnimationFrame(() => idle(() => {
+requestAnimationFrame(() => setTimeout(() => {
   const data = source.data, t = data instanceof Map ? data.get('t') : data['t'];
   drawn.text = String(t && t.length ? t[t.length - 1] : -Infinity);
-}));"""
-"""Run by the browser when the page is ready and on each change of its rows: once the frame
-that drew them is painted and the page is idle (what a person typed is handled first), the
-newest ``t`` drawn goes into ``drawn`` (which the page's session sees)."""
+}, 0));"""
+"""Run by the browser when the page is ready and on each change of its rows: in a task after
+the frame that drew them (input waiting goes first: the browser runs it before timers), the
+newest ``t`` drawn goes into ``drawn`` (which the page's session sees); waiting for the
+page to be idle held the next updates back."""
 WINDOWS = {"10 s": 10.0, "60 s": 60.0, "whole run": None}
 """The x windows a page offers (``None``: from the oldest row kept)."""
 COLUMNS = 3
@@ -209,7 +208,7 @@ def _x_range(feed, window: RadioButtonGroup):
     return x_range, slider
 
 
-def build_page(doc, feed, update_hz: float = 10.0, sample_hz: float = 25.0) -> None:
+def build_page(doc, feed, update_hz: float = 12.0, sample_hz: float = 25.0) -> None:
     """Fill the Bokeh document ``doc`` of one open page from ``feed`` (see the module)."""
     found = feed.page_status()
     source = ColumnDataSource({name: [] for name in feed.series.since(0)[0]}, name="rows")
