@@ -105,8 +105,8 @@ def main(argv: list[str]) -> int:
             result["window_s"] = time.monotonic() - t0
             result["counts"] = dict(yield_counts)
         elif "speed" in step:
-            deadline = time.monotonic() + step.get("timeout", 10)
-            retry_s = step.get("retry_s", step.get("timeout", 10))
+            timeout = step.get("timeout", 10)
+            deadline, retry_s = time.monotonic() + timeout, step.get("retry_s", timeout)
             ack, confirmation = None, 0
             while ack is None and time.monotonic() < deadline:
                 link.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED,
